@@ -1,0 +1,267 @@
+"""Continuous-time models, eqs. (1)-(9).
+
+Structure (eq. 1) with an AMD on the roof, the excitation filter (eq. 2), the actuator
+(eqs. 5-7) and sensor filters (eq. 4) assembled into
+
+    v̇ = A v + B w + B_c u,     v = [w_f, y, y_f],  y = [x, ẋ]            (eq. 8-9)
+
+with w of unit spectral intensity. Every function accepts complex parameter values, so
+derivatives can be taken by the complex step.
+
+Degrees of freedom x: floor displacements relative to the ground, then the AMD's
+displacement relative to the ground. The control force f_c acts in +x on the AMD and in
+-x on the roof.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ProblemError
+from .problem import HydraulicActuator, KanaiTajimi, Matrices, Problem, ShearBuilding
+
+G = 9.80665  # standard gravity (m/s²)
+
+
+@dataclass
+class Plant:
+    """A, B, B_c of eq. (8), with named rows for outputs.
+
+    ``rows`` maps an output name to (P, D): output = P v + D u. Sensors are stored under
+    their own names, performance quantities under theirs.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    Bc: np.ndarray
+    n_dof: int
+    n_wf: int
+    has_amd: bool
+    rows: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[0]
+
+
+def resolve(value, theta: dict):
+    """A number, or the value of the named parameter in θ."""
+    return theta[value] if isinstance(value, str) else value
+
+
+def parameter_values(problem: Problem, which: str = "nominal") -> dict[str, float]:
+    """Every parameter at its nominal or actual value."""
+    if which not in ("nominal", "actual"):
+        raise ProblemError(f"--theta must be 'nominal' or 'actual', got '{which}'")
+    out = {}
+    for name, p in problem.parameters.items():
+        v = p.actual if which == "actual" else p.nominal
+        if v is None:
+            raise ProblemError(f"parameter '{name}' has no `actual` value in this problem")
+        out[name] = v
+    return out
+
+
+def shear_building_mck(masses, k_per_m, c_per_m):
+    """M, C, K of a shear building: storey i (stiffness k_i = (k/M)_i M_i) joins floor i-1
+    and floor i; floor 0 is the ground."""
+    n = len(masses)
+    k = [k_per_m[i] * masses[i] for i in range(n)]
+    c = [c_per_m[i] * masses[i] for i in range(n)]
+    dtype = np.result_type(*[np.asarray(x) for x in k + c], float)
+    M = np.diag(np.asarray(masses, dtype=float)).astype(dtype)
+    K = np.zeros((n, n), dtype)
+    C = np.zeros((n, n), dtype)
+    for i in range(n):
+        for mat, val in ((K, k[i]), (C, c[i])):
+            mat[i, i] += val
+            if i > 0:
+                mat[i - 1, i - 1] += val
+                mat[i, i - 1] -= val
+                mat[i - 1, i] -= val
+    return M, C, K
+
+
+def structure_mck(problem: Problem, theta: dict, with_amd: bool = True):
+    """M, C, K and the control-force distribution T_c (eq. 1), AMD included if asked."""
+    st = problem.structure
+    if isinstance(st, ShearBuilding):
+        M, C, K = shear_building_mck(st.floor_mass,
+                                     [resolve(v, theta) for v in st.stiffness_per_mass],
+                                     [resolve(v, theta) for v in st.damping_per_mass])
+    else:
+        assert isinstance(st, Matrices)
+        M, C, K = (np.array(getattr(st, k), dtype=float) for k in ("M", "C", "K"))
+    n = M.shape[0]
+    if not (with_amd and problem.amd is not None):
+        return M, C, K, np.zeros((n, 0))
+    amd = problem.amd
+    ms = resolve(amd.mass_ratio, theta) * np.real(np.trace(M))
+    ks = resolve(amd.stiffness_per_mass, theta) * ms
+    cs = resolve(amd.damping_per_mass, theta) * ms
+    dtype = np.result_type(M, C, K, np.asarray(ms), np.asarray(ks), np.asarray(cs))
+    Ma, Ca, Ka = (np.zeros((n + 1, n + 1), dtype) for _ in range(3))
+    Ma[:n, :n], Ca[:n, :n], Ka[:n, :n] = M, C, K
+    Ma[n, n] = ms
+    for mat, val in ((Ka, ks), (Ca, cs)):
+        mat[n - 1, n - 1] += val
+        mat[n, n] += val
+        mat[n, n - 1] -= val
+        mat[n - 1, n] -= val
+    Tc = np.zeros((n + 1, 1))
+    Tc[n - 1, 0], Tc[n, 0] = -1.0, 1.0
+    return Ma, Ca, Ka, Tc
+
+
+def amd_mass(problem: Problem, theta: dict):
+    st = problem.structure
+    total = sum(st.floor_mass) if isinstance(st, ShearBuilding) else float(np.trace(st.M))
+    return resolve(problem.amd.mass_ratio, theta) * total
+
+
+def kanai_tajimi_S0(omega_g, zeta_g):
+    """Eq. (31): S0 = 0.03 ζ_g / (π ω_g (4ζ_g² + 1)) g² s, so that σ(ẍ_g) ≈ 0.12 g."""
+    return 0.03 * zeta_g / (math.pi * omega_g * (4 * zeta_g**2 + 1)) * G**2
+
+
+def excitation_filter(problem: Problem, theta: dict):
+    """Eq. (2): A_wf, B_wf, C_wf, and the direct term D_wf for white noise (f = D_wf w)."""
+    ex = problem.excitation
+    if ex.kind == "white-noise":
+        S0 = resolve(ex.S0, theta)
+        return (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
+                np.sqrt(S0) * np.ones((1, 1)))
+    assert isinstance(ex, KanaiTajimi)
+    wg, zg = resolve(ex.omega_g, theta), resolve(ex.zeta_g, theta)
+    S0 = kanai_tajimi_S0(wg, zg) if ex.S0 == "eq31" else resolve(ex.S0, theta)
+    # x_f'' + 2ζω x_f' + ω² x_f = √S0 w ;  ẍ_g = -(2ζω x_f' + ω² x_f)  gives eq. (30)
+    dtype = np.result_type(np.asarray(wg), np.asarray(zg), float)
+    A = np.array([[0, 1], [-wg**2, -2 * zg * wg]], dtype=dtype)
+    B = np.array([[0], [np.sqrt(S0)]], dtype=np.result_type(np.asarray(S0), float))
+    C = np.array([[-wg**2, -2 * zg * wg]], dtype=dtype)
+    return A, B, C, np.zeros((1, 1))
+
+
+def build_plant(problem: Problem, theta: dict, with_amd: bool = True) -> Plant:
+    """Assemble eq. (8)-(9) for parameter values θ (a dict over all parameter names)."""
+    M, C, K, Tc = structure_mck(problem, theta, with_amd)
+    nd = M.shape[0]
+    has_amd = Tc.shape[1] == 1
+    Awf, Bwf, Cwf, Dwf = excitation_filter(problem, theta)
+    nwf = Awf.shape[0]
+    Minv = np.linalg.inv(M)
+    ones = np.ones((nd, 1))
+    hydraulic = has_amd and isinstance(problem.actuator, HydraulicActuator)
+    filtered = [s for s in problem.sensors if s.cutoff is not None]
+    nyf = int(hydraulic) + 2 * len(filtered)
+    n = nwf + 2 * nd + nyf
+    dtype = np.result_type(M, C, K, Awf, Bwf, Cwf, Dwf, float)
+    A = np.zeros((n, n), dtype)
+    B = np.zeros((n, 1), dtype)
+    Bc = np.zeros((n, 1), dtype)
+    ix, iv, if0 = nwf, nwf + nd, nwf + 2 * nd   # offsets of x, ẋ, y_f
+    A[:nwf, :nwf] = Awf
+    B[:nwf] = Bwf
+    # ground acceleration ẍ_g = C_wf w_f + D_wf w enters as -M·1·ẍ_g, i.e. -1·ẍ_g per mass
+    A[iv:iv + nd, :nwf] = -ones @ Cwf
+    B[iv:iv + nd] = -ones @ Dwf
+    A[ix:ix + nd, iv:iv + nd] = np.eye(nd)
+    A[iv:iv + nd, ix:ix + nd] = -Minv @ K
+    A[iv:iv + nd, iv:iv + nd] = -Minv @ C
+    # control force: f_c = κ u (ideal) or the actuator state (eqs. 5-7)
+    fc_P = np.zeros((1, n), dtype)   # f_c = fc_P v + fc_D u
+    fc_D = np.zeros((1, 1), dtype)
+    if has_amd:
+        if hydraulic:
+            act = problem.actuator
+            beta, V = resolve(act.bulk_modulus, theta), resolve(act.volume, theta)
+            ka, kq, area = (resolve(act.k_a, theta), resolve(act.k_q, theta),
+                            resolve(act.area, theta))
+            Af, Bf, Bfu = -2 * beta * ka / V, -2 * beta * area**2 / V, 2 * beta * area * kq / V
+            A[if0, if0] = Af
+            A[if0, iv + nd - 1] += Bf      # ẋ_a = ẋ_AMD - ẋ_roof
+            A[if0, iv + nd - 2] -= Bf
+            Bc[if0, 0] = Bfu
+            fc_P[0, if0] = 1.0
+            A[iv:iv + nd, if0] = (Minv @ Tc)[:, 0]
+        else:
+            fc_D[0, 0] = problem.actuator.force_per_command
+            Bc[iv:iv + nd] = Minv @ Tc * problem.actuator.force_per_command
+    plant = Plant(A, B, Bc, nd, nwf, has_amd)
+
+    def abs_accel(dof):
+        """Absolute acceleration of a DOF: (M⁻¹(-K x - C ẋ + T_c f_c))_dof, no w term."""
+        P = np.zeros((1, n), dtype)
+        P[0, ix:ix + nd] = -(Minv @ K)[dof]
+        P[0, iv:iv + nd] = -(Minv @ C)[dof]
+        D = np.zeros((1, 1), dtype)
+        if has_amd:
+            P = P + (Minv @ Tc)[dof, 0] * fc_P
+            D = D + (Minv @ Tc)[dof, 0] * fc_D
+        return P, D
+
+    def dof_row(offset, dof):
+        P = np.zeros((1, n), dtype)
+        P[0, offset + dof] = 1.0
+        return P, np.zeros((1, 1), dtype)
+
+    # sensors (eq. 4 for the filtered ones: H_i(s) = ω0² / (s² + √2 ω0 s + ω0²))
+    k = if0 + int(hydraulic)
+    for s in problem.sensors:
+        dof = s.floor - 1
+        if dof >= nd:
+            continue  # the AMD's sensor on a structure built without it
+        if s.kind == "displacement":
+            P, D = dof_row(ix, dof)
+        elif s.kind == "velocity":
+            P, D = dof_row(iv, dof)
+        else:
+            P, D = abs_accel(dof)
+        if s.cutoff is not None:
+            w0 = s.cutoff
+            A[k, k + 1] = 1.0
+            A[k + 1, k] = -w0**2
+            A[k + 1, k + 1] = -math.sqrt(2) * w0
+            A[k + 1] += w0**2 * P[0]
+            Bc[k + 1, 0] += w0**2 * D[0, 0]
+            P, D = dof_row(0, k)
+            k += 2
+        plant.rows[s.name] = (P, D)
+
+    ms = amd_mass(problem, theta) if has_amd else None
+    for q in problem.quantities:
+        if q.kind == "drift":
+            i = q.storey - 1
+            P = np.zeros((1, n), dtype)
+            P[0, ix + i] = 1.0
+            if i > 0:
+                P[0, ix + i - 1] = -1.0
+            plant.rows[q.name] = (P, np.zeros((1, 1), dtype))
+        elif q.kind == "floor-acceleration":
+            plant.rows[q.name] = abs_accel(q.storey - 1)
+        elif not has_amd:
+            continue
+        elif q.kind == "stroke":
+            P = np.zeros((1, n), dtype)
+            P[0, ix + nd - 1], P[0, ix + nd - 2] = 1.0, -1.0
+            plant.rows[q.name] = (P, np.zeros((1, 1), dtype))
+        elif q.kind == "force-per-actuator-mass":
+            plant.rows[q.name] = (fc_P / ms, fc_D / ms)
+        elif q.kind == "actuator-acceleration":
+            plant.rows[q.name] = abs_accel(nd - 1)
+    return plant
+
+
+def modal_properties(M, C, K):
+    """Natural frequencies (Hz) and damping ratios of M ẍ + C ẋ + K x = 0, sorted."""
+    n = M.shape[0]
+    A = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    lam = np.linalg.eigvals(A)
+    lam = lam[np.imag(lam) > 0]
+    lam = lam[np.argsort(np.abs(lam))]
+    wn = np.abs(lam)
+    return wn / (2 * math.pi), -np.real(lam) / wn

@@ -1,0 +1,132 @@
+"""Prior PDFs p(θ|Θ) of the uncertain parameters and their standard coordinates.
+
+Each parameter is mapped one to one onto a standard normal coordinate u (θ = T(u), the
+Rosenblatt transform of independent marginals). The design point of eq. (28) is searched
+for in u, where p(θ|Θ)dθ = φ(u)du.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import special
+
+from .problem import Problem, Prior
+
+
+@dataclass(frozen=True)
+class Marginal:
+    """One parameter's prior in a form that maps u ↔ θ."""
+
+    kind: str
+    loc: float          # normal: mean; lognormal: ln median; uniform: lower
+    scale: float        # normal: sd; lognormal: sd of ln θ; uniform: width
+    lower: float = -math.inf   # truncation, normal only
+    upper: float = math.inf
+
+    @property
+    def _cdf_bounds(self) -> tuple[float, float]:
+        return (special.ndtr((self.lower - self.loc) / self.scale),
+                special.ndtr((self.upper - self.loc) / self.scale))
+
+    def from_standard(self, u: np.ndarray) -> np.ndarray:
+        """θ = T(u)."""
+        u = np.asarray(u, dtype=float)
+        if self.kind == "truncated-normal":
+            a, b = self._cdf_bounds
+            if a == 0.0 and b == 1.0:
+                return self.loc + self.scale * u
+            p = a + special.ndtr(u) * (b - a)
+            return self.loc + self.scale * special.ndtri(p)
+        if self.kind == "lognormal":
+            return np.exp(self.loc + self.scale * u)
+        return self.loc + self.scale * special.ndtr(u)
+
+    def dtheta_du(self, u: np.ndarray) -> np.ndarray:
+        """dT/du, for the chain rule from θ-gradients to u-gradients."""
+        u = np.asarray(u, dtype=float)
+        if self.kind == "truncated-normal":
+            a, b = self._cdf_bounds
+            if a == 0.0 and b == 1.0:
+                return np.full_like(u, self.scale)
+            z = (self.from_standard(u) - self.loc) / self.scale
+            return self.scale * (b - a) * np.exp(-0.5 * (u**2 - z**2))
+        if self.kind == "lognormal":
+            return self.scale * self.from_standard(u)
+        return self.scale * np.exp(-0.5 * u**2) / math.sqrt(2 * math.pi)
+
+    def to_standard(self, theta: np.ndarray) -> np.ndarray:
+        """u = T⁻¹(θ)."""
+        theta = np.asarray(theta, dtype=float)
+        if self.kind == "truncated-normal":
+            a, b = self._cdf_bounds
+            z = (theta - self.loc) / self.scale
+            if a == 0.0 and b == 1.0:
+                return z
+            return special.ndtri((special.ndtr(z) - a) / (b - a))
+        if self.kind == "lognormal":
+            return (np.log(theta) - self.loc) / self.scale
+        return special.ndtri((theta - self.loc) / self.scale)
+
+    def logpdf(self, theta: np.ndarray) -> np.ndarray:
+        theta = np.asarray(theta, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if self.kind == "truncated-normal":
+                a, b = self._cdf_bounds
+                z = (theta - self.loc) / self.scale
+                out = -0.5 * z**2 - math.log(self.scale * math.sqrt(2 * math.pi) * (b - a))
+                return np.where((theta >= self.lower) & (theta <= self.upper), out, -np.inf)
+            if self.kind == "lognormal":
+                lt = np.log(theta)
+                out = (-0.5 * ((lt - self.loc) / self.scale) ** 2 - lt
+                       - math.log(self.scale * math.sqrt(2 * math.pi)))
+                return np.where(theta > 0, out, -np.inf)
+            inside = (theta >= self.loc) & (theta <= self.loc + self.scale)
+            return np.where(inside, -math.log(self.scale), -np.inf)
+
+
+def marginal(prior: Prior, nominal: float) -> Marginal:
+    """The prior's marginal, centred on the parameter's nominal value (its mean for the
+    truncated Gaussian, its median for the lognormal)."""
+    if prior.kind == "truncated-normal":
+        sd = prior.sd if prior.sd is not None else prior.cov * abs(nominal)
+        lo = -math.inf if prior.lower is None else prior.lower
+        hi = math.inf if prior.upper is None else prior.upper
+        return Marginal("truncated-normal", nominal, sd, lo, hi)
+    if prior.kind == "lognormal":
+        s = prior.log_sd if prior.log_sd is not None else math.sqrt(math.log1p(prior.cov**2))
+        return Marginal("lognormal", math.log(nominal), s)
+    return Marginal("uniform", prior.lower, prior.upper - prior.lower)
+
+
+class PriorSet:
+    """The joint prior of the problem's uncertain parameters (independent marginals)."""
+
+    def __init__(self, problem: Problem):
+        self.names = problem.uncertain
+        self.marginals = [marginal(problem.parameters[n].prior, problem.parameters[n].nominal)
+                          for n in self.names]
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def from_standard(self, u: np.ndarray) -> np.ndarray:
+        u = np.asarray(u, dtype=float)
+        return np.stack([m.from_standard(u[..., i]) for i, m in enumerate(self.marginals)], -1)
+
+    def to_standard(self, theta: np.ndarray) -> np.ndarray:
+        theta = np.asarray(theta, dtype=float)
+        return np.stack([m.to_standard(theta[..., i]) for i, m in enumerate(self.marginals)], -1)
+
+    def dtheta_du(self, u: np.ndarray) -> np.ndarray:
+        u = np.asarray(u, dtype=float)
+        return np.stack([m.dtheta_du(u[..., i]) for i, m in enumerate(self.marginals)], -1)
+
+    def logpdf(self, theta: np.ndarray) -> np.ndarray:
+        theta = np.asarray(theta, dtype=float)
+        return sum(m.logpdf(theta[..., i]) for i, m in enumerate(self.marginals))
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return self.from_standard(rng.standard_normal((n, len(self))))

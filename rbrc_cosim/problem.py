@@ -1,0 +1,376 @@
+"""Problem descriptions: a TOML file read into validated plain objects.
+
+A problem states the structure, the AMD and actuator, the excitation model, the uncertain
+parameters and their priors, the sensors, the performance quantities with their thresholds,
+T and Δt, and named controller configurations (which sensors, which lags p have free G_p in
+eq. 12). Numbers may be replaced by the name of an entry of ``[parameters]``; the models
+resolve such references against a parameter vector θ.
+
+Built-in problems are TOML files shipped in :mod:`rbrc_cosim.examples`.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_validator,
+                      model_validator)
+
+from .errors import ProblemError
+
+Value = Union[float, str]  # a number, or the name of a parameter
+
+
+def _finite_positive(name: str, v: float, allow_zero: bool = False) -> float:
+    if isinstance(v, float) and (math.isnan(v) or math.isinf(v)):
+        raise ValueError(f"{name} must be finite, got {v}")
+    if v < 0 or (v == 0 and not allow_zero):
+        raise ValueError(f"{name} must be {'≥' if allow_zero else '>'} 0, got {v}")
+    return v
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Prior(_Strict):
+    """Prior PDF of one parameter: truncated Gaussian, lognormal or uniform."""
+
+    kind: Literal["truncated-normal", "lognormal", "uniform"]
+    cov: float | None = Field(None, description="coefficient of variation (sd / mean)")
+    sd: float | None = Field(None, description="standard deviation")
+    log_sd: float | None = Field(None, description="lognormal: sd of ln θ")
+    lower: float | None = None
+    upper: float | None = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        for k in ("cov", "sd", "log_sd"):
+            v = getattr(self, k)
+            if v is not None:
+                _finite_positive(k, v)
+        if self.kind == "truncated-normal" and (self.cov is None) == (self.sd is None):
+            raise ValueError("a truncated-normal prior needs exactly one of `cov` or `sd`")
+        if self.kind == "lognormal" and sum(x is not None for x in (self.cov, self.log_sd)) != 1:
+            raise ValueError("a lognormal prior needs exactly one of `cov` or `log_sd`")
+        if self.kind == "uniform" and (self.lower is None or self.upper is None):
+            raise ValueError("a uniform prior needs `lower` and `upper`")
+        if self.lower is not None and self.upper is not None and self.lower >= self.upper:
+            raise ValueError(f"`lower` ({self.lower}) must be below `upper` ({self.upper})")
+        return self
+
+
+class Parameter(_Strict):
+    nominal: float
+    actual: float | None = None
+    prior: Prior | None = None  # no prior: a known parameter, fixed at `nominal`
+
+    @field_validator("nominal", "actual")
+    @classmethod
+    def _finite(cls, v):
+        if v is not None and not math.isfinite(v):
+            raise ValueError(f"must be a finite number, got {v}")
+        return v
+
+
+class ShearBuilding(_Strict):
+    """N storeys, storey i between floor i-1 and floor i (eq. 1 with shear-building M, C, K)."""
+
+    kind: Literal["shear-building"]
+    floor_mass: list[float] = Field(min_length=1)
+    stiffness_per_mass: list[Value]
+    damping_per_mass: list[Value]
+
+    @field_validator("floor_mass")
+    @classmethod
+    def _masses(cls, v):
+        return [_finite_positive(f"floor_mass[{i}]", m) for i, m in enumerate(v)]
+
+    @model_validator(mode="after")
+    def _lengths(self):
+        n = len(self.floor_mass)
+        for k in ("stiffness_per_mass", "damping_per_mass"):
+            if len(getattr(self, k)) != n:
+                raise ValueError(f"`{k}` has {len(getattr(self, k))} entries, `floor_mass` {n}")
+        return self
+
+    @property
+    def storeys(self) -> int:
+        return len(self.floor_mass)
+
+
+class Matrices(_Strict):
+    """A structure given by its M, C, K matrices (no uncertain parameters); the AMD acts on
+    the last degree of freedom, the ground acceleration on all through M·1."""
+
+    kind: Literal["matrices"]
+    M: list[list[float]]
+    C: list[list[float]]
+    K: list[list[float]]
+
+    @model_validator(mode="after")
+    def _square(self):
+        n = len(self.M)
+        for k in ("M", "C", "K"):
+            rows = getattr(self, k)
+            if len(rows) != n or any(len(r) != n for r in rows):
+                raise ValueError(f"`{k}` must be {n}×{n} like `M`")
+            if any(not math.isfinite(x) for r in rows for x in r):
+                raise ValueError(f"`{k}` has a non-finite entry")
+        return self
+
+    @property
+    def storeys(self) -> int:
+        return len(self.M)
+
+
+class AMD(_Strict):
+    mass_ratio: Value = Field(description="μ = M_s / Σ M_i")
+    stiffness_per_mass: Value
+    damping_per_mass: Value
+
+
+class IdealActuator(_Strict):
+    kind: Literal["ideal"]
+    force_per_command: float = 1.0
+
+
+class HydraulicActuator(_Strict):
+    """Eqs. (6)-(7): ḟ_c = A_f f_c + B_f ẋ_a + B_fu u."""
+
+    kind: Literal["hydraulic"]
+    bulk_modulus: Value   # β (Pa)
+    k_a: Value            # controller constant (m^3 s^-1 Pa^-1)
+    k_q: Value            # controller constant (m^2 s^-1 per unit command)
+    volume: Value         # V (m^3)
+    area: Value           # A (m^2)
+
+
+class WhiteNoise(_Strict):
+    kind: Literal["white-noise"]
+    S0: Value  # spectral intensity of the ground acceleration (m^2 s^-3)
+
+
+class KanaiTajimi(_Strict):
+    """Eq. (30); S0 given, or from eq. (31) when `S0 = "eq31"`."""
+
+    kind: Literal["kanai-tajimi"]
+    omega_g: Value
+    zeta_g: Value
+    S0: Value | Literal["eq31"] = "eq31"
+
+
+class Sensor(_Strict):
+    name: str
+    kind: Literal["displacement", "velocity", "acceleration"]
+    floor: int = Field(ge=1, description="1..N, or N+1 for the AMD")
+    noise_std: float = Field(ge=0.0)
+    cutoff: float | None = Field(None, gt=0.0, description="low-pass H_i with ω0 (rad/s)")
+
+
+class Quantity(_Strict):
+    name: str
+    kind: Literal["drift", "stroke", "force-per-actuator-mass", "actuator-acceleration",
+                  "floor-acceleration"]
+    storey: int | None = Field(None, ge=1)
+    threshold: float
+
+    @field_validator("threshold")
+    @classmethod
+    def _thr(cls, v):
+        return _finite_positive("threshold", v)
+
+
+class Controller(_Strict):
+    sensors: list[str]
+    lags: list[int]
+    paper_gains: list[float] | None = None
+
+    @field_validator("lags")
+    @classmethod
+    def _lags(cls, v):
+        if any(p < 0 for p in v) or len(set(v)) != len(v):
+            raise ValueError(f"lags must be distinct integers ≥ 0, got {v}")
+        return sorted(v)
+
+
+class Problem(_Strict):
+    title: str = ""
+    dt: float
+    duration: float
+    structure: Annotated[Union[ShearBuilding, Matrices], Field(discriminator="kind")]
+    amd: AMD | None = None
+    actuator: Annotated[Union[IdealActuator, HydraulicActuator],
+                        Field(discriminator="kind")] = IdealActuator(kind="ideal")
+    excitation: Annotated[Union[WhiteNoise, KanaiTajimi], Field(discriminator="kind")]
+    parameters: dict[str, Parameter] = {}
+    sensors: list[Sensor] = []
+    quantities: list[Quantity] = Field(min_length=1)
+    controllers: dict[str, Controller] = {}
+    paper: dict = {}
+    name: str = ""
+
+    @field_validator("dt", "duration")
+    @classmethod
+    def _pos(cls, v, info):
+        return _finite_positive(info.field_name, v)
+
+    @model_validator(mode="after")
+    def _references(self):
+        params = set(self.parameters)
+        for path, v in _values(self):
+            if isinstance(v, str) and v != "eq31" and v not in params:
+                raise ValueError(f"`{path}` refers to parameter '{v}', which [parameters] "
+                                 f"does not define (defined: {sorted(params)})")
+        for path, v in _values(self):
+            key = path.split(".")[-1].split("[")[0]
+            if isinstance(v, (int, float)) and key in _POSITIVE and not (
+                    math.isfinite(v) and v > 0):
+                raise ValueError(f"`{path}` = {v}: must be a finite number > 0")
+        for name, p in self.parameters.items():
+            _check_parameter_value(self, name, p.nominal, "nominal")
+            if p.actual is not None:
+                _check_parameter_value(self, name, p.actual, "actual")
+        sensor_names = [s.name for s in self.sensors]
+        if len(set(sensor_names)) != len(sensor_names):
+            raise ValueError(f"sensor names must be unique, got {sensor_names}")
+        n = self.structure.storeys
+        for s in self.sensors:
+            top = n + 1 if self.amd else n
+            if s.floor > top:
+                raise ValueError(f"sensor '{s.name}': floor {s.floor} does not exist (1..{top})")
+        for q in self.quantities:
+            if q.kind in ("drift", "floor-acceleration") and (q.storey is None or q.storey > n):
+                raise ValueError(f"quantity '{q.name}': `storey` must be 1..{n}, got {q.storey}")
+            if q.kind in ("stroke", "force-per-actuator-mass", "actuator-acceleration") \
+                    and self.amd is None:
+                raise ValueError(f"quantity '{q.name}' ({q.kind}) needs an [amd]")
+        for cname, c in self.controllers.items():
+            for s in c.sensors:
+                if s not in sensor_names:
+                    raise ValueError(f"controller '{cname}': unknown sensor '{s}' "
+                                     f"(sensors: {sensor_names})")
+            if bool(c.sensors) != bool(c.lags):
+                raise ValueError(f"controller '{cname}': give both `sensors` and `lags`, "
+                                 "or neither (passive)")
+            if c.paper_gains is not None and len(c.paper_gains) != len(c.sensors) * len(c.lags):
+                raise ValueError(f"controller '{cname}': `paper_gains` has "
+                                 f"{len(c.paper_gains)} values, the configuration "
+                                 f"{len(c.sensors) * len(c.lags)}")
+        if self.controllers and self.amd is None:
+            raise ValueError("controllers need an [amd] to act through")
+        return self
+
+    # -- convenience -------------------------------------------------------------------
+    @property
+    def uncertain(self) -> list[str]:
+        """Names of the parameters with a prior, in file order: the θ of eq. (25)."""
+        return [k for k, p in self.parameters.items() if p.prior is not None]
+
+    def controller(self, name: str) -> Controller:
+        if name not in self.controllers:
+            raise ProblemError(f"unknown controller '{name}'; this problem defines: "
+                               f"{', '.join(self.controllers) or 'none'}")
+        return self.controllers[name]
+
+    def sensor(self, name: str) -> Sensor:
+        return next(s for s in self.sensors if s.name == name)
+
+    def with_noise_std(self, noise_std: float | None) -> "Problem":
+        """A copy with every sensor's measurement-noise standard deviation replaced."""
+        if noise_std is None:
+            return self
+        if not math.isfinite(noise_std) or noise_std < 0:
+            raise ProblemError(f"--noise-std must be a finite number ≥ 0, got {noise_std}")
+        sensors = [s.model_copy(update={"noise_std": noise_std}) for s in self.sensors]
+        return self.model_copy(update={"sensors": sensors})
+
+
+# physical constraints on values that may be parameters
+_POSITIVE = {"stiffness_per_mass", "damping_per_mass", "mass_ratio", "S0", "omega_g",
+             "zeta_g", "bulk_modulus", "volume", "area"}
+
+
+def _values(problem: Problem):
+    """(path, value) of every field that may hold a parameter reference."""
+    st = problem.structure
+    if isinstance(st, ShearBuilding):
+        for k in ("stiffness_per_mass", "damping_per_mass"):
+            for i, v in enumerate(getattr(st, k)):
+                yield f"structure.{k}[{i}]", v
+    for section in ("amd", "actuator", "excitation"):
+        obj = getattr(problem, section)
+        if obj is None:
+            continue
+        for k, v in obj:
+            if k != "kind" and isinstance(v, (int, float, str)):
+                yield f"{section}.{k}", v
+
+
+def _check_parameter_value(problem: Problem, name: str, value: float, which: str):
+    for path, v in _values(problem):
+        key = path.split(".")[-1].split("[")[0]
+        if v == name and key in _POSITIVE and not value > 0:
+            raise ValueError(f"parameters.{name}.{which} = {value}: used as `{path}`, "
+                             "which must be > 0")
+
+
+# -- loading --------------------------------------------------------------------------
+
+def builtin_names() -> list[str]:
+    files = resources.files("rbrc_cosim.examples")
+    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_text(name: str) -> str:
+    if name not in builtin_names():
+        raise ProblemError(f"no built-in problem '{name}'; built-in: {', '.join(builtin_names())}")
+    return resources.files("rbrc_cosim.examples").joinpath(f"{name}.toml").read_text()
+
+
+def load_problem(source: str | Path) -> Problem:
+    """Read a problem from a built-in name (``four-storey``) or a TOML file path.
+
+    Raises:
+        ProblemError: the file is missing, is not TOML, or a field is invalid; the message
+        names the field, the value given and what is allowed.
+    """
+    source = str(source)
+    if source in builtin_names():
+        text, label = builtin_text(source), source
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise ProblemError(f"'{source}' is neither a built-in problem "
+                               f"({', '.join(builtin_names())}) nor a file")
+        text, label = path.read_text(), path.stem
+    return parse_problem(text, label)
+
+
+def parse_problem(text: str, label: str = "problem") -> Problem:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ProblemError(f"{label}: not valid TOML: {e}") from None
+    data.setdefault("name", label)
+    try:
+        return Problem.model_validate(data)
+    except ValidationError as e:
+        raise ProblemError(f"{label}: " + _describe(e)) from None
+
+
+def _describe(e: ValidationError) -> str:
+    lines = []
+    for err in e.errors():
+        loc = ".".join(str(x) for x in err["loc"] if not str(x).startswith("function-"))
+        msg = err["msg"].removeprefix("Value error, ")
+        given = err.get("input")
+        if isinstance(given, (dict, list)) or err["type"] == "missing":
+            lines.append(f"field `{loc or '(top level)'}`: {msg}")
+        else:
+            lines.append(f"field `{loc}`: {msg} (given: {given!r})")
+    return "; ".join(lines)
