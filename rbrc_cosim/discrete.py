@@ -148,22 +148,17 @@ def close_loop(problem: Problem, plant: Plant, disc: Discrete, layout: Layout, g
 
     names = quantities if quantities is not None else [
         q.name for q in problem.quantities if q.name in plant.rows]
-    nq = len(names)
-    a = np.zeros((nq, nU), dtype)
-    b = np.zeros((nq, no), dtype)
-    ar = np.zeros((nq, nU), dtype)
-    br = np.zeros((nq, no), dtype)
-    diff = np.zeros(nq, bool)
-    for i, name in enumerate(names):
-        P, D = plant.rows[name]
-        a[i, :n] = P[0]
-        a[i] += D[0, 0] * KU[0]
-        b[i] = D[0, 0] * Kn[0]
-        if np.all(D == 0) and np.allclose(np.abs(P @ plant.B), 0.0):
-            PBc = (P @ plant.Bc)[0, 0]
-            ar[i, :n] = (P @ plant.A)[0]
-            ar[i] += PBc * KU[0]
-            br[i] = PBc * Kn[0]
-        else:
-            diff[i] = True
+    P = np.vstack([plant.rows[k][0] for k in names])          # q = P v + D u
+    D = np.array([plant.rows[k][1][0, 0] for k in names])
+    PB = P @ plant.B
+    diff = (D != 0) | np.any(np.abs(PB) > 1e-12 * (1 + np.abs(P).sum(1, keepdims=True)), 1)
+    a = np.zeros((len(names), nU), dtype=np.result_type(dtype, P))
+    a[:, :n] = P
+    a += D[:, None] * KU
+    b = D[:, None] * Kn
+    PBc = np.where(diff, 0.0, (P @ plant.Bc)[:, 0])   # exact rate: q̇ = P(A v + B_c u)
+    ar = np.zeros_like(a)
+    ar[:, :n] = np.where(diff[:, None], 0.0, P @ plant.A)
+    ar += PBc[:, None] * KU
+    br = PBc[:, None] * Kn
     return ClosedLoop(Phi, Q, Bn, Sn, a, b, ar, br, diff, disc.dt, names)
