@@ -24,7 +24,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 
 from .discrete import ClosedLoop, Layout, close_loop, zoh
-from .models import build_plant, parameter_values
+from .models import Plant, build_plant, parameter_values
 from .problem import Problem
 from .response import Moments, lyapunov, moment_weights, moments, spectral_radius
 
@@ -96,6 +96,7 @@ class ConditionalModel:
         self.quantities = [q.name for q in problem.quantities]
         self.T = problem.duration
         self._cache_key = None
+        self._affine = _affine_plant(problem, self.fixed, self.names, self.nominal_theta())
 
     def theta_dict(self, theta) -> dict:
         d = dict(self.fixed)
@@ -109,10 +110,25 @@ class ConditionalModel:
         d = parameter_values(self.problem, "actual")
         return np.array([d[n] for n in self.names])
 
+    def plant(self, theta) -> Plant:
+        """Eq. (8) at θ: by the affine expansion when the model is affine in θ (checked at
+        construction), otherwise by a full rebuild."""
+        if self._affine is not None:
+            return self._affine(theta)
+        theta = np.asarray(theta)
+        if theta.ndim == 1:
+            return build_plant(self.problem, self.theta_dict(theta))
+        plants = [build_plant(self.problem, self.theta_dict(t)) for t in theta]
+        p0 = plants[0]
+        rows = {k: tuple(np.stack([p.rows[k][i] for p in plants]) for i in (0, 1))
+                for k in p0.rows}
+        return Plant(np.stack([p.A for p in plants]), np.stack([p.B for p in plants]),
+                     np.stack([p.Bc for p in plants]), p0.n_dof, p0.n_wf, p0.has_amd, rows)
+
     def _discrete(self, theta):
         key = tuple(np.asarray(theta, dtype=complex).tolist())
         if key != self._cache_key:
-            plant = build_plant(self.problem, self.theta_dict(theta))
+            plant = self.plant(theta)
             self._cached = (plant, zoh(plant, self.problem.dt))
             self._cache_key = key
         return self._cached
@@ -121,8 +137,10 @@ class ConditionalModel:
         plant, disc = self._discrete(theta)
         return close_loop(self.problem, plant, disc, self.layout, gains, self.quantities)
 
-    def evaluate(self, theta, gains, gradient: str = "none") -> Evaluation:
-        """P(F|θ, G); ``gradient`` is 'none', 'gains', 'theta' or 'both'."""
+    def evaluate(self, theta, gains, gradient: str = "none",
+                 gain_method: str = "analytic") -> Evaluation:
+        """P(F|θ, G); ``gradient`` is 'none', 'gains', 'theta' or 'both'. The gain gradient
+        is analytic (``gain_method='analytic'``) or by the complex step ('complex')."""
         cl = self.closed_loop(theta, gains)
         rho = spectral_radius(cl.Phi)
         nq = len(self.quantities)
@@ -143,32 +161,103 @@ class ConditionalModel:
         Lam = solve_discrete_lyapunov(cl.Phi.T, W, method="bilinear")
         LPS = 2.0 * Lam @ cl.Phi @ Sigma
 
-        def total(cl_c: ClosedLoop) -> float:
-            """d log P along the complex perturbation carried by cl_c."""
+        def total(cl_c: ClosedLoop):
+            """d log P along the complex perturbation(s) carried by cl_c (batched)."""
             dPhi = np.imag(cl_c.Phi) / _H
             dQ = np.imag(cl_c.Q) / _H
             mc = moments(Sigma, cl_c)
-            explicit = (d_var @ (np.imag(mc.var) / _H) + d_rate @ (np.imag(mc.var_rate) / _H))
-            return float(np.sum(Lam * dQ) + np.sum(LPS * dPhi) + explicit)
+            explicit = (np.imag(mc.var) / _H) @ d_var + (np.imag(mc.var_rate) / _H) @ d_rate
+            return np.sum(Lam * dQ, (-1, -2)) + np.sum(LPS * dPhi, (-1, -2)) + explicit
 
         gains = np.asarray(gains, dtype=float)
-        if gradient in ("gains", "both"):
+        if gradient in ("gains", "both") and gain_method == "analytic":
+            ev.grad_gains = _gain_gradient(self.layout, cl, Sigma, Lam, LPS, d_var, d_rate)
+        elif gradient in ("gains", "both"):
             plant, disc = self._discrete(theta)
             g = np.zeros(self.layout.n_free)
             for j in range(self.layout.n_free):
                 gc = gains.astype(complex)
                 gc[j] += 1j * _H
-                g[j] = total(close_loop(self.problem, plant, disc, self.layout, gc,
-                                        self.quantities))
+                g[j] = float(total(close_loop(self.problem, plant, disc, self.layout, gc,
+                                              self.quantities)))
             ev.grad_gains = g
         if gradient in ("theta", "both"):
             theta = np.asarray(theta, dtype=float)
-            g = np.zeros(len(self.names))
-            for j in range(len(self.names)):
-                tc = theta.astype(complex)
-                tc[j] += 1j * _H
-                plant = build_plant(self.problem, self.theta_dict(tc))
-                g[j] = total(close_loop(self.problem, plant, zoh(plant, self.problem.dt),
-                                        self.layout, gains, self.quantities))
-            ev.grad_theta = g
+            k = len(self.names)
+            tc = theta.astype(complex) + 1j * _H * np.eye(k)   # one direction per row
+            plant = self.plant(tc)
+            ev.grad_theta = total(close_loop(self.problem, plant, zoh(plant, self.problem.dt),
+                                             self.layout, gains, self.quantities))
         return ev
+
+
+def _gain_gradient(layout: Layout, cl: ClosedLoop, Sigma, Lam, LPS, d_var, d_rate):
+    """d ln P / dg_j for all free gains at once, by differentiating eqs. (15)-(21) by hand:
+    Φ, B̄_u and the quantity rows are affine in the gains (u = K_U U + K_n n)."""
+    n = cl.L0.shape[1]
+    dKU, dKn = layout.gain_directions(cl.L0, n)
+    Bce, Bn, Sn, a, b, D = cl.Bce, cl.Bn, cl.Sn, cl.a, cl.b, cl.D
+    t_phi = dKU @ (LPS.T @ Bce)[:, 0]                              # ⟨2ΛΦΣ, ∂Φ⟩
+    t_q = 2.0 * dKn @ (Sn * (Bn.T @ Lam @ Bce)[:, 0])              # tr(Λ ∂Q)
+    aS = a @ Sigma
+    bS = b * Sn
+    ds = 2.0 * D[:, None] * (aS @ dKU.T + bS @ dKn.T)
+    arS = cl.ar @ Sigma
+    dr = 2.0 * cl.PBc[:, None] * (arS @ dKU.T + (cl.br * Sn) @ dKn.T)
+    if cl.diff.any():
+        d = cl.diff
+        ad, bd, Dd, aSd, bSd = a[d], b[d], D[d, None], aS[d], bS[d]
+        aB = (ad @ Bce)                                              # (nd, 1)
+        dlag = (Dd * ((aSd @ cl.Phi.T) @ dKU.T)                      # da Φ Σ aᵀ
+                + aB * (aSd @ dKU.T)                                 # a dΦ Σ aᵀ
+                + Dd * ((ad @ cl.Phi @ Sigma) @ dKU.T)               # a Φ Σ daᵀ
+                + Dd * ((bSd @ Bn.T) @ dKU.T)                        # da Bn Sn bᵀ
+                + aB * (bSd @ dKn.T)                                 # a dBn Sn bᵀ
+                + Dd * (((ad @ Bn) * Sn) @ dKn.T))                   # a Bn Sn dbᵀ
+        dr[d] = 2.0 * (ds[d] - dlag) / cl.dt**2
+    return t_phi + t_q + d_var @ ds + d_rate @ dr
+
+
+def _affine_plant(problem: Problem, fixed: dict, names: list[str], theta0: np.ndarray):
+    """If eq. (8) is affine in θ (A = A_0 + Σ θ_j A_j, likewise B, B_c and the output rows),
+    a function evaluating it cheaply; else None. Affinity is checked numerically."""
+    def build(theta):
+        d = dict(fixed)
+        d.update(zip(names, theta))
+        return build_plant(problem, d)
+
+    def flat(pl: Plant):
+        parts = [pl.A, pl.B, pl.Bc] + [x for k in sorted(pl.rows) for x in pl.rows[k]]
+        return np.concatenate([np.ravel(x) for x in parts])
+
+    base = build(theta0)
+    f0 = flat(base)
+    steps = np.maximum(np.abs(theta0), 1.0) * 1e-2
+    cols = []
+    for j in range(len(names)):
+        e = np.zeros(len(names))
+        e[j] = steps[j]
+        f1, f2 = flat(build(theta0 + e)), flat(build(theta0 + 2 * e))
+        if not np.allclose(f2 - f1, f1 - f0, rtol=1e-9, atol=1e-12 * np.abs(f0).max()):
+            return None
+        cols.append((f1 - f0) / steps[j])
+    J = np.array(cols).T if cols else np.zeros((f0.size, 0))
+    probe = theta0 + steps * np.linspace(1.0, 2.0, len(names))
+    if not np.allclose(flat(build(probe)), f0 + J @ (probe - theta0), rtol=1e-9,
+                       atol=1e-12 * np.abs(f0).max()):
+        return None
+    shapes = [base.A.shape, base.B.shape, base.Bc.shape] + [
+        x.shape for k in sorted(base.rows) for x in base.rows[k]]
+    keys = sorted(base.rows)
+    bounds = np.cumsum([0] + [int(np.prod(sh)) for sh in shapes])
+    slices = [(slice(bounds[i], bounds[i + 1]), sh) for i, sh in enumerate(shapes)]
+
+    def evaluate(theta) -> Plant:
+        theta = np.asarray(theta)
+        f = f0 + (theta - theta0) @ J.T
+        batch = theta.shape[:-1]
+        out = [f[..., sl].reshape(batch + sh) for sl, sh in slices]
+        rows = {key: (out[3 + 2 * m], out[4 + 2 * m]) for m, key in enumerate(keys)}
+        return Plant(out[0], out[1], out[2], base.n_dof, base.n_wf, base.has_amd, rows)
+
+    return evaluate

@@ -31,13 +31,15 @@ class Discrete:
 
 def zoh(plant: Plant, dt: float) -> Discrete:
     """Eq. (10): w and u held over each interval."""
-    n, nw, nu = plant.n, plant.B.shape[1], plant.Bc.shape[1]
-    blk = np.zeros((n + nw + nu, n + nw + nu), dtype=np.result_type(plant.A, plant.B, plant.Bc))
-    blk[:n, :n] = plant.A
-    blk[:n, n:n + nw] = plant.B
-    blk[:n, n + nw:] = plant.Bc
+    n, nw, nu = plant.n, plant.B.shape[-1], plant.Bc.shape[-1]
+    m = n + nw + nu
+    blk = np.zeros(plant.A.shape[:-2] + (m, m),
+                   dtype=np.result_type(plant.A, plant.B, plant.Bc))
+    blk[..., :n, :n] = plant.A
+    blk[..., :n, n:n + nw] = plant.B
+    blk[..., :n, n + nw:] = plant.Bc
     E = expm(blk * dt)
-    return Discrete(E[:n, :n], E[:n, n:n + nw], E[:n, n + nw:], dt)
+    return Discrete(E[..., :n, :n], E[..., :n, n:n + nw], E[..., :n, n + nw:], dt)
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,22 @@ class Layout:
             G[p, 0, :] = gains[j * self.n_o:(j + 1) * self.n_o]
         return G
 
+    def gain_directions(self, L0: np.ndarray, n: int):
+        """dK_U/dg_j and dK_n/dg_j for every free gain g_j, where u = K_U U + K_n n."""
+        nU = n + self.n_p * self.n_o
+        dKU = np.zeros((self.n_free, nU), dtype=L0.dtype)
+        dKn = np.zeros((self.n_free, self.n_o))
+        j = 0
+        for p in self.lags:
+            for i in range(self.n_o):
+                if p == 0:
+                    dKU[j, :n] = L0[i]
+                    dKn[j, i] = 1.0
+                else:
+                    dKU[j, n + (p - 1) * self.n_o + i] = 1.0
+                j += 1
+        return dKU, dKn
+
     def labels(self) -> list[str]:
         return [f"G_{p}({s})" for p in self.lags for s in self.sensors]
 
@@ -102,6 +120,11 @@ class ClosedLoop:
     diff: np.ndarray
     dt: float
     names: list[str]
+    # for the analytic gain gradient
+    L0: np.ndarray | None = None
+    Bce: np.ndarray | None = None   # [B̄_c; 0]: u enters U[k+1] through it
+    D: np.ndarray | None = None     # q = P v + D u
+    PBc: np.ndarray | None = None   # q̇ = P A v + PBc u (0 where diff)
 
 
 def noise_variances(problem: Problem, layout: Layout) -> np.ndarray:
@@ -110,55 +133,62 @@ def noise_variances(problem: Problem, layout: Layout) -> np.ndarray:
 
 def close_loop(problem: Problem, plant: Plant, disc: Discrete, layout: Layout, gains,
                quantities: list[str] | None = None) -> ClosedLoop:
-    """Assemble Φ, the excitation/noise covariance and the quantity rows (eqs. 15-21)."""
+    """Assemble Φ, the excitation/noise covariance and the quantity rows (eqs. 15-21).
+
+    The plant and discrete matrices may carry leading batch dimensions (several θ at
+    once, as the complex-step gradient uses); the gains may not.
+    """
     G = layout.gain_matrices(gains)
     n, no, npl = plant.n, layout.n_o, layout.n_p
     nU = n + npl * no
-    rows = [plant.rows[s] for s in layout.sensors]
-    L0 = np.zeros((no, n), dtype=np.result_type(float, *[P for P, _ in rows]))
-    for i, s in enumerate(layout.sensors):
-        P, D = plant.rows[s]
-        if np.any(D != 0):
+    batch = disc.Ad.shape[:-2]
+    T = lambda X: np.swapaxes(X, -1, -2)  # noqa: E731
+    for s in layout.sensors:
+        if np.any(plant.rows[s][1] != 0):
             raise ProblemError(f"sensor '{s}' measures a quantity that depends directly on the "
                                "current command u (an acceleration with an ideal actuator); "
                                "give it a `cutoff` (low-pass filter) or use a hydraulic actuator")
-        L0[i] = P[0]
+    L0 = (np.concatenate([plant.rows[s][0] for s in layout.sensors], -2) if no
+          else np.zeros(batch + (0, n)))
     dtype = np.result_type(disc.Ad, disc.Bd, disc.Bcd, G, L0)
     # u[k] = K_U U[k] + K_n n[k]
-    KU = np.zeros((1, nU), dtype)
-    KU[:, :n] = G[0] @ L0
+    KU = np.zeros(batch + (1, nU), dtype)
+    KU[..., :n] = G[0] @ L0
     for p in range(1, npl + 1):
-        KU[:, n + (p - 1) * no:n + p * no] = G[p]
+        KU[..., n + (p - 1) * no:n + p * no] = G[p]
     Kn = G[0]
-    Phi = np.zeros((nU, nU), dtype)
-    Phi[:n, :n] = disc.Ad
-    Phi[:n] += disc.Bcd @ KU
+    Phi = np.zeros(batch + (nU, nU), dtype)
+    Phi[..., :n, :n] = disc.Ad + disc.Bcd @ KU[..., :n]
+    Phi[..., :n, n:] = disc.Bcd @ KU[..., n:]
     if npl:
-        Phi[n:n + no, :n] = L0
-        Phi[n + no:, n:nU - no] = np.eye((npl - 1) * no)
-    Bw = np.zeros((nU, disc.Bd.shape[1]), dtype)
-    Bw[:n] = disc.Bd
-    Bn = np.zeros((nU, no), dtype)
-    Bn[:n] = disc.Bcd @ Kn
+        Phi[..., n:n + no, :n] = L0
+        Phi[..., n + no:, n:nU - no] = np.eye((npl - 1) * no)
+    Bw = np.zeros(batch + (nU, disc.Bd.shape[-1]), dtype)
+    Bw[..., :n, :] = disc.Bd
+    Bn = np.zeros(batch + (nU, no), dtype)
+    Bn[..., :n, :] = disc.Bcd @ Kn
     if npl:
-        Bn[n:n + no] = np.eye(no)
+        Bn[..., n:n + no, :] = np.eye(no)
     Sn = noise_variances(problem, layout)
     Sw = 2 * np.pi / disc.dt  # Σ_w of eq. (10), unit spectral intensity
-    Q = Sw * (Bw @ Bw.T) + (Bn * Sn) @ Bn.T
+    Q = Sw * (Bw @ T(Bw)) + (Bn * Sn) @ T(Bn)
 
     names = quantities if quantities is not None else [
         q.name for q in problem.quantities if q.name in plant.rows]
-    P = np.vstack([plant.rows[k][0] for k in names])          # q = P v + D u
-    D = np.array([plant.rows[k][1][0, 0] for k in names])
-    PB = P @ plant.B
-    diff = (D != 0) | np.any(np.abs(PB) > 1e-12 * (1 + np.abs(P).sum(1, keepdims=True)), 1)
-    a = np.zeros((len(names), nU), dtype=np.result_type(dtype, P))
-    a[:, :n] = P
-    a += D[:, None] * KU
-    b = D[:, None] * Kn
-    PBc = np.where(diff, 0.0, (P @ plant.Bc)[:, 0])   # exact rate: q̇ = P(A v + B_c u)
+    P = np.concatenate([plant.rows[k][0] for k in names], -2)     # q = P v + D u
+    D = np.concatenate([plant.rows[k][1] for k in names], -2)[..., 0]
+    PB = np.abs(P @ plant.B).reshape(-1, len(names), plant.B.shape[-1])
+    scale = 1 + np.abs(P).reshape(-1, len(names), n).sum(-1, keepdims=True)
+    diff = np.any(D.reshape(-1, len(names)) != 0, 0) | np.any(PB > 1e-12 * scale, (0, 2))
+    a = np.zeros(batch + (len(names), nU), dtype=np.result_type(dtype, P))
+    a[..., :n] = P
+    a += D[..., None] * KU
+    b = D[..., None] * Kn
+    PBc = np.where(diff, 0.0, (P @ plant.Bc)[..., 0])   # exact rate: q̇ = P(A v + B_c u)
     ar = np.zeros_like(a)
-    ar[:, :n] = np.where(diff[:, None], 0.0, P @ plant.A)
-    ar += PBc[:, None] * KU
-    br = PBc[:, None] * Kn
-    return ClosedLoop(Phi, Q, Bn, Sn, a, b, ar, br, diff, disc.dt, names)
+    ar[..., :n] = np.where(diff[:, None], 0.0, P @ plant.A)
+    ar += PBc[..., None] * KU
+    br = PBc[..., None] * Kn
+    Bce = np.zeros(batch + (nU, 1), dtype)
+    Bce[..., :n, :] = disc.Bcd
+    return ClosedLoop(Phi, Q, Bn, Sn, a, b, ar, br, diff, disc.dt, names, L0, Bce, D, PBc)

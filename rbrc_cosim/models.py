@@ -44,7 +44,7 @@ class Plant:
 
     @property
     def n(self) -> int:
-        return self.A.shape[0]
+        return self.A.shape[-1]
 
 
 def resolve(value, theta: dict):

@@ -37,15 +37,15 @@ def moments(Sigma: np.ndarray, cl: ClosedLoop) -> Moments:
     """σ_q², σ_q̇² from Σ_u; linear in Σ_u, and evaluated in complex arithmetic when the
     closed-loop data are complex (for complex-step derivatives at fixed Σ_u)."""
     Sn = cl.Sn
-    var = np.einsum("ij,jk,ik->i", cl.a, Sigma, cl.a) + (cl.b**2) @ Sn
-    var_rate = np.einsum("ij,jk,ik->i", cl.ar, Sigma, cl.ar) + (cl.br**2) @ Sn
+    var = np.einsum("...ij,jk,...ik->...i", cl.a, Sigma, cl.a) + (cl.b**2) @ Sn
+    var_rate = np.einsum("...ij,jk,...ik->...i", cl.ar, Sigma, cl.ar) + (cl.br**2) @ Sn
     if cl.diff.any():
         d = cl.diff
-        a, b = cl.a[d], cl.b[d]
-        lag1 = np.einsum("ij,jk,kl,il->i", a, cl.Phi, Sigma, a) + np.einsum(
-            "ij,jk,k,ik->i", a, cl.Bn, Sn, b)
+        a, b = cl.a[..., d, :], cl.b[..., d, :]
+        lag1 = (np.einsum("...ij,...jk,kl,...il->...i", a, cl.Phi, Sigma, a)
+                + np.einsum("...ij,...jk,k,...ik->...i", a, cl.Bn, Sn, b))
         var_rate = var_rate.astype(np.result_type(var_rate, lag1))
-        var_rate[d] = 2.0 * (var[d] - lag1) / cl.dt**2
+        var_rate[..., d] = 2.0 * (var[..., d] - lag1) / cl.dt**2
     return Moments(var, var_rate)
 
 

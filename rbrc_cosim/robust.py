@@ -74,31 +74,42 @@ class RobustModel:
         gu = ev.grad_theta * self.prior.dtheta_du(u) - u if ev.grad_theta is not None else None
         return l, gu, ev.grad_gains, ev
 
-    def design_point(self, gains, u0=None) -> DesignPoint:
-        """Maximise l(u) by BFGS with the exact gradient, then a Newton step with the
-        finite-difference Hessian of the gradient (checked for symmetry and definiteness)."""
+    def design_point(self, gains, u0=None, L0=None, hessian: bool = True) -> DesignPoint:
+        """Maximise l(u). Given a start u0 and a Hessian L0 from a nearby problem (the
+        previous gains of an optimiser), by Newton steps with L0 fixed; otherwise by BFGS
+        with the exact gradient, then Newton steps with the finite-difference Hessian of
+        the gradient (checked for symmetry and definiteness)."""
         u0 = np.zeros(self.n) if u0 is None else np.asarray(u0, dtype=float)
+        if L0 is not None:
+            u = u0.copy()
+            for _ in range(30):
+                _, gu, _, ev = self.integrand(u, gains)
+                if not ev.stable:
+                    break
+                step = np.linalg.solve(L0, gu)
+                u = u + step
+                if np.linalg.norm(step) < 1e-9:
+                    return self._point(u, gains) if hessian else u
+        u, H = self._search(u0, gains)
+        return self._point(u, gains, H) if hessian else u
+
+    def _search(self, u0, gains) -> np.ndarray:
 
         def f(u):
             l, gu, _, _ = self.integrand(u, gains)
             return -l, -gu
 
-        res = minimize(f, u0, jac=True, method="BFGS", options={"gtol": 1e-7, "maxiter": 200})
+        res = minimize(f, u0, jac=True, method="BFGS", options={"gtol": 1e-8, "maxiter": 200})
         u = res.x
-        for _ in range(3):
-            H, _ = self.hessian(u, gains)
-            L = -H
-            _, gu, _, _ = self.integrand(u, gains)
-            try:
-                step = np.linalg.solve(L, gu)
-            except np.linalg.LinAlgError:
-                break
-            if not np.all(np.isfinite(step)) or np.linalg.norm(step) > 1.0:
-                break
+        # one Newton step with the finite-difference Hessian polishes what BFGS left
+        H, _ = self.hessian(u, gains)
+        try:
+            step = np.linalg.solve(-H, -res.jac)
+        except np.linalg.LinAlgError:
+            step = np.zeros_like(u)
+        if np.all(np.isfinite(step)) and np.linalg.norm(step) < 0.1:
             u = u + step
-            if np.linalg.norm(step) < 1e-8:
-                break
-        return self._point(u, gains)
+        return u, H
 
     def _point(self, u, gains, H=None) -> DesignPoint:
         if H is None:
@@ -129,7 +140,7 @@ class RobustModel:
         dp = self.design_point(gains, u0)
         return RobustResult(*_laplace_value(dp), "laplace", design_point=dp)
 
-    def laplace_gradient(self, gains, u0=None) -> RobustResult:
+    def laplace_gradient(self, gains, u0=None, L0=None) -> RobustResult:
         """Eq. (28) and its exact total derivative with respect to the gains.
 
         d/dG [l(u*) - ½ ln det L(u*)] = ∂_G l - ½(∂_G ln det L + ∇_u ln det L · du*/dG), with
@@ -137,12 +148,12 @@ class RobustModel:
         ∂_z ln det L = -Σ_m λ_m⁻¹ ∂²/∂s² ∂_z l(u* + s v_m), (λ_m, v_m) the eigenpairs of L.
         """
         gains = np.asarray(gains, dtype=float)
-        dp = self.design_point(gains, u0)
+        u = self.design_point(gains, u0, L0, hessian=False)
+        H, M = self.hessian(u, gains, with_gains=True)
+        dp = self._point(u, gains, H)
         if not dp.stable:
             return RobustResult(1.0, 0.0, "laplace", design_point=dp,
                                 grad_gains=np.zeros_like(gains))
-        H, M = self.hessian(dp.u, gains, with_gains=True)
-        dp = self._point(dp.u, gains, H)
         lam, V = np.linalg.eigh(dp.L)
         if np.any(lam <= 0):
             warnings.warn("the Hessian at the design point is not positive definite; "

@@ -1,0 +1,107 @@
+"""Optimal robust controller design (§3): the gains G_p of eq. (12) minimising P(F|Θ).
+
+The objective is ln P(F|Θ) by the asymptotic formula (eq. 28), minimised by BFGS with its
+exact gradient (:meth:`RobustModel.laplace_gradient`). Robustness of the search:
+
+- it works in ln P(F|Θ), which stays well scaled from 0.5 down to 1e-10;
+- it starts from several points (all gains zero, which is the stable passive AMD, and
+  random stable points), and keeps the best;
+- an unstable closed loop at the design point counts as P(F) = 1, so the line search
+  backs away from it; the returned gains are checked stable at the nominal θ and at
+  the design point.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .conditional import ConditionalModel
+from .discrete import Layout
+from .errors import ProblemError
+from .priors import PriorSet
+from .problem import Problem
+from .robust import RobustModel, RobustResult
+
+
+@dataclass
+class Design:
+    """The result of :func:`design`: gains, P(F|Θ), design point and history."""
+
+    problem: Problem
+    controller: str
+    layout: Layout
+    gains: np.ndarray
+    robust: RobustResult
+    seconds: float
+    history: list[tuple[int, float, np.ndarray]] = field(default_factory=list)
+    starts: int = 1
+
+    @property
+    def pf(self) -> float:
+        return self.robust.pf
+
+
+def gain_scale(problem: Problem, model: ConditionalModel) -> float:
+    """A typical gain magnitude: the first modal ω² of the nominal structure, times 0.1
+    (a force per unit mass that is a tenth of the stiffness force per unit displacement)."""
+    plant, _ = model._discrete(model.nominal_theta())
+    lam = np.linalg.eigvals(np.real(plant.A))
+    w1 = np.min(np.abs(lam[np.abs(lam) > 1e-9]))
+    return 0.1 * w1**2
+
+
+def robust_model(problem: Problem, controller: str) -> RobustModel:
+    layout = Layout.from_controller(problem.controller(controller))
+    return RobustModel(ConditionalModel(problem, layout), PriorSet(problem))
+
+
+def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
+           maxiter: int = 100, progress=None) -> Design:
+    """Minimise ln P(F|Θ) (eq. 28) over the free gains of ``controller``."""
+    t0 = time.perf_counter()
+    model = robust_model(problem, controller)
+    layout = model.cond.layout
+    if not problem.uncertain:
+        raise ProblemError("the problem has no uncertain parameters; robust design needs "
+                           "at least one parameter with a `prior`")
+    if layout.n_free == 0:
+        r = model.laplace(np.zeros(0))
+        return Design(problem, controller, layout, np.zeros(0), r, time.perf_counter() - t0)
+    scale = gain_scale(problem, model.cond)
+    rng = np.random.default_rng(seed)
+    x0s = [np.zeros(layout.n_free)]
+    theta0 = model.cond.nominal_theta()
+    while len(x0s) < starts:
+        x = rng.normal(0.0, 0.5, layout.n_free)
+        if model.cond.evaluate(theta0, x * scale).stable:
+            x0s.append(x)
+    history: list[tuple[int, float, np.ndarray]] = []
+    best = None
+    for start, x0 in enumerate(x0s):
+        state = {"u": None, "L": None}
+
+        def objective(x):
+            g = x * scale
+            r = model.laplace_gradient(g, state["u"], state["L"])
+            if r.design_point.stable and r.design_point.hessian_ok:
+                state["u"], state["L"] = r.design_point.u, r.design_point.L
+            history.append((start, r.log_pf, g.copy()))
+            if progress is not None:
+                progress(len(history))
+            return r.log_pf, r.grad_gains * scale
+
+        res = minimize(objective, x0, jac=True, method="BFGS",
+                       options={"gtol": 1e-5, "maxiter": maxiter})
+        g = res.x * scale
+        if best is None or res.fun < best[0]:
+            best = (res.fun, g, state["u"])
+    _, gains, u = best
+    final = model.laplace(gains, u)
+    if not (final.design_point.stable and model.cond.evaluate(theta0, gains).stable):
+        raise RuntimeError("the optimiser ended on unstable gains; this is a bug")
+    return Design(problem, controller, layout, gains, final, time.perf_counter() - t0,
+                  history, len(x0s))
