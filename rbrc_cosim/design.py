@@ -5,7 +5,8 @@ exact gradient (:meth:`RobustModel.laplace_gradient`). Robustness of the search:
 
 - it works in ln P(F|Θ), which stays well scaled from 0.5 down to 1e-10;
 - it starts from several points (all gains zero, which is the stable passive AMD, and
-  random stable points), and keeps the best;
+  random points that are stable at the nominal θ), runs a few iterations from each and
+  continues the best to convergence;
 - an unstable closed loop at the design point counts as P(F) = 1, so the line search
   backs away from it; the returned gains are checked stable at the nominal θ and at
   the design point.
@@ -60,7 +61,8 @@ def robust_model(problem: Problem, controller: str) -> RobustModel:
 
 
 def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
-           maxiter: int = 100, progress=None) -> Design:
+           maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 4,
+           progress=None) -> Design:
     """Minimise ln P(F|Θ) (eq. 28) over the free gains of ``controller``."""
     t0 = time.perf_counter()
     model = robust_model(problem, controller)
@@ -80,13 +82,11 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
         if model.cond.evaluate(theta0, x * scale).stable:
             x0s.append(x)
     history: list[tuple[int, float, np.ndarray]] = []
-    best = None
-    for start, x0 in enumerate(x0s):
-        state = {"u": None, "L": None}
 
+    def run(start: int, x0, state: dict, iters: int):
         def objective(x):
             g = x * scale
-            r = model.laplace_gradient(g, state["u"], state["L"])
+            r = model.laplace_gradient(g, state.get("u"), state.get("L"))
             if r.design_point.stable and r.design_point.hessian_ok:
                 state["u"], state["L"] = r.design_point.u, r.design_point.L
             history.append((start, r.log_pf, g.copy()))
@@ -94,11 +94,19 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
                 progress(len(history))
             return r.log_pf, r.grad_gains * scale
 
-        res = minimize(objective, x0, jac=True, method="BFGS",
-                       options={"gtol": 1e-5, "maxiter": maxiter})
-        g = res.x * scale
-        if best is None or res.fun < best[0]:
-            best = (res.fun, g, state["u"])
+        return minimize(objective, x0, jac=True, method="BFGS",
+                        options={"gtol": gtol, "maxiter": iters})
+
+    # a few BFGS iterations from every start, then the best one to convergence
+    runs = []
+    for start, x0 in enumerate(x0s):
+        state: dict = {}
+        res = run(start, x0, state, screen_iterations if len(x0s) > 1 else maxiter)
+        runs.append((res.fun, res, state, start))
+    fun, res, state, start = min(runs, key=lambda r: r[0])
+    if len(x0s) > 1 and not res.success:
+        res = run(start, res.x, state, maxiter)
+    best = (res.fun, res.x * scale, state.get("u"))
     _, gains, u = best
     final = model.laplace(gains, u)
     if not (final.design_point.stable and model.cond.evaluate(theta0, gains).stable):

@@ -1,0 +1,227 @@
+"""The ``rbrc`` command line. User errors print one message and exit with code 2."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import click
+import numpy as np
+
+from .errors import ProblemError
+
+G = 9.80665
+
+
+class UserError(click.ClickException):
+    exit_code = 2
+
+    def show(self, file=None):
+        click.echo(f"error: {self.format_message()}", err=True)
+
+
+class Group(click.Group):
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except ProblemError as e:
+            raise UserError(str(e)) from None
+
+
+@click.group(cls=Group)
+@click.version_option(package_name="rbrc-cosim")
+def cli():
+    """Reliability-based robust control of uncertain structures (Yuen & Beck 2003)."""
+
+
+# -- helpers ---------------------------------------------------------------------------
+
+def _problem(source: str, noise_std: float | None = None):
+    from .problem import load_problem
+    return load_problem(source).with_noise_std(noise_std)
+
+
+def _parse_gains(text: str | None, n: int, controller: str):
+    if text is None:
+        return None
+    try:
+        vals = [float(x) for x in text.replace(" ", "").split(",") if x != ""]
+    except ValueError:
+        raise ProblemError(f"--gains must be comma-separated numbers, got '{text}'") from None
+    if len(vals) != n:
+        raise ProblemError(f"--gains: controller '{controller}' has {n} free gains "
+                           f"(lag-major), got {len(vals)}")
+    if not all(np.isfinite(vals)):
+        raise ProblemError(f"--gains must be finite numbers, got '{text}'")
+    return np.array(vals)
+
+
+def resolve_gains(problem, controller: str, gains_text: str | None, design_path: str | None):
+    """Gains from --design, --gains, the controller's paper gains, or zeros; and a label."""
+    from .discrete import Layout
+    if design_path is not None:
+        from .records import design_gains, open_dataset
+        pname, cname, gains = design_gains(open_dataset(design_path))
+        if controller is not None and cname != controller:
+            raise ProblemError(f"--design holds controller '{cname}', not '{controller}'")
+        return cname, gains, f"design {design_path}"
+    if controller is None:
+        raise ProblemError("give --controller NAME (or --design FILE)")
+    c = problem.controller(controller)
+    layout = Layout.from_controller(c)
+    g = _parse_gains(gains_text, layout.n_free, controller)
+    if g is not None:
+        return controller, g, "given"
+    if c.paper_gains is not None:
+        return controller, np.array(c.paper_gains), "paper"
+    return controller, np.zeros(layout.n_free), "zero"
+
+
+def table(headers: list[str], rows: list[list], floatfmt: str = "{:.4g}") -> str:
+    cells = [[h for h in headers]] + [
+        [floatfmt.format(x) if isinstance(x, float) else str(x) for x in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    lines = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in
+                       enumerate(zip(r, widths))) for r in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _finite(obj):
+    """JSON has no inf/nan: they become null."""
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def _emit(obj, as_json: bool, text: str):
+    if as_json:
+        click.echo(json.dumps(_finite(obj), indent=2))
+    else:
+        click.echo(text)
+
+
+# -- examples --------------------------------------------------------------------------
+
+@cli.group(cls=Group)
+def example():
+    """The built-in problems."""
+
+
+@example.command("list")
+def example_list():
+    """List the built-in problems."""
+    from .problem import builtin_names, load_problem
+    for n in builtin_names():
+        click.echo(f"{n:16s} {load_problem(n).title}")
+
+
+@example.command("show")
+@click.argument("name")
+def example_show(name):
+    """Print a built-in problem file (a start for your own)."""
+    from .problem import builtin_text
+    click.echo(builtin_text(name), nl=False)
+
+
+# -- evaluate --------------------------------------------------------------------------
+
+@cli.command()
+@click.argument("problem")
+@click.option("--controller", "-c", help="a controller configuration of the problem")
+@click.option("--gains", help="free gains, comma-separated, lag-major")
+@click.option("--design", "design_path", help="take the gains from a design record")
+@click.option("--theta", default="nominal", show_default=True,
+              help="θ for P(F|θ): nominal or actual")
+@click.option("--noise-std", type=float, help="override every sensor's noise std")
+@click.option("--json", "as_json", is_flag=True, help="print JSON")
+def evaluate(problem, controller, gains, design_path, theta, noise_std, as_json):
+    """Response statistics and failure probabilities of a controller (eqs. 20-28)."""
+    from .conditional import ConditionalModel
+    from .discrete import Layout
+    from .priors import PriorSet
+    from .robust import RobustModel
+
+    prob = _problem(problem, noise_std)
+    controller, g, source = resolve_gains(prob, controller, gains, design_path)
+    layout = Layout.from_controller(prob.controller(controller))
+    cond = ConditionalModel(prob, layout)
+    th = cond.actual_theta() if theta == "actual" else (
+        cond.nominal_theta() if theta == "nominal" else None)
+    if th is None:
+        raise ProblemError(f"--theta must be 'nominal' or 'actual', got '{theta}'")
+    ev = cond.evaluate(th, g)
+    robust = RobustModel(cond, PriorSet(prob)).laplace(g) if prob.uncertain else None
+    quantities = {}
+    for i, q in enumerate(prob.quantities):
+        quantities[q.name] = {"sigma": float(ev.sigma[i]), "sigma_rate": float(ev.sigma_rate[i]),
+                              "threshold": q.threshold,
+                              "crossing_rate": float(ev.crossing_rate[i]) if ev.stable
+                              else float("inf")}
+    out = {"problem": prob.name, "controller": controller, "gains": g.tolist(),
+           "gains_source": source, "theta": theta, "quantities": quantities,
+           "pf_conditional": ev.pf if ev.stable else 1.0,
+           "pf_robust": robust.pf if robust else None, "stable": bool(ev.stable),
+           "spectral_radius": ev.spectral_radius}
+    rows = [[k, v["sigma"], v["sigma_rate"], v["threshold"], v["crossing_rate"]]
+            for k, v in quantities.items()]
+    text = (f"{prob.name} / {controller}   gains ({source}): "
+            f"{', '.join(f'{x:.4g}' for x in g) or 'none'}\n\n"
+            + table(["quantity", "σ", "σ of rate", "threshold", "ν (1/s)"], rows)
+            + f"\n\nstable: {'yes' if ev.stable else 'NO'} (spectral radius {ev.spectral_radius:.6f})"
+            + f"\nP(F|θ {theta}) = {out['pf_conditional']:.4g}"
+            + (f"\nP(F|Θ) robust = {robust.pf:.4g}  (asymptotic, eq. 28)" if robust else ""))
+    _emit(out, as_json, text)
+
+
+# -- design ----------------------------------------------------------------------------
+
+@cli.command()
+@click.argument("problem")
+@click.option("--controller", "-c", required=True, help="a controller configuration")
+@click.option("--noise-std", type=float, help="override every sensor's noise std")
+@click.option("--seed", type=int, default=0, show_default=True, help="seed of the random starts")
+@click.option("--starts", type=click.IntRange(1, 50), default=3, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), help="write the design record (netCDF)")
+@click.option("--json", "as_json", is_flag=True, help="print JSON")
+def design(problem, controller, noise_std, seed, starts, out, as_json):
+    """Gains that minimise the robust failure probability P(F|Θ)."""
+    from tqdm import tqdm
+
+    from .design import design as run_design
+    from .records import design_dataset, save_dataset
+
+    prob = _problem(problem, noise_std)
+    prob.controller(controller)
+    with tqdm(desc=f"design {controller}", unit=" eval", file=sys.stderr,
+              disable=as_json or not sys.stderr.isatty()) as bar:
+        d = run_design(prob, controller, starts=starts, seed=seed,
+                       progress=lambda k: bar.update(1))
+    if out:
+        save_dataset(design_dataset(d), out)
+    G = d.layout.gain_matrices(d.gains)
+    gains_by_lag = [G[p, 0].tolist() for p in d.layout.lags]
+    dp = d.robust.design_point
+    design_point = dict(zip(prob.uncertain, dp.theta.tolist())) if dp is not None else {}
+    obj = {"problem": prob.name, "controller": controller, "gains": gains_by_lag,
+           "lags": list(d.layout.lags), "sensors": list(d.layout.sensors),
+           "pf_robust": d.pf, "design_point": design_point, "seconds": d.seconds}
+    rows = [[lab, float(v)] for lab, v in zip(d.layout.labels(), d.gains)]
+    text = (table(["gain", "value"], rows) if rows else "no free gains (passive)") + (
+        f"\n\nP(F|Θ) = {d.pf:.4g}   ({d.seconds:.1f} s, {len(d.history)} evaluations, "
+        f"{d.starts} starts)\ndesign point θ*: "
+        + ", ".join(f"{k} = {v:.4g}" for k, v in design_point.items())
+        + (f"\nwritten: {out}" if out else ""))
+    _emit(obj, as_json, text)
+
+
+def main():
+    cli(prog_name="rbrc")
+
+
+if __name__ == "__main__":
+    main()
