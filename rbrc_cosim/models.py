@@ -265,3 +265,13 @@ def modal_properties(M, C, K):
     lam = lam[np.argsort(np.abs(lam))]
     wn = np.abs(lam)
     return wn / (2 * math.pi), -np.real(lam) / wn
+
+
+def optimal_passive_amd(omega_1: float, mu: float) -> tuple[float, float]:
+    """Eq. (29): the AMD tuning that is optimal for the first mode under white noise.
+
+    Returns (k_s/M_s, c_s/M_s) = (ω_s², 2ζ_s ω_s).
+    """
+    ws = omega_1 * math.sqrt((2 - mu) / (2 * (mu + 1) ** 2))
+    zs = math.sqrt(mu * (3 * mu + 4) / (2 * (mu + 1) * (mu + 2)))
+    return ws**2, 2 * zs * ws

@@ -1,0 +1,23 @@
+import numpy as np
+import pytest
+
+from rbrc_cosim import load_problem
+from rbrc_cosim.conditional import ConditionalModel
+from rbrc_cosim.discrete import Layout
+from rbrc_cosim.priors import PriorSet
+from rbrc_cosim.robust import RobustModel
+
+
+@pytest.fixture(scope="session")
+def four_storey():
+    return load_problem("four-storey")
+
+
+def models(problem, controller):
+    layout = Layout.from_controller(problem.controller(controller))
+    cond = ConditionalModel(problem, layout)
+    return cond, RobustModel(cond, PriorSet(problem))
+
+
+def paper_gains(problem, controller):
+    return np.array(problem.controller(controller).paper_gains or [])

@@ -1,0 +1,66 @@
+"""Eqs. (22)-(24) and the gradients of ln P(F|θ)."""
+import math
+
+import numpy as np
+import pytest
+
+from rbrc_cosim.conditional import log_pf_from_moments
+from rbrc_cosim.response import Moments
+
+from .conftest import models, paper_gains
+
+
+def test_passive_nominal_failure_probability(four_storey):
+    """The notes' independent calculation: P(F|θ_nominal) ≈ 0.534 for the passive AMD."""
+    cond, _ = models(four_storey, "passive")
+    assert cond.evaluate(cond.nominal_theta(), []).pf == pytest.approx(0.534, abs=0.001)
+
+
+def test_rice_formula_by_hand():
+    var, var_rate = np.array([1e-4, 4e-2]), np.array([1e-2, 9.0])
+    beta, T = np.array([0.02, 0.5]), 20.0
+    logp, *_ = log_pf_from_moments(Moments(var, var_rate), beta, T)
+    nu = np.sqrt(var_rate / var) / math.pi * np.exp(-beta**2 / (2 * var))
+    assert logp == pytest.approx(math.log(1 - math.exp(-nu.sum() * T)), rel=1e-12)
+
+
+def test_tiny_probabilities_do_not_underflow():
+    logp, *_ = log_pf_from_moments(Moments(np.array([1e-6]), np.array([1e-4])),
+                                   np.array([0.02]), 20.0)
+    assert np.isfinite(logp) and logp < -150
+
+
+@pytest.mark.parametrize("controller", ["C1", "C3", "C4"])
+def test_gradients_against_finite_differences(four_storey, controller):
+    cond, _ = models(four_storey, controller)
+    g = paper_gains(four_storey, controller)
+    th = cond.nominal_theta() * np.linspace(0.95, 1.05, 8)
+    ev = cond.evaluate(th, g, "both")
+    h = 1e-4 * np.abs(g).max()
+    fd_g = [(cond.evaluate(th, g + h * e).log_pf - cond.evaluate(th, g - h * e).log_pf) / (2 * h)
+            for e in np.eye(len(g))]
+    h = 1e-3
+    fd_t = [(cond.evaluate(th + h * e * th, g).log_pf
+             - cond.evaluate(th - h * e * th, g).log_pf) / (2 * h * th @ e) for e in np.eye(8)]
+    np.testing.assert_allclose(ev.grad_gains, fd_g, rtol=1e-4, atol=1e-9)
+    np.testing.assert_allclose(ev.grad_theta, fd_t, rtol=1e-4, atol=1e-8)
+
+
+def test_analytic_gain_gradient_equals_complex_step(four_storey):
+    cond, _ = models(four_storey.with_noise_std(1e-3), "C3")
+    g = paper_gains(four_storey, "C3")
+    th = cond.nominal_theta()
+    a = cond.evaluate(th, g, "gains").grad_gains
+    b = cond.evaluate(th, g, "gains", gain_method="complex").grad_gains
+    np.testing.assert_allclose(a, b, rtol=1e-10)
+
+
+def test_affine_plant_expansion_equals_rebuild(four_storey):
+    from rbrc_cosim.models import build_plant
+    cond, _ = models(four_storey, "C3")
+    assert cond._affine is not None
+    th = cond.nominal_theta() * 1.3
+    a, b = cond.plant(th), build_plant(four_storey, cond.theta_dict(th))
+    np.testing.assert_allclose(a.A, b.A, rtol=1e-10, atol=1e-10)
+    for k in b.rows:
+        np.testing.assert_allclose(a.rows[k][0], b.rows[k][0], atol=1e-12)

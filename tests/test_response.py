@@ -1,0 +1,72 @@
+"""Eq. (20): Lyapunov σ against the sample σ of a long simulation of the same closed loop.
+
+The simulation is an independent route: scipy's ZOH (``cont2discrete``) of the plant, the
+controller u[k] = Σ G_p z[k-p] applied step by step with its own measurement history, and
+Gaussian excitation and noise drawn from the stated Σ_w = 2πS0/Δt and Σ_n.
+"""
+import numpy as np
+import pytest
+from scipy.signal import cont2discrete
+
+from rbrc_cosim.models import build_plant, parameter_values
+
+from .conftest import models, paper_gains
+
+
+def simulate_sigma(problem, controller, gains, steps=40_000, chains=32, seed=1):
+    plant = build_plant(problem, parameter_values(problem))
+    n = plant.n
+    B = np.hstack([plant.B, plant.Bc])
+    Ad, Bd, *_ = cont2discrete((plant.A, B, np.eye(n), np.zeros((n, 2))), problem.dt,
+                               method="zoh")
+    Bw, Bu = Bd[:, :1], Bd[:, 1:]
+    c = problem.controller(controller)
+    L0 = np.vstack([plant.rows[s][0] for s in c.sensors]) if c.sensors else np.zeros((0, n))
+    noise = np.array([problem.sensor(s).noise_std for s in c.sensors])
+    n_p = max(c.lags) if c.lags else 0
+    G = np.zeros((n_p + 1, len(c.sensors)))
+    for j, p in enumerate(c.lags):
+        G[p] = gains[j * len(c.sensors):(j + 1) * len(c.sensors)]
+    names = [q.name for q in problem.quantities if q.kind == "drift"]
+    P = np.vstack([plant.rows[k][0] for k in names])
+    rng = np.random.default_rng(seed)
+    sw = np.sqrt(2 * np.pi / problem.dt)
+    v = np.zeros((n, chains))
+    hist = [np.zeros((len(c.sensors), chains)) for _ in range(n_p + 1)]
+    burn = 3000
+    acc = np.zeros(len(names))
+    for k in range(steps + burn):
+        z = L0 @ v + noise[:, None] * rng.standard_normal((len(c.sensors), chains))
+        hist = [z] + hist[:-1]
+        u = sum(G[p] @ hist[p] for p in range(n_p + 1)) if c.sensors else np.zeros(chains)
+        if k >= burn:
+            acc += ((P @ v) ** 2).mean(1)
+        v = Ad @ v + Bw * (sw * rng.standard_normal(chains)) + Bu * u
+    return np.sqrt(acc / steps)
+
+
+@pytest.mark.parametrize("controller", ["passive", "C3"])
+def test_lyapunov_sigma_matches_long_simulation(four_storey, controller):
+    gains = paper_gains(four_storey, controller)
+    cond, _ = models(four_storey, controller)
+    ev = cond.evaluate(cond.nominal_theta(), gains)
+    sim = simulate_sigma(four_storey, controller, gains)    # 32 × 40 000 steps
+    np.testing.assert_allclose(sim, ev.sigma[:4], rtol=0.03)
+
+
+def test_unstable_closed_loop_is_a_result_not_an_exception(four_storey):
+    cond, _ = models(four_storey, "C2")
+    ev = cond.evaluate(cond.nominal_theta(), np.array([1e4]))
+    assert not ev.stable and ev.pf == 1.0 and ev.spectral_radius >= 1.0
+
+
+def test_lyapunov_solver_is_not_the_kronecker_method(monkeypatch, four_storey):
+    import scipy.linalg
+    from rbrc_cosim import response
+    calls = []
+    real = scipy.linalg.solve_discrete_lyapunov
+    monkeypatch.setattr(response, "solve_discrete_lyapunov",
+                        lambda a, q, method=None: calls.append(method) or real(a, q, method))
+    cond, _ = models(four_storey, "C3")
+    cond.evaluate(cond.nominal_theta(), paper_gains(four_storey, "C3"))
+    assert calls == ["bilinear"]
