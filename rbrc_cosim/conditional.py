@@ -21,12 +21,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_discrete_lyapunov
 
 from .discrete import ClosedLoop, Layout, close_loop, zoh
 from .models import Plant, build_plant, parameter_values
 from .problem import Problem
-from .response import Moments, lyapunov, moment_weights, moments, spectral_radius
+from .response import LyapunovPair, Moments, moment_weights, moments, spectral_radius
 
 _H = 1e-30  # complex step
 
@@ -150,7 +149,8 @@ class ConditionalModel:
                               np.full(nq, np.inf),
                               np.zeros(len(self.names)) if gradient in ("theta", "both") else None,
                               np.zeros(self.layout.n_free) if gradient in ("gains", "both") else nan)
-        Sigma = lyapunov(cl.Phi, cl.Q)
+        solver = LyapunovPair(cl.Phi)
+        Sigma = solver.forward(cl.Q)
         m = moments(Sigma, cl)
         logp, d_var, d_rate, log_nu = log_pf_from_moments(m, self.thresholds, self.T)
         ev = Evaluation(True, rho, float(logp), np.sqrt(np.maximum(m.var, 0)),
@@ -158,7 +158,7 @@ class ConditionalModel:
         if gradient == "none" or not np.isfinite(logp):
             return ev
         W = moment_weights(cl, d_var, d_rate)
-        Lam = solve_discrete_lyapunov(cl.Phi.T, W, method="bilinear")
+        Lam = solver.adjoint(W)
         LPS = 2.0 * Lam @ cl.Phi @ Sigma
 
         def total(cl_c: ClosedLoop):

@@ -61,7 +61,7 @@ def robust_model(problem: Problem, controller: str) -> RobustModel:
 
 
 def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
-           maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 4,
+           maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 3,
            progress=None) -> Design:
     """Minimise ln P(F|Θ) (eq. 28) over the free gains of ``controller``."""
     t0 = time.perf_counter()

@@ -369,8 +369,10 @@ def _describe(e: ValidationError) -> str:
         loc = ".".join(str(x) for x in err["loc"] if not str(x).startswith("function-"))
         msg = err["msg"].removeprefix("Value error, ")
         given = err.get("input")
-        if isinstance(given, (dict, list)) or err["type"] == "missing":
-            lines.append(f"field `{loc or '(top level)'}`: {msg}")
+        if not loc:
+            lines.append(msg)
+        elif isinstance(given, (dict, list)) or err["type"] == "missing":
+            lines.append(f"field `{loc}`: {msg}")
         else:
             lines.append(f"field `{loc}`: {msg} (given: {given!r})")
     return "; ".join(lines)

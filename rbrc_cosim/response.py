@@ -1,7 +1,8 @@
 """Stationary response statistics, eqs. (20)-(21).
 
-Σ_u = Φ Σ_u Φᵀ + B̄_u Σ_f B̄_uᵀ (eq. 20) is solved by scipy's bilinear (Schur-based)
-method, never the Kronecker "direct" method. An unstable closed loop (spectral radius of
+Σ_u = Φ Σ_u Φᵀ + B̄_u Σ_f B̄_uᵀ (eq. 20) is solved by the bilinear map to a continuous
+equation and Bartels–Stewart on a real Schur form (:class:`LyapunovPair`, O(n³)), never by
+the Kronecker "direct" method (O(n⁶)). An unstable closed loop (spectral radius of
 Φ ≥ 1) has no stationary covariance: it is reported as ``stable = False``, not raised.
 """
 
@@ -10,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_discrete_lyapunov
+from scipy.linalg import lapack, schur
 
 from .discrete import ClosedLoop
 
@@ -21,8 +22,40 @@ def spectral_radius(Phi: np.ndarray) -> float:
 
 def lyapunov(Phi: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """X = Φ X Φᵀ + Q (eq. 20)."""
-    X = solve_discrete_lyapunov(Phi, Q, method="bilinear")
-    return 0.5 * (X + X.T)
+    return LyapunovPair(Phi).forward(Q)
+
+
+class LyapunovPair:
+    """Both discrete Lyapunov equations of one Φ from one real Schur factorisation:
+
+        X = Φ X Φᵀ + Q      (eq. 20, the covariance)
+        Λ = Φᵀ Λ Φ + W      (its adjoint, for gradients).
+
+    The bilinear map b = (Φᵀ - I)(Φᵀ + I)⁻¹ turns them into the continuous equations
+    bᵀX + Xb = -2(Φ+I)⁻¹Q(Φᵀ+I)⁻¹ and bΛ + Λbᵀ = -2(Φᵀ+I)⁻¹W(Φ+I)⁻¹, which share b = U T Uᵀ
+    and are solved by LAPACK's triangular Sylvester solver (Bartels–Stewart).
+    """
+
+    def __init__(self, Phi: np.ndarray):
+        n = Phi.shape[0]
+        eye = np.eye(n)
+        self.inv_p = np.linalg.inv(Phi + eye)            # (Φ + I)⁻¹
+        b = (Phi.T - eye) @ self.inv_p.T
+        self.T, self.U = schur(b, output="real")
+
+    def _solve(self, C: np.ndarray, trana: str, tranb: str) -> np.ndarray:
+        Ct = self.U.T @ C @ self.U
+        Y, scale, info = lapack.dtrsyl(self.T, self.T, -Ct, trana=trana, tranb=tranb)
+        if info < 0:
+            raise np.linalg.LinAlgError(f"dtrsyl failed (info {info})")
+        X = self.U @ (Y * (1.0 / scale)) @ self.U.T
+        return 0.5 * (X + X.T)
+
+    def forward(self, Q: np.ndarray) -> np.ndarray:
+        return self._solve(2.0 * self.inv_p @ Q @ self.inv_p.T, "T", "N")
+
+    def adjoint(self, W: np.ndarray) -> np.ndarray:
+        return self._solve(2.0 * self.inv_p.T @ W @ self.inv_p, "N", "T")
 
 
 @dataclass
@@ -37,13 +70,14 @@ def moments(Sigma: np.ndarray, cl: ClosedLoop) -> Moments:
     """σ_q², σ_q̇² from Σ_u; linear in Σ_u, and evaluated in complex arithmetic when the
     closed-loop data are complex (for complex-step derivatives at fixed Σ_u)."""
     Sn = cl.Sn
-    var = np.einsum("...ij,jk,...ik->...i", cl.a, Sigma, cl.a) + (cl.b**2) @ Sn
-    var_rate = np.einsum("...ij,jk,...ik->...i", cl.ar, Sigma, cl.ar) + (cl.br**2) @ Sn
+    aS = cl.a @ Sigma
+    var = np.sum(aS * cl.a, -1) + (cl.b**2) @ Sn
+    var_rate = np.sum((cl.ar @ Sigma) * cl.ar, -1) + (cl.br**2) @ Sn
     if cl.diff.any():
         d = cl.diff
         a, b = cl.a[..., d, :], cl.b[..., d, :]
-        lag1 = (np.einsum("...ij,...jk,kl,...il->...i", a, cl.Phi, Sigma, a)
-                + np.einsum("...ij,...jk,k,...ik->...i", a, cl.Bn, Sn, b))
+        lag1 = (np.sum((a @ cl.Phi) @ Sigma * a, -1)
+                + np.sum((a @ cl.Bn) * Sn * b, -1))
         var_rate = var_rate.astype(np.result_type(var_rate, lag1))
         var_rate[..., d] = 2.0 * (var[..., d] - lag1) / cl.dt**2
     return Moments(var, var_rate)

@@ -60,13 +60,21 @@ def test_unstable_closed_loop_is_a_result_not_an_exception(four_storey):
     assert not ev.stable and ev.pf == 1.0 and ev.spectral_radius >= 1.0
 
 
-def test_lyapunov_solver_is_not_the_kronecker_method(monkeypatch, four_storey):
+@pytest.mark.parametrize("n", [5, 18, 120])
+def test_lyapunov_pair_against_scipy(n):
+    """Both equations from one Schur form: residuals, and scipy's solver as a second route."""
     import scipy.linalg
-    from rbrc_cosim import response
-    calls = []
-    real = scipy.linalg.solve_discrete_lyapunov
-    monkeypatch.setattr(response, "solve_discrete_lyapunov",
-                        lambda a, q, method=None: calls.append(method) or real(a, q, method))
-    cond, _ = models(four_storey, "C3")
-    cond.evaluate(cond.nominal_theta(), paper_gains(four_storey, "C3"))
-    assert calls == ["bilinear"]
+    from rbrc_cosim.response import LyapunovPair
+    rng = np.random.default_rng(n)
+    A = rng.normal(size=(n, n))
+    A *= 0.995 / np.abs(np.linalg.eigvals(A)).max()
+    Q = rng.normal(size=(n, n))
+    Q = Q @ Q.T
+    W = rng.normal(size=(n, n))
+    W = W + W.T
+    s = LyapunovPair(A)
+    X, L = s.forward(Q), s.adjoint(W)
+    assert np.abs(X - A @ X @ A.T - Q).max() < 1e-10 * np.abs(X).max()
+    assert np.abs(L - A.T @ L @ A - W).max() < 1e-10 * np.abs(L).max()
+    ref = scipy.linalg.solve_discrete_lyapunov(A, Q, method="bilinear")
+    np.testing.assert_allclose(X, ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
