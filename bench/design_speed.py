@@ -78,6 +78,9 @@ def main():
         d = ours[c]
         print(f"{c:10s} baseline {secs:8.2f} s  P(F|Θ) = {pf:.5f}  gains {np.round(gains, 2).tolist()}"
               f"  ({n_pf} P(F|θ) evaluations)")
+        exact = robust_model(problem, c).laplace(gains).pf
+        print(f"{'':10s} baseline gains by the exact route (our design point and Hessian): "
+              f"P(F|Θ) = {exact:.5f}")
         print(f"{'':10s} ours     {d.seconds:8.2f} s  P(F|Θ) = {d.pf:.5f}   speed-up {secs / d.seconds:.1f}×"
               "  (target ≥ 10×)")
 
