@@ -1,0 +1,1 @@
+"""Package data: recorded ground motions with their provenance."""

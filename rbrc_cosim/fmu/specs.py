@@ -1,0 +1,99 @@
+"""What each FMU exposes: sizes, parameters, inputs and outputs, in value-reference order
+(parameters, then inputs, then outputs), matching ``fmus/lti_fmu.c``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    unit: str = ""
+    description: str = ""
+    start: float = 0.0
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    model_name: str          # the model identifier, also the shared library's name
+    source: str              # the model file in fmus/
+    description: str
+    nx: int
+    defines: tuple[tuple[str, int], ...] = ()
+    parameters: tuple[Variable, ...] = ()
+    inputs: tuple[Variable, ...] = ()
+    outputs: tuple[Variable, ...] = ()
+    extra: dict = field(default_factory=dict, compare=False, hash=False)
+
+    @property
+    def vr(self) -> dict[str, int]:
+        names = [v.name for v in self.parameters + self.inputs + self.outputs]
+        return {n: i for i, n in enumerate(names)}
+
+    def key(self) -> str:
+        """Everything of the spec that ends up in the build."""
+        return repr((self.model_name, self.source, self.description, self.nx, self.defines,
+                     self.parameters, self.inputs, self.outputs))
+
+
+def shear_building_spec(n_storeys: int, with_amd: bool = True) -> FmuSpec:
+    n = int(n_storeys)
+    if n < 1:
+        raise ValueError(f"n_storeys must be ≥ 1, got {n_storeys}")
+    params = ([Variable(f"m_{i}", "kg", f"mass of floor {i}", 1.0) for i in range(1, n + 1)]
+              + [Variable(f"k_{i}", "N/m", f"stiffness of storey {i}", 1000.0)
+                 for i in range(1, n + 1)]
+              + [Variable(f"c_{i}", "N.s/m", f"damping of storey {i}", 1.0)
+                 for i in range(1, n + 1)])
+    inputs = [Variable("ag", "m/s2", "ground acceleration")]
+    outputs = ([Variable(f"x_{i}", "m", f"displacement of floor {i} relative to the ground")
+                for i in range(1, n + 1)]
+               + [Variable(f"v_{i}", "m/s", f"velocity of floor {i} relative to the ground")
+                  for i in range(1, n + 1)]
+               + [Variable(f"a_{i}", "m/s2", f"absolute acceleration of floor {i}")
+                  for i in range(1, n + 1)])
+    if with_amd:
+        params += [Variable("m_amd", "kg", "AMD mass", 0.04),
+                   Variable("k_amd", "N/m", "AMD stiffness", 6.4),
+                   Variable("c_amd", "N.s/m", "AMD damping", 0.08)]
+        inputs += [Variable("fc", "N", "control force (+x on the AMD, -x on the roof)")]
+        outputs += [Variable("amd_x", "m", "AMD displacement relative to the ground"),
+                    Variable("amd_v", "m/s", "AMD velocity relative to the ground"),
+                    Variable("amd_a", "m/s2", "AMD absolute acceleration"),
+                    Variable("stroke", "m", "AMD displacement relative to the roof"),
+                    Variable("stroke_velocity", "m/s", "AMD velocity relative to the roof")]
+    nd = n + int(with_amd)
+    name = f"ShearBuilding{'AMD' if with_amd else ''}_N{n}"
+    what = "with an active mass driver on the roof" if with_amd else "without an AMD"
+    return FmuSpec(name, "shear_building.c", f"{n}-storey shear building {what} (eq. 1)",
+                   2 * nd, (("N_STOREYS", n), ("WITH_AMD", int(with_amd))),
+                   tuple(params), tuple(inputs), tuple(outputs))
+
+
+def hydraulic_actuator_spec() -> FmuSpec:
+    return FmuSpec(
+        "HydraulicActuator", "hydraulic_actuator.c", "hydraulic actuator, eqs. (6)-(7)", 1, (),
+        (Variable("beta", "Pa", "bulk modulus of the fluid", 1e9),
+         Variable("k_a", "", "controller constant k_a", 1e-10),
+         Variable("k_q", "", "controller constant k_q", 1e-2),
+         Variable("V", "m3", "characteristic fluid volume", 1e-4),
+         Variable("A", "m2", "cross-sectional area", 1e-3)),
+        (Variable("u", "", "command"), Variable("xdot_a", "m/s", "actuator velocity")),
+        (Variable("fc", "N", "actuator force"),))
+
+
+def linear_state_space_spec(nx: int, nu: int, ny: int) -> FmuSpec:
+    for k, v in (("nx", nx), ("nu", nu), ("ny", ny)):
+        if int(v) < 1:
+            raise ValueError(f"{k} must be ≥ 1, got {v}")
+
+    def entries(mat, r, c):
+        return [Variable(f"{mat}[{i},{j}]", "", f"{mat} entry ({i},{j})")
+                for i in range(1, r + 1) for j in range(1, c + 1)]
+
+    params = entries("A", nx, nx) + entries("B", nx, nu) + entries("C", ny, nx) + entries("D", ny, nu)
+    return FmuSpec(f"LinearStateSpace_{nx}x{nu}x{ny}", "linear_state_space.c",
+                   f"linear state space, {nx} states, {nu} inputs, {ny} outputs", nx, (),
+                   tuple(params), tuple(Variable(f"u_{i}") for i in range(1, nu + 1)),
+                   tuple(Variable(f"y_{i}") for i in range(1, ny + 1)))
