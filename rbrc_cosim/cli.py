@@ -219,6 +219,112 @@ def design(problem, controller, noise_std, seed, starts, out, as_json):
     _emit(obj, as_json, text)
 
 
+# -- co-simulation ----------------------------------------------------------------------
+
+@cli.command()
+@click.argument("problem")
+@click.option("--controller", "-c", help="a controller configuration of the problem")
+@click.option("--gains", help="free gains, comma-separated, lag-major")
+@click.option("--design", "design_path", help="take the gains from a design record")
+@click.option("--excitation", "-e", required=True,
+              help="white | kanai-tajimi | elcentro | hachinohe")
+@click.option("--duration", type=float, help="seconds (default: T, or the whole record)")
+@click.option("--amplitude", type=float, default=1.0, show_default=True,
+              help="scale of a recorded ground motion's amplitude")
+@click.option("--time-scale", type=float, default=1.0, show_default=True,
+              help="scale of a recorded ground motion's time axis")
+@click.option("--structure", default="actual", show_default=True,
+              help="the structure's θ: nominal or actual")
+@click.option("--noise-std", type=float, help="override every sensor's noise std")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--structure-fmu", type=click.Path(), help="use this structure FMU (with AMD)")
+@click.option("--actuator-fmu", type=click.Path(), help="use this actuator FMU")
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="run record (netCDF)")
+@click.option("--rrd", type=click.Path(dir_okay=False), help="also write a rerun recording")
+@click.option("--json", "as_json", is_flag=True, help="print JSON")
+def simulate(problem, controller, gains, design_path, excitation, duration, amplitude,
+             time_scale, structure, noise_std, seed, structure_fmu, actuator_fmu, out, rrd,
+             as_json):
+    """Closed-loop co-simulation of the FMUs: uncontrolled, passive and controlled cases."""
+    from tqdm import tqdm
+
+    from .cosim.excitation import EXCITATIONS
+    from .cosim.run import simulate as run_simulation, summary
+    from .records import save_dataset
+
+    if excitation not in EXCITATIONS:
+        raise ProblemError(f"unknown excitation '{excitation}'; allowed: {', '.join(EXCITATIONS)}")
+    if structure not in ("nominal", "actual"):
+        raise ProblemError(f"--structure must be 'nominal' or 'actual', got '{structure}'")
+    prob = _problem(problem, noise_std)
+    controller, g, source = resolve_gains(prob, controller, gains, design_path)
+    fmus = {k: v for k, v in (("structure", structure_fmu), ("actuator", actuator_fmu)) if v}
+    with tqdm(total=3, desc="co-simulation", unit=" case", file=sys.stderr,
+              disable=as_json or not sys.stderr.isatty()) as bar:
+        ds = run_simulation(prob, controller, g, excitation, duration=duration,
+                            structure=structure, seed=seed, amplitude=amplitude,
+                            time_scale=time_scale, fmus=fmus, progress=lambda c: bar.update(1))
+    save_dataset(ds, out)
+    names = [q.name for q in prob.quantities]
+    if rrd:
+        from .view import write_rrd
+        write_rrd(rrd, ds, names)
+    stats = summary(ds, names)
+    diverged = json.loads(ds.attrs["messages"])
+    obj = {"problem": prob.name, "controller": controller, "gains": g.tolist(),
+           "excitation": excitation, "structure": structure, "seed": seed,
+           "cases": stats, "diverged": bool(diverged), "out": out, "rrd": rrd}
+    rows = []
+    for q in names:
+        row = [q]
+        for c in stats:
+            v = stats[c][q]
+            row += [v["sigma"] if v["sigma"] is not None else "-",
+                    v["peak"] if v["peak"] is not None else "-"]
+        rows.append(row)
+    head = ["quantity"] + [f"{h} {c}" for c in stats for h in ("σ", "peak")]
+    text = (f"{prob.name} / {controller} ({source} gains), {excitation}, {structure} structure, "
+            f"{ds.sizes['time'] * prob.dt:g} s\n\n" + table(head, rows)
+            + f"\n\nwritten: {out}" + (f", {rrd}" if rrd else ""))
+    _emit(obj, as_json, text)
+    if diverged:
+        raise UserError("; ".join(diverged) + f" (the record so far is saved in {out}, "
+                        "marked diverged)")
+
+
+@cli.group(cls=Group)
+def fmus():
+    """The FMUs built from our C sources."""
+
+
+@fmus.command("build")
+@click.option("--storeys", default="4,3", show_default=True,
+              help="shear-building sizes to build, comma-separated")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False),
+              help="write the FMUs here instead of the cache")
+def fmus_build(storeys, out_dir):
+    """Build (or find in the cache) every FMU, validate each, print path and sha256."""
+    import fmpy.validation
+
+    from .fmu.build import build_all, sha256
+    try:
+        sizes = tuple(int(x) for x in storeys.split(","))
+    except ValueError:
+        raise ProblemError(f"--storeys must be comma-separated integers, got '{storeys}'") from None
+    for path in build_all(sizes, out_dir):
+        problems = fmpy.validation.validate_fmu(str(path))
+        status = "valid" if not problems else "INVALID: " + "; ".join(problems)
+        click.echo(f"{path}  sha256 {sha256(path)[:16]}…  {status}")
+
+
+@cli.command()
+@click.argument("rrd", type=click.Path())
+def view(rrd):
+    """Open a rerun recording in the viewer."""
+    from .view import open_viewer
+    sys.exit(open_viewer(rrd))
+
+
 def main():
     cli(prog_name="rbrc")
 

@@ -198,6 +198,27 @@ class Controller(_Strict):
         return sorted(v)
 
 
+class Cosim(_Strict):
+    """What a real installation has between the sensors and the actuator (co-simulation)."""
+
+    delay: float = Field(0.0, ge=0.0, description="computational delay, in units of Δt")
+    substeps: int | None = Field(None, ge=1, description="communication steps per Δt")
+    command_limit: float | None = Field(None, gt=0.0, description="saturation |u| ≤ limit")
+    command_bits: int | None = Field(None, ge=2, le=32, description="D/A converter bits")
+    command_range: float | None = Field(None, gt=0.0, description="D/A range ±")
+    measurement_bits: int | None = Field(None, ge=2, le=32, description="A/D converter bits")
+    measurement_range: float | None = Field(None, gt=0.0, description="A/D range ±")
+    divergence_limit: float = Field(1.0e3, gt=0.0,
+                                    description="|displacement| (m) taken as divergence")
+
+    @model_validator(mode="after")
+    def _pairs(self):
+        for b, r in (("command_bits", "command_range"), ("measurement_bits", "measurement_range")):
+            if (getattr(self, b) is None) != (getattr(self, r) is None):
+                raise ValueError(f"give both `{b}` and `{r}`, or neither")
+        return self
+
+
 class Problem(_Strict):
     title: str = ""
     dt: float
@@ -211,6 +232,7 @@ class Problem(_Strict):
     sensors: list[Sensor] = []
     quantities: list[Quantity] = Field(min_length=1)
     controllers: dict[str, Controller] = {}
+    cosim: Cosim = Cosim()
     paper: dict = {}
     name: str = ""
 

@@ -1,0 +1,115 @@
+"""Ground-acceleration samples for the co-simulation, in the designer's conventions.
+
+- ``white``: the design excitation, piecewise constant over Δt with variance 2πS₀/Δt
+  (eq. 10 with Σ_w = (2π/Δt)S₀).
+- ``kanai-tajimi``: the filter of eq. (30) driven by that white noise, discretised exactly
+  (ZOH), ω_g, ζ_g and S₀ from the problem (eq. 31 where asked).
+- ``elcentro``, ``hachinohe``: the recorded NS components shipped with the package,
+  resampled to Δt by linear interpolation, with amplitude and time scaling.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+from scipy.linalg import expm
+
+from ..errors import ProblemError
+from ..models import excitation_filter
+from ..problem import KanaiTajimi, Problem, WhiteNoise
+
+EXCITATIONS = ("white", "kanai-tajimi", "elcentro", "hachinohe")
+RECORDS = {"elcentro": "elcentro_1940_ns.csv", "hachinohe": "hachinohe_1968_ns.csv"}
+
+
+@dataclass
+class GroundMotion:
+    name: str
+    dt: float
+    values: np.ndarray      # m/s², one value per control step, held over Δt
+    provenance: str = ""
+
+
+def read_record(name: str) -> tuple[np.ndarray, np.ndarray, str]:
+    """(time, acceleration m/s², provenance lines) of a shipped record."""
+    text = resources.files("rbrc_cosim.data").joinpath(RECORDS[name]).read_text()
+    return parse_record(text, RECORDS[name])
+
+
+def parse_record(text: str, label: str) -> tuple[np.ndarray, np.ndarray, str]:
+    lines = text.splitlines()
+    prov = "\n".join(l[1:].strip() for l in lines if l.startswith("#"))
+    rows = [l for l in lines if l and not l.startswith("#")]
+    try:
+        data = np.array([[float(x) for x in r.split(",")] for r in rows[1:]])
+    except ValueError as e:
+        raise ProblemError(f"ground motion '{label}': unreadable line ({e})") from None
+    if data.ndim != 2 or data.shape[1] != 2 or len(data) < 2:
+        raise ProblemError(f"ground motion '{label}': need two columns time, acceleration")
+    t, a = data[:, 0], data[:, 1]
+    bad = ~np.isfinite(data).all(1)
+    if bad.any():
+        raise ProblemError(f"ground motion '{label}': {bad.sum()} non-finite sample(s), first "
+                           f"at line {int(np.argmax(bad)) + 1 + len(lines) - len(rows) + 1}")
+    if np.any(np.diff(t) <= 0):
+        raise ProblemError(f"ground motion '{label}': times must increase")
+    if "g" == rows[0].split(",")[-1].strip().split("_")[-1]:
+        a = a * 9.80665
+    return t, a, prov
+
+
+def resample(t: np.ndarray, a: np.ndarray, dt: float, n: int, time_scale: float = 1.0):
+    """Linear interpolation onto k·Δt, k < n; the record's time axis is multiplied by
+    ``time_scale`` (a scale model's records are compressed in time); zero beyond its end."""
+    tk = np.arange(n) * dt
+    return np.interp(tk, t * time_scale, a, left=0.0, right=0.0)
+
+
+def ground_motion(problem: Problem, theta: dict, kind: str, n_steps: int | None,
+                  rng: np.random.Generator, amplitude: float = 1.0,
+                  time_scale: float = 1.0) -> GroundMotion:
+    """A sample of the excitation ``kind`` for ``n_steps`` control steps of Δt."""
+    if kind not in EXCITATIONS:
+        raise ProblemError(f"unknown excitation '{kind}'; allowed: {', '.join(EXCITATIONS)}")
+    if not (math.isfinite(amplitude) and math.isfinite(time_scale) and time_scale > 0):
+        raise ProblemError(f"amplitude and time scale must be finite, time scale > 0; got "
+                           f"{amplitude}, {time_scale}")
+    dt = problem.dt
+    if kind in RECORDS:
+        t, a, prov = read_record(kind)
+        n = n_steps if n_steps is not None else int(round(t[-1] * time_scale / dt)) + 1
+        return GroundMotion(kind, dt, amplitude * resample(t, a, dt, n, time_scale), prov)
+    n = n_steps if n_steps is not None else int(round(problem.duration / dt))
+    w = rng.standard_normal(n) * math.sqrt(2 * math.pi / dt)   # unit spectral intensity
+    if kind == "white":
+        _, _, _, Dwf = excitation_filter(_as_white(problem), theta)
+        return GroundMotion(kind, dt, amplitude * float(Dwf[0, 0]) * w)
+    Awf, Bwf, Cwf, _ = excitation_filter(_as_kanai_tajimi(problem), theta)
+    m = Awf.shape[0]
+    blk = np.zeros((m + 1, m + 1))
+    blk[:m, :m], blk[:m, m:] = Awf, Bwf
+    E = expm(blk * dt)
+    Ad, Bd = E[:m, :m], E[:m, m]
+    x = np.zeros(m)
+    out = np.empty(n)
+    for k in range(n):
+        out[k] = Cwf[0] @ x
+        x = Ad @ x + Bd * w[k]
+    return GroundMotion(kind, dt, amplitude * out)
+
+
+def _as_white(problem: Problem) -> Problem:
+    if isinstance(problem.excitation, WhiteNoise):
+        return problem
+    raise ProblemError("--excitation white needs a white-noise excitation model in the "
+                       "problem ([excitation] kind = \"white-noise\")")
+
+
+def _as_kanai_tajimi(problem: Problem) -> Problem:
+    if isinstance(problem.excitation, KanaiTajimi):
+        return problem
+    raise ProblemError("--excitation kanai-tajimi needs a Kanai–Tajimi excitation model in "
+                       "the problem ([excitation] kind = \"kanai-tajimi\")")

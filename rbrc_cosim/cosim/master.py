@@ -1,0 +1,271 @@
+"""The closed-loop co-simulation master: the structure and actuator FMUs stepped at the
+control period Δt, with sensors, noise, controller (eq. 12), computational delay, D/A and
+A/D quantisation and saturation between them.
+
+One control step k (t_k = kΔt):
+
+1. read the structure's outputs at t_k (written straight into the record's row k);
+2. measure: z[k] = sensor outputs + Gaussian noise, A/D quantised;
+3. command: u[k] = Σ_p G_p z[k-p], saturated, D/A quantised;
+4. apply it after the computational delay (whole steps d and a fraction δ of Δt: the
+   previous command is held for the first δΔt), stepping structure and actuator with
+   ``substeps`` communication steps per segment; the actuator force and the actuator
+   velocity are exchanged at every communication step (explicit coupling).
+
+With an ideal actuator (a static gain) the coupling is exact at one communication step.
+With actuator dynamics the explicit coupling has a first-order error in the step; the
+default is 10 communication steps per Δt (measured in the tests).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ProblemError
+from ..fmu.build import build_fmu, sha256
+from ..fmu.specs import hydraulic_actuator_spec, linear_state_space_spec, shear_building_spec
+from ..models import amd_mass, resolve
+from ..problem import HydraulicActuator, Problem, ShearBuilding
+from .binding import Slave, unpack
+
+CASES = ("uncontrolled", "passive", "controlled")
+
+
+class Diverged(RuntimeError):
+    """The response left every plausible bound; carries the step where it happened."""
+
+    def __init__(self, step: int, message: str):
+        super().__init__(message)
+        self.step = step
+
+
+@dataclass
+class Plant:
+    """The FMUs of one case, with their parameter values for θ."""
+
+    structure: str            # path of the structure FMU
+    structure_params: dict
+    actuator: str | None
+    actuator_params: dict
+    hydraulic: bool
+    n_storeys: int
+    has_amd: bool
+    m_amd: float = float("nan")
+    sha256: dict = field(default_factory=dict)
+
+
+def structure_parameters(problem: Problem, theta: dict, with_amd: bool) -> dict:
+    st = problem.structure
+    if not isinstance(st, ShearBuilding):
+        raise ProblemError("the co-simulation needs a shear-building structure "
+                           "([structure] kind = \"shear-building\"); M/C/K matrices are not "
+                           "supported by the ShearBuilding FMU")
+    p = {}
+    for i, m in enumerate(st.floor_mass, start=1):
+        p[f"m_{i}"] = m
+        p[f"k_{i}"] = resolve(st.stiffness_per_mass[i - 1], theta) * m
+        p[f"c_{i}"] = resolve(st.damping_per_mass[i - 1], theta) * m
+    if with_amd:
+        ms = amd_mass(problem, theta)
+        p["m_amd"] = ms
+        p["k_amd"] = resolve(problem.amd.stiffness_per_mass, theta) * ms
+        p["c_amd"] = resolve(problem.amd.damping_per_mass, theta) * ms
+    bad = [k for k, v in p.items() if not (math.isfinite(v) and v >= 0)]
+    if bad:
+        raise ProblemError(f"structure parameters must be finite and ≥ 0: {bad}")
+    return p
+
+
+def plant_for(problem: Problem, theta: dict, case: str, fmus: dict | None = None) -> Plant:
+    """The FMUs (built or taken from the cache, or given in ``fmus``) for one case."""
+    fmus = fmus or {}
+    n = problem.structure.storeys
+    with_amd = case != "uncontrolled" and problem.amd is not None
+    sspec = shear_building_spec(n, with_amd)
+    spath = fmus.get("structure" if with_amd else "structure_uncontrolled") or build_fmu(sspec)
+    unpack(spath, sspec)
+    plant = Plant(str(spath), structure_parameters(problem, theta, with_amd), None, {},
+                  False, n, with_amd)
+    plant.sha256[sspec.model_name] = sha256(spath)
+    if not with_amd:
+        return plant
+    plant.m_amd = amd_mass(problem, theta)
+    act = problem.actuator
+    if isinstance(act, HydraulicActuator):
+        aspec = hydraulic_actuator_spec()
+        params = {"beta": resolve(act.bulk_modulus, theta), "k_a": resolve(act.k_a, theta),
+                  "k_q": resolve(act.k_q, theta), "V": resolve(act.volume, theta),
+                  "A": resolve(act.area, theta)}
+        plant.hydraulic = True
+    else:
+        aspec = linear_state_space_spec(1, 1, 1)   # a static gain: f_c = κ u
+        params = {"A[1,1]": 0.0, "B[1,1]": 0.0, "C[1,1]": 0.0, "D[1,1]": act.force_per_command}
+    apath = fmus.get("actuator") or build_fmu(aspec)
+    unpack(apath, aspec)
+    plant.actuator, plant.actuator_params = str(apath), params
+    plant.sha256[aspec.model_name] = sha256(apath)
+    return plant
+
+
+@dataclass
+class Controller:
+    """u[k] = Σ_p G_p z[k-p] (eq. 12) over the named sensors."""
+
+    sensors: tuple[str, ...]
+    G: np.ndarray              # (N_p + 1, N_o)
+
+    @classmethod
+    def of(cls, layout, gains) -> "Controller":
+        return cls(tuple(layout.sensors), layout.gain_matrices(np.asarray(gains, float))[:, 0, :])
+
+
+def _quantiser(bits, rng_):
+    if bits is None:
+        return None
+    lsb = 2.0 * rng_ / 2**bits
+    return lambda x: min(max(round(x / lsb) * lsb, -rng_), rng_)
+
+
+def sensor_output(problem: Problem, name: str, n: int) -> str:
+    s = problem.sensor(name)
+    if s.cutoff is not None:
+        raise ProblemError(f"sensor '{name}' has a low-pass filter (`cutoff`); filtered sensors "
+                           "are not supported by the co-simulation yet")
+    dof = "amd" if s.floor == n + 1 else str(s.floor)
+    prefix = {"displacement": "x", "velocity": "v", "acceleration": "a"}[s.kind]
+    return f"amd_{prefix}" if dof == "amd" else f"{prefix}_{dof}"
+
+
+@dataclass
+class CaseRun:
+    """The arrays of one case's run, one row per control step."""
+
+    outputs: np.ndarray        # structure outputs (steps, n_outputs)
+    output_names: list[str]
+    command: np.ndarray
+    force: np.ndarray
+    diverged: bool = False
+    steps_done: int = 0
+    message: str = ""
+
+
+def run_case(problem: Problem, plant: Plant, controller: Controller | None,
+             ag: np.ndarray, noise: dict[str, np.ndarray], substeps: int | None = None
+             ) -> CaseRun:
+    """Step one case through the whole ground motion ``ag`` (one value per Δt)."""
+    opts = problem.cosim
+    dt = problem.dt
+    K = len(ag)
+    sspec = shear_building_spec(plant.n_storeys, plant.has_amd)
+    su = unpack(plant.structure, sspec)
+    S = Slave(su, "structure", plant.structure_params)
+    A = None
+    try:
+        out_names = [v.name for v in sspec.outputs]
+        y_port = S.port(out_names)
+        rec = np.zeros((K, len(out_names)))
+        cmd = np.zeros(K)
+        force = np.zeros(K)
+        row_bytes = rec.strides[0]
+        base = rec.ctypes.data
+        if plant.has_amd:
+            s_in = S.port(["ag", "fc"])
+            au = unpack(plant.actuator, hydraulic_actuator_spec() if plant.hydraulic
+                        else linear_state_space_spec(1, 1, 1))
+            A = Slave(au, "actuator", plant.actuator_params)
+            a_in = A.port(["u", "xdot_a"] if plant.hydraulic else ["u_1"])
+            a_out = A.port(["fc"] if plant.hydraulic else ["y_1"])
+            sv_port = S.port(["stroke_velocity"])
+            i_sv = out_names.index("stroke_velocity")
+        else:
+            s_in = S.port(["ag"])
+        n_sub = substeps or opts.substeps or (10 if plant.hydraulic else 1)
+        d_whole = int(math.floor(opts.delay + 1e-12))
+        frac = opts.delay - d_whole
+        segments = ([(frac * dt, 1), ((1.0 - frac) * dt, 0)] if frac > 1e-12 else [(dt, 0)])
+        # controller state
+        if controller is not None and controller.G.size:
+            idx = [out_names.index(sensor_output(problem, s, plant.n_storeys))
+                   for s in controller.sensors]
+            G = controller.G
+            n_p = G.shape[0] - 1
+            z_noise = np.stack([noise[s] for s in controller.sensors], 1)
+            zq = _quantiser(opts.measurement_bits, opts.measurement_range)
+        else:
+            idx, G, n_p = [], np.zeros((1, 0)), 0
+        uq = _quantiser(opts.command_bits, opts.command_range)
+        ulim = opts.command_limit
+        hist = [[0.0] * len(idx) for _ in range(n_p + 1)]
+        applied = [0.0] * (d_whole + 2)     # commands waiting out the delay
+        limit = opts.divergence_limit
+        s_vals, a_in_vals = s_in.values, (a_in.values if A is not None else None)
+        t = 0.0
+        k = 0
+        for k in range(K):
+            addr = base + k * row_bytes
+            S.get(y_port, addr)
+            row = rec[k]
+            # measurement and command
+            if idx:
+                z = [row[i] + z_noise[k, j] for j, i in enumerate(idx)]
+                if zq is not None:
+                    z = [zq(x) for x in z]
+                hist.pop()
+                hist.insert(0, z)
+                u = 0.0
+                for p in range(n_p + 1):
+                    gp, zp = G[p], hist[p]
+                    for j in range(len(idx)):
+                        u += gp[j] * zp[j]
+                if ulim is not None:
+                    u = min(max(u, -ulim), ulim)
+                if uq is not None:
+                    u = uq(u)
+            else:
+                u = 0.0
+            cmd[k] = u
+            applied.pop()
+            applied.insert(0, u)
+            s_vals[0] = ag[k]
+            first = True
+            for h_seg, lag in segments:
+                u_now = applied[d_whole + lag]
+                h = h_seg / n_sub
+                for _ in range(n_sub):
+                    if A is not None:
+                        a_in_vals[0] = u_now
+                        if plant.hydraulic:
+                            if not first:
+                                S.get(sv_port)
+                                a_in_vals[1] = sv_port.values[0]
+                            else:
+                                a_in_vals[1] = row[i_sv]
+                        A.set(a_in)
+                        A.get(a_out)
+                        s_vals[1] = a_out.values[0]
+                        if first:
+                            force[k] = a_out.values[0]
+                    S.set(s_in)
+                    if S.f.do_step(S.component, t, h, 1):
+                        raise RuntimeError("fmi2DoStep failed in the structure FMU")
+                    if A is not None and A.f.do_step(A.component, t, h, 1):
+                        raise RuntimeError("fmi2DoStep failed in the actuator FMU")
+                    t += h
+                    first = False
+            if (k & 255) == 255 or k == K - 1:
+                blk = rec[max(0, k - 255):k + 1]
+                if not np.all(np.isfinite(blk)) or np.abs(blk[:, :plant.n_storeys]).max() > limit:
+                    raise Diverged(k, f"the response diverged at t = {k * dt:.3f} s "
+                                      f"(|displacement| > {limit:g} m or not finite): the "
+                                      "closed loop is unstable")
+        return CaseRun(rec, out_names, cmd, force, False, K)
+    except Diverged as e:
+        n = e.step + 1
+        return CaseRun(rec[:n], out_names, cmd[:n], force[:n], True, n, str(e))
+    finally:
+        S.free()
+        if A is not None:
+            A.free()

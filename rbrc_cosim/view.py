@@ -1,0 +1,88 @@
+"""Rerun recordings (.rrd) of runs, with a blueprint: one time-series view per quantity,
+uncontrolled against controlled. Everything is sent in columns (``send_columns``), never
+sample by sample."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from .errors import ProblemError
+
+COLORS = {"uncontrolled": [160, 160, 160], "passive": [80, 140, 220], "controlled": [220, 60, 40]}
+
+
+def _blueprint(views: list[tuple[str, str, list[str]]]):
+    import rerun.blueprint as rrb
+    return rrb.Blueprint(
+        rrb.Vertical(*[rrb.TimeSeriesView(origin=origin, name=name, contents=contents)
+                       for name, origin, contents in views]),
+        collapse_panels=True)
+
+
+def _series(rec, path: str, times: np.ndarray, values: np.ndarray, name: str, color=None):
+    import rerun as rr
+    ok = np.isfinite(values)
+    if not ok.any():
+        return
+    rec.log(path, rr.SeriesLines(names=name, colors=color), static=True)
+    rec.send_columns(path, indexes=[rr.TimeColumn("time", duration=times[ok])],
+                     columns=rr.Scalars.columns(scalars=values[ok]))
+
+
+def write_rrd(path: str | Path, run: xr.Dataset, quantities: list[str],
+              chains: xr.Dataset | None = None) -> Path:
+    """Write ``run`` (and optionally MCMC chains over the draw index) to ``path``."""
+    import rerun as rr
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream("rbrc-cosim", recording_id=f"rbrc-{run.attrs.get('problem', '')}")
+    views = [("ground acceleration (m/s²)", "/ground_acceleration", ["$origin/**"])]
+    shown = [c for c in ("uncontrolled", "controlled") if c in run["case"].values]
+    for q in quantities + ["control_force"]:
+        views.append((f"{q} ({run[q].attrs.get('units', '')})", f"/{q}",
+                      [f"$origin/{c}" for c in shown]))
+    if chains is not None:
+        views.append(("posterior chains", "/chains", ["$origin/**"]))
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        rec.save(tmp, default_blueprint=_blueprint(views))
+        t = run["time"].values
+        _series(rec, "/ground_acceleration", t, run["ground_acceleration"].values,
+                "ground acceleration")
+        for q in quantities + ["control_force"]:
+            for c in run["case"].values.tolist():
+                _series(rec, f"/{q}/{c}", t, run[q].sel(case=c).values, c, COLORS.get(c))
+        if chains is not None:
+            for name in chains.data_vars:
+                x = chains[name].values       # (chain, draw)
+                draws = np.arange(x.shape[1])
+                for ci in range(x.shape[0]):
+                    p = f"/chains/{name}/{ci}"
+                    rec.log(p, rr.SeriesLines(names=f"{name} chain {ci}"), static=True)
+                    rec.send_columns(p, indexes=[rr.TimeColumn("draw", sequence=draws)],
+                                     columns=rr.Scalars.columns(scalars=x[ci]))
+        rec.disconnect()
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def open_viewer(path: str | Path) -> int:
+    """Open ``path`` in the rerun viewer (a desktop window)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ProblemError(f"no such recording: '{path}'")
+    exe = shutil.which("rerun")
+    if exe is None:
+        raise ProblemError("the rerun viewer executable is not on PATH (it comes with rerun-sdk)")
+    return subprocess.call([exe, str(path)])
