@@ -227,7 +227,7 @@ def design(problem, controller, noise_std, seed, starts, out, as_json):
 @click.option("--gains", help="free gains, comma-separated, lag-major")
 @click.option("--design", "design_path", help="take the gains from a design record")
 @click.option("--excitation", "-e", required=True,
-              help="white | kanai-tajimi | elcentro | hachinohe")
+              help="white | kanai-tajimi | elcentro | hachinohe | FILE.csv")
 @click.option("--duration", type=float, help="seconds (default: T, or the whole record)")
 @click.option("--amplitude", type=float, default=1.0, show_default=True,
               help="scale of a recorded ground motion's amplitude")
@@ -248,12 +248,9 @@ def simulate(problem, controller, gains, design_path, excitation, duration, ampl
     """Closed-loop co-simulation of the FMUs: uncontrolled, passive and controlled cases."""
     from tqdm import tqdm
 
-    from .cosim.excitation import EXCITATIONS
     from .cosim.run import simulate as run_simulation, summary
     from .records import save_dataset
 
-    if excitation not in EXCITATIONS:
-        raise ProblemError(f"unknown excitation '{excitation}'; allowed: {', '.join(EXCITATIONS)}")
     if structure not in ("nominal", "actual"):
         raise ProblemError(f"--structure must be 'nominal' or 'actual', got '{structure}'")
     prob = _problem(problem, noise_std)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 from scipy.linalg import expm
@@ -72,14 +73,17 @@ def ground_motion(problem: Problem, theta: dict, kind: str, n_steps: int | None,
                   rng: np.random.Generator, amplitude: float = 1.0,
                   time_scale: float = 1.0) -> GroundMotion:
     """A sample of the excitation ``kind`` for ``n_steps`` control steps of Δt."""
-    if kind not in EXCITATIONS:
-        raise ProblemError(f"unknown excitation '{kind}'; allowed: {', '.join(EXCITATIONS)}")
+    is_file = kind.endswith(".csv") and Path(kind).is_file()
+    if kind not in EXCITATIONS and not is_file:
+        raise ProblemError(f"unknown excitation '{kind}'; allowed: {', '.join(EXCITATIONS)}, "
+                           "or a CSV file of time_s,acceleration (m/s²)")
     if not (math.isfinite(amplitude) and math.isfinite(time_scale) and time_scale > 0):
         raise ProblemError(f"amplitude and time scale must be finite, time scale > 0; got "
                            f"{amplitude}, {time_scale}")
     dt = problem.dt
-    if kind in RECORDS:
-        t, a, prov = read_record(kind)
+    if kind in RECORDS or is_file:
+        t, a, prov = read_record(kind) if not is_file else parse_record(
+            Path(kind).read_text(), Path(kind).name)
         n = n_steps if n_steps is not None else int(round(t[-1] * time_scale / dt)) + 1
         return GroundMotion(kind, dt, amplitude * resample(t, a, dt, n, time_scale), prov)
     n = n_steps if n_steps is not None else int(round(problem.duration / dt))

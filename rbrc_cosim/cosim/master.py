@@ -13,8 +13,10 @@ One control step k (t_k = kΔt):
    velocity are exchanged at every communication step (explicit coupling).
 
 With an ideal actuator (a static gain) the coupling is exact at one communication step.
-With actuator dynamics the explicit coupling has a first-order error in the step; the
-default is 10 communication steps per Δt (measured in the tests).
+With actuator dynamics the actuator is stepped first and the structure receives the mean
+of its force at the step's ends (a trapezoidal coupling, error O(h²)); the default number
+of communication steps makes h ≤ τ/20, τ the actuator's time constant (at least 10 per
+Δt). The tests measure the error against the exact monolithic discretisation.
 """
 
 from __future__ import annotations
@@ -110,6 +112,16 @@ def plant_for(problem: Problem, theta: dict, case: str, fmus: dict | None = None
     return plant
 
 
+def default_substeps(plant: Plant, dt: float) -> int:
+    """Communication steps per Δt: 1 for a static actuator (exact); otherwise enough that a
+    step is at most 1/20 of the actuator's time constant 1/|A_f| (eq. 7), at least 10."""
+    if not plant.hydraulic:
+        return 1
+    p = plant.actuator_params
+    tau = p["V"] / (2.0 * p["beta"] * p["k_a"]) if p["k_a"] > 0 else math.inf
+    return int(max(10, math.ceil(20.0 * dt / tau))) if math.isfinite(tau) else 10
+
+
 @dataclass
 class Controller:
     """u[k] = Σ_p G_p z[k-p] (eq. 12) over the named sensors."""
@@ -182,7 +194,7 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
             i_sv = out_names.index("stroke_velocity")
         else:
             s_in = S.port(["ag"])
-        n_sub = substeps or opts.substeps or (10 if plant.hydraulic else 1)
+        n_sub = substeps or opts.substeps or default_substeps(plant, dt)
         d_whole = int(math.floor(opts.delay + 1e-12))
         frac = opts.delay - d_whole
         segments = ([(frac * dt, 1), ((1.0 - frac) * dt, 0)] if frac > 1e-12 else [(dt, 0)])
@@ -245,13 +257,22 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
                                 a_in_vals[1] = row[i_sv]
                         A.set(a_in)
                         A.get(a_out)
-                        s_vals[1] = a_out.values[0]
+                        f0 = a_out.values[0]
                         if first:
-                            force[k] = a_out.values[0]
+                            force[k] = f0
+                        if plant.hydraulic:
+                            # actuator first; the structure gets the step's mean force
+                            # (trapezoid: second-order coupling instead of first-order)
+                            if A.f.do_step(A.component, t, h, 1):
+                                raise RuntimeError("fmi2DoStep failed in the actuator FMU")
+                            A.get(a_out)
+                            s_vals[1] = 0.5 * (f0 + a_out.values[0])
+                        else:
+                            s_vals[1] = f0
                     S.set(s_in)
                     if S.f.do_step(S.component, t, h, 1):
                         raise RuntimeError("fmi2DoStep failed in the structure FMU")
-                    if A is not None and A.f.do_step(A.component, t, h, 1):
+                    if A is not None and not plant.hydraulic and A.f.do_step(A.component, t, h, 1):
                         raise RuntimeError("fmi2DoStep failed in the actuator FMU")
                     t += h
                     first = False

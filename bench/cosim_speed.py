@@ -1,0 +1,72 @@
+"""Co-simulation speed: µs per control step of the Example 1 closed loop (structure FMU,
+actuator FMU and the controller C3) against a plain numpy loop of the exact discrete
+closed-loop model, in the same run; and a 300 s run at 1 kHz.
+
+Targets: ≤ 10 µs per step, ≤ 3× the numpy loop, 300 s at 1 kHz in under 5 s.
+"""
+
+import time
+
+import numpy as np
+
+from rbrc_cosim import load_problem
+from rbrc_cosim.cosim.master import Controller, plant_for, run_case
+from rbrc_cosim.discrete import Layout, zoh
+from rbrc_cosim.models import build_plant, parameter_values
+
+
+def numpy_loop(problem, theta, layout, gains, ag, noise):
+    plant = build_plant(problem, theta)
+    d = zoh(plant, problem.dt)
+    Ad, Bw, Bu = d.Ad, d.Bd[:, 0] / np.sqrt(problem.excitation.S0), d.Bcd[:, 0]
+    L0 = np.vstack([plant.rows[s][0] for s in layout.sensors])
+    G = layout.gain_matrices(gains)[:, 0, :]
+    n_p = G.shape[0] - 1
+    v = np.zeros(plant.n)
+    hist = [np.zeros(layout.n_o)] * (n_p + 1)
+    out = np.empty((len(ag), plant.n))
+    zn = np.stack([noise[s] for s in layout.sensors], 1)
+    for k in range(len(ag)):
+        out[k] = v
+        z = L0 @ v + zn[k]
+        hist = [z] + hist[:-1]
+        u = sum(G[p] @ hist[p] for p in range(n_p + 1))
+        v = Ad @ v + Bw * ag[k] + Bu * u
+    return out
+
+
+def timed(problem, steps, rng):
+    theta = parameter_values(problem, "actual")
+    layout = Layout.from_controller(problem.controller("C3"))
+    gains = np.array(problem.controller("C3").paper_gains)
+    ag = rng.standard_normal(steps) * np.sqrt(2 * np.pi * problem.excitation.S0 / problem.dt)
+    noise = {s.name: s.noise_std * rng.standard_normal(steps) for s in problem.sensors}
+    plant = plant_for(problem, theta, "controlled")
+    ctl = Controller.of(layout, gains)
+    t = time.perf_counter()
+    run_case(problem, plant, ctl, ag, noise)
+    t_fmu = time.perf_counter() - t
+    t = time.perf_counter()
+    numpy_loop(problem, theta, layout, gains, ag, noise)
+    t_np = time.perf_counter() - t
+    return t_fmu, t_np
+
+
+def main():
+    rng = np.random.default_rng(0)
+    problem = load_problem("four-storey")
+    plant_for(problem, parameter_values(problem, "actual"), "controlled")   # build/cache FMUs
+    steps = 50_000
+    best = min((timed(problem, steps, rng) for _ in range(3)), key=lambda x: x[0])
+    us_fmu, us_np = best[0] / steps * 1e6, best[1] / steps * 1e6
+    print(f"Example 1, controller C3, {steps} steps (best of 3):")
+    print(f"  co-simulation (2 FMUs + controller): {us_fmu:6.2f} µs/step   (target ≤ 10)")
+    print(f"  numpy exact discrete loop:           {us_np:6.2f} µs/step")
+    print(f"  ratio:                               {us_fmu / us_np:6.2f}×        (target ≤ 3×)")
+    fast = problem.model_copy(update={"dt": 0.001})
+    t_fmu, _ = timed(fast, 300_000, rng)
+    print(f"  300 s at 1 kHz (300 000 steps):      {t_fmu:6.2f} s        (target < 5 s)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,240 @@
+"""The co-simulation against an independent exact discretisation in numpy, and its records."""
+import json
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+from click.testing import CliRunner
+
+from rbrc_cosim.cli import cli
+from rbrc_cosim.cosim.master import Controller, plant_for, run_case
+from rbrc_cosim.cosim.run import simulate
+from rbrc_cosim.discrete import Layout, zoh
+from rbrc_cosim.models import build_plant, parameter_values
+from rbrc_cosim.problem import builtin_text, parse_problem
+from rbrc_cosim.records import open_dataset, save_dataset
+
+from .conftest import models, paper_gains
+
+HYDRAULIC = """
+[actuator]
+kind = "hydraulic"
+bulk_modulus = 2.0
+k_a = 50.0
+k_q = 500.0
+volume = 1.0
+area = 0.1
+"""
+
+
+def hydraulic_problem():
+    text = builtin_text("four-storey")
+    start, end = text.index("[actuator]"), text.index("[excitation]")
+    return parse_problem(text[:start] + HYDRAULIC + "\n" + text[end:], "four-storey-hydraulic")
+
+
+def with_cosim(problem, **kw):
+    return problem.model_copy(update={"cosim": problem.cosim.model_copy(update=kw)})
+
+
+def numpy_closed_loop(problem, theta, with_amd, gains, layout, ag, noise, delay=0.0):
+    """Exact ZOH of the monolithic plant (designer's model), the same controller and delay."""
+    plant = build_plant(problem, theta, with_amd=with_amd)
+    s0 = math.sqrt(problem.excitation.S0)
+    d_whole = int(math.floor(delay + 1e-12))
+    frac = delay - d_whole
+    segs = [(frac, 1), (1 - frac, 0)] if frac > 1e-12 else [(1.0, 0)]
+    discs = [(zoh(plant, f * problem.dt), lag) for f, lag in segs]
+    G = layout.gain_matrices(gains)[:, 0, :] if layout.n_free else np.zeros((1, 0))
+    L0 = (np.vstack([plant.rows[s][0] for s in layout.sensors]) if layout.n_free
+          else np.zeros((0, plant.n)))
+    zn = (np.stack([noise[s] for s in layout.sensors], 1) if layout.n_free
+          else np.zeros((len(ag), 0)))
+    v = np.zeros(plant.n)
+    hist = [np.zeros(L0.shape[0])] * G.shape[0]
+    applied = [0.0] * (d_whole + 2)
+    drifts = [plant.rows[q.name][0][0] for q in problem.quantities if q.kind == "drift"]
+    out = []
+    for k in range(len(ag)):
+        out.append([P @ v for P in drifts])
+        z = L0 @ v + zn[k]
+        hist = [z] + hist[:-1]
+        u = float(sum(G[p] @ hist[p] for p in range(G.shape[0])))
+        applied = [u] + applied[:-1]
+        for d, lag in discs:
+            v = d.Ad @ v + d.Bd[:, 0] / s0 * ag[k] + d.Bcd[:, 0] * applied[d_whole + lag]
+    return np.array(out)
+
+
+def rel_rms(a, b):
+    return np.sqrt(np.mean((a - b) ** 2, 0)) / np.sqrt(np.mean(b**2, 0))
+
+
+@pytest.mark.parametrize("case,problem_kind,delay", [
+    ("uncontrolled", "ideal", 0.0), ("controlled", "ideal", 0.0),
+    ("controlled", "ideal", 1.3), ("controlled", "hydraulic", 0.0)])
+def test_fmus_against_exact_discretisation(four_storey, case, problem_kind, delay):
+    problem = four_storey if problem_kind == "ideal" else hydraulic_problem()
+    problem = with_cosim(problem, delay=delay)
+    controller = "C3" if delay == 0 else "C4"
+    theta = parameter_values(problem, "actual")
+    layout = Layout.from_controller(problem.controller(controller))
+    gains = paper_gains(problem, controller)
+    rng = np.random.default_rng(5)
+    K = 3000
+    ag = rng.standard_normal(K) * math.sqrt(2 * math.pi * 0.01 / problem.dt)
+    noise = {s.name: s.noise_std * rng.standard_normal(K) for s in problem.sensors}
+    plant = plant_for(problem, theta, case)
+    ctl = Controller.of(layout, gains) if case == "controlled" else None
+    run = run_case(problem, plant, ctl, ag, noise)
+    x = run.outputs[:, :4]
+    fmu_drifts = np.column_stack([x[:, 0], np.diff(x, axis=1)])
+    ref = numpy_closed_loop(problem, theta, case != "uncontrolled",
+                            gains if case == "controlled" else np.zeros(0),
+                            layout if case == "controlled" else Layout((), ()), ag, noise, delay)
+    err = rel_rms(fmu_drifts, ref)
+    assert np.all(err <= 1e-3), err
+    if problem_kind == "ideal":
+        assert np.all(err < 1e-9)           # both exact: only rounding differs
+
+
+def test_long_white_noise_sigma_matches_lyapunov(four_storey):
+    """2000 s of design excitation on the actual structure: sample σ of the drifts within 5 %
+    of the designer's Lyapunov σ for the same gains and θ."""
+    gains = paper_gains(four_storey, "C3")
+    ds = simulate(four_storey, "C3", gains, "white", duration=2000.0, seed=11,
+                  cases=("controlled",))
+    cond, _ = models(four_storey, "C3")
+    ev = cond.evaluate(cond.actual_theta(), gains)
+    for i in range(4):
+        x = ds[f"drift_{i + 1}"].sel(case="controlled").values[1000:]
+        assert np.std(x) == pytest.approx(ev.sigma[i], rel=0.05)
+
+
+@pytest.fixture(scope="module")
+def run_ds(four_storey):
+    return simulate(four_storey, "C3", paper_gains(four_storey, "C3"), "white", seed=3)
+
+
+def test_same_seed_same_run_bit_for_bit(four_storey, run_ds):
+    again = simulate(four_storey, "C3", paper_gains(four_storey, "C3"), "white", seed=3)
+    for k in run_ds.data_vars:
+        np.testing.assert_array_equal(run_ds[k].values, again[k].values)
+    other = simulate(four_storey, "C3", paper_gains(four_storey, "C3"), "white", seed=4)
+    assert not np.array_equal(other["drift_1"].values, run_ds["drift_1"].values)
+
+
+def test_run_record_layout_and_round_trip(tmp_path, run_ds):
+    assert list(run_ds["case"].values) == ["uncontrolled", "passive", "controlled"]
+    for k in ("ground_acceleration", "command", "control_force", "measurement",
+              "drift_1", "drift_4", "stroke", "fcn"):
+        assert k in run_ds and "units" in run_ds[k].attrs
+    assert np.isnan(run_ds["stroke"].sel(case="uncontrolled")).all()
+    assert (run_ds["command"].sel(case="passive") == 0).all()
+    np.testing.assert_allclose(run_ds["fcn"].sel(case="controlled"),
+                               run_ds["control_force"].sel(case="controlled") / 0.04)
+    attrs = run_ds.attrs
+    assert json.loads(attrs["gains"]) == [134.58, -26.63, -20.98]
+    assert json.loads(attrs["theta"])["k_2"] == 1177.0
+    assert set(json.loads(attrs["fmu_sha256"])) >= {"ShearBuildingAMD_N4", "ShearBuilding_N4"}
+    assert attrs["seed"] == 3 and "rbrc_cosim_version" in attrs
+    path = save_dataset(run_ds, tmp_path / "run.nc")
+    xr.testing.assert_identical(open_dataset(path), run_ds)
+
+
+def test_noise_is_in_the_measurement_not_in_the_truth(run_ds):
+    z = run_ds["measurement"].sel(case="controlled", sensor="x_4").values
+    x = run_ds["floor_displacement"].sel(case="controlled", floor=4).values
+    assert np.std(z - x) == pytest.approx(1e-4, rel=0.05)
+
+
+def test_saturation_and_quantisation(four_storey):
+    p = with_cosim(four_storey, command_limit=0.5, command_bits=8, command_range=1.0)
+    ds = simulate(p, "C3", paper_gains(p, "C3"), "white", seed=2, cases=("controlled",))
+    u = ds["command"].sel(case="controlled").values
+    assert np.abs(u).max() <= 0.5 + 1e-12
+    lsb = 2.0 / 256
+    np.testing.assert_allclose(u / lsb, np.round(u / lsb), atol=1e-9)
+    assert (np.abs(u) == 0.5).any()
+
+
+def test_rrd_holds_the_values_and_a_blueprint(tmp_path, run_ds, four_storey):
+    import rerun as rr
+    from rbrc_cosim.view import write_rrd
+    path = write_rrd(tmp_path / "run.rrd", run_ds, [q.name for q in four_storey.quantities])
+    reader = rr.chunk.RrdReader(str(path))
+    assert reader.blueprints(), "no blueprint in the recording"
+    got = {}
+    for chunk in reader.stream():
+        batch = chunk.to_record_batch()
+        if "Scalars:scalars" in batch.schema.names:
+            vals = np.concatenate([np.asarray(v).ravel() for v in
+                                   batch.column("Scalars:scalars").to_pylist()])
+            got.setdefault(str(chunk.entity_path), []).append(vals)
+    x = np.concatenate(got["/drift_1/controlled"])
+    np.testing.assert_allclose(np.sort(x), np.sort(run_ds["drift_1"].sel(case="controlled").values))
+    assert "/drift_1/uncontrolled" in got and "/ground_acceleration" in got
+
+
+def test_viewer_screenshot_headless(tmp_path):
+    import glob
+    if not glob.glob("/usr/share/vulkan/icd.d/lvp_icd*.json"):
+        pytest.skip("Mesa's software Vulkan driver (lavapipe) is not installed here; "
+                    "apt install mesa-vulkan-drivers libvulkan1 to run the screenshot test")
+    pytest.skip("headless viewer screenshots are not wired up yet")
+
+
+def cli_run(*args):
+    r = CliRunner().invoke(cli, list(args))
+    return r.exit_code, r.output
+
+
+@pytest.mark.parametrize("make,words", [
+    (lambda d: (d / "bad.fmu").write_bytes(b"PK\x03\x04 not really a zip") or d / "bad.fmu",
+     ["not", "FMU"]),
+    (lambda d: None, ["does not match", "missing variables"]),
+])
+def test_bad_fmus(tmp_path, make, words):
+    from rbrc_cosim.fmu.build import build_fmu
+    from rbrc_cosim.fmu.specs import hydraulic_actuator_spec
+    fmu = make(tmp_path) or build_fmu(hydraulic_actuator_spec())
+    code, out = cli_run("simulate", "four-storey", "-c", "C3", "-e", "white",
+                        "--structure-fmu", str(fmu), "--out", str(tmp_path / "r.nc"))
+    assert code == 2, out
+    for w in words:
+        assert w in out
+
+
+def test_nan_in_ground_motion_and_unknown_excitation(tmp_path):
+    bad = tmp_path / "quake.csv"
+    bad.write_text("# test\ntime_s,accel_m_s2\n0.0,0.0\n0.02,nan\n0.04,0.1\n")
+    code, out = cli_run("simulate", "four-storey", "-c", "C3", "-e", str(bad),
+                        "--out", str(tmp_path / "r.nc"))
+    assert code == 2 and "non-finite" in out and "quake.csv" in out
+    code, out = cli_run("simulate", "four-storey", "-c", "C3", "-e", "kobe",
+                        "--out", str(tmp_path / "r.nc"))
+    assert code == 2 and "unknown excitation 'kobe'" in out and "elcentro" in out
+
+
+def test_diverging_run_is_saved_and_flagged(tmp_path):
+    out = tmp_path / "div.nc"
+    code, text = cli_run("simulate", "four-storey", "-c", "C2", "--gains", "20000", "-e",
+                         "white", "--out", str(out))
+    assert code == 2 and "diverged" in text
+    ds = open_dataset(out)
+    assert ds.attrs["diverged"] == 1
+    assert int(ds["diverged"].sel(case="controlled")) == 1
+    assert int(ds["diverged"].sel(case="passive")) == 0
+
+
+def test_simulate_json(tmp_path):
+    code, text = cli_run("simulate", "four-storey", "-c", "C3", "-e", "elcentro", "--json",
+                         "--duration", "10", "--out", str(tmp_path / "r.nc"),
+                         "--rrd", str(tmp_path / "r.rrd"))
+    assert code == 0, text
+    d = json.loads(text)
+    assert set(d["cases"]) == {"uncontrolled", "passive", "controlled"}
+    assert set(d["cases"]["controlled"]["drift_1"]) == {"sigma", "peak"}
+    assert d["cases"]["uncontrolled"]["stroke"]["sigma"] is None
+    assert (tmp_path / "r.rrd").is_file()

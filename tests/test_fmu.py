@@ -1,0 +1,112 @@
+"""The FMUs: valid, reproducible, exact against scipy's ZOH, robust over many instances."""
+import zipfile
+
+import fmpy
+import fmpy.validation
+import numpy as np
+import pytest
+from scipy.signal import cont2discrete
+
+from rbrc_cosim.cosim.binding import Slave, unpack
+from rbrc_cosim.fmu.build import build_fmu, model_description, sha256
+from rbrc_cosim.fmu.specs import (hydraulic_actuator_spec, linear_state_space_spec,
+                                  shear_building_spec)
+
+SPECS = [shear_building_spec(4, True), shear_building_spec(4, False),
+         hydraulic_actuator_spec(), linear_state_space_spec(2, 1, 1)]
+
+
+@pytest.mark.parametrize("spec", SPECS, ids=lambda s: s.model_name)
+def test_every_fmu_validates_and_carries_its_sources(spec):
+    path = build_fmu(spec)
+    assert fmpy.validation.validate_fmu(str(path)) == []
+    names = zipfile.ZipFile(path).namelist()
+    assert names == sorted(names)
+    assert f"sources/{spec.source}" in names and "sources/lti_fmu.c" in names
+    assert all(i.date_time == (1980, 1, 1, 0, 0, 0) for i in zipfile.ZipFile(path).infolist())
+
+
+def test_build_is_reproducible(tmp_path):
+    spec = shear_building_spec(4, True)
+    a = build_fmu(spec, tmp_path / "a", use_cache=False)
+    b = build_fmu(spec, tmp_path / "b", use_cache=False)
+    assert sha256(a) == sha256(b)
+    assert "guid=" in model_description(spec, "{x}")
+
+
+def _step_response(spec, params, inputs, h, steps):
+    u = unpack(build_fmu(spec), spec)
+    s = Slave(u, "t", params)
+    try:
+        inp = s.port([v.name for v in spec.inputs])
+        out = s.port([v.name for v in spec.outputs])
+        inp.values[:] = inputs
+        s.set(inp)
+        ys = []
+        for k in range(steps):
+            s.get(out)
+            ys.append(out.values.copy())
+            s.f.do_step(s.component, k * h, h, 1)
+        return np.array(ys)
+    finally:
+        s.free()
+
+
+def test_linear_state_space_against_scipy_zoh():
+    A = np.array([[0.0, 1.0], [-400.0, -2.0]])
+    B = np.array([[0.0], [1.0]])
+    C = np.array([[3.0, 0.5]])
+    D = np.array([[0.25]])
+    params = {}
+    for name, M in (("A", A), ("B", B), ("C", C), ("D", D)):
+        for (i, j), v in np.ndenumerate(M):
+            params[f"{name}[{i + 1},{j + 1}]"] = v
+    h = 0.01
+    y = _step_response(linear_state_space_spec(2, 1, 1), params, [1.0], h, 50)[:, 0]
+    Ad, Bd, *_ = cont2discrete((A, B, C, D), h, method="zoh")
+    x = np.zeros(2)
+    ref = []
+    for _ in range(50):
+        ref.append(C @ x + D[:, 0])
+        x = Ad @ x + Bd[:, 0]
+    np.testing.assert_allclose(y, np.array(ref)[:, 0], rtol=1e-12, atol=1e-14)
+
+
+def test_hydraulic_actuator_first_order_exact():
+    p = {"beta": 2.0, "k_a": 50.0, "k_q": 500.0, "V": 1.0, "A": 0.1}
+    Af, Bfu, Bf = -2 * 2 * 50 / 1, 2 * 2 * 0.1 * 500 / 1, -2 * 2 * 0.01 / 1
+    h = 0.001
+    y = _step_response(hydraulic_actuator_spec(), p, [0.3, 0.1], h, 30)[:, 0]
+    t = np.arange(30) * h
+    exact = (Bfu * 0.3 + Bf * 0.1) / -Af * (1 - np.exp(Af * t))
+    np.testing.assert_allclose(y, exact, rtol=1e-12, atol=1e-15)
+
+
+def test_thousand_instantiate_run_free_cycles_bounded_memory():
+    spec = shear_building_spec(4, True)
+    unpacked = unpack(build_fmu(spec), spec)
+
+    def rss_kb():
+        with open("/proc/self/status") as f:
+            return next(int(l.split()[1]) for l in f if l.startswith("VmRSS"))
+
+    def cycle(i):
+        s = Slave(unpacked, f"c{i}", {"k_1": 1250.0 + i % 7})
+        inp = s.port(["ag", "fc"])
+        out = s.port(["x_1"])
+        inp.values[:] = [1.0, 0.0]
+        s.set(inp)
+        for k in range(10):
+            s.f.do_step(s.component, k * 0.01, 0.01, 1)
+        s.get(out)
+        s.free()
+        return out.values[0]
+
+    results = [cycle(i) for i in range(100)]
+    before = rss_kb()
+    results += [cycle(i) for i in range(100, 1000)]
+    grown = rss_kb() - before
+    assert grown < 20_000, f"RSS grew by {grown} kB over 900 cycles"
+    # every instance starts fresh: the same parameters give the same numbers
+    assert all(results[i] == results[i % 7] for i in range(1000))
+    assert len(set(results[:7])) == 7
