@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 
 import click
 import numpy as np
@@ -320,6 +321,109 @@ def view(rrd):
     """Open a rerun recording in the viewer."""
     from .view import open_viewer
     sys.exit(open_viewer(rrd))
+
+
+# -- identification, redesign, demo -------------------------------------------------------
+
+def _posterior_table(summ: dict, actual: dict | None = None) -> str:
+    heads = ["parameter", "mean", "sd", "2.5 %", "97.5 %", "τ", "ESS"] + (["actual"] if actual else [])
+    rows = [[n, v["mean"], v["sd"], v["q025"], v["q975"], v["tau"], v["ess"]]
+            + ([actual[n]] if actual else []) for n, v in summ.items()]
+    return table(heads, rows)
+
+
+@cli.command()
+@click.argument("run", type=click.Path())
+@click.option("--problem", "problem_name", required=True, help="built-in name or TOML file")
+@click.option("--likelihood", default="measured", show_default=True, help="measured | ambient")
+@click.option("--walkers", type=int, default=32, show_default=True)
+@click.option("--steps", type=int, default=2000, show_default=True)
+@click.option("--burn", type=int, help="burn-in steps (default: a quarter)")
+@click.option("--case", default="controlled", show_default=True, help="which case of the record")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--checkpoint", type=click.Path(dir_okay=False),
+              help="HDF5 file to save the chain to and resume from")
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="posterior (netCDF)")
+@click.option("--json", "as_json", is_flag=True)
+def identify(run, problem_name, likelihood, walkers, steps, burn, case, seed, checkpoint, out,
+             as_json):
+    """Bayesian updating of θ from a run record (emcee)."""
+    from identification import identify as run_identify, save_posterior, summary
+    prob = _problem(problem_name)
+    t0 = time.perf_counter()
+    post, stats, chains = run_identify(prob, run, likelihood=likelihood, walkers=walkers,
+                                       steps=steps, burn=burn, seed=seed, checkpoint=checkpoint,
+                                       case=case, progress=not as_json and sys.stderr.isatty())
+    save_posterior(out, post, stats)
+    summ = summary(post)
+    for w in chains.warnings:
+        click.echo(f"warning: {w}", err=True)
+    obj = {"problem": prob.name, "likelihood": likelihood, "parameters": summ,
+           "acceptance_fraction": float(np.mean(chains.acceptance_fraction)),
+           "warnings": chains.warnings, "seconds": time.perf_counter() - t0, "out": out}
+    text = (_posterior_table(summ) + f"\n\nacceptance fraction {obj['acceptance_fraction']:.2f}, "
+            f"{walkers} walkers × {steps} steps, {obj['seconds']:.1f} s\nwritten: {out}")
+    _emit(obj, as_json, text)
+
+
+@cli.command()
+@click.argument("problem")
+@click.option("--posterior", "posterior_path", required=True, type=click.Path())
+@click.option("--controller", "-c", required=True)
+@click.option("--draws", type=click.IntRange(2, 100000), default=200, show_default=True,
+              help="thinned posterior draws to average P(F|θ) over")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--out", required=True, type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True)
+def redesign(problem, posterior_path, controller, draws, seed, out, as_json):
+    """Re-optimise the gains under the posterior: P(F|D) averaged over posterior draws."""
+    from identification import load_posterior
+    from identification.posterior import draws as posterior_draws
+
+    from .design import design as run_design
+    from .records import design_dataset, save_dataset
+    prob = _problem(problem)
+    prob.controller(controller)
+    post = load_posterior(posterior_path, prob)
+    D = posterior_draws(post, prob.uncertain, draws)
+    d = run_design(prob, controller, draws=D, seed=seed)
+    save_dataset(design_dataset(d), out)
+    G = d.layout.gain_matrices(d.gains)
+    obj = {"problem": prob.name, "controller": controller,
+           "gains": [G[p, 0].tolist() for p in d.layout.lags], "pf_robust": d.pf,
+           "cov": d.robust.cov, "draws": d.robust.n, "seconds": d.seconds}
+    rows = [[lab, float(v)] for lab, v in zip(d.layout.labels(), d.gains)]
+    text = (table(["gain", "value"], rows) + f"\n\nP(F|D) = {d.pf:.4g} (c.o.v. "
+            f"{d.robust.cov:.2g}, {d.robust.n} posterior draws), {d.seconds:.1f} s\nwritten: {out}")
+    _emit(obj, as_json, text)
+
+
+@cli.command()
+@click.option("--out", "out_dir", default="rbrc-demo", show_default=True,
+              type=click.Path(file_okay=False))
+@click.option("--quick", is_flag=True, help="short records and chains (a smoke test)")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--json", "as_json", is_flag=True)
+def demo(out_dir, quick, seed, as_json):
+    """Design, co-simulate, identify, redesign and evaluate: Example 1 end to end."""
+    from .demo import run_demo
+    r = run_demo(out_dir, quick=quick, seed=seed, quiet=as_json)
+    names = list(next(iter(r["designs"].values()))["sigma"])
+    rows = []
+    for k, d in r["designs"].items():
+        rows.append([f"{k} design", d["pf_actual"], d["pf_robust"]]
+                    + [d["sigma"][n] for n in names] + [d["elcentro_peak"]["drift_1"],
+                                                        d["elcentro_peak"]["fcn"] / G])
+    t1 = table(["", "P(F|θ act)", "P(F|Θ or D)"] + [f"σ {n}" for n in names]
+               + ["El Centro peak drift_1", "peak fcn (g)"], rows)
+    gains = "\n".join(f"  {k}: " + ", ".join(f"{g:.4g}" for g in d["gains"])
+                      for k, d in r["designs"].items())
+    t2 = _posterior_table({n: {**v} for n, v in r["parameters"].items()},
+                          {n: v["actual"] for n, v in r["parameters"].items()})
+    text = (f"Example 1, controller C3{' (quick)' if quick else ''}, seed {seed}\n\n{t1}\n\n"
+            f"gains G_0, G_1, G_2 (x_4):\n{gains}\n\nposterior:\n{t2}\n\n"
+            f"written: {r['files']['nc']}, {r['files']['rrd']}   ({r['seconds']:.0f} s)")
+    _emit(r, as_json, text)
 
 
 def main():

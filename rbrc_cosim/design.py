@@ -25,7 +25,7 @@ from .discrete import Layout
 from .errors import ProblemError
 from .priors import PriorSet
 from .problem import Problem
-from .robust import RobustModel, RobustResult
+from .robust import RobustModel, RobustResult, average, average_gradient
 
 
 @dataclass
@@ -62,8 +62,14 @@ def robust_model(problem: Problem, controller: str) -> RobustModel:
 
 def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
            maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 3,
-           progress=None) -> Design:
-    """Minimise ln P(F|Θ) (eq. 28) over the free gains of ``controller``."""
+           draws: np.ndarray | None = None, initial=None, progress=None) -> Design:
+    """Minimise ln P(F|Θ) over the free gains of ``controller``.
+
+    P(F|Θ) is the asymptotic formula of eq. (28) over the prior, or, given parameter
+    ``draws`` (rows of θ, e.g. thinned posterior draws), the average of P(F|θ) over them
+    (eq. 25 with p(θ|D, Θ) in place of the prior). ``initial`` gains, if given, are one of
+    the starts.
+    """
     t0 = time.perf_counter()
     model = robust_model(problem, controller)
     layout = model.cond.layout
@@ -76,7 +82,9 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     scale = gain_scale(problem, model.cond)
     rng = np.random.default_rng(seed)
     x0s = [np.zeros(layout.n_free)]
-    theta0 = model.cond.nominal_theta()
+    if initial is not None:
+        x0s.append(np.asarray(initial, dtype=float) / scale)
+    theta0 = model.cond.nominal_theta() if draws is None else np.median(draws, axis=0)
     while len(x0s) < starts:
         x = rng.normal(0.0, 0.5, layout.n_free)
         if model.cond.evaluate(theta0, x * scale).stable:
@@ -86,6 +94,12 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     def run(start: int, x0, state: dict, iters: int):
         def objective(x):
             g = x * scale
+            if draws is not None:
+                r = average_gradient(model.cond, g, draws)
+                history.append((start, r.log_pf, g.copy()))
+                if progress is not None:
+                    progress(len(history))
+                return r.log_pf, r.grad_gains * scale
             r = model.laplace_gradient(g, state.get("u"), state.get("L"))
             if r.design_point.stable and r.design_point.hessian_ok:
                 state["u"], state["L"] = r.design_point.u, r.design_point.L
@@ -108,8 +122,13 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
         res = run(start, res.x, state, maxiter)
     best = (res.fun, res.x * scale, state.get("u"))
     _, gains, u = best
-    final = model.laplace(gains, u)
-    if not (final.design_point.stable and model.cond.evaluate(theta0, gains).stable):
+    if draws is not None:
+        final = average(model.cond, gains, draws)
+        ok = np.isfinite(final.log_pf) and final.pf < 1.0
+    else:
+        final = model.laplace(gains, u)
+        ok = final.design_point.stable
+    if not (ok and model.cond.evaluate(theta0, gains).stable):
         raise RuntimeError("the optimiser ended on unstable gains; this is a bug")
     return Design(problem, controller, layout, gains, final, time.perf_counter() - t0,
                   history, len(x0s))

@@ -192,6 +192,24 @@ def average(cond: ConditionalModel, gains, thetas: np.ndarray) -> RobustResult:
                         cov=cov, n=len(p))
 
 
+def average_gradient(cond: ConditionalModel, gains, thetas: np.ndarray) -> RobustResult:
+    """:func:`average` with the exact gain gradient of its logarithm,
+    ∇ ln mean P_j = Σ_j P_j ∇ln P_j / Σ_j P_j (the draws are fixed, so it is smooth)."""
+    thetas = np.atleast_2d(thetas)
+    gains = np.asarray(gains, dtype=float)
+    evs = [cond.evaluate(t, gains, "gains") for t in thetas]
+    logp = np.array([e.log_pf if e.stable else 0.0 for e in evs])
+    grads = np.array([e.grad_gains if e.stable else np.zeros_like(gains) for e in evs])
+    top = logp.max()
+    w = np.exp(logp - top)
+    log_mean = top + np.log(w.mean())
+    grad = (w[:, None] * grads).sum(0) / w.sum()
+    p = np.exp(logp)
+    mean = float(np.exp(log_mean))
+    cov = float(p.std(ddof=1) / np.sqrt(len(p)) / mean) if len(p) > 1 and mean > 0 else np.inf
+    return RobustResult(mean, float(log_mean), "average", cov=cov, n=len(p), grad_gains=grad)
+
+
 def monte_carlo(model: RobustModel, gains, n: int, rng: np.random.Generator) -> RobustResult:
     """Direct Monte Carlo over the prior."""
     r = average(model.cond, gains, model.prior.sample(n, rng))

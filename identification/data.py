@@ -1,0 +1,91 @@
+"""What a real installation records, read from a run record: the measured excitation, the
+command u and the noisy sensor outputs z. The true responses are never read."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.problem import Problem
+from rbrc_cosim.records import open_dataset
+
+REQUIRED = ("ground_acceleration", "command", "measurement")
+
+
+@dataclass
+class Data:
+    """Identification data: one row per sample Δt."""
+
+    ground_acceleration: np.ndarray   # (K,)  measured excitation
+    command: np.ndarray               # (K,)  the command u[k] that was applied
+    measurement: np.ndarray           # (K, N_o) z[k]
+    sensors: list[str]
+    dt: float
+    case: str
+    checksum: str
+    source: str
+
+    @property
+    def n(self) -> int:
+        return len(self.ground_acceleration)
+
+
+def load_data(path: str | Path, problem: Problem, case: str = "controlled",
+              min_samples: int = 200, group: str | None = None,
+              excitation: bool = True) -> Data:
+    """Read and check ``path``.
+
+    With ``excitation=False`` (ambient vibration) the ground acceleration is not read.
+
+    Raises ProblemError for missing variables, NaN samples, a record too short to identify
+    anything, or a record from another problem (name, Δt or sensors differ).
+    """
+    path = Path(path)
+    ds = open_dataset(path, group=group)
+    required = REQUIRED if excitation else tuple(k for k in REQUIRED if k != "ground_acceleration")
+    missing = [k for k in required if k not in ds]
+    if missing:
+        raise ProblemError(f"'{path}' lacks {missing}: identification needs the measured "
+                           "excitation, the command and the measurements of a run record "
+                           "(written by `rbrc simulate`)")
+    rec_problem = ds.attrs.get("problem")
+    if rec_problem != problem.name:
+        raise ProblemError(f"'{path}' was recorded for problem '{rec_problem}', not "
+                           f"'{problem.name}'")
+    if "case" in ds.dims:
+        cases = ds["case"].values.tolist()
+        if case not in cases:
+            raise ProblemError(f"'{path}' has no case '{case}' (cases: {cases})")
+        ds = ds.sel(case=case)
+    times = ds["time"].values
+    if len(times) > 1 and not np.isclose(times[1] - times[0], problem.dt):
+        raise ProblemError(f"'{path}' is sampled at Δt = {times[1] - times[0]:g} s, the "
+                           f"problem at {problem.dt:g} s")
+    want = [s.name for s in problem.sensors]
+    have = ds["sensor"].values.tolist()
+    if have != want:
+        raise ProblemError(f"'{path}' has sensors {have}, the problem {want}")
+    ag = (ds["ground_acceleration"].values.astype(float) if excitation
+          else np.zeros(ds.sizes["time"]))
+    u = ds["command"].values.astype(float)
+    z = ds["measurement"].values.astype(float)
+    for name, x in (("ground_acceleration", ag), ("command", u), ("measurement", z)):
+        bad = ~np.isfinite(x)
+        if bad.any():
+            first = int(np.argwhere(bad)[0][0])
+            raise ProblemError(f"'{path}': `{name}` has {int(bad.sum())} NaN or infinite "
+                               f"sample(s), the first at t = {first * problem.dt:g} s")
+    if len(ag) < min_samples:
+        raise ProblemError(f"'{path}' holds {len(ag)} samples ({len(ag) * problem.dt:g} s); "
+                           f"identification needs at least {min_samples}")
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    return Data(ag, u, z, want, problem.dt, case, digest, str(path))
+
+
+def sensor_attrs(ds) -> dict:
+    return json.loads(ds.attrs.get("noise_std", "{}"))

@@ -1,0 +1,176 @@
+"""Likelihoods p(D|θ) of recorded data, vectorised over a batch of θ (emcee's walkers).
+
+- :class:`MeasuredExcitation`: the excitation and the command were measured. The model's
+  predicted outputs L₀v[k] (eq. 11) come from the discrete model (eq. 10) driven by them;
+  the prediction errors are Gaussian and independent, with one variance per channel
+  marginalised analytically under p(σ²) ∝ 1/σ²:  ln p(D|θ) = -(K/2) Σ_i ln S_i(θ) + const,
+  S_i the sum of squared errors of channel i.
+- :class:`Ambient`: the excitation was not measured; it is the problem's stochastic model.
+  The likelihood is the product of the innovations' densities of the steady-state Kalman
+  filter of the same discrete model (measurement noise from the problem's sensors).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import fft as sp_fft
+
+from rbrc_cosim.conditional import ConditionalModel
+from rbrc_cosim.discrete import Layout, zoh
+from rbrc_cosim.problem import Problem, WhiteNoise
+
+from .data import Data
+
+
+def lti_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+    """y[k] = C x[k] of x[k+1] = A x[k] + B u[k], x[0] = 0, for a batch of systems.
+
+    A (W, n, n), B (W, n, N_i), C (W, N_o, n), inputs (N_i, K); returns (W, K, N_o). The
+    Markov parameters C A^m B come from repeated squaring (⌈log₂K⌉ batched products), the
+    convolution with the inputs from an FFT: O(K log K) per channel, no loop over time.
+    """
+    W, n, ni = B.shape
+    K = inputs.shape[1]
+    H = B.copy()                                  # [A^0 B, ..., A^(m-1) B] along the last axis
+    P = A.copy()                                  # A^m
+    m = 1
+    while m < K:
+        H = np.concatenate([H, P @ H], axis=-1)
+        P = P @ P
+        m *= 2
+    H = H[..., :K * ni].reshape(W, n, K, ni)      # column block m is A^m B
+    g = np.einsum("won,wnki->woik", C, H)         # Markov parameters (W, N_o, N_i, K)
+    L = sp_fft.next_fast_len(2 * K - 1, real=True)
+    Gf = sp_fft.rfft(g, n=L, axis=-1)
+    Uf = sp_fft.rfft(inputs, n=L, axis=-1)        # (N_i, L/2+1)
+    Yf = np.einsum("woif,if->wof", Gf, Uf)
+    y = sp_fft.irfft(Yf, n=L, axis=-1)[..., :K]   # y[k] = Σ_m g[m] u[k-m]
+    out = np.zeros((W, K, y.shape[1]))
+    out[:, 1:] = y[..., :-1].transpose(0, 2, 1)   # x[k] depends on u up to k-1
+    return out
+
+
+def filter_riccati(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray,
+                   tol: float = 1e-12, maxiter: int = 60) -> np.ndarray:
+    """The steady-state prior covariance P of the Kalman filter,
+    P = A P Aᵀ - A P Cᵀ (C P Cᵀ + R)⁻¹ C P Aᵀ + Q, for a batch (leading axis) of systems,
+    by the structure-preserving doubling algorithm (quadratic convergence)."""
+    n = A.shape[-1]
+    I = np.eye(n)
+    Ak = np.swapaxes(A, -1, -2).copy()
+    Gk = np.swapaxes(C, -1, -2) @ np.linalg.solve(R, C)
+    Hk = Q.copy()
+    for _ in range(maxiter):
+        M = I + Gk @ Hk
+        Minv_A = np.linalg.solve(M, Ak)
+        Minv_G = np.linalg.solve(M, Gk)
+        H_new = Hk + np.swapaxes(Ak, -1, -2) @ Hk @ Minv_A
+        Gk = Gk + Ak @ Minv_G @ np.swapaxes(Ak, -1, -2)
+        Ak = Ak @ Minv_A
+        done = np.abs(H_new - Hk).max(axis=(-1, -2)) <= tol * np.abs(H_new).max(axis=(-1, -2))
+        Hk = H_new
+        if np.all(done):
+            break
+    return 0.5 * (Hk + np.swapaxes(Hk, -1, -2))
+
+
+class _Model:
+    """The discrete model (eq. 10) for a batch of θ, with the sensors' rows L₀."""
+
+    def __init__(self, problem: Problem, data: Data):
+        self.problem = problem
+        self.data = data
+        self.cond = ConditionalModel(problem, Layout((), ()))
+        self.names = self.cond.names
+
+    def matrices(self, thetas: np.ndarray):
+        plant = self.cond.plant(thetas)
+        d = zoh(plant, self.problem.dt)
+        L0 = np.concatenate([plant.rows[s][0] for s in self.data.sensors], -2)
+        return d, L0
+
+
+class MeasuredExcitation(_Model):
+    """Output-error likelihood with the measured excitation and command as inputs."""
+
+    def __init__(self, problem: Problem, data: Data):
+        super().__init__(problem, data)
+        if not isinstance(problem.excitation, WhiteNoise):
+            raise ValueError("the measured-excitation likelihood replays the measured ground "
+                             "acceleration through a white-noise excitation model's input")
+
+    def predict(self, thetas: np.ndarray) -> np.ndarray:
+        """Predicted outputs (W, K, N_o) for a batch of θ (W, N_θ)."""
+        thetas = np.atleast_2d(thetas)
+        d, L0 = self.matrices(thetas)
+        b_ag = d.Bd / np.sqrt(self._S0(thetas))[:, None, None]   # per unit ground acceleration
+        B = np.concatenate([b_ag, d.Bcd], axis=-1)
+        inputs = np.vstack([self.data.ground_acceleration, self.data.command])
+        return lti_response(d.Ad, B, L0, inputs)
+
+    def predict_by_recursion(self, thetas: np.ndarray) -> np.ndarray:
+        """The same prediction by stepping eq. (10): a second route, for the tests."""
+        thetas = np.atleast_2d(thetas)
+        d, L0 = self.matrices(thetas)
+        W, n = thetas.shape[0], d.Ad.shape[-1]
+        plant_B_scale = np.sqrt(self._S0(thetas))[:, None]
+        b_ag = d.Bd[..., 0] / plant_B_scale          # per unit ground acceleration
+        b_u = d.Bcd[..., 0]
+        ag, u = self.data.ground_acceleration, self.data.command
+        K = len(ag)
+        forcing = b_ag[:, None, :] * ag[None, :, None] + b_u[:, None, :] * u[None, :, None]
+        Ad = d.Ad
+        v = np.zeros((W, n, 1))
+        states = np.empty((W, K, n))
+        for k in range(K):
+            states[:, k] = v[..., 0]
+            v = Ad @ v
+            v[..., 0] += forcing[:, k]
+        return np.einsum("wkn,won->wko", states, L0)
+
+    def _S0(self, thetas):
+        s0 = self.problem.excitation.S0
+        if isinstance(s0, str):
+            return np.array([self.cond.theta_dict(t)[s0] for t in thetas])
+        return np.full(len(thetas), float(s0))
+
+    def __call__(self, thetas: np.ndarray) -> np.ndarray:
+        err = self.predict(thetas) - self.data.measurement[None]
+        sse = np.sum(err**2, axis=1)                  # (W, N_o)
+        K = self.data.n
+        return -0.5 * K * np.sum(np.log(sse), axis=1)
+
+
+class Ambient(_Model):
+    """Innovations likelihood of the steady-state Kalman filter; excitation withheld."""
+
+    def __init__(self, problem: Problem, data: Data):
+        super().__init__(problem, data)
+        self.R = np.diag([problem.sensor(s).noise_std ** 2 for s in data.sensors])
+        if np.any(np.diag(self.R) <= 0):
+            raise ValueError("the ambient likelihood needs every sensor's noise_std > 0")
+
+    def __call__(self, thetas: np.ndarray) -> np.ndarray:
+        thetas = np.atleast_2d(thetas)
+        d, L0 = self.matrices(thetas)
+        W, n = thetas.shape[0], d.Ad.shape[-1]
+        No = L0.shape[-2]
+        z, u = self.data.measurement, self.data.command
+        K = len(z)
+        Sw = 2 * np.pi / self.problem.dt
+        stable = np.max(np.abs(np.linalg.eigvals(d.Ad)), axis=-1) < 1.0
+        Q = Sw * d.Bd @ np.swapaxes(d.Bd, -1, -2)
+        P = filter_riccati(d.Ad, L0, Q, self.R)
+        S = L0 @ P @ np.swapaxes(L0, -1, -2) + self.R
+        Sinv = np.linalg.inv(S)
+        logdet = np.linalg.slogdet(S)[1]
+        gains = d.Ad @ P @ np.swapaxes(L0, -1, -2) @ Sinv
+        out = np.where(stable & np.all(np.isfinite(P), axis=(-1, -2)), 0.0, -np.inf)
+        # innovations e[k] = z[k] - L0 x̂[k], x̂[k+1] = (A - K L0) x̂[k] + K z[k] + B_c u[k]
+        Af = d.Ad - gains @ L0
+        Bf = np.concatenate([gains, d.Bcd], axis=-1)
+        zhat = lti_response(Af, Bf, L0, np.vstack([z.T, u[None]]))
+        e = z[None] - zhat                                   # (W, K, No)
+        q = np.einsum("wko,wop,wkp->w", e, Sinv, e)
+        ll = -0.5 * (q + K * logdet + K * No * np.log(2 * np.pi))
+        return np.where(np.isfinite(out), ll, -np.inf)

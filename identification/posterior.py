@@ -1,0 +1,77 @@
+"""The posterior as an xarray dataset laid out like ArviZ's posterior / sample_stats
+groups: dims (chain, draw) for every parameter; saved atomically as netCDF groups."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import xarray as xr
+
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.problem import Problem
+from rbrc_cosim.records import open_dataset, provenance, save_dataset
+
+from .sampler import Chains
+
+
+def posterior_datasets(chains: Chains, problem: Problem, *, data_checksum: str, seed: int,
+                       likelihood: str, source: str) -> tuple[xr.Dataset, xr.Dataset]:
+    coords = {"chain": np.arange(chains.theta.shape[0]), "draw": np.arange(chains.theta.shape[1])}
+    prior_spec = {n: problem.parameters[n].prior.model_dump(exclude_none=True)
+                  | {"nominal": problem.parameters[n].nominal} for n in chains.names}
+    attrs = provenance(kind="posterior", problem=problem.name, likelihood=likelihood,
+                       data=source, data_sha256=data_checksum, seed=int(seed),
+                       prior=prior_spec, burn_in=int(chains.burn), steps=int(chains.steps),
+                       tau=dict(zip(chains.names, chains.tau.tolist())),
+                       map=dict(zip(chains.names, chains.map_theta.tolist())),
+                       warnings=chains.warnings)
+    post = xr.Dataset({n: (("chain", "draw"), chains.theta[..., i],
+                           {"long_name": f"posterior draws of {n}"})
+                       for i, n in enumerate(chains.names)}, coords=coords, attrs=attrs)
+    stats = xr.Dataset({
+        "lp": (("chain", "draw"), chains.log_prob, {"long_name": "log posterior (standard coordinates)"}),
+        "accepted": (("chain", "draw"), chains.accepted, {"long_name": "1 where the move was accepted"}),
+        "acceptance_fraction": (("chain",), chains.acceptance_fraction),
+    }, coords=coords, attrs=attrs)
+    return post, stats
+
+
+def save_posterior(path, post: xr.Dataset, stats: xr.Dataset):
+    save_dataset(post, path, group="posterior")
+    save_dataset(stats, path, group="sample_stats", mode="a")
+
+
+def load_posterior(path, problem: Problem | None = None) -> xr.Dataset:
+    post = open_dataset(path, group="posterior")
+    if post.attrs.get("kind") != "posterior":
+        raise ProblemError(f"'{path}' is not a posterior record")
+    if problem is not None and post.attrs.get("problem") != problem.name:
+        raise ProblemError(f"'{path}' is a posterior for problem '{post.attrs.get('problem')}', "
+                           f"not '{problem.name}'")
+    return post
+
+
+def summary(post: xr.Dataset) -> dict:
+    """mean, sd, 2.5 % and 97.5 % quantiles, τ and effective sample size per parameter."""
+    tau = json.loads(post.attrs.get("tau", "{}"))
+    out = {}
+    for n in post.data_vars:
+        x = post[n].values
+        t = tau.get(n, np.nan)
+        out[n] = {"mean": float(x.mean()), "sd": float(x.std(ddof=1)),
+                  "q025": float(np.quantile(x, 0.025)), "q975": float(np.quantile(x, 0.975)),
+                  "tau": float(t), "ess": float(x.size / t) if t and np.isfinite(t) else float("nan")}
+    return out
+
+
+def draws(post: xr.Dataset, names: list[str], n: int | None = None) -> np.ndarray:
+    """Thinned draws (n, N_θ), evenly spaced over the flattened chains."""
+    missing = [k for k in names if k not in post]
+    if missing:
+        raise ProblemError(f"the posterior has no draws of {missing}")
+    flat = np.stack([post[k].values.ravel() for k in names], axis=1)
+    if n is None or n >= len(flat):
+        return flat
+    idx = np.linspace(0, len(flat) - 1, n).round().astype(int)
+    return flat[idx]

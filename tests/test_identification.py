@@ -1,0 +1,161 @@
+"""Bayesian updating from co-simulated records (identification/)."""
+import numpy as np
+import pytest
+import xarray as xr
+from click.testing import CliRunner
+
+from identification import identify, summary
+from identification.data import load_data
+from identification.likelihood import Ambient, MeasuredExcitation, filter_riccati
+from identification.posterior import load_posterior, save_posterior
+from rbrc_cosim.cli import cli
+from rbrc_cosim.cosim.run import simulate
+from rbrc_cosim.records import open_dataset, save_dataset
+
+from .conftest import paper_gains
+
+STIFFNESS = ["k_1", "k_2", "k_3", "k_4"]
+DAMPING = ["c_1", "c_2", "c_3", "c_4"]
+
+
+@pytest.fixture(scope="module")
+def record(four_storey, tmp_path_factory):
+    """20 s of white-noise shaking of the actual structure with C3 running (FMUs)."""
+    ds = simulate(four_storey, "C3", paper_gains(four_storey, "C3"), "white", duration=20.0,
+                  seed=0)
+    return save_dataset(ds, tmp_path_factory.mktemp("id") / "run.nc")
+
+
+@pytest.fixture(scope="module")
+def posterior(four_storey, record):
+    post, stats, chains = identify(four_storey, record, walkers=32, steps=1500, burn=400, seed=0)
+    return post, stats, chains
+
+
+def test_stiffnesses_recovered_from_measured_excitation(four_storey, posterior):
+    """Each 95 % interval misses its true value with probability 5 %; this record's
+    intervals are checked, not tuned."""
+    post, _, chains = posterior
+    s = summary(post)
+    for k in STIFFNESS:
+        actual = four_storey.parameters[k].actual
+        assert s[k]["q025"] <= actual <= s[k]["q975"], (k, s[k], actual)
+        assert s[k]["mean"] == pytest.approx(actual, rel=0.02)
+    # the dampings are resolved too: 20 s is about 40 cycles of the first mode
+    for k in DAMPING:
+        actual = four_storey.parameters[k].actual
+        assert s[k]["q025"] <= actual <= s[k]["q975"], (k, s[k], actual)
+    assert 0.15 < chains.acceptance_fraction.mean() < 0.7
+
+
+def test_prediction_by_fft_equals_recursion(four_storey, record):
+    data = load_data(record, four_storey)
+    lik = MeasuredExcitation(four_storey, data)
+    th = np.array([[four_storey.parameters[n].actual for n in four_storey.uncertain]] * 2)
+    th[1] *= 1.02
+    a, b = lik.predict(th), lik.predict_by_recursion(th)
+    assert np.abs(a - b).max() < 1e-10 * np.abs(b).max()
+    # at the actual θ the residual is the sensors' noise (0.1 mm)
+    np.testing.assert_allclose((a[0] - data.measurement).std(0), 1e-4, rtol=0.05)
+
+
+def test_doubling_riccati_against_scipy(four_storey, record):
+    from scipy.linalg import solve_discrete_are
+    lik = Ambient(four_storey, load_data(record, four_storey))
+    th = np.array([[four_storey.parameters[n].nominal for n in four_storey.uncertain]])
+    d, L0 = lik.matrices(th)
+    Q = 2 * np.pi / four_storey.dt * d.Bd @ np.swapaxes(d.Bd, -1, -2)
+    P = filter_riccati(d.Ad, L0, Q, lik.R)[0]
+    ref = solve_discrete_are(d.Ad[0].T, L0[0].T, Q[0] + 1e-14 * np.eye(10), lik.R)
+    np.testing.assert_allclose(P, ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
+
+
+def test_ambient_likelihood_recovers_stiffnesses_without_the_excitation(four_storey, record, tmp_path):
+    ds = open_dataset(record).drop_vars("ground_acceleration")
+    path = save_dataset(ds, tmp_path / "ambient.nc")
+    post, _, _ = identify(four_storey, path, likelihood="ambient", walkers=16, steps=500,
+                          burn=150, seed=1)
+    s = summary(post)
+    for k in STIFFNESS:
+        actual = four_storey.parameters[k].actual
+        assert s[k]["mean"] == pytest.approx(actual, rel=0.02), (k, s[k])
+        assert s[k]["q025"] <= actual <= s[k]["q975"], (k, s[k], actual)
+    with pytest.raises(Exception, match="ground_acceleration"):
+        identify(four_storey, path, likelihood="measured", walkers=16, steps=20)
+
+
+def test_same_seed_same_posterior_and_resume_equals_uninterrupted(four_storey, record, tmp_path):
+    a, _, _ = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5)
+    b, _, _ = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5)
+    for k in a.data_vars:
+        np.testing.assert_array_equal(a[k].values, b[k].values)
+    ck = tmp_path / "chain.h5"
+    identify(four_storey, record, walkers=16, steps=25, burn=10, seed=5, checkpoint=ck)  # "interrupted"
+    c, _, _ = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5, checkpoint=ck)
+    for k in a.data_vars:
+        np.testing.assert_array_equal(a[k].values, c[k].values)
+
+
+def test_posterior_layout_and_round_trip(four_storey, posterior, tmp_path):
+    post, stats, _ = posterior
+    assert post["k_1"].dims == ("chain", "draw")
+    assert post.sizes["chain"] == 32
+    assert {"lp", "accepted"} <= set(stats.data_vars)
+    for a in ("prior", "data_sha256", "seed"):
+        assert a in post.attrs
+    path = tmp_path / "post.nc"
+    save_posterior(path, post, stats)
+    back = load_posterior(path, four_storey)
+    xr.testing.assert_identical(back, post)
+    assert "lp" in open_dataset(path, group="sample_stats")
+
+
+def cli_run(*args):
+    r = CliRunner().invoke(cli, list(args))
+    return r.exit_code, r.output
+
+
+def _edited(record, tmp_path, edit):
+    ds = open_dataset(record)
+    ds = edit(ds)
+    return str(save_dataset(ds, tmp_path / "bad.nc"))
+
+
+def _with_nan(ds):
+    ds = ds.copy(deep=True)
+    ds["measurement"][2, 100, 1] = np.nan
+    return ds
+
+
+def _other_problem(ds):
+    ds = ds.copy()
+    ds.attrs["problem"] = "amd-benchmark"
+    return ds
+
+
+@pytest.mark.parametrize("edit,words", [
+    (_with_nan, ["measurement", "NaN", "t = 1"]),
+    (lambda ds: ds.isel(time=slice(0, 50)), ["50 samples", "at least"]),
+    (lambda ds: ds.drop_vars("command"), ["lacks", "command"]),
+    (_other_problem, ["amd-benchmark", "four-storey"]),
+])
+def test_bad_data(record, tmp_path, edit, words):
+    path = _edited(record, tmp_path, edit)
+    code, out = cli_run("identify", path, "--problem", "four-storey", "--steps", "20",
+                        "--walkers", "16", "--out", str(tmp_path / "p.nc"))
+    assert code == 2, out
+    for w in words:
+        assert w in out, out
+
+
+def test_identify_and_redesign_cli(record, tmp_path):
+    post = tmp_path / "post.nc"
+    code, out = cli_run("identify", str(record), "--problem", "four-storey", "--walkers", "16",
+                        "--steps", "80", "--out", str(post), "--json")
+    assert code == 0, out
+    code, out = cli_run("redesign", "four-storey", "--posterior", str(post), "-c", "C2",
+                        "--draws", "20", "--out", str(tmp_path / "d.nc"), "--json")
+    assert code == 0, out
+    import json
+    d = json.loads(out)
+    assert d["draws"] == 20 and 0 < d["pf_robust"] < 1 and len(d["gains"][0]) == 1
