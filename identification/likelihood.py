@@ -22,13 +22,18 @@ from rbrc_cosim.problem import Problem, WhiteNoise
 from .data import Data
 
 
-def lti_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+def lti_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, inputs: np.ndarray,
+                 chunk: int = 1) -> np.ndarray:
     """y[k] = C x[k] of x[k+1] = A x[k] + B u[k], x[0] = 0, for a batch of systems.
 
     A (W, n, n), B (W, n, N_i), C (W, N_o, n), inputs (N_i, K); returns (W, K, N_o). The
     Markov parameters C A^m B come from repeated squaring (⌈log₂K⌉ batched products), the
     convolution with the inputs from an FFT: O(K log K) per channel, no loop over time.
+    The batch is processed ``chunk`` systems at a time: larger blocks leave the cache.
     """
+    if A.shape[0] > chunk:
+        return np.concatenate([lti_response(A[i:i + chunk], B[i:i + chunk], C[i:i + chunk],
+                                            inputs, chunk) for i in range(0, A.shape[0], chunk)])
     W, n, ni = B.shape
     K = inputs.shape[1]
     H = B.copy()                                  # [A^0 B, ..., A^(m-1) B] along the last axis
@@ -38,12 +43,13 @@ def lti_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, inputs: np.ndarray
         H = np.concatenate([H, P @ H], axis=-1)
         P = P @ P
         m *= 2
-    H = H[..., :K * ni].reshape(W, n, K, ni)      # column block m is A^m B
-    g = np.einsum("won,wnki->woik", C, H)         # Markov parameters (W, N_o, N_i, K)
+    H = H[..., :K * ni]                           # column block m is A^m B
+    no = C.shape[-2]
+    g = (C @ H).reshape(W, no, K, ni).transpose(0, 1, 3, 2)   # Markov parameters (W, N_o, N_i, K)
     L = sp_fft.next_fast_len(2 * K - 1, real=True)
     Gf = sp_fft.rfft(g, n=L, axis=-1)
     Uf = sp_fft.rfft(inputs, n=L, axis=-1)        # (N_i, L/2+1)
-    Yf = np.einsum("woif,if->wof", Gf, Uf)
+    Yf = (Gf * Uf).sum(axis=2)
     y = sp_fft.irfft(Yf, n=L, axis=-1)[..., :K]   # y[k] = Σ_m g[m] u[k-m]
     out = np.zeros((W, K, y.shape[1]))
     out[:, 1:] = y[..., :-1].transpose(0, 2, 1)   # x[k] depends on u up to k-1

@@ -1,0 +1,70 @@
+"""Identification speed: likelihood evaluations per second vectorised over 32 walkers and
+one at a time (and by stepping the recursion, the obvious baseline), in the same run; then
+the wall time of `rbrc identify` on the demo's data with 32 walkers × 2000 steps, and of
+`rbrc demo --quick` and `rbrc demo`.
+
+Targets: identification < 60 s; demo --quick < 60 s; demo < 5 min.
+"""
+
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from identification.data import load_data
+from identification.likelihood import Ambient, MeasuredExcitation
+from rbrc_cosim import load_problem
+from rbrc_cosim.cosim.run import simulate
+from rbrc_cosim.design import design
+from rbrc_cosim.records import save_dataset
+
+
+def rate(f, thetas, repeat):
+    t = time.perf_counter()
+    for _ in range(repeat):
+        f(thetas)
+    return repeat * len(thetas) / (time.perf_counter() - t)
+
+
+def main():
+    problem = load_problem("four-storey")
+    tmp = Path(tempfile.mkdtemp(prefix="rbrc-bench-"))
+    gains = design(problem, "C3").gains
+    run = save_dataset(simulate(problem, "C3", gains, "white", duration=20.0, seed=0),
+                       tmp / "run.nc")
+    data = load_data(run, problem)
+    rng = np.random.default_rng(0)
+    actual = np.array([problem.parameters[n].actual for n in problem.uncertain])
+    thetas = actual * (1 + 0.01 * rng.standard_normal((32, len(actual))))
+    print(f"likelihood evaluations per second, {data.n} samples × 4 sensors:")
+    for name, lik in (("measured", MeasuredExcitation(problem, data)),
+                      ("ambient", Ambient(problem, data))):
+        vec = rate(lik, thetas, 5)
+        one = rate(lambda th: [lik(t[None]) for t in th], thetas, 2)
+        print(f"  {name:9s} vectorised over 32 walkers: {vec:8.0f}/s   one at a time: "
+              f"{one:8.0f}/s   ratio {vec / one:4.1f}×")
+        if name == "measured":
+            rec = rate(lambda th: [lik.predict_by_recursion(t[None]) for t in th], thetas[:8], 1)
+            print(f"  {'':9s} baseline, stepping eq. (10) one θ at a time: {rec:8.0f}/s   "
+                  f"(vectorised FFT route {vec / rec:4.0f}× faster)")
+
+    def wall(cmd):
+        t = time.perf_counter()
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+        return time.perf_counter() - t
+
+    rbrc = [sys.executable, "-m", "rbrc_cosim.cli"]
+    t_id = wall(rbrc + ["identify", str(run), "--problem", "four-storey", "--walkers", "32",
+                        "--steps", "2000", "--out", str(tmp / "post.nc"), "--json"])
+    print(f"rbrc identify, 32 walkers × 2000 steps: {t_id:6.1f} s   (target < 60 s)")
+    t_q = wall(rbrc + ["demo", "--quick", "--out", str(tmp / "q"), "--json"])
+    print(f"rbrc demo --quick:                      {t_q:6.1f} s   (target < 60 s)")
+    t_f = wall(rbrc + ["demo", "--out", str(tmp / "f"), "--json"])
+    print(f"rbrc demo:                              {t_f:6.1f} s   (target < 300 s)")
+
+
+if __name__ == "__main__":
+    main()
