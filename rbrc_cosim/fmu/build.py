@@ -29,7 +29,14 @@ class BuildError(ProblemError):
 
 
 def sources_dir() -> Path:
-    return Path(str(resources.files("rbrc_cosim.fmu_sources")))
+    """The C sources: installed as ``rbrc_cosim.fmu_sources``, or ``fmus/`` of a checkout."""
+    try:
+        return Path(str(resources.files("rbrc_cosim.fmu_sources")))
+    except ModuleNotFoundError:
+        here = Path(__file__).resolve().parents[2] / "fmus"
+        if (here / CORE).is_file():
+            return here
+        raise BuildError("the FMU C sources are missing from this installation") from None
 
 
 def fmi_headers() -> Path:
