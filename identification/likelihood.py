@@ -159,7 +159,6 @@ class Ambient(_Model):
     def __call__(self, thetas: np.ndarray) -> np.ndarray:
         thetas = np.atleast_2d(thetas)
         d, L0 = self.matrices(thetas)
-        W, n = thetas.shape[0], d.Ad.shape[-1]
         No = L0.shape[-2]
         z, u = self.data.measurement, self.data.command
         K = len(z)

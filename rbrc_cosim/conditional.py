@@ -206,7 +206,7 @@ def _gain_gradient(layout: Layout, cl: ClosedLoop, Sigma, Lam, LPS, d_var, d_rat
     dr = 2.0 * cl.PBc[:, None] * (arS @ dKU.T + (cl.br * Sn) @ dKn.T)
     if cl.diff.any():
         d = cl.diff
-        ad, bd, Dd, aSd, bSd = a[d], b[d], D[d, None], aS[d], bS[d]
+        ad, Dd, aSd, bSd = a[d], D[d, None], aS[d], bS[d]
         aB = (ad @ Bce)                                              # (nd, 1)
         dlag = (Dd * ((aSd @ cl.Phi.T) @ dKU.T)                      # da Φ Σ aᵀ
                 + aB * (aSd @ dKU.T)                                 # a dΦ Σ aᵀ

@@ -6,8 +6,7 @@ netCDF attributes cannot hold bool, dict or None: such values are stored as JSON
 from __future__ import annotations
 
 import json
-import os
-import tempfile
+import shutil
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -15,6 +14,7 @@ import numpy as np
 import xarray as xr
 
 from . import __version__
+from .atomic import atomic_path
 from .errors import ProblemError
 
 ENGINE = "h5netcdf"
@@ -24,18 +24,10 @@ def save_dataset(ds: xr.Dataset, path: str | Path, group: str | None = None,
                  mode: str = "w") -> Path:
     """Write ``ds`` to ``path`` atomically: to a temporary file beside it, then rename."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         if mode == "a" and path.exists():
-            with open(path, "rb") as src, open(tmp, "wb") as dst:
-                dst.write(src.read())
+            shutil.copyfile(path, tmp)
         ds.to_netcdf(tmp, engine=ENGINE, group=group, mode=mode if mode == "a" else "w")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 

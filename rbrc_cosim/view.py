@@ -4,15 +4,14 @@ sample by sample."""
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from .atomic import atomic_path
 from .errors import ProblemError
 
 COLORS = {"uncontrolled": [160, 160, 160], "passive": [80, 140, 220], "controlled": [220, 60, 40]}
@@ -50,9 +49,7 @@ def write_rrd(path: str | Path, run: xr.Dataset, quantities: list[str],
                       [f"$origin/{c}" for c in shown]))
     if chains is not None:
         views.append(("posterior chains", "/chains", ["$origin/**"]))
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         rec.save(tmp, default_blueprint=_blueprint(views))
         t = run["time"].values
         _series(rec, "/ground_acceleration", t, run["ground_acceleration"].values,
@@ -70,10 +67,6 @@ def write_rrd(path: str | Path, run: xr.Dataset, quantities: list[str],
                     rec.send_columns(p, indexes=[rr.TimeColumn("draw", sequence=draws)],
                                      columns=rr.Scalars.columns(scalars=x[ci]))
         rec.disconnect()
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 

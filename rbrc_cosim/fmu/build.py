@@ -16,6 +16,7 @@ from importlib import resources
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from ..atomic import atomic_path
 from ..errors import ProblemError
 from .specs import FmuSpec
 
@@ -159,14 +160,8 @@ def build_fmu(spec: FmuSpec, out_dir: str | Path | None = None, use_cache: bool 
             f"sources/{spec.source}": (tmp / spec.source).read_bytes(),
             "sources/config.h": (tmp / "config.h").read_bytes(),
         }
-        fd, part = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=out_dir)
-        os.close(fd)
-        try:
+        with atomic_path(target) as part:
             _deterministic_zip(Path(part), files)
-            os.replace(part, target)
-        finally:
-            if os.path.exists(part):
-                os.unlink(part)
     return target
 
 
