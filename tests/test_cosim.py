@@ -34,6 +34,29 @@ def hydraulic_problem():
     return parse_problem(text[:start] + HYDRAULIC + "\n" + text[end:], "four-storey-hydraulic")
 
 
+FILTERED_SENSOR = """
+[[sensors]]
+name = "a_4"
+kind = "acceleration"
+floor = 4
+noise_std = 1.0e-3
+cutoff = 62.83
+
+[controllers.CA]
+sensors = ["a_4"]
+lags = [1]
+paper_gains = [-0.05]
+"""
+
+
+def filtered_problem():
+    """Hydraulic actuator and a low-pass filtered roof accelerometer (eq. 4, H_i)."""
+    text = builtin_text("four-storey")
+    start, end = text.index("[actuator]"), text.index("[excitation]")
+    text = text[:start] + HYDRAULIC + "\n" + text[end:] + FILTERED_SENSOR
+    return parse_problem(text, "four-storey-filtered")
+
+
 def with_cosim(problem, **kw):
     return problem.model_copy(update={"cosim": problem.cosim.model_copy(update=kw)})
 
@@ -73,11 +96,13 @@ def rel_rms(a, b):
 
 @pytest.mark.parametrize("case,problem_kind,delay", [
     ("uncontrolled", "ideal", 0.0), ("controlled", "ideal", 0.0),
-    ("controlled", "ideal", 1.3), ("controlled", "hydraulic", 0.0)])
+    ("controlled", "ideal", 1.3), ("controlled", "hydraulic", 0.0),
+    ("controlled", "filtered", 0.0)])
 def test_fmus_against_exact_discretisation(four_storey, case, problem_kind, delay):
-    problem = four_storey if problem_kind == "ideal" else hydraulic_problem()
+    problem = {"ideal": four_storey, "hydraulic": hydraulic_problem(),
+               "filtered": filtered_problem()}[problem_kind]
     problem = with_cosim(problem, delay=delay)
-    controller = "C3" if delay == 0 else "C4"
+    controller = "CA" if problem_kind == "filtered" else ("C3" if delay == 0 else "C4")
     theta = parameter_values(problem, "actual")
     layout = Layout.from_controller(problem.controller(controller))
     gains = paper_gains(problem, controller)

@@ -112,14 +112,20 @@ def plant_for(problem: Problem, theta: dict, case: str, fmus: dict | None = None
     return plant
 
 
-def default_substeps(plant: Plant, dt: float) -> int:
-    """Communication steps per Δt: 1 for a static actuator (exact); otherwise enough that a
-    step is at most 1/20 of the actuator's time constant 1/|A_f| (eq. 7), at least 10."""
-    if not plant.hydraulic:
-        return 1
-    p = plant.actuator_params
-    tau = p["V"] / (2.0 * p["beta"] * p["k_a"]) if p["k_a"] > 0 else math.inf
-    return int(max(10, math.ceil(20.0 * dt / tau))) if math.isfinite(tau) else 10
+def default_substeps(plant: Plant, dt: float, problem: Problem | None = None) -> int:
+    """Communication steps per Δt: 1 for a static actuator and no sensor filters (exact);
+    with a hydraulic actuator, enough that a step is at most 1/20 of its time constant
+    1/|A_f| (eq. 7), at least 10; with sensor filters, at least 20 per filter period."""
+    n = 1
+    if plant.hydraulic:
+        p = plant.actuator_params
+        tau = p["V"] / (2.0 * p["beta"] * p["k_a"]) if p["k_a"] > 0 else math.inf
+        n = int(max(10, math.ceil(20.0 * dt / tau))) if math.isfinite(tau) else 10
+    if problem is not None:
+        for s in problem.sensors:
+            if s.cutoff is not None:
+                n = max(n, math.ceil(20.0 * dt * s.cutoff / (2 * math.pi)))
+    return n
 
 
 @dataclass
@@ -142,13 +148,18 @@ def _quantiser(bits, rng_):
 
 
 def sensor_output(problem: Problem, name: str, n: int) -> str:
+    """The structure FMU output a sensor reads (before its filter, if it has one)."""
     s = problem.sensor(name)
-    if s.cutoff is not None:
-        raise ProblemError(f"sensor '{name}' has a low-pass filter (`cutoff`); filtered sensors "
-                           "are not supported by the co-simulation yet")
     dof = "amd" if s.floor == n + 1 else str(s.floor)
     prefix = {"displacement": "x", "velocity": "v", "acceleration": "a"}[s.kind]
     return f"amd_{prefix}" if dof == "amd" else f"{prefix}_{dof}"
+
+
+def filter_parameters(cutoff: float) -> dict:
+    """H_i(s) = ω0² / (s² + √2 ω0 s + ω0²) as a LinearStateSpace_2x1x1 FMU (eq. 4)."""
+    w = cutoff
+    return {"A[1,1]": 0.0, "A[1,2]": 1.0, "A[2,1]": -w * w, "A[2,2]": -math.sqrt(2.0) * w,
+            "B[1,1]": 0.0, "B[2,1]": w * w, "C[1,1]": 1.0, "C[1,2]": 0.0, "D[1,1]": 0.0}
 
 
 @dataclass
@@ -159,6 +170,7 @@ class CaseRun:
     output_names: list[str]
     command: np.ndarray
     force: np.ndarray
+    filtered: dict = field(default_factory=dict)   # sensor name -> filter output (steps,)
     diverged: bool = False
     steps_done: int = 0
     message: str = ""
@@ -171,90 +183,110 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
     opts = problem.cosim
     dt = problem.dt
     K = len(ag)
-    sspec = shear_building_spec(plant.n_storeys, plant.has_amd)
-    su = unpack(plant.structure, sspec)
-    S = Slave(su, "structure", plant.structure_params)
-    A = None
+    n = plant.n_storeys
+    sspec = shear_building_spec(n, plant.has_amd)
+    S = Slave(unpack(plant.structure, sspec), "structure", plant.structure_params)
+    slaves = [S]
     try:
         out_names = [v.name for v in sspec.outputs]
         y_port = S.port(out_names)
         rec = np.zeros((K, len(out_names)))
+        scratch = np.zeros(len(out_names))
         cmd = np.zeros(K)
         force = np.zeros(K)
         row_bytes = rec.strides[0]
         base = rec.ctypes.data
+        A = None
         if plant.has_amd:
             s_in = S.port(["ag", "fc"])
             au = unpack(plant.actuator, hydraulic_actuator_spec() if plant.hydraulic
                         else linear_state_space_spec(1, 1, 1))
             A = Slave(au, "actuator", plant.actuator_params)
+            slaves.append(A)
             a_in = A.port(["u", "xdot_a"] if plant.hydraulic else ["u_1"])
             a_out = A.port(["fc"] if plant.hydraulic else ["y_1"])
-            sv_port = S.port(["stroke_velocity"])
             i_sv = out_names.index("stroke_velocity")
         else:
             s_in = S.port(["ag"])
-        n_sub = substeps or opts.substeps or default_substeps(plant, dt)
+        # sensor filters: one LinearStateSpace FMU each, fed the structure's output
+        fspec = linear_state_space_spec(2, 1, 1)
+        filters = []           # (sensor, source index, slave, in port, out port)
+        for sen in problem.sensors:
+            src = sensor_output(problem, sen.name, n)
+            if sen.cutoff is None or src not in out_names:
+                continue
+            fpath = build_fmu(fspec)
+            F = Slave(unpack(fpath, fspec), f"filter-{sen.name}", filter_parameters(sen.cutoff))
+            slaves.append(F)
+            plant.sha256[fspec.model_name] = sha256(fpath)
+            filters.append((sen.name, out_names.index(src), F, F.port(["u_1"]), F.port(["y_1"])))
+        filt = np.zeros((K, len(filters)))
+        n_sub = substeps or opts.substeps or default_substeps(plant, dt, problem)
         d_whole = int(math.floor(opts.delay + 1e-12))
         frac = opts.delay - d_whole
         segments = ([(frac * dt, 1), ((1.0 - frac) * dt, 0)] if frac > 1e-12 else [(dt, 0)])
-        # controller state
+        # controller: where each of its sensors is read (structure row or filter output)
         if controller is not None and controller.G.size:
-            idx = [out_names.index(sensor_output(problem, s, plant.n_storeys))
-                   for s in controller.sensors]
+            fidx = {f[0]: j for j, f in enumerate(filters)}
+            read = [(True, fidx[s]) if s in fidx else
+                    (False, out_names.index(sensor_output(problem, s, n)))
+                    for s in controller.sensors]
             G = controller.G
             n_p = G.shape[0] - 1
             z_noise = np.stack([noise[s] for s in controller.sensors], 1)
             zq = _quantiser(opts.measurement_bits, opts.measurement_range)
         else:
-            idx, G, n_p = [], np.zeros((1, 0)), 0
+            read, G, n_p = [], np.zeros((1, 0)), 0
+        n_o = len(read)
         uq = _quantiser(opts.command_bits, opts.command_range)
         ulim = opts.command_limit
-        hist = [[0.0] * len(idx) for _ in range(n_p + 1)]
+        hist = [[0.0] * n_o for _ in range(n_p + 1)]
         applied = [0.0] * (d_whole + 2)     # commands waiting out the delay
         limit = opts.divergence_limit
-        s_vals, a_in_vals = s_in.values, (a_in.values if A is not None else None)
+        s_vals = s_in.values
+        a_vals = a_in.values if A is not None else None
+        do_s = S.f.do_step
         t = 0.0
-        k = 0
         for k in range(K):
-            addr = base + k * row_bytes
-            S.get(y_port, addr)
+            S.get(y_port, base + k * row_bytes)
             row = rec[k]
-            # measurement and command
-            if idx:
-                z = [row[i] + z_noise[k, j] for j, i in enumerate(idx)]
+            frow = filt[k]
+            for j, (_, _, F, _, fo) in enumerate(filters):
+                F.get(fo)
+                frow[j] = fo.values[0]
+            # measurement and command (eq. 12)
+            u = 0.0
+            if n_o:
+                z = [(frow[i] if f else row[i]) + z_noise[k, j] for j, (f, i) in enumerate(read)]
                 if zq is not None:
                     z = [zq(x) for x in z]
                 hist.pop()
                 hist.insert(0, z)
-                u = 0.0
                 for p in range(n_p + 1):
                     gp, zp = G[p], hist[p]
-                    for j in range(len(idx)):
+                    for j in range(n_o):
                         u += gp[j] * zp[j]
                 if ulim is not None:
                     u = min(max(u, -ulim), ulim)
                 if uq is not None:
                     u = uq(u)
-            else:
-                u = 0.0
             cmd[k] = u
             applied.pop()
             applied.insert(0, u)
             s_vals[0] = ag[k]
+            now = row                        # structure outputs at the substep's start
             first = True
             for h_seg, lag in segments:
                 u_now = applied[d_whole + lag]
                 h = h_seg / n_sub
                 for _ in range(n_sub):
+                    if not first and (plant.hydraulic or filters):
+                        S.get(y_port, scratch.ctypes.data)
+                        now = scratch
                     if A is not None:
-                        a_in_vals[0] = u_now
+                        a_vals[0] = u_now
                         if plant.hydraulic:
-                            if not first:
-                                S.get(sv_port)
-                                a_in_vals[1] = sv_port.values[0]
-                            else:
-                                a_in_vals[1] = row[i_sv]
+                            a_vals[1] = now[i_sv]
                         A.set(a_in)
                         A.get(a_out)
                         f0 = a_out.values[0]
@@ -269,8 +301,13 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
                             s_vals[1] = 0.5 * (f0 + a_out.values[0])
                         else:
                             s_vals[1] = f0
+                    for _, src, F, fi, _ in filters:
+                        fi.values[0] = now[src]
+                        F.set(fi)
+                        if F.f.do_step(F.component, t, h, 1):
+                            raise RuntimeError("fmi2DoStep failed in a sensor filter FMU")
                     S.set(s_in)
-                    if S.f.do_step(S.component, t, h, 1):
+                    if do_s(S.component, t, h, 1):
                         raise RuntimeError("fmi2DoStep failed in the structure FMU")
                     if A is not None and not plant.hydraulic and A.f.do_step(A.component, t, h, 1):
                         raise RuntimeError("fmi2DoStep failed in the actuator FMU")
@@ -278,15 +315,16 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
                     first = False
             if (k & 255) == 255 or k == K - 1:
                 blk = rec[max(0, k - 255):k + 1]
-                if not np.all(np.isfinite(blk)) or np.abs(blk[:, :plant.n_storeys]).max() > limit:
+                if not np.all(np.isfinite(blk)) or np.abs(blk[:, :n]).max() > limit:
                     raise Diverged(k, f"the response diverged at t = {k * dt:.3f} s "
                                       f"(|displacement| > {limit:g} m or not finite): the "
                                       "closed loop is unstable")
-        return CaseRun(rec, out_names, cmd, force, False, K)
+        return CaseRun(rec, out_names, cmd, force,
+                       {f[0]: filt[:, j] for j, f in enumerate(filters)}, False, K)
     except Diverged as e:
-        n = e.step + 1
-        return CaseRun(rec[:n], out_names, cmd[:n], force[:n], True, n, str(e))
+        m = e.step + 1
+        return CaseRun(rec[:m], out_names, cmd[:m], force[:m],
+                       {f[0]: filt[:m, j] for j, f in enumerate(filters)}, True, m, str(e))
     finally:
-        S.free()
-        if A is not None:
-            A.free()
+        for sl in slaves:
+            sl.free()

@@ -89,7 +89,9 @@ def run_dataset(problem: Problem, controller: str, gains, theta: dict, structure
             acc[ci, :m, i] = col[f"a_{i + 1}"]
         for j, s in enumerate(sensors):
             out = sensor_output(problem, s, n)
-            if out in col:
+            if s in r.filtered:
+                meas[ci, :m, j] = r.filtered[s] + noise[s][:m]
+            elif out in col:
                 meas[ci, :m, j] = col[out] + noise[s][:m]
         if plant.has_amd:
             cmd[ci, :m] = r.command
