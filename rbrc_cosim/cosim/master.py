@@ -191,7 +191,7 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
         out_names = [v.name for v in sspec.outputs]
         y_port = S.port(out_names)
         rec = np.zeros((K, len(out_names)))
-        scratch = np.zeros(len(out_names))
+        ends = (np.zeros(len(out_names)), np.zeros(len(out_names)))
         cmd = np.zeros(K)
         force = np.zeros(K)
         row_bytes = rec.strides[0]
@@ -222,6 +222,9 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
             filters.append((sen.name, out_names.index(src), F, F.port(["u_1"]), F.port(["y_1"])))
         filt = np.zeros((K, len(filters)))
         n_sub = substeps or opts.substeps or default_substeps(plant, dt, problem)
+        # the structure's outputs at every communication point: the actuator needs its
+        # velocity, the filters their input
+        read_ends = bool(filters) or plant.hydraulic
         d_whole = int(math.floor(opts.delay + 1e-12))
         frac = opts.delay - d_whole
         segments = ([(frac * dt, 1), ((1.0 - frac) * dt, 0)] if frac > 1e-12 else [(dt, 0)])
@@ -280,9 +283,6 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
                 u_now = applied[d_whole + lag]
                 h = h_seg / n_sub
                 for _ in range(n_sub):
-                    if not first and (plant.hydraulic or filters):
-                        S.get(y_port, scratch.ctypes.data)
-                        now = scratch
                     if A is not None:
                         a_vals[0] = u_now
                         if plant.hydraulic:
@@ -301,16 +301,21 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
                             s_vals[1] = 0.5 * (f0 + a_out.values[0])
                         else:
                             s_vals[1] = f0
-                    for _, src, F, fi, _ in filters:
-                        fi.values[0] = now[src]
-                        F.set(fi)
-                        if F.f.do_step(F.component, t, h, 1):
-                            raise RuntimeError("fmi2DoStep failed in a sensor filter FMU")
                     S.set(s_in)
                     if do_s(S.component, t, h, 1):
                         raise RuntimeError("fmi2DoStep failed in the structure FMU")
                     if A is not None and not plant.hydraulic and A.f.do_step(A.component, t, h, 1):
                         raise RuntimeError("fmi2DoStep failed in the actuator FMU")
+                    if read_ends:
+                        end = ends[0] if now is not ends[0] else ends[1]
+                        S.get(y_port, end.ctypes.data)
+                        # filters see the mean of their input over the step (trapezoid)
+                        for _, src, F, fi, _ in filters:
+                            fi.values[0] = 0.5 * (now[src] + end[src])
+                            F.set(fi)
+                            if F.f.do_step(F.component, t, h, 1):
+                                raise RuntimeError("fmi2DoStep failed in a sensor filter FMU")
+                        now = end
                     t += h
                     first = False
             if (k & 255) == 255 or k == K - 1:
