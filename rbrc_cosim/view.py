@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -70,12 +71,19 @@ def write_rrd(path: str | Path, run: xr.Dataset, quantities: list[str],
     return path
 
 
+def viewer_executable() -> str:
+    """The rerun viewer that rerun-sdk installs beside this Python, or the one on PATH."""
+    beside = Path(sys.executable).parent / "rerun"
+    exe = str(beside) if beside.is_file() else shutil.which("rerun")
+    if exe is None:
+        raise ProblemError("the rerun viewer executable is not installed (it comes with "
+                           "rerun-sdk: pip install rerun-sdk)")
+    return exe
+
+
 def open_viewer(path: str | Path) -> int:
     """Open ``path`` in the rerun viewer (a desktop window)."""
     path = Path(path)
     if not path.is_file():
         raise ProblemError(f"no such recording: '{path}'")
-    exe = shutil.which("rerun")
-    if exe is None:
-        raise ProblemError("the rerun viewer executable is not on PATH (it comes with rerun-sdk)")
-    return subprocess.call([exe, str(path)])
+    return subprocess.call([viewer_executable(), str(path)])

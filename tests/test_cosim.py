@@ -202,12 +202,36 @@ def test_rrd_holds_the_values_and_a_blueprint(tmp_path, run_ds, four_storey):
     assert "/drift_1/uncontrolled" in got and "/ground_acceleration" in got
 
 
-def test_viewer_screenshot_headless(tmp_path):
+def test_viewer_screenshot_headless(tmp_path, run_ds, four_storey):
+    """The real viewer, headless on Mesa's software Vulkan driver, renders the recording
+    with its blueprint; skipped where the driver is missing."""
     import glob
+    import struct
+    import sys
+    from pathlib import Path
     if not glob.glob("/usr/share/vulkan/icd.d/lvp_icd*.json"):
         pytest.skip("Mesa's software Vulkan driver (lavapipe) is not installed here; "
                     "apt install mesa-vulkan-drivers libvulkan1 to run the screenshot test")
-    pytest.skip("headless viewer screenshots are not wired up yet")
+    import rerun.experimental as rx
+    from rbrc_cosim.view import viewer_executable, write_rrd
+    rrd = write_rrd(tmp_path / "run.rrd", run_ds, [q.name for q in four_storey.quantities])
+    viewer = rx.ViewerClient.spawn(headless=True, port=9931, hide_welcome_screen=True,
+                                   executable_path=viewer_executable())
+    try:
+        viewer.open(str(rrd))
+        import time
+        time.sleep(2.0)
+        viewer.set_time("time", duration=20.0)
+        time.sleep(1.0)
+        png = tmp_path / "shot.png"
+        viewer.save_screenshot(str(png))
+    finally:
+        viewer.quit()
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    width, height = struct.unpack(">II", data[16:24])
+    assert (width, height) == (1920, 1080)
+    assert len(data) > 100_000, "the screenshot is nearly blank"
 
 
 def cli_run(*args):
