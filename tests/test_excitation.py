@@ -1,0 +1,54 @@
+"""Excitation samples: the designer's conventions and the shipped records."""
+import math
+
+import numpy as np
+import pytest
+
+from rbrc_cosim.cosim.excitation import ground_motion, parse_record, read_record
+from rbrc_cosim.models import G, parameter_values
+from rbrc_cosim.problem import builtin_text, parse_problem
+from rbrc_cosim.errors import ProblemError
+
+
+def kanai_tajimi_problem(omega_g, zeta_g, dt):
+    text = builtin_text("four-storey").replace("dt = 0.01 ", f"dt = {dt} ")
+    start, end = text.index("[excitation]"), text.index("# Uncertain parameters")
+    kt = f'[excitation]\nkind = "kanai-tajimi"\nomega_g = {omega_g}\nzeta_g = {zeta_g}\nS0 = "eq31"\n\n'
+    return parse_problem(text[:start] + kt + text[end:], "kt")
+
+
+def test_white_noise_variance_is_2pi_S0_over_dt(four_storey):
+    gm = ground_motion(four_storey, parameter_values(four_storey), "white", 200_000,
+                       np.random.default_rng(0))
+    assert np.var(gm.values) == pytest.approx(2 * math.pi * 0.01 / 0.01, rel=0.01)
+
+
+@pytest.mark.parametrize("omega_g,zeta_g", [(50.0, 0.5), (15.6, 0.3)])
+def test_kanai_tajimi_sigma_is_0_12_g_by_eq31(omega_g, zeta_g):
+    """Eq. (31) makes σ(ẍ_g) = √(0.015) g ≈ 0.1225 g for any ω_g, ζ_g: the integral of
+    eq. (30), π S0 ω_g (1 + 4ζ_g²) / (2ζ_g), against the sample σ of a long sample."""
+    p = kanai_tajimi_problem(omega_g, zeta_g, 0.001)
+    gm = ground_motion(p, parameter_values(p), "kanai-tajimi", 400_000, np.random.default_rng(1))
+    assert np.std(gm.values[2000:]) == pytest.approx(math.sqrt(0.015) * G, rel=0.03)
+
+
+def test_records_resampled_and_scaled(four_storey):
+    t, a, prov = read_record("elcentro")
+    assert "El Centro" in prov and len(t) == 2502
+    assert np.abs(a).max() == pytest.approx(3.417, abs=0.001)
+    rng = np.random.default_rng(0)
+    th = parameter_values(four_storey)
+    gm = ground_motion(four_storey, th, "elcentro", None, rng)
+    assert np.abs(gm.values).max() == pytest.approx(3.417, abs=0.001)   # 0.02 s on a 0.01 s grid
+    half = ground_motion(four_storey, th, "elcentro", None, rng, amplitude=0.5, time_scale=0.5)
+    assert len(half.values) == pytest.approx(len(gm.values) / 2, abs=2)
+    assert np.abs(half.values).max() == pytest.approx(3.417 / 2, abs=0.001)
+    hach = ground_motion(four_storey, th, "hachinohe", 1000, rng)
+    assert len(hach.values) == 1000 and np.abs(hach.values).max() <= 2.251
+
+
+def test_bad_records():
+    with pytest.raises(ProblemError, match="non-finite"):
+        parse_record("time_s,a\n0,0\n0.01,nan\n", "x.csv")
+    with pytest.raises(ProblemError, match="increase"):
+        parse_record("time_s,a\n0,0\n0,1\n", "x.csv")
