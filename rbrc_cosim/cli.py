@@ -426,6 +426,77 @@ def demo(out_dir, quick, seed, as_json):
     _emit(r, as_json, text)
 
 
+# -- validation ---------------------------------------------------------------------------
+
+@cli.command()
+@click.argument("problem")
+@click.option("--controller", "-c", help="a controller configuration of the problem")
+@click.option("--gains", help="free gains, comma-separated, lag-major")
+@click.option("--design", "design_path", help="take the gains from a design record")
+@click.option("--samples", type=int, default=1000, show_default=True)
+@click.option("--duration", type=float, help="counted interval T (default: the problem's)")
+@click.option("--warmup", type=float, default=20.0, show_default=True,
+              help="seconds simulated before T, so the response is stationary")
+@click.option("--theta", default="prior", show_default=True,
+              help="θ of each sample: prior, actual, or a posterior file (.nc)")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--workers", type=click.IntRange(0, 256), default=2, show_default=True,
+              help="processes of a Dask LocalCluster; 0 runs serially in this process")
+@click.option("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+@click.option("--lyapunov-samples", type=click.IntRange(0, 10**7), default=0,
+              help="also the sampling estimator of P(F|Θ) from this many prior draws")
+@click.option("--out", required=True, type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True)
+def validate(problem, controller, gains, design_path, samples, duration, warmup, theta, seed,
+             workers, scheduler, lyapunov_samples, out, as_json):
+    """Monte Carlo co-simulation ensembles against the designer's P(F) (Rice, eq. 28)."""
+    from tqdm import tqdm
+
+    from .records import save_dataset
+    from .validation import report, validate as run_validate
+
+    prob = _problem(problem)
+    controller, g, source = resolve_gains(prob, controller, gains, design_path)
+    draws = None
+    mode = theta
+    if theta not in ("prior", "actual"):
+        from identification import load_posterior
+        from identification.posterior import draws as posterior_draws
+        draws = posterior_draws(load_posterior(theta, prob), prob.uncertain)
+        mode = "draws"
+    with tqdm(total=None, desc="ensemble", unit=" chunk", file=sys.stderr,
+              disable=as_json or not sys.stderr.isatty()) as bar:
+        ds = run_validate(prob, controller, g, samples=samples, duration=duration,
+                          warmup=warmup, theta=mode, draws=draws, seed=seed, workers=workers,
+                          scheduler=scheduler, lyapunov_samples=lyapunov_samples,
+                          progress=lambda k: bar.update(k))
+    save_dataset(ds, out)
+    r = report(ds)
+    r.update({"problem": prob.name, "controller": controller, "gains": g.tolist(),
+              "theta": theta, "out": out})
+    fmt = lambda x: "-" if x is None else f"{x:.4g}"  # noqa: E731
+    rows = [["Monte Carlo first passage (co-simulation)", fmt(r["pf_monte_carlo"]),
+             fmt(r["pf_monte_carlo_se"]), "1"],
+            ["Rice, Poisson (eq. 24), mean over the θ draws", fmt(r["pf_rice"]),
+             fmt(r["pf_rice_se"]), fmt(r["ratio_rice"])],
+            ["Vanmarcke's clumping correction", fmt(r["pf_vanmarcke"]), "",
+             fmt(r["pf_vanmarcke"] / r["pf_monte_carlo"] if r["pf_monte_carlo"] else None)],
+            ["exact first passage of the discrete model", fmt(r["pf_discrete"]),
+             fmt(r["pf_discrete_se"]), fmt(r["pf_discrete"] / r["pf_monte_carlo"]
+                                           if r["pf_monte_carlo"] and r["pf_discrete"] else None)],
+            ["asymptotic robust P(F|Θ) (eq. 28)", fmt(r["pf_asymptotic"]), "",
+             fmt(r["ratio_asymptotic"])]]
+    if r["pf_sampling"] is not None:
+        rows.append(["sampling estimator of P(F|Θ) (Lyapunov)", fmt(r["pf_sampling"]),
+                     f"c.o.v. {r['pf_sampling_cov']:.2g}", ""])
+    qrows = [[q, v["pf_monte_carlo"], v["se"]] for q, v in r["quantities"].items()]
+    text = (f"{prob.name} / {controller} ({source} gains), {r['samples']} samples, θ: {theta}, "
+            f"{r['diverged']} diverged\n\n" + table(["estimate", "P(F)", "s.e.", "ratio to MC"], rows)
+            + "\n\nper quantity (Monte Carlo):\n" + table(["quantity", "P(F_i)", "s.e."], qrows)
+            + f"\n\nwritten: {out}")
+    _emit(r, as_json, text)
+
+
 def main():
     cli(prog_name="rbrc")
 

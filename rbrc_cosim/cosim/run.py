@@ -58,9 +58,25 @@ def simulate(problem: Problem, controller: str, gains, excitation: str, *,
                        runs, shas)
 
 
-def _full(K: int, values: np.ndarray) -> np.ndarray:
-    out = np.full(K, np.nan)
-    out[:len(values)] = values
+def performance_quantities(problem: Problem, r: CaseRun, plant) -> dict[str, np.ndarray]:
+    """The true performance quantities q (eq. 21, without m) of one case's run; those the
+    case has no AMD for are left out."""
+    col = {name: r.outputs[:, i] for i, name in enumerate(r.output_names)}
+    out = {}
+    for q in problem.quantities:
+        if q.kind == "drift":
+            i = q.storey
+            out[q.name] = col[f"x_{i}"] - (col[f"x_{i - 1}"] if i > 1 else 0.0)
+        elif q.kind == "floor-acceleration":
+            out[q.name] = col[f"a_{q.storey}"]
+        elif not plant.has_amd:
+            continue
+        elif q.kind == "stroke":
+            out[q.name] = col["stroke"]
+        elif q.kind == "force-per-actuator-mass":
+            out[q.name] = r.force / plant.m_amd
+        elif q.kind == "actuator-acceleration":
+            out[q.name] = col["amd_a"]
     return out
 
 
@@ -96,20 +112,8 @@ def run_dataset(problem: Problem, controller: str, gains, theta: dict, structure
         if plant.has_amd:
             cmd[ci, :m] = r.command
             force[ci, :m] = r.force
-        for q in problem.quantities:
-            if q.kind == "drift":
-                i = q.storey
-                qty[q.name][ci, :m] = col[f"x_{i}"] - (col[f"x_{i - 1}"] if i > 1 else 0.0)
-            elif q.kind == "floor-acceleration":
-                qty[q.name][ci, :m] = col[f"a_{q.storey}"]
-            elif not plant.has_amd:
-                continue
-            elif q.kind == "stroke":
-                qty[q.name][ci, :m] = col["stroke"]
-            elif q.kind == "force-per-actuator-mass":
-                qty[q.name][ci, :m] = r.force / plant.m_amd
-            elif q.kind == "actuator-acceleration":
-                qty[q.name][ci, :m] = col["amd_a"]
+        for name, values in performance_quantities(problem, r, plant).items():
+            qty[name][ci, :m] = values
         diverged[ci] = int(r.diverged)
         if r.diverged:
             messages.append(f"{c}: {r.message}")

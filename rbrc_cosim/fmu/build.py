@@ -5,6 +5,7 @@ from the content hash), the C sources inside, cached by that hash in the user ca
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import shutil
@@ -61,10 +62,12 @@ def cache_dir() -> Path:
     return Path(base) / "fmus"
 
 
+@functools.lru_cache(maxsize=None)
 def _compiler_version(cc: str) -> str:
     return subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
 
 
+@functools.lru_cache(maxsize=64)
 def content_hash(spec: FmuSpec, cc: str) -> str:
     h = hashlib.sha256()
     for part in (spec.key(), " ".join(CFLAGS), _compiler_version(cc)):
@@ -166,6 +169,13 @@ def build_fmu(spec: FmuSpec, out_dir: str | Path | None = None, use_cache: bool 
 
 
 def sha256(path: str | Path) -> str:
+    p = Path(path)
+    st = p.stat()
+    return _sha256(str(p.resolve()), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=256)
+def _sha256(path: str, size: int, mtime_ns: int) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 

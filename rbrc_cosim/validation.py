@@ -1,0 +1,284 @@
+"""Brute-force checks of the designer's failure probabilities by Monte Carlo ensembles of
+closed-loop co-simulations, run serially or on a Dask cluster.
+
+The designer rests on two approximations: Rice's out-crossing rate with a Poisson
+assumption for the first passage (eqs. 22–24), and the asymptotic expansion of the integral
+over θ (eq. 28). Here each sample draws θ (from the prior, from posterior draws, or the
+actual structure) and its own excitation and noise, co-simulates the controlled case (FMUs),
+and records the first time each quantity crossed its threshold. A warm-up before the
+counted interval makes the response stationary, as Rice's formula assumes.
+
+Every sample is seeded by (seed, index) alone, so results do not depend on the number of
+workers or the chunking.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+
+from .conditional import ConditionalModel
+from .discrete import Layout
+from .errors import ProblemError
+from .first_passage import discrete_first_passage, vanmarcke_pf
+from .models import parameter_values
+from .priors import PriorSet
+from .problem import Problem
+from .records import provenance
+
+
+@dataclass(frozen=True)
+class EnsembleSpec:
+    """Everything a worker needs for its samples (picklable)."""
+
+    problem: Problem
+    controller: str
+    gains: tuple[float, ...]
+    theta: str                      # "prior", "actual" or "draws"
+    draws: np.ndarray | None
+    seed: int
+    duration: float
+    warmup: float
+    vanmarcke: bool = True
+
+
+def _theta(spec: EnsembleSpec, rng: np.random.Generator) -> np.ndarray:
+    names = spec.problem.uncertain
+    if spec.theta == "prior":
+        return PriorSet(spec.problem).sample(1, rng)[0]
+    if spec.theta == "draws":
+        return spec.draws[rng.integers(len(spec.draws))]
+    actual = parameter_values(spec.problem, "actual")
+    return np.array([actual[n] for n in names])
+
+
+def run_sample(spec: EnsembleSpec, index: int, cond: ConditionalModel | None = None) -> dict:
+    """One co-simulation: θ, first-passage times per quantity, and the designer's P(F|θ)."""
+    from .cosim.excitation import ground_motion
+    from .cosim.master import Controller, plant_for, run_case
+    from .cosim.run import performance_quantities
+
+    problem = spec.problem
+    rng = np.random.default_rng([spec.seed, index])
+    theta = _theta(spec, rng)
+    layout = Layout.from_controller(problem.controller(spec.controller))
+    cond = cond or ConditionalModel(problem, layout)
+    full = cond.theta_dict(theta)
+    dt = problem.dt
+    n_warm = int(round(spec.warmup / dt))
+    n_steps = n_warm + int(round(spec.duration / dt))
+    gm = ground_motion(problem, full, "white", n_steps, rng)
+    noise = {s.name: s.noise_std * rng.standard_normal(n_steps) for s in problem.sensors}
+    gains = np.array(spec.gains)
+    plant = plant_for(problem, full, "controlled")
+    ctl = Controller.of(layout, gains) if layout.n_free else None
+    run = run_case(problem, plant, ctl, gm.values, noise)
+    q = performance_quantities(problem, run, plant)
+    first = np.full(len(problem.quantities), np.nan)
+    for j, qq in enumerate(problem.quantities):
+        x = q[qq.name][n_warm:]
+        hit = np.flatnonzero(~(np.abs(x) <= qq.threshold))   # NaN counts as a crossing
+        if hit.size:
+            first[j] = hit[0] * dt
+    failed = bool(run.diverged or np.isfinite(first).any())
+    ev = cond.evaluate(theta, gains)
+    pf_vm = (vanmarcke_pf(cond.closed_loop(theta, gains), cond.thresholds, spec.duration)
+             if spec.vanmarcke else float("nan"))
+    return {"index": index, "theta": theta, "first_passage": first, "failed": failed,
+            "diverged": bool(run.diverged), "pf_rice": ev.pf if ev.stable else 1.0,
+            "pf_vanmarcke": pf_vm}
+
+
+def run_chunk(spec: EnsembleSpec, indices: list[int]) -> list[dict]:
+    cond = ConditionalModel(spec.problem,
+                            Layout.from_controller(spec.problem.controller(spec.controller)))
+    return [run_sample(spec, i, cond) for i in indices]
+
+
+def conditional_chunk(problem: Problem, controller: str, gains: tuple, thetas: np.ndarray):
+    """P(F|θ) (eq. 24) for a block of θ: the sampling estimator of eq. (25) in parallel."""
+    cond = ConditionalModel(problem, Layout.from_controller(problem.controller(controller)))
+    return np.array([cond.evaluate(t, np.array(gains)).pf for t in thetas])
+
+
+def _chunks(n: int, size: int) -> list[list[int]]:
+    return [list(range(i, min(i + size, n))) for i in range(0, n, size)]
+
+
+class Executor:
+    """Serial, or a Dask client (a LocalCluster of processes or an existing scheduler)."""
+
+    def __init__(self, workers: int = 0, scheduler: str | None = None):
+        self.client = self.cluster = None
+        if scheduler or workers > 0:
+            from dask.distributed import Client, LocalCluster
+            if scheduler:
+                try:
+                    self.client = Client(scheduler, timeout="10s")
+                except (OSError, TimeoutError) as e:
+                    raise ProblemError(f"cannot reach the Dask scheduler at '{scheduler}': {e}") \
+                        from None
+            else:
+                self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                            processes=True, dashboard_address=None)
+                self.client = Client(self.cluster)
+
+    def map(self, fn, args_list: list[tuple], progress=None) -> list:
+        if self.client is None:
+            out = []
+            for a in args_list:
+                out.append(fn(*a))
+                if progress:
+                    progress(1)
+            return out
+        from dask.distributed import as_completed
+        futures = [self.client.submit(fn, *a, retries=3, pure=False) for a in args_list]
+        for _ in as_completed(futures):
+            if progress:
+                progress(1)
+        return self.client.gather(futures)
+
+    def close(self):
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def validate(problem: Problem, controller: str, gains, *, samples: int = 1000,
+             duration: float | None = None, warmup: float = 20.0, theta: str = "prior",
+             draws: np.ndarray | None = None, seed: int = 0, workers: int = 0,
+             scheduler: str | None = None, chunk: int | None = None,
+             lyapunov_samples: int = 0, poisson_check: bool = True, progress=None,
+             executor: Executor | None = None) -> xr.Dataset:
+    """Monte Carlo first-passage P(F) beside the designer's estimates (one dataset)."""
+    if samples < 1:
+        raise ProblemError(f"--samples must be ≥ 1, got {samples}")
+    if theta not in ("prior", "actual", "draws"):
+        raise ProblemError(f"θ must be 'prior', 'actual' or posterior draws, got '{theta}'")
+    if theta == "prior" and not problem.uncertain:
+        raise ProblemError("--theta prior needs uncertain parameters in the problem")
+    duration = problem.duration if duration is None else duration
+    if not (duration > 0 and warmup >= 0):
+        raise ProblemError(f"need --duration > 0 and --warmup ≥ 0, got {duration}, {warmup}")
+    layout = Layout.from_controller(problem.controller(controller))
+    gains = np.asarray(gains, dtype=float)
+    if gains.shape != (layout.n_free,):
+        raise ProblemError(f"controller '{controller}' has {layout.n_free} free gains, "
+                           f"got {gains.size}")
+    spec = EnsembleSpec(problem, controller, tuple(gains.tolist()), theta, draws, seed,
+                        duration, warmup, vanmarcke=poisson_check)
+    own = executor is None
+    ex = executor or Executor(workers, scheduler)
+    try:
+        n_workers = max(1, len(ex.client.scheduler_info()["workers"])) if ex.client else 1
+        size = chunk or max(1, min(50, math.ceil(samples / (8 * n_workers))))
+        parts = ex.map(run_chunk, [(spec, c) for c in _chunks(samples, size)], progress)
+        lyap = None
+        if lyapunov_samples:
+            rng = np.random.default_rng([seed, 2**31 - 1])
+            thetas = PriorSet(problem).sample(lyapunov_samples, rng)
+            blocks = [thetas[i:i + 200] for i in range(0, lyapunov_samples, 200)]
+            lyap = np.concatenate(ex.map(conditional_chunk, [(problem, controller,
+                                                               spec.gains, b) for b in blocks]))
+    finally:
+        if own:
+            ex.close()
+    results = sorted((r for part in parts for r in part), key=lambda r: r["index"])
+    # the exact first passage of the designer's discrete model over the same θ draws:
+    # what the Poisson assumption alone gets wrong
+    discrete = None
+    if poisson_check:
+        cond = ConditionalModel(problem, layout)
+        thetas = np.array([r["theta"] for r in results])
+        per = max(1, math.ceil(5000 / len(thetas)))
+        discrete = discrete_first_passage(cond, thetas, gains, duration,
+                                          np.random.default_rng([seed, 2**31 - 2]), per)
+    return _dataset(problem, controller, gains, spec, results, lyap, discrete)
+
+
+def _dataset(problem, controller, gains, spec, results, lyap, discrete) -> xr.Dataset:
+    names = [q.name for q in problem.quantities]
+    n = len(results)
+    first = np.array([r["first_passage"] for r in results])
+    failed = np.array([r["failed"] for r in results], dtype=np.int8)
+    diverged = np.array([r["diverged"] for r in results], dtype=np.int8)
+    pf_rice_i = np.array([r["pf_rice"] for r in results])
+    pf_vm_i = np.array([r["pf_vanmarcke"] for r in results])
+    thetas = np.array([r["theta"] for r in results]).reshape(n, len(problem.uncertain))
+    p = failed.mean()
+    se = math.sqrt(max(p * (1 - p), 1.0 / n) / n) if n > 1 else float("nan")
+    per_q = np.isfinite(first).mean(0)
+    per_q_se = np.sqrt(np.maximum(per_q * (1 - per_q), 1.0 / n) / n)
+    pf_rice = float(pf_rice_i.mean())
+    pf_rice_se = float(pf_rice_i.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
+    pf_asym = None
+    if spec.theta == "prior":
+        from .design import robust_model
+        pf_asym = robust_model(problem, controller).laplace(gains).pf
+    elif spec.theta == "actual":
+        pf_asym = pf_rice           # a single θ: nothing to integrate
+    data = {
+        "first_passage_time": (("sample", "quantity"), first,
+                               {"long_name": "first time |q| > threshold after the warm-up "
+                                             "(NaN: none)", "units": "s"}),
+        "failed": (("sample",), failed, {"long_name": "1 where any quantity crossed or the run "
+                                                      "diverged"}),
+        "diverged": (("sample",), diverged, {"long_name": "1 where the run diverged"}),
+        "pf_rice_sample": (("sample",), pf_rice_i, {"long_name": "designer's P(F|θ_i), eq. 24"}),
+        "pf_vanmarcke_sample": (("sample",), pf_vm_i,
+                                {"long_name": "P(F|θ_i) with Vanmarcke's clumping correction"}),
+        "theta": (("sample", "parameter"), thetas),
+        "pf_quantity": (("quantity",), per_q, {"long_name": "Monte Carlo P(F_i)"}),
+        "pf_quantity_se": (("quantity",), per_q_se),
+    }
+    scalars = {"pf_monte_carlo": float(p), "pf_monte_carlo_se": se, "pf_rice": pf_rice,
+               "pf_rice_se": pf_rice_se,
+               "pf_vanmarcke": float(pf_vm_i.mean()) if spec.vanmarcke else float("nan"),
+               "pf_asymptotic": float("nan") if pf_asym is None else float(pf_asym)}
+    if discrete is not None:
+        pd = float(discrete.mean())
+        scalars["pf_discrete"] = pd
+        scalars["pf_discrete_se"] = math.sqrt(max(pd * (1 - pd), 1.0 / len(discrete)) / len(discrete))
+    if lyap is not None:
+        scalars["pf_sampling"] = float(lyap.mean())
+        scalars["pf_sampling_cov"] = float(lyap.std(ddof=1) / math.sqrt(len(lyap)) / lyap.mean())
+    for k, v in scalars.items():
+        data[k] = ((), v)
+    return xr.Dataset(data, coords={"sample": np.arange(n), "quantity": names,
+                                    "parameter": problem.uncertain},
+                      attrs=provenance(kind="validation", problem=problem.name,
+                                       controller=controller, gains=gains.tolist(),
+                                       theta=spec.theta, seed=int(spec.seed),
+                                       duration=float(spec.duration),
+                                       warmup=float(spec.warmup), samples=n))
+
+
+def report(ds: xr.Dataset) -> dict:
+    """The figures of a validation dataset, for --json and the table."""
+    get = lambda k: float(ds[k]) if k in ds else None  # noqa: E731
+    out = {k: get(k) for k in ("pf_monte_carlo", "pf_monte_carlo_se", "pf_rice", "pf_rice_se",
+                               "pf_vanmarcke", "pf_discrete", "pf_discrete_se", "pf_asymptotic",
+                               "pf_sampling", "pf_sampling_cov")}
+    for k in list(out):
+        if out[k] is not None and not math.isfinite(out[k]):
+            out[k] = None
+    mc = out["pf_monte_carlo"]
+    out["ratio_rice"] = out["pf_rice"] / mc if mc else None
+    out["ratio_asymptotic"] = (out["pf_asymptotic"] / mc if mc and out["pf_asymptotic"]
+                               else None)
+    out["quantities"] = {q: {"pf_monte_carlo": float(ds["pf_quantity"].sel(quantity=q)),
+                             "se": float(ds["pf_quantity_se"].sel(quantity=q))}
+                         for q in ds["quantity"].values.tolist()}
+    out["samples"] = int(ds.sizes["sample"])
+    out["diverged"] = int(ds["diverged"].sum())
+    return out
