@@ -287,3 +287,26 @@ def test_simulate_json(tmp_path):
     assert set(d["cases"]["controlled"]["drift_1"]) == {"sigma", "peak"}
     assert d["cases"]["uncontrolled"]["stroke"]["sigma"] is None
     assert (tmp_path / "r.rrd").is_file()
+
+
+def test_structure_given_as_matrices_runs_as_a_linear_state_space_fmu(four_storey):
+    """The same building as M, C, K matrices (LinearStateSpace FMU) and as a shear building
+    (ShearBuildingAMD FMU): both are exact ZOH of eq. (1), so the runs agree to rounding."""
+    from rbrc_cosim.models import structure_mck
+    M, C, K, _ = structure_mck(four_storey, parameter_values(four_storey), with_amd=False)
+    text = builtin_text("four-storey")
+    start, end = text.index("[structure]"), text.index("[amd]")
+    mat = lambda X: "[" + ", ".join("[" + ", ".join(repr(float(x)) for x in r) + "]" for r in X) + "]"  # noqa: E731
+    text = (text[:start] + f'[structure]\nkind = "matrices"\nM = {mat(M)}\nC = {mat(C)}\n'
+            f'K = {mat(K)}\n\n' + text[end:])
+    for cov in ("0.05", "0.20"):
+        text = text.replace(f'prior = {{ kind = "truncated-normal", cov = {cov}, lower = 0.0 }}', "")
+    matrices = parse_problem(text, "four-storey")
+    gains = paper_gains(four_storey, "C3")
+    a = simulate(four_storey, "C3", gains, "white", duration=10.0, structure="nominal", seed=8)
+    b = simulate(matrices, "C3", gains, "white", duration=10.0, structure="nominal", seed=8)
+    assert "LinearStateSpace_10x2x17" in json.loads(b.attrs["fmu_sha256"])
+    for k in ("drift_1", "drift_4", "stroke", "fcn", "measurement", "floor_acceleration"):
+        x, y = a[k].values, b[k].values
+        scale = np.nanmax(np.abs(x))
+        np.testing.assert_allclose(y, x, rtol=0, atol=1e-9 * scale, err_msg=k)

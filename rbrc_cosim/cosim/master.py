@@ -29,7 +29,8 @@ import numpy as np
 from ..errors import ProblemError
 from ..fmu.build import build_fmu, sha256
 from ..fmu.specs import hydraulic_actuator_spec, linear_state_space_spec, shear_building_spec
-from ..models import amd_mass, resolve
+from ..fmu.specs import FmuSpec
+from ..models import amd_mass, resolve, structure_mck
 from ..problem import HydraulicActuator, Problem, ShearBuilding
 from .binding import Slave, unpack
 
@@ -57,14 +58,70 @@ class Plant:
     has_amd: bool
     m_amd: float = float("nan")
     sha256: dict = field(default_factory=dict)
+    structure_spec: FmuSpec | None = None
+    # the FMU's variable names behind the logical inputs (ag, fc) and outputs (x_1, ...)
+    inputs: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
+    output_names: tuple[str, ...] = ()
+
+
+def structure_state_space(M, C, K, Tc, n_floors: int):
+    """A, B, C, D and output names of eq. (1) in the ShearBuilding FMU's conventions
+    (inputs ag, fc; outputs x_i, v_i, a_i, then amd_x, amd_v, amd_a, stroke,
+    stroke_velocity), for a structure given by its matrices (a LinearStateSpace FMU)."""
+    nd = M.shape[0]
+    has_amd = Tc.shape[1] == 1
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((nd, nd)), np.eye(nd)], [-Minv @ K, -Minv @ C]])
+    B = np.zeros((2 * nd, 1 + has_amd))
+    B[nd:, 0] = -1.0
+    if has_amd:
+        B[nd:, 1] = (Minv @ Tc)[:, 0]
+    rows, names = [], []
+
+    def out(name, c, d):
+        names.append(name)
+        rows.append((c, d))
+
+    for kind in ("x", "v", "a"):
+        for i in range(n_floors):
+            c, d = np.zeros(2 * nd), np.zeros(B.shape[1])
+            if kind == "x":
+                c[i] = 1.0
+            elif kind == "v":
+                c[nd + i] = 1.0
+            else:
+                c, d = A[nd + i].copy(), B[nd + i].copy()
+                d[0] = 0.0                          # absolute: ẍ + ẍ_g
+            out(f"{kind}_{i + 1}", c, d)
+    if has_amd:
+        s = nd - 1
+        for name, c in (("amd_x", np.eye(2 * nd)[s]), ("amd_v", np.eye(2 * nd)[nd + s])):
+            out(name, c, np.zeros(B.shape[1]))
+        d = B[nd + s].copy()
+        d[0] = 0.0
+        out("amd_a", A[nd + s].copy(), d)
+        c = np.zeros(2 * nd)
+        c[s], c[s - 1] = 1.0, -1.0
+        out("stroke", c, np.zeros(B.shape[1]))
+        c = np.zeros(2 * nd)
+        c[nd + s], c[nd + s - 1] = 1.0, -1.0
+        out("stroke_velocity", c, np.zeros(B.shape[1]))
+    Cm = np.array([r[0] for r in rows])
+    Dm = np.array([r[1] for r in rows])
+    return A, B, Cm, Dm, names
+
+
+def _matrix_parameters(A, B, C, D) -> dict:
+    p = {}
+    for name, X in (("A", A), ("B", B), ("C", C), ("D", D)):
+        for (i, j), v in np.ndenumerate(X):
+            p[f"{name}[{i + 1},{j + 1}]"] = float(v)
+    return p
 
 
 def structure_parameters(problem: Problem, theta: dict, with_amd: bool) -> dict:
     st = problem.structure
-    if not isinstance(st, ShearBuilding):
-        raise ProblemError("the co-simulation needs a shear-building structure "
-                           "([structure] kind = \"shear-building\"); M/C/K matrices are not "
-                           "supported by the ShearBuilding FMU")
     p = {}
     for i, m in enumerate(st.floor_mass, start=1):
         p[f"m_{i}"] = m
@@ -86,11 +143,24 @@ def plant_for(problem: Problem, theta: dict, case: str, fmus: dict | None = None
     fmus = fmus or {}
     n = problem.structure.storeys
     with_amd = case != "uncontrolled" and problem.amd is not None
-    sspec = shear_building_spec(n, with_amd)
+    if isinstance(problem.structure, ShearBuilding):
+        sspec = shear_building_spec(n, with_amd)
+        params = structure_parameters(problem, theta, with_amd)
+        names = tuple(v.name for v in sspec.outputs)
+        fmu_in = ("ag", "fc") if with_amd else ("ag",)
+        fmu_out = names
+    else:
+        M, C, K, Tc = structure_mck(problem, theta, with_amd)
+        A, B, Cm, Dm, names = structure_state_space(M, C, K, Tc, n)
+        sspec = linear_state_space_spec(A.shape[0], B.shape[1], Cm.shape[0])
+        params = _matrix_parameters(A, B, Cm, Dm)
+        names = tuple(names)
+        fmu_in = tuple(v.name for v in sspec.inputs)
+        fmu_out = tuple(v.name for v in sspec.outputs)
     spath = fmus.get("structure" if with_amd else "structure_uncontrolled") or build_fmu(sspec)
     unpack(spath, sspec)
-    plant = Plant(str(spath), structure_parameters(problem, theta, with_amd), None, {},
-                  False, n, with_amd)
+    plant = Plant(str(spath), params, None, {}, False, n, with_amd, structure_spec=sspec,
+                  inputs=fmu_in, outputs=fmu_out, output_names=names)
     plant.sha256[sspec.model_name] = sha256(spath)
     if not with_amd:
         return plant
@@ -184,12 +254,11 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
     dt = problem.dt
     K = len(ag)
     n = plant.n_storeys
-    sspec = shear_building_spec(n, plant.has_amd)
-    S = Slave(unpack(plant.structure, sspec), "structure", plant.structure_params)
+    S = Slave(unpack(plant.structure, plant.structure_spec), "structure", plant.structure_params)
     slaves = [S]
     try:
-        out_names = [v.name for v in sspec.outputs]
-        y_port = S.port(out_names)
+        out_names = list(plant.output_names)
+        y_port = S.port(list(plant.outputs))
         rec = np.zeros((K, len(out_names)))
         ends = (np.zeros(len(out_names)), np.zeros(len(out_names)))
         cmd = np.zeros(K)
@@ -197,8 +266,8 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
         row_bytes = rec.strides[0]
         base = rec.ctypes.data
         A = None
+        s_in = S.port(list(plant.inputs))
         if plant.has_amd:
-            s_in = S.port(["ag", "fc"])
             au = unpack(plant.actuator, hydraulic_actuator_spec() if plant.hydraulic
                         else linear_state_space_spec(1, 1, 1))
             A = Slave(au, "actuator", plant.actuator_params)
@@ -206,8 +275,6 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
             a_in = A.port(["u", "xdot_a"] if plant.hydraulic else ["u_1"])
             a_out = A.port(["fc"] if plant.hydraulic else ["y_1"])
             i_sv = out_names.index("stroke_velocity")
-        else:
-            s_in = S.port(["ag"])
         # sensor filters: one LinearStateSpace FMU each, fed the structure's output
         fspec = linear_state_space_spec(2, 1, 1)
         filters = []           # (sensor, source index, slave, in port, out port)
