@@ -58,24 +58,28 @@ def _parse_gains(text: str | None, n: int, controller: str):
 
 
 def resolve_gains(problem, controller: str, gains_text: str | None, design_path: str | None):
-    """Gains from --design, --gains, the controller's paper gains, or zeros; and a label."""
+    """(problem, controller, gains, label): gains from --design (whose design parameters are
+    applied to the problem), --gains, the controller's paper gains, or zeros."""
     from .discrete import Layout
     if design_path is not None:
-        from .records import design_gains, open_dataset
-        pname, cname, gains = design_gains(open_dataset(design_path))
+        from .records import design_gains, design_values, open_dataset
+        ds = open_dataset(design_path)
+        pname, cname, gains = design_gains(ds)
         if controller is not None and cname != controller:
             raise ProblemError(f"--design holds controller '{cname}', not '{controller}'")
-        return cname, gains, f"design {design_path}"
+        if pname != problem.name:
+            raise ProblemError(f"--design is for problem '{pname}', not '{problem.name}'")
+        return problem.with_values(design_values(ds)), cname, gains, f"design {design_path}"
     if controller is None:
         raise ProblemError("give --controller NAME (or --design FILE)")
     c = problem.controller(controller)
     layout = Layout.from_controller(c)
     g = _parse_gains(gains_text, layout.n_free, controller)
     if g is not None:
-        return controller, g, "given"
+        return problem, controller, g, "given"
     if c.paper_gains is not None:
-        return controller, np.array(c.paper_gains), "paper"
-    return controller, np.zeros(layout.n_free), "zero"
+        return problem, controller, np.array(c.paper_gains), "paper"
+    return problem, controller, np.zeros(layout.n_free), "zero"
 
 
 def table(headers: list[str], rows: list[list], floatfmt: str = "{:.4g}") -> str:
@@ -148,7 +152,7 @@ def evaluate(problem, controller, gains, design_path, theta, noise_std, as_json)
     from .robust import RobustModel
 
     prob = _problem(problem, noise_std)
-    controller, g, source = resolve_gains(prob, controller, gains, design_path)
+    prob, controller, g, source = resolve_gains(prob, controller, gains, design_path)
     layout = Layout.from_controller(prob.controller(controller))
     cond = ConditionalModel(prob, layout)
     th = cond.actual_theta() if theta == "actual" else (
@@ -210,8 +214,10 @@ def design(problem, controller, noise_std, seed, starts, out, as_json):
     design_point = dict(zip(prob.uncertain, dp.theta.tolist())) if dp is not None else {}
     obj = {"problem": prob.name, "controller": controller, "gains": gains_by_lag,
            "lags": list(d.layout.lags), "sensors": list(d.layout.sensors),
-           "pf_robust": d.pf, "design_point": design_point, "seconds": d.seconds}
+           "pf_robust": d.pf, "design_point": design_point, "seconds": d.seconds,
+           "design_parameters": d.design_values}
     rows = [[lab, float(v)] for lab, v in zip(d.layout.labels(), d.gains)]
+    rows += [[k, float(v)] for k, v in d.design_values.items()]
     text = (table(["gain", "value"], rows) if rows else "no free gains (passive)") + (
         f"\n\nP(F|Θ) = {d.pf:.4g}   ({d.seconds:.1f} s, {len(d.history)} evaluations, "
         f"{d.starts} starts)\ndesign point θ*: "
@@ -255,7 +261,7 @@ def simulate(problem, controller, gains, design_path, excitation, duration, ampl
     if structure not in ("nominal", "actual"):
         raise ProblemError(f"--structure must be 'nominal' or 'actual', got '{structure}'")
     prob = _problem(problem, noise_std)
-    controller, g, source = resolve_gains(prob, controller, gains, design_path)
+    prob, controller, g, source = resolve_gains(prob, controller, gains, design_path)
     fmus = {k: v for k, v in (("structure", structure_fmu), ("actuator", actuator_fmu)) if v}
     with tqdm(total=3, desc="co-simulation", unit=" case", file=sys.stderr,
               disable=as_json or not sys.stderr.isatty()) as bar:
@@ -456,7 +462,7 @@ def validate(problem, controller, gains, design_path, samples, duration, warmup,
     from .validation import report, validate as run_validate
 
     prob = _problem(problem)
-    controller, g, source = resolve_gains(prob, controller, gains, design_path)
+    prob, controller, g, source = resolve_gains(prob, controller, gains, design_path)
     draws = None
     mode = theta
     if theta not in ("prior", "actual"):

@@ -18,7 +18,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import minimize, minimize_scalar
 
 from .conditional import ConditionalModel
 from .discrete import Layout
@@ -40,6 +40,7 @@ class Design:
     seconds: float
     history: list[tuple[int, float, np.ndarray]] = field(default_factory=list)
     starts: int = 1
+    design_values: dict = field(default_factory=dict)   # chosen design parameters
 
     @property
     def pf(self) -> float:
@@ -61,9 +62,59 @@ def robust_model(problem: Problem, controller: str) -> RobustModel:
 
 
 def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
-           maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 3,
-           draws: np.ndarray | None = None, initial=None, progress=None) -> Design:
-    """Minimise ln P(F|Θ) over the free gains of ``controller``.
+           draws: np.ndarray | None = None, initial=None, progress=None, **options) -> Design:
+    """Minimise ln P(F|Θ) over the free gains of ``controller`` and over the problem's
+    design parameters (those with a `design` range, e.g. a filter cut-off).
+
+    Design parameters are searched in an outer loop (bounded Brent for one, bounded
+    Nelder–Mead for several), each trial value with the gains optimised by
+    :func:`design_gains`, warm-started from the best gains so far.
+    """
+    t0 = time.perf_counter()
+    names = problem.designed
+    if not names:
+        return design_gains(problem, controller, starts=starts, seed=seed, draws=draws,
+                            initial=initial, progress=progress, **options)
+    lo = np.array([problem.parameters[n].design.lower for n in names])
+    hi = np.array([problem.parameters[n].design.upper for n in names])
+    best: dict = {}
+
+    def inner(values) -> float:
+        values = np.clip(np.asarray(values, dtype=float), lo, hi)
+        prob = problem.with_values(dict(zip(names, values.tolist())))
+        first = not best
+        d = design_gains(prob, controller, starts=starts if first else 1, seed=seed,
+                         draws=draws, initial=initial if first else best["d"].gains,
+                         progress=progress, **options)
+        if first or d.robust.log_pf < best["d"].robust.log_pf:
+            best["d"], best["values"] = d, values
+        return d.robust.log_pf
+
+    # positive ranges (cut-offs, frequencies) are searched in ln d, to 0.5 % of d
+    logs = lo > 0
+    to_x = lambda d: np.where(logs, np.log(np.where(logs, d, 1.0)), d)  # noqa: E731
+    to_d = lambda x: np.where(logs, np.exp(x), x)                       # noqa: E731
+    xlo, xhi = to_x(lo), to_x(hi)
+    tol = np.where(logs, 5e-3, 5e-3 * (hi - lo))
+    if len(names) == 1:
+        minimize_scalar(lambda x: inner(to_d(np.array([x]))), bounds=(xlo[0], xhi[0]),
+                        method="bounded", options={"xatol": float(tol[0])})
+    else:
+        x0 = to_x(np.array([problem.parameters[n].nominal for n in names]))
+        minimize(lambda x: inner(to_d(x)), x0, method="Nelder-Mead",
+                 bounds=list(zip(xlo, xhi)), options={"xatol": float(tol.min()), "fatol": 1e-4})
+    d = best["d"]
+    d.problem = problem
+    d.design_values = dict(zip(names, best["values"].tolist()))
+    d.seconds = time.perf_counter() - t0
+    return d
+
+
+def design_gains(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
+                 maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 3,
+                 draws: np.ndarray | None = None, initial=None, progress=None) -> Design:
+    """Minimise ln P(F|Θ) over the free gains of ``controller`` (design parameters fixed
+    at their nominal values).
 
     P(F|Θ) is the asymptotic formula of eq. (28) over the prior, or, given parameter
     ``draws`` (rows of θ, e.g. thinned posterior draws), the average of P(F|θ) over them

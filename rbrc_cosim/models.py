@@ -158,7 +158,8 @@ def build_plant(problem: Problem, theta: dict, with_amd: bool = True) -> Plant:
     filtered = [s for s in problem.sensors if s.cutoff is not None]
     nyf = int(hydraulic) + 2 * len(filtered)
     n = nwf + 2 * nd + nyf
-    dtype = np.result_type(M, C, K, Awf, Bwf, Cwf, Dwf, float)
+    cut = [np.asarray(resolve(s.cutoff, theta)) for s in filtered]
+    dtype = np.result_type(M, C, K, Awf, Bwf, Cwf, Dwf, float, *cut)
     A = np.zeros((n, n), dtype)
     B = np.zeros((n, 1), dtype)
     Bc = np.zeros((n, 1), dtype)
@@ -221,13 +222,20 @@ def build_plant(problem: Problem, theta: dict, with_amd: bool = True) -> Plant:
         else:
             P, D = abs_accel(dof)
         if s.cutoff is not None:
-            w0 = s.cutoff
+            w0 = resolve(s.cutoff, theta)
+            if s.filter == "differentiator":     # H_d on the velocity: ≈ relative acceleration
+                P, D = dof_row(iv, dof)
             A[k, k + 1] = 1.0
             A[k + 1, k] = -w0**2
             A[k + 1, k + 1] = -math.sqrt(2) * w0
             A[k + 1] += w0**2 * P[0]
             Bc[k + 1, 0] += w0**2 * D[0, 0]
-            P, D = dof_row(0, k)
+            P = np.zeros((1, n), dtype=np.result_type(dtype, np.asarray(w0)))
+            if s.filter == "differentiator":
+                P[0, k + 1] = 1.0                  # y = x₂ = s x₁: the numerator ω0² s
+            else:
+                P[0, k] = 1.0
+            D = np.zeros((1, 1), dtype)
             k += 2
         plant.rows[s.name] = (P, D)
 

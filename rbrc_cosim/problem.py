@@ -64,10 +64,36 @@ class Prior(_Strict):
         return self
 
 
+class DesignRange(_Strict):
+    """A design parameter's search interval (e.g. a filter cut-off chosen with the gains)."""
+
+    lower: float
+    upper: float
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not (math.isfinite(self.lower) and math.isfinite(self.upper)
+                and self.lower < self.upper):
+            raise ValueError(f"need finite lower < upper, got {self.lower}, {self.upper}")
+        return self
+
+
 class Parameter(_Strict):
     nominal: float
     actual: float | None = None
     prior: Prior | None = None  # no prior: a known parameter, fixed at `nominal`
+    design: DesignRange | None = None  # a design parameter, optimised with the gains
+
+    @model_validator(mode="after")
+    def _one_role(self):
+        if self.prior is not None and self.design is not None:
+            raise ValueError("a parameter is either uncertain (`prior`) or designed "
+                             "(`design`), not both")
+        if self.design is not None and not (self.design.lower <= self.nominal
+                                            <= self.design.upper):
+            raise ValueError(f"`nominal` = {self.nominal} lies outside its design range "
+                             f"[{self.design.lower}, {self.design.upper}]")
+        return self
 
     @field_validator("nominal", "actual")
     @classmethod
@@ -169,7 +195,18 @@ class Sensor(_Strict):
     kind: Literal["displacement", "velocity", "acceleration"]
     floor: int = Field(ge=1, description="1..N, or N+1 for the AMD")
     noise_std: float = Field(ge=0.0)
-    cutoff: float | None = Field(None, gt=0.0, description="low-pass H_i with ω0 (rad/s)")
+    cutoff: Value | None = Field(None, description="filter ω0 (rad/s), or a parameter name")
+    filter: Literal["low-pass", "differentiator"] = Field(
+        "low-pass", description="H_i(s) = ω0²/(s²+√2ω0s+ω0²) on the quantity, or "
+        "H_d(s) = ω0²s/(s²+√2ω0s+ω0²) on the velocity (an approximate relative acceleration)")
+
+    @model_validator(mode="after")
+    def _filter(self):
+        if isinstance(self.cutoff, float) and not (math.isfinite(self.cutoff) and self.cutoff > 0):
+            raise ValueError(f"`cutoff` must be a finite number > 0, got {self.cutoff}")
+        if self.filter == "differentiator" and (self.cutoff is None or self.kind != "acceleration"):
+            raise ValueError("a differentiator filter needs kind = \"acceleration\" and a `cutoff`")
+        return self
 
 
 class Quantity(_Strict):
@@ -302,6 +339,23 @@ class Problem(_Strict):
     def sensor(self, name: str) -> Sensor:
         return next(s for s in self.sensors if s.name == name)
 
+    @property
+    def designed(self) -> list[str]:
+        """Names of the design parameters (optimised with the gains), in file order."""
+        return [k for k, p in self.parameters.items() if p.design is not None]
+
+    def with_values(self, values: dict[str, float]) -> "Problem":
+        """A copy with the named parameters fixed at the given values (nominal and actual):
+        how a design's chosen design parameters are applied."""
+        if not values:
+            return self
+        params = dict(self.parameters)
+        for k, v in values.items():
+            if k not in params:
+                raise ProblemError(f"the design sets parameter '{k}', which this problem lacks")
+            params[k] = params[k].model_copy(update={"nominal": float(v), "actual": float(v)})
+        return self.model_copy(update={"parameters": params})
+
     def with_noise_std(self, noise_std: float | None) -> "Problem":
         """A copy with every sensor's measurement-noise standard deviation replaced."""
         if noise_std is None:
@@ -314,7 +368,7 @@ class Problem(_Strict):
 
 # physical constraints on values that may be parameters
 _POSITIVE = {"stiffness_per_mass", "damping_per_mass", "mass_ratio", "S0", "omega_g",
-             "zeta_g", "bulk_modulus", "volume", "area"}
+             "zeta_g", "bulk_modulus", "volume", "area", "cutoff"}
 
 
 def _values(problem: Problem):
@@ -324,6 +378,9 @@ def _values(problem: Problem):
         for k in ("stiffness_per_mass", "damping_per_mass"):
             for i, v in enumerate(getattr(st, k)):
                 yield f"structure.{k}[{i}]", v
+    for i, sen in enumerate(problem.sensors):
+        if sen.cutoff is not None:
+            yield f"sensors[{i}].cutoff", sen.cutoff
     for section in ("amd", "actuator", "excitation"):
         obj = getattr(problem, section)
         if obj is None:

@@ -81,6 +81,9 @@ def design_dataset(d) -> xr.Dataset:
             "hessian": (("parameter", "parameter_2"), dp.L if dp is not None
                         else np.zeros((len(names), len(names))),
                         {"long_name": "L(θ*) = -∇²l in standard coordinates"}),
+            "design_value": (("design_parameter",), np.array(list(d.design_values.values()),
+                                                             dtype=float),
+                             {"long_name": "design parameters chosen with the gains"}),
             "history_log_pf": (("iteration",), np.array([h[1] for h in hist]),
                                {"long_name": "ln P(F|Θ) at each objective evaluation"}),
             "history_start": (("iteration",), np.array([h[0] for h in hist], dtype=np.int32),
@@ -90,6 +93,7 @@ def design_dataset(d) -> xr.Dataset:
                               {"long_name": "free gains at each objective evaluation"}),
         },
         coords={"lag": np.arange(layout.n_p + 1), "input": ["u"],
+                "design_parameter": list(d.design_values),
                 "sensor": list(layout.sensors), "parameter": names,
                 "parameter_2": names, "gain": layout.labels(),
                 "iteration": np.arange(len(hist))},
@@ -98,6 +102,13 @@ def design_dataset(d) -> xr.Dataset:
                          noise_std={s.name: s.noise_std for s in d.problem.sensors}),
     )
     return ds
+
+
+def design_values(ds: xr.Dataset) -> dict[str, float]:
+    """The design parameters a design record chose (empty if none)."""
+    if "design_value" not in ds:
+        return {}
+    return dict(zip(ds["design_parameter"].values.tolist(), ds["design_value"].values.tolist()))
 
 
 def design_gains(ds: xr.Dataset) -> tuple[str, str, np.ndarray]:

@@ -207,8 +207,6 @@ def test_viewer_screenshot_headless(tmp_path, run_ds, four_storey):
     with its blueprint; skipped where the driver is missing."""
     import glob
     import struct
-    import sys
-    from pathlib import Path
     if not glob.glob("/usr/share/vulkan/icd.d/lvp_icd*.json"):
         pytest.skip("Mesa's software Vulkan driver (lavapipe) is not installed here; "
                     "apt install mesa-vulkan-drivers libvulkan1 to run the screenshot test")

@@ -63,3 +63,78 @@ def test_design_record_round_trip(tmp_path, c4_design):
 def test_same_seed_same_design(four_storey, c4_design):
     again = design(four_storey, "C4", starts=2, seed=1)
     np.testing.assert_array_equal(again.gains, c4_design.gains)
+
+
+FILTERED = """
+[parameters.omega_c]
+nominal = 60.0
+design = { lower = 10.0, upper = 300.0 }
+
+[[sensors]]
+name = "x_4f"
+kind = "displacement"
+floor = 4
+noise_std = 1.0e-4
+cutoff = "omega_c"
+
+[controllers.C2f]
+sensors = ["x_4f"]
+lags = [0]
+"""
+
+
+def test_design_parameter_filter_cutoff_is_optimised_with_the_gains(tmp_path):
+    """ω_c of a low-pass filtered roof sensor (H_i, eq. 4) as a design parameter: the outer
+    search returns a value no worse than the range's ends and its nominal value, each with
+    its gains re-optimised; the record carries it, and --design applies it."""
+    import json
+    from click.testing import CliRunner
+    from rbrc_cosim.cli import cli
+    from rbrc_cosim.design import design_gains
+    from rbrc_cosim.problem import builtin_text, parse_problem
+    text = builtin_text("four-storey") + FILTERED
+    p = parse_problem(text, "four-storey-filtered")
+    d = design(p, "C2f")
+    w = d.design_values["omega_c"]
+    assert 10.0 <= w <= 300.0
+    for other in (10.0, 60.0, 300.0):
+        e = design_gains(p.with_values({"omega_c": other}), "C2f", starts=1, initial=d.gains)
+        assert d.pf <= e.pf * 1.01, (w, d.pf, other, e.pf)
+    path = tmp_path / "four-storey-filtered.toml"
+    path.write_text(text)
+    save_dataset(design_dataset(d), tmp_path / "d.nc")
+    assert open_dataset(tmp_path / "d.nc")["design_value"].sel(design_parameter="omega_c") == w
+    r = CliRunner().invoke(cli, ["evaluate", str(path), "--design", str(tmp_path / "d.nc"),
+                                 "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.output)["pf_robust"] == pytest.approx(d.pf, rel=1e-6)
+
+
+def test_differentiator_sensor_is_H_d_of_the_velocity():
+    """The sensor path of a differentiator (eq. 4) has the transfer function
+    H_d(iω) = ω0² iω / (ω0² - ω² + √2 ω0 iω) from the floor velocity, computed here from the
+    assembled A and the output row, and is ≈ iω (a derivative) well below ω0."""
+    from rbrc_cosim.models import build_plant, parameter_values
+    from rbrc_cosim.problem import builtin_text, parse_problem
+    w0 = 400.0
+    p = parse_problem(builtin_text("four-storey") + f"""
+[[sensors]]
+name = "a_1d"
+kind = "acceleration"
+floor = 1
+noise_std = 0.0
+cutoff = {w0}
+filter = "differentiator"
+""", "d")
+    plant = build_plant(p, parameter_values(p))
+    k = plant.n - 2                                     # the filter's two states
+    Af = plant.A[k:, k:]
+    bf = plant.A[k:, 5]                                 # driven by v_1 (state 5)
+    cf = plant.rows["a_1d"][0][0, k:]
+    assert np.all(plant.A[k:, :5] == 0) and np.all(plant.A[k:, 6:k] == 0)
+    for w in (1.0, 12.6, 60.0, 400.0, 2000.0):
+        h = cf @ np.linalg.solve(1j * w * np.eye(2) - Af, bf)
+        exact = w0**2 * 1j * w / (w0**2 - w**2 + np.sqrt(2) * w0 * 1j * w)
+        assert h == pytest.approx(exact, rel=1e-12)
+    # at 2 Hz, ω/ω0 = 0.03: a derivative with a √2·0.03 ≈ 4.5 % phase lag
+    assert abs(cf @ np.linalg.solve(1j * 12.6 * np.eye(2) - Af, bf) / (12.6j) - 1) < 0.05

@@ -63,6 +63,7 @@ class Plant:
     inputs: tuple[str, ...] = ()
     outputs: tuple[str, ...] = ()
     output_names: tuple[str, ...] = ()
+    filters: dict = field(default_factory=dict)   # sensor name -> filter ω0 (rad/s) at θ
 
 
 def structure_state_space(M, C, K, Tc, n_floors: int):
@@ -162,6 +163,8 @@ def plant_for(problem: Problem, theta: dict, case: str, fmus: dict | None = None
     plant = Plant(str(spath), params, None, {}, False, n, with_amd, structure_spec=sspec,
                   inputs=fmu_in, outputs=fmu_out, output_names=names)
     plant.sha256[sspec.model_name] = sha256(spath)
+    plant.filters = {s.name: float(resolve(s.cutoff, theta)) for s in problem.sensors
+                     if s.cutoff is not None}
     if not with_amd:
         return plant
     plant.m_amd = amd_mass(problem, theta)
@@ -182,7 +185,7 @@ def plant_for(problem: Problem, theta: dict, case: str, fmus: dict | None = None
     return plant
 
 
-def default_substeps(plant: Plant, dt: float, problem: Problem | None = None) -> int:
+def default_substeps(plant: Plant, dt: float) -> int:
     """Communication steps per Δt: 1 for a static actuator and no sensor filters (exact);
     with a hydraulic actuator, enough that a step is at most 1/20 of its time constant
     1/|A_f| (eq. 7), at least 10; with sensor filters, at least 20 per filter period."""
@@ -191,10 +194,8 @@ def default_substeps(plant: Plant, dt: float, problem: Problem | None = None) ->
         p = plant.actuator_params
         tau = p["V"] / (2.0 * p["beta"] * p["k_a"]) if p["k_a"] > 0 else math.inf
         n = int(max(10, math.ceil(20.0 * dt / tau))) if math.isfinite(tau) else 10
-    if problem is not None:
-        for s in problem.sensors:
-            if s.cutoff is not None:
-                n = max(n, math.ceil(20.0 * dt * s.cutoff / (2 * math.pi)))
+    for w in plant.filters.values():
+        n = max(n, math.ceil(20.0 * dt * w / (2 * math.pi)))
     return n
 
 
@@ -218,18 +219,23 @@ def _quantiser(bits, rng_):
 
 
 def sensor_output(problem: Problem, name: str, n: int) -> str:
-    """The structure FMU output a sensor reads (before its filter, if it has one)."""
+    """The structure FMU output a sensor reads (before its filter, if it has one; a
+    differentiator reads the velocity)."""
     s = problem.sensor(name)
     dof = "amd" if s.floor == n + 1 else str(s.floor)
     prefix = {"displacement": "x", "velocity": "v", "acceleration": "a"}[s.kind]
+    if s.filter == "differentiator":
+        prefix = "v"
     return f"amd_{prefix}" if dof == "amd" else f"{prefix}_{dof}"
 
 
-def filter_parameters(cutoff: float) -> dict:
-    """H_i(s) = ω0² / (s² + √2 ω0 s + ω0²) as a LinearStateSpace_2x1x1 FMU (eq. 4)."""
+def filter_parameters(cutoff: float, kind: str = "low-pass") -> dict:
+    """H_i(s) = ω0²/(s² + √2ω0 s + ω0²), or H_d(s) = ω0² s/(…), as a LinearStateSpace_2x1x1
+    FMU (eq. 4)."""
     w = cutoff
+    c = (0.0, 1.0) if kind == "differentiator" else (1.0, 0.0)
     return {"A[1,1]": 0.0, "A[1,2]": 1.0, "A[2,1]": -w * w, "A[2,2]": -math.sqrt(2.0) * w,
-            "B[1,1]": 0.0, "B[2,1]": w * w, "C[1,1]": 1.0, "C[1,2]": 0.0, "D[1,1]": 0.0}
+            "B[1,1]": 0.0, "B[2,1]": w * w, "C[1,1]": c[0], "C[1,2]": c[1], "D[1,1]": 0.0}
 
 
 @dataclass
@@ -280,15 +286,16 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
         filters = []           # (sensor, source index, slave, in port, out port)
         for sen in problem.sensors:
             src = sensor_output(problem, sen.name, n)
-            if sen.cutoff is None or src not in out_names:
+            if sen.name not in plant.filters or src not in out_names:
                 continue
             fpath = build_fmu(fspec)
-            F = Slave(unpack(fpath, fspec), f"filter-{sen.name}", filter_parameters(sen.cutoff))
+            F = Slave(unpack(fpath, fspec), f"filter-{sen.name}",
+                      filter_parameters(plant.filters[sen.name], sen.filter))
             slaves.append(F)
             plant.sha256[fspec.model_name] = sha256(fpath)
             filters.append((sen.name, out_names.index(src), F, F.port(["u_1"]), F.port(["y_1"])))
         filt = np.zeros((K, len(filters)))
-        n_sub = substeps or opts.substeps or default_substeps(plant, dt, problem)
+        n_sub = substeps or opts.substeps or default_substeps(plant, dt)
         # the structure's outputs at every communication point: the actuator needs its
         # velocity, the filters their input
         read_ends = bool(filters) or plant.hydraulic
