@@ -86,11 +86,11 @@ class ConditionalModel:
     """P(F|θ, G) of one problem and controller layout, as a function of the uncertain
     parameters θ (the problem's ``uncertain`` list, in order) and the free gains."""
 
-    def __init__(self, problem: Problem, layout: Layout, base: str = "nominal"):
+    def __init__(self, problem: Problem, layout: Layout):
         self.problem = problem
         self.layout = layout
         self.names = problem.uncertain
-        self.fixed = parameter_values(problem, "nominal") if base == "nominal" else base
+        self.fixed = parameter_values(problem, "nominal")   # the known parameters
         self.thresholds = np.array([q.threshold for q in problem.quantities])
         self.quantities = [q.name for q in problem.quantities]
         self.T = problem.duration
@@ -143,12 +143,11 @@ class ConditionalModel:
         cl = self.closed_loop(theta, gains)
         rho = spectral_radius(cl.Phi)
         nq = len(self.quantities)
-        if not rho < 1.0:
-            nan = np.zeros(0)
-            return Evaluation(False, rho, 0.0, np.full(nq, np.inf), np.full(nq, np.inf),
-                              np.full(nq, np.inf),
+        if not rho < 1.0:      # no stationary response: P(F) = 1, flat in every direction
+            inf = np.full(nq, np.inf)
+            return Evaluation(False, rho, 0.0, inf, inf, inf,
                               np.zeros(len(self.names)) if gradient in ("theta", "both") else None,
-                              np.zeros(self.layout.n_free) if gradient in ("gains", "both") else nan)
+                              np.zeros(self.layout.n_free) if gradient in ("gains", "both") else None)
         solver = LyapunovPair(cl.Phi)
         Sigma = solver.forward(cl.Q)
         m = moments(Sigma, cl)
