@@ -82,6 +82,16 @@ def resolve_gains(problem, controller: str, gains_text: str | None, design_path:
     return problem, controller, np.zeros(layout.n_free), "zero"
 
 
+def gain_options(f):
+    """--controller, --gains, --design: the gains a command works with (see resolve_gains)."""
+    for opt in reversed([
+            click.option("--controller", "-c", help="a controller configuration of the problem"),
+            click.option("--gains", help="free gains, comma-separated, lag-major"),
+            click.option("--design", "design_path", help="take the gains from a design record")]):
+        f = opt(f)
+    return f
+
+
 def table(headers: list[str], rows: list[list], floatfmt: str = "{:.4g}") -> str:
     cells = [[h for h in headers]] + [
         [floatfmt.format(x) if isinstance(x, float) else str(x) for x in r] for r in rows]
@@ -137,9 +147,7 @@ def example_show(name):
 
 @cli.command()
 @click.argument("problem")
-@click.option("--controller", "-c", help="a controller configuration of the problem")
-@click.option("--gains", help="free gains, comma-separated, lag-major")
-@click.option("--design", "design_path", help="take the gains from a design record")
+@gain_options
 @click.option("--theta", default="nominal", show_default=True,
               help="θ for P(F|θ): nominal or actual")
 @click.option("--noise-std", type=float, help="override every sensor's noise std")
@@ -230,9 +238,7 @@ def design(problem, controller, noise_std, seed, starts, out, as_json):
 
 @cli.command()
 @click.argument("problem")
-@click.option("--controller", "-c", help="a controller configuration of the problem")
-@click.option("--gains", help="free gains, comma-separated, lag-major")
-@click.option("--design", "design_path", help="take the gains from a design record")
+@gain_options
 @click.option("--excitation", "-e", required=True,
               help="white | kanai-tajimi | elcentro | hachinohe | FILE.csv")
 @click.option("--duration", type=float, help="seconds (default: T, or the whole record)")
@@ -436,9 +442,7 @@ def demo(out_dir, quick, seed, as_json):
 
 @cli.command()
 @click.argument("problem")
-@click.option("--controller", "-c", help="a controller configuration of the problem")
-@click.option("--gains", help="free gains, comma-separated, lag-major")
-@click.option("--design", "design_path", help="take the gains from a design record")
+@gain_options
 @click.option("--samples", type=int, default=1000, show_default=True)
 @click.option("--duration", type=float, help="counted interval T (default: the problem's)")
 @click.option("--warmup", type=float, default=20.0, show_default=True,
