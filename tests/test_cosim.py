@@ -308,3 +308,12 @@ def test_structure_given_as_matrices_runs_as_a_linear_state_space_fmu(four_store
         x, y = a[k].values, b[k].values
         scale = np.nanmax(np.abs(x))
         np.testing.assert_allclose(y, x, rtol=0, atol=1e-9 * scale, err_msg=k)
+
+
+def test_record_names_every_fmu_it_ran_including_sensor_filters():
+    p = filtered_problem()
+    ds = simulate(p, "CA", paper_gains(p, "CA"), "white", duration=1.0)
+    assert set(json.loads(ds.attrs["fmu_sha256"])) == {
+        "ShearBuilding_N4", "ShearBuildingAMD_N4", "HydraulicActuator", "LinearStateSpace_2x1x1"}
+    z = ds["measurement"].sel(case="controlled", sensor="a_4").values
+    assert np.all(np.isfinite(z)) and np.std(z) > 0

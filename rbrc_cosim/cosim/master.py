@@ -64,6 +64,7 @@ class Plant:
     outputs: tuple[str, ...] = ()
     output_names: tuple[str, ...] = ()
     filters: dict = field(default_factory=dict)   # sensor name -> filter ω0 (rad/s) at θ
+    filter_fmu: str | None = None                  # the LinearStateSpace FMU they run on
 
 
 def structure_state_space(M, C, K, Tc, n_floors: int):
@@ -165,6 +166,10 @@ def plant_for(problem: Problem, theta: dict, case: str, fmus: dict | None = None
     plant.sha256[sspec.model_name] = sha256(spath)
     plant.filters = {s.name: float(resolve(s.cutoff, theta)) for s in problem.sensors
                      if s.cutoff is not None}
+    if plant.filters:
+        fspec = linear_state_space_spec(2, 1, 1)
+        plant.filter_fmu = str(build_fmu(fspec))
+        plant.sha256[fspec.model_name] = sha256(plant.filter_fmu)
     if not with_amd:
         return plant
     plant.m_amd = amd_mass(problem, theta)
@@ -288,11 +293,9 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
             src = sensor_output(problem, sen.name, n)
             if sen.name not in plant.filters or src not in out_names:
                 continue
-            fpath = build_fmu(fspec)
-            F = Slave(unpack(fpath, fspec), f"filter-{sen.name}",
+            F = Slave(unpack(plant.filter_fmu, fspec), f"filter-{sen.name}",
                       filter_parameters(plant.filters[sen.name], sen.filter))
             slaves.append(F)
-            plant.sha256[fspec.model_name] = sha256(fpath)
             filters.append((sen.name, out_names.index(src), F, F.port(["u_1"]), F.port(["y_1"])))
         filt = np.zeros((K, len(filters)))
         n_sub = substeps or opts.substeps or default_substeps(plant, dt)
