@@ -50,7 +50,7 @@ class Design:
 def gain_scale(problem: Problem, model: ConditionalModel) -> float:
     """A typical gain magnitude: the first modal ω² of the nominal structure, times 0.1
     (a force per unit mass that is a tenth of the stiffness force per unit displacement)."""
-    plant, _ = model._discrete(model.nominal_theta())
+    plant = model.plant(model.nominal_theta())
     lam = np.linalg.eigvals(np.real(plant.A))
     w1 = np.min(np.abs(lam[np.abs(lam) > 1e-9]))
     return 0.1 * w1**2
