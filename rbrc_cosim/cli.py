@@ -341,7 +341,7 @@ def _posterior_table(summ: dict, actual: dict | None = None) -> str:
     heads = ["parameter", "mean", "sd", "2.5 %", "97.5 %", "τ", "ESS"] + (["actual"] if actual else [])
     rows = [[n, v["mean"], v["sd"], v["q025"], v["q975"], v["tau"], v["ess"]]
             + ([actual[n]] if actual else []) for n, v in summ.items()]
-    return table(heads, rows)
+    return table(heads, rows, floatfmt="{:.6g}")
 
 
 @cli.command()
