@@ -247,6 +247,10 @@ class Cosim(_Strict):
     measurement_range: float | None = Field(None, gt=0.0, description="A/D range ±")
     divergence_limit: float = Field(1.0e3, gt=0.0,
                                     description="|displacement| (m) taken as divergence")
+    anti_aliasing: float | None = Field(
+        None, gt=0.0, description="ω0 (rad/s) of the data acquisition's 2nd-order Butterworth "
+        "anti-aliasing filter on every sensor: in the co-simulation only, not in the design "
+        "model")
 
     @model_validator(mode="after")
     def _pairs(self):

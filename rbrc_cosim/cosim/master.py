@@ -166,7 +166,7 @@ def plant_for(problem: Problem, theta: dict, case: str, fmus: dict | None = None
     plant.sha256[sspec.model_name] = sha256(spath)
     plant.filters = {s.name: float(resolve(s.cutoff, theta)) for s in problem.sensors
                      if s.cutoff is not None}
-    if plant.filters:
+    if plant.filters or problem.cosim.anti_aliasing is not None:
         fspec = linear_state_space_spec(2, 1, 1)
         plant.filter_fmu = str(build_fmu(fspec))
         plant.sha256[fspec.model_name] = sha256(plant.filter_fmu)
@@ -190,7 +190,7 @@ def plant_for(problem: Problem, theta: dict, case: str, fmus: dict | None = None
     return plant
 
 
-def default_substeps(plant: Plant, dt: float) -> int:
+def default_substeps(plant: Plant, dt: float, anti_aliasing: float | None = None) -> int:
     """Communication steps per Δt: 1 for a static actuator and no sensor filters (exact);
     with a hydraulic actuator, enough that a step is at most 1/20 of its time constant
     1/|A_f| (eq. 7), at least 10; with sensor filters, at least 20 per filter period."""
@@ -199,7 +199,7 @@ def default_substeps(plant: Plant, dt: float) -> int:
         p = plant.actuator_params
         tau = p["V"] / (2.0 * p["beta"] * p["k_a"]) if p["k_a"] > 0 else math.inf
         n = int(max(10, math.ceil(20.0 * dt / tau))) if math.isfinite(tau) else 10
-    for w in plant.filters.values():
+    for w in list(plant.filters.values()) + ([anti_aliasing] if anti_aliasing else []):
         n = max(n, math.ceil(20.0 * dt * w / (2 * math.pi)))
     return n
 
@@ -286,28 +286,45 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
             a_in = A.port(["u", "xdot_a"] if plant.hydraulic else ["u_1"])
             a_out = A.port(["fc"] if plant.hydraulic else ["y_1"])
             i_sv = out_names.index("stroke_velocity")
-        # sensor filters: one LinearStateSpace FMU each, fed the structure's output
+        # sensor filters, one LinearStateSpace FMU per stage: the data acquisition's
+        # anti-aliasing filter (co-simulation only, [cosim] anti_aliasing), then the
+        # sensor's own filter (eq. 4); a stage reads the structure or the stage before it
         fspec = linear_state_space_spec(2, 1, 1)
-        filters = []           # (sensor, source index, slave, in port, out port)
+        stages = []            # (struct source index or -1, previous stage or -1, slave, in, out)
+        final = {}             # sensor -> its last stage
         for sen in problem.sensors:
             src = sensor_output(problem, sen.name, n)
-            if sen.name not in plant.filters or src not in out_names:
+            if src not in out_names:
                 continue
-            F = Slave(unpack(plant.filter_fmu, fspec), f"filter-{sen.name}",
-                      filter_parameters(plant.filters[sen.name], sen.filter))
-            slaves.append(F)
-            filters.append((sen.name, out_names.index(src), F, F.port(["u_1"]), F.port(["y_1"])))
+            chain = []
+            if opts.anti_aliasing is not None:
+                chain.append(filter_parameters(opts.anti_aliasing))
+            if sen.name in plant.filters:
+                chain.append(filter_parameters(plant.filters[sen.name], sen.filter))
+            for c, params in enumerate(chain):
+                F = Slave(unpack(plant.filter_fmu, fspec), f"filter-{sen.name}-{c}", params)
+                slaves.append(F)
+                first_stage = c == 0
+                stages.append((out_names.index(src) if first_stage else -1,
+                               -1 if first_stage else len(stages) - 1, F,
+                               F.port(["u_1"]), F.port(["y_1"])))
+            if chain:
+                final[sen.name] = len(stages) - 1
+        feeds = {prev for _, prev, _, _, _ in stages if prev >= 0}
+        filters = [(name, j) for name, j in final.items()]
+        y_start = np.zeros(len(stages))
+        y_end = np.zeros(len(stages))
         filt = np.zeros((K, len(filters)))
-        n_sub = substeps or opts.substeps or default_substeps(plant, dt)
+        n_sub = substeps or opts.substeps or default_substeps(plant, dt, opts.anti_aliasing)
         # the structure's outputs at every communication point: the actuator needs its
         # velocity, the filters their input
-        read_ends = bool(filters) or plant.hydraulic
+        read_ends = bool(stages) or plant.hydraulic
         d_whole = int(math.floor(opts.delay + 1e-12))
         frac = opts.delay - d_whole
         segments = ([(frac * dt, 1), ((1.0 - frac) * dt, 0)] if frac > 1e-12 else [(dt, 0)])
         # controller: where each of its sensors is read (structure row or filter output)
         if controller is not None and controller.G.size:
-            fidx = {f[0]: j for j, f in enumerate(filters)}
+            fidx = {name: j for j, (name, _) in enumerate(filters)}
             read = [(True, fidx[s]) if s in fidx else
                     (False, out_names.index(sensor_output(problem, s, n)))
                     for s in controller.sensors]
@@ -331,9 +348,11 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
             S.get(y_port, base + k * row_bytes)
             row = rec[k]
             frow = filt[k]
-            for j, (_, _, F, _, fo) in enumerate(filters):
+            for j, (_, _, F, _, fo) in enumerate(stages):
                 F.get(fo)
-                frow[j] = fo.values[0]
+                y_start[j] = fo.values[0]
+            for j, (_, st) in enumerate(filters):
+                frow[j] = y_start[st]
             # measurement and command (eq. 12)
             u = 0.0
             if n_o:
@@ -387,11 +406,17 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
                         end = ends[0] if now is not ends[0] else ends[1]
                         S.get(y_port, end.ctypes.data)
                         # filters see the mean of their input over the step (trapezoid)
-                        for _, src, F, fi, _ in filters:
-                            fi.values[0] = 0.5 * (now[src] + end[src])
+                        for j, (src, prev, F, fi, fo) in enumerate(stages):
+                            fi.values[0] = (0.5 * (now[src] + end[src]) if src >= 0 else
+                                            0.5 * (y_start[prev] + y_end[prev]))
                             F.set(fi)
                             if F.f.do_step(F.component, t, h, 1):
                                 raise RuntimeError("fmi2DoStep failed in a sensor filter FMU")
+                            if j in feeds:
+                                F.get(fo)
+                                y_end[j] = fo.values[0]
+                        if feeds:
+                            y_start[:] = y_end
                         now = end
                     t += h
                     first = False
@@ -402,11 +427,12 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
                                       f"(|displacement| > {limit:g} m or not finite): the "
                                       "closed loop is unstable")
         return CaseRun(rec, out_names, cmd, force,
-                       {f[0]: filt[:, j] for j, f in enumerate(filters)}, False, K)
+                       {name: filt[:, j] for j, (name, _) in enumerate(filters)}, False, K)
     except Diverged as e:
         m = e.step + 1
         return CaseRun(rec[:m], out_names, cmd[:m], force[:m],
-                       {f[0]: filt[:m, j] for j, f in enumerate(filters)}, True, m, str(e))
+                       {name: filt[:m, j] for j, (name, _) in enumerate(filters)}, True, m,
+                       str(e))
     finally:
         for sl in slaves:
             sl.free()
