@@ -78,7 +78,8 @@ def resolve_gains(problem, controller: str, gains_text: str | None, design_path:
     if g is not None:
         return problem, controller, g, "given"
     if c.paper_gains is not None:
-        return problem, controller, np.array(c.paper_gains), "paper"
+        return (problem.with_values(c.paper_parameters), controller, np.array(c.paper_gains),
+                "paper")
     return problem, controller, np.zeros(layout.n_free), "zero"
 
 

@@ -226,6 +226,7 @@ class Controller(_Strict):
     sensors: list[str]
     lags: list[int]
     paper_gains: list[float] | None = None
+    paper_parameters: dict[str, float] = {}   # design parameters that go with paper_gains
 
     @field_validator("lags")
     @classmethod
@@ -260,6 +261,14 @@ class Cosim(_Strict):
         return self
 
 
+class Benchmark(_Strict):
+    """The benchmark criteria J1–J10 (Example 2): their excitations."""
+
+    stochastic_duration: float = Field(300.0, gt=0.0)
+    record_time_scale: float = Field(1.0, gt=0.0)
+    record_amplitude: float = Field(1.0, gt=0.0)
+
+
 class Problem(_Strict):
     title: str = ""
     dt: float
@@ -274,6 +283,7 @@ class Problem(_Strict):
     quantities: list[Quantity] = Field(min_length=1)
     controllers: dict[str, Controller] = {}
     cosim: Cosim = Cosim()
+    benchmark: Benchmark | None = None
     paper: dict = {}
     name: str = ""
 
@@ -320,6 +330,10 @@ class Problem(_Strict):
             if bool(c.sensors) != bool(c.lags):
                 raise ValueError(f"controller '{cname}': give both `sensors` and `lags`, "
                                  "or neither (passive)")
+            for k in c.paper_parameters:
+                if k not in self.parameters or self.parameters[k].design is None:
+                    raise ValueError(f"controller '{cname}': `paper_parameters` sets '{k}', "
+                                     "which is not a design parameter")
             if c.paper_gains is not None and len(c.paper_gains) != len(c.sensors) * len(c.lags):
                 raise ValueError(f"controller '{cname}': `paper_gains` has "
                                  f"{len(c.paper_gains)} values, the configuration "
