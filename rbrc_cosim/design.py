@@ -3,7 +3,8 @@
 The objective is ln P(F|Θ) by the asymptotic formula (eq. 28), minimised by BFGS with its
 exact gradient (:meth:`RobustModel.laplace_gradient`). Robustness of the search:
 
-- it works in ln P(F|Θ), which stays well scaled from 0.5 down to 1e-10;
+- it works in ln(-ln(1 - P(F|Θ))), which is ln P for small P and the log of the
+  expected number of out-crossings where P → 1: well scaled from 1 - 1e-10 to 1e-10;
 - it starts from several points (all gains zero, which is the stable passive AMD, and
   random points that are stable at the nominal θ), runs a few iterations from each and
   continues the best to convergence;
@@ -45,6 +46,23 @@ class Design:
     @property
     def pf(self) -> float:
         return self.robust.pf
+
+
+def expected_crossings(log_pf: float, grad: np.ndarray) -> tuple[float, np.ndarray]:
+    """The objective J = ln(-ln(1 - P)) and its gradient from ln P and ∇ln P.
+
+    A monotone transform of P, so it has the same minimiser; it behaves like ln P for small
+    P and like ln(ν T), the log of the expected number of out-crossings, where P → 1. There
+    ln P saturates at 0 and its gradient vanishes, which would stall the search.
+    """
+    if log_pf >= 0.0:
+        return 50.0, np.zeros_like(grad)          # P = 1: an unstable region
+    one_minus_p = -np.expm1(log_pf)
+    z = -np.log(one_minus_p)
+    if z <= 0:
+        return log_pf, grad
+    dJ = np.exp(log_pf) / (one_minus_p * z)
+    return float(np.log(z)), dJ * grad
 
 
 def gain_scale(problem: Problem, model: ConditionalModel) -> float:
@@ -150,14 +168,14 @@ def design_gains(problem: Problem, controller: str, *, starts: int = 3, seed: in
                 history.append((start, r.log_pf, g.copy()))
                 if progress is not None:
                     progress(len(history))
-                return r.log_pf, r.grad_gains * scale
+                return expected_crossings(r.log_pf, r.grad_gains * scale)
             r = model.laplace_gradient(g, state.get("u"), state.get("L"))
             if r.design_point.stable and r.design_point.hessian_ok:
                 state["u"], state["L"] = r.design_point.u, r.design_point.L
             history.append((start, r.log_pf, g.copy()))
             if progress is not None:
                 progress(len(history))
-            return r.log_pf, r.grad_gains * scale
+            return expected_crossings(r.log_pf, r.grad_gains * scale)
 
         return minimize(objective, x0, jac=True, method="BFGS",
                         options={"gtol": gtol, "maxiter": iters})
