@@ -508,6 +508,32 @@ def validate(problem, controller, gains, design_path, samples, duration, warmup,
     _emit(r, as_json, text)
 
 
+# -- the AMD benchmark --------------------------------------------------------------------
+
+@cli.command()
+@click.argument("problem")
+@gain_options
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--duration", type=float, help="seconds of stochastic excitation for J1–J5 "
+              "(default: the problem's [benchmark] stochastic_duration)")
+@click.option("--json", "as_json", is_flag=True)
+def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
+    """The benchmark criteria J1–J10 by co-simulation of the evaluation model."""
+    from .benchmark import criteria
+    prob = _problem(problem)
+    prob, controller, g, source = resolve_gains(prob, controller, gains, design_path)
+    if duration is not None and not duration > 0:
+        raise ProblemError(f"--duration must be > 0, got {duration}")
+    J = criteria(prob, controller, g, seed=seed, duration=duration)
+    paper = (prob.paper.get("J") or {}).get(controller)
+    rows = [[f"J{i}", J[f"J{i}"]] + ([paper[i - 1]] if paper else []) for i in range(1, 11)]
+    text = (f"{prob.name} / {controller} ({source} gains), {J['stochastic_duration']:g} s "
+            f"stochastic, stable: {'yes' if J['stable'] else 'NO'}\n\n"
+            + table(["criterion", "ours"] + (["paper (Table V)"] if paper else []), rows))
+    J.update({"problem": prob.name, "controller": controller, "gains": g.tolist()})
+    _emit(J, as_json, text)
+
+
 def main():
     cli(prog_name="rbrc")
 

@@ -26,6 +26,9 @@ from .conditional import ConditionalModel
 from .priors import PriorSet
 
 
+U_MAX = 8.0   # the design point search's box in standard coordinates
+
+
 @dataclass
 class DesignPoint:
     """The maximum u* of l(u) (eq. 27) and -∇²l there (L of eq. 28)."""
@@ -88,6 +91,8 @@ class RobustModel:
                     break
                 step = np.linalg.solve(L0, gu)
                 u = u + step
+                if np.max(np.abs(u)) > U_MAX:
+                    break
                 if np.linalg.norm(step) < 1e-9:
                     return self._point(u, gains) if hessian else u
         u, H = self._search(u0, gains)
@@ -99,7 +104,11 @@ class RobustModel:
             l, gu, _, _ = self.integrand(u, gains)
             return -l, -gu
 
-        res = minimize(f, u0, jac=True, method="BFGS", options={"gtol": 1e-8, "maxiter": 200})
+        # bounded to |u_i| ≤ 8: beyond, the prior mass (φ(8) ≈ 5e-15) is nothing, and an
+        # unbounded line search could map u to an infinite θ (a lognormal's exp)
+        bounds = [(-U_MAX, U_MAX)] * self.n
+        res = minimize(f, np.clip(u0, -U_MAX, U_MAX), jac=True, method="L-BFGS-B",
+                       bounds=bounds, options={"gtol": 1e-9, "ftol": 1e-15, "maxiter": 300})
         u = res.x
         # one Newton step with the finite-difference Hessian polishes what BFGS left
         H, _ = self.hessian(u, gains)
@@ -108,7 +117,7 @@ class RobustModel:
         except np.linalg.LinAlgError:
             step = np.zeros_like(u)
         if np.all(np.isfinite(step)) and np.linalg.norm(step) < 0.1:
-            u = u + step
+            u = np.clip(u + step, -U_MAX, U_MAX)
         return u, H
 
     def _point(self, u, gains, H=None) -> DesignPoint:

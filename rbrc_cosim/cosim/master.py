@@ -193,12 +193,12 @@ def plant_for(problem: Problem, theta: dict, case: str, fmus: dict | None = None
 def default_substeps(plant: Plant, dt: float, anti_aliasing: float | None = None) -> int:
     """Communication steps per Δt: 1 for a static actuator and no sensor filters (exact);
     with a hydraulic actuator, enough that a step is at most 1/20 of its time constant
-    1/|A_f| (eq. 7), at least 10; with sensor filters, at least 20 per filter period."""
+    1/|A_f| (eq. 7); with sensor filters, at least 20 per filter period."""
     n = 1
     if plant.hydraulic:
         p = plant.actuator_params
         tau = p["V"] / (2.0 * p["beta"] * p["k_a"]) if p["k_a"] > 0 else math.inf
-        n = int(max(10, math.ceil(20.0 * dt / tau))) if math.isfinite(tau) else 10
+        n = int(max(1, math.ceil(20.0 * dt / tau))) if math.isfinite(tau) else 10
     for w in list(plant.filters.values()) + ([anti_aliasing] if anti_aliasing else []):
         n = max(n, math.ceil(20.0 * dt * w / (2 * math.pi)))
     return n
@@ -258,9 +258,13 @@ class CaseRun:
 
 
 def run_case(problem: Problem, plant: Plant, controller: Controller | None,
-             ag: np.ndarray, noise: dict[str, np.ndarray], substeps: int | None = None
-             ) -> CaseRun:
-    """Step one case through the whole ground motion ``ag`` (one value per Δt)."""
+             ag: np.ndarray, noise: dict[str, np.ndarray], substeps: int | None = None,
+             sensors: set[str] | None = None) -> CaseRun:
+    """Step one case through the whole ground motion ``ag`` (one value per Δt).
+
+    ``sensors``: the sensors whose filters are simulated (default all; the controller's
+    own are always included). The others' filtered readings are not recorded.
+    """
     opts = problem.cosim
     dt = problem.dt
     K = len(ag)
@@ -292,9 +296,11 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
         fspec = linear_state_space_spec(2, 1, 1)
         stages = []            # (struct source index or -1, previous stage or -1, slave, in, out)
         final = {}             # sensor -> its last stage
+        wanted = None if sensors is None else set(sensors) | set(
+            controller.sensors if controller is not None else ())
         for sen in problem.sensors:
             src = sensor_output(problem, sen.name, n)
-            if src not in out_names:
+            if src not in out_names or (wanted is not None and sen.name not in wanted):
                 continue
             chain = []
             if opts.anti_aliasing is not None:

@@ -24,8 +24,9 @@ from .master import CASES, CaseRun, Controller, plant_for, run_case, sensor_outp
 def simulate(problem: Problem, controller: str, gains, excitation: str, *,
              duration: float | None = None, structure: str = "actual", seed: int = 0,
              amplitude: float = 1.0, time_scale: float = 1.0, fmus: dict | None = None,
-             cases: tuple[str, ...] = CASES, progress=None) -> xr.Dataset:
-    """Co-simulate ``cases`` and return the run record."""
+             cases: tuple[str, ...] = CASES, sensors: set[str] | None = None,
+             progress=None) -> xr.Dataset:
+    """Co-simulate ``cases`` and return the run record (``sensors``: see run_case)."""
     for c in cases:
         if c not in CASES:
             raise ProblemError(f"unknown case '{c}'; allowed: {', '.join(CASES)}")
@@ -51,7 +52,7 @@ def simulate(problem: Problem, controller: str, gains, excitation: str, *,
         ctl = None
         if c == "controlled" and layout.n_free:
             ctl = Controller.of(layout, gains)
-        runs[c] = (run_case(problem, plant, ctl, gm.values, noise), plant)
+        runs[c] = (run_case(problem, plant, ctl, gm.values, noise, sensors=sensors), plant)
         if progress is not None:
             progress(c)
     return run_dataset(problem, controller, gains, theta, structure, seed, gm, noise,
@@ -103,11 +104,12 @@ def run_dataset(problem: Problem, controller: str, gains, theta: dict, structure
         for i in range(n):
             disp[ci, :m, i] = col[f"x_{i + 1}"]
             acc[ci, :m, i] = col[f"a_{i + 1}"]
+        filtered = problem.cosim.anti_aliasing is not None
         for j, s in enumerate(sensors):
             out = sensor_output(problem, s, n)
             if s in r.filtered:
                 meas[ci, :m, j] = r.filtered[s] + noise[s][:m]
-            elif out in col:
+            elif out in col and not (filtered or problem.sensor(s).cutoff is not None):
                 meas[ci, :m, j] = col[out] + noise[s][:m]
         if plant.has_amd:
             cmd[ci, :m] = r.command
