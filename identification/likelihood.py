@@ -86,7 +86,7 @@ class _Model:
     def __init__(self, problem: Problem, data: Data):
         self.problem = problem
         self.data = data
-        self.cond = ConditionalModel(problem, Layout((), ()))
+        self.cond = ConditionalModel(problem, Layout((), ()), all_sensors=True)
         self.names = self.cond.names
 
     def matrices(self, thetas: np.ndarray):

@@ -86,16 +86,19 @@ class ConditionalModel:
     """P(F|θ, G) of one problem and controller layout, as a function of the uncertain
     parameters θ (the problem's ``uncertain`` list, in order) and the free gains."""
 
-    def __init__(self, problem: Problem, layout: Layout):
+    def __init__(self, problem: Problem, layout: Layout, all_sensors: bool = False):
         self.problem = problem
         self.layout = layout
         self.names = problem.uncertain
         self.fixed = parameter_values(problem, "nominal")   # the known parameters
+        # the design model holds the controller's sensors only (``all_sensors``: every one)
+        self.sensors = None if all_sensors else frozenset(layout.sensors)
         self.thresholds = np.array([q.threshold for q in problem.quantities])
         self.quantities = [q.name for q in problem.quantities]
         self.T = problem.duration
         self._cache_key = None
-        self._affine = _affine_plant(problem, self.fixed, self.names, self.nominal_theta())
+        self._affine = _affine_plant(problem, self.fixed, self.names, self.nominal_theta(),
+                                     self.sensors)
 
     def theta_dict(self, theta) -> dict:
         d = dict(self.fixed)
@@ -116,8 +119,9 @@ class ConditionalModel:
             return self._affine(theta)
         theta = np.asarray(theta)
         if theta.ndim == 1:
-            return build_plant(self.problem, self.theta_dict(theta))
-        plants = [build_plant(self.problem, self.theta_dict(t)) for t in theta]
+            return build_plant(self.problem, self.theta_dict(theta), sensors=self.sensors)
+        plants = [build_plant(self.problem, self.theta_dict(t), sensors=self.sensors)
+                  for t in theta]
         p0 = plants[0]
         rows = {k: tuple(np.stack([p.rows[k][i] for p in plants]) for i in (0, 1))
                 for k in p0.rows}
@@ -217,13 +221,14 @@ def _gain_gradient(layout: Layout, cl: ClosedLoop, Sigma, Lam, LPS, d_var, d_rat
     return t_phi + t_q + d_var @ ds + d_rate @ dr
 
 
-def _affine_plant(problem: Problem, fixed: dict, names: list[str], theta0: np.ndarray):
+def _affine_plant(problem: Problem, fixed: dict, names: list[str], theta0: np.ndarray,
+                  sensors=None):
     """If eq. (8) is affine in θ (A = A_0 + Σ θ_j A_j, likewise B, B_c and the output rows),
     a function evaluating it cheaply; else None. Affinity is checked numerically."""
     def build(theta):
         d = dict(fixed)
         d.update(zip(names, theta))
-        return build_plant(problem, d)
+        return build_plant(problem, d, sensors=sensors)
 
     def flat(pl: Plant):
         parts = [pl.A, pl.B, pl.Bc] + [x for k in sorted(pl.rows) for x in pl.rows[k]]

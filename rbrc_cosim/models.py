@@ -145,8 +145,13 @@ def excitation_filter(problem: Problem, theta: dict):
     return A, B, C, np.zeros((1, 1))
 
 
-def build_plant(problem: Problem, theta: dict, with_amd: bool = True) -> Plant:
-    """Assemble eq. (8)-(9) for parameter values θ (a dict over all parameter names)."""
+def build_plant(problem: Problem, theta: dict, with_amd: bool = True,
+                sensors=None) -> Plant:
+    """Assemble eq. (8)-(9) for parameter values θ (a dict over all parameter names).
+
+    ``sensors``: the sensors to include (default all); a controller's design model needs
+    only its own, and leaving the others' filter states out changes no response statistic.
+    """
     M, C, K, Tc = structure_mck(problem, theta, with_amd)
     nd = M.shape[0]
     has_amd = Tc.shape[1] == 1
@@ -155,7 +160,8 @@ def build_plant(problem: Problem, theta: dict, with_amd: bool = True) -> Plant:
     Minv = np.linalg.inv(M)
     ones = np.ones((nd, 1))
     hydraulic = has_amd and isinstance(problem.actuator, HydraulicActuator)
-    filtered = [s for s in problem.sensors if s.cutoff is not None]
+    keep = (lambda s: True) if sensors is None else (lambda s: s.name in sensors)  # noqa: E731
+    filtered = [s for s in problem.sensors if s.cutoff is not None and keep(s)]
     nyf = int(hydraulic) + 2 * len(filtered)
     n = nwf + 2 * nd + nyf
     cut = [np.asarray(resolve(s.cutoff, theta)) for s in filtered]
@@ -213,8 +219,8 @@ def build_plant(problem: Problem, theta: dict, with_amd: bool = True) -> Plant:
     k = if0 + int(hydraulic)
     for s in problem.sensors:
         dof = s.floor - 1
-        if dof >= nd:
-            continue  # the AMD's sensor on a structure built without it
+        if dof >= nd or not keep(s):
+            continue  # not asked for, or the AMD's sensor on a structure built without it
         if s.kind == "displacement":
             P, D = dof_row(ix, dof)
         elif s.kind == "velocity":

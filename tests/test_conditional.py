@@ -62,5 +62,6 @@ def test_affine_plant_expansion_equals_rebuild(four_storey):
     th = cond.nominal_theta() * 1.3
     a, b = cond.plant(th), build_plant(four_storey, cond.theta_dict(th))
     np.testing.assert_allclose(a.A, b.A, rtol=1e-10, atol=1e-10)
-    for k in b.rows:
+    assert set(a.rows) == {"x_4"} | {q.name for q in four_storey.quantities}  # C3's sensor
+    for k in a.rows:
         np.testing.assert_allclose(a.rows[k][0], b.rows[k][0], atol=1e-12)
