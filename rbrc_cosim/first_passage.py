@@ -20,6 +20,15 @@ from .discrete import ClosedLoop
 from .response import stationary_response
 
 
+def excitation_input(cl: ClosedLoop) -> np.ndarray:
+    """B_x with B_x B_xᵀ = the excitation's part of Q (Q without the measurement noise),
+    one column per excitation input."""
+    Qw = cl.Q - (cl.Bn * cl.Sn) @ cl.Bn.T
+    evals, evecs = np.linalg.eigh(0.5 * (Qw + Qw.T))
+    keep = evals > 1e-12 * max(evals.max(), 1e-300)
+    return evecs[:, keep] * np.sqrt(evals[keep])
+
+
 def spectral_moments(cl: ClosedLoop, n_freq: int = 4096) -> np.ndarray:
     """(λ₀, λ₁, λ₂) per quantity (rows), one-sided, ω in rad/s, of the discrete spectrum."""
     dt = cl.dt
@@ -27,10 +36,7 @@ def spectral_moments(cl: ClosedLoop, n_freq: int = 4096) -> np.ndarray:
     w = (np.arange(n_freq) + 0.5) * (math.pi / dt) / n_freq
     z = np.exp(1j * w * dt)
     # inputs: the excitation (through Q's excitation part) and each sensor's noise
-    Qw = cl.Q - (cl.Bn * cl.Sn) @ cl.Bn.T
-    evals, evecs = np.linalg.eigh(0.5 * (Qw + Qw.T))
-    keep = evals > 1e-14 * max(evals.max(), 1e-300)
-    Bx = evecs[:, keep] * np.sqrt(evals[keep])               # Qw = Bx Bxᵀ
+    Bx = excitation_input(cl)
     B = np.hstack([Bx, cl.Bn * np.sqrt(cl.Sn)])
     D = np.hstack([np.zeros((len(cl.names), Bx.shape[1])), cl.b * np.sqrt(cl.Sn)])
     M = z[:, None, None] * np.eye(nU) - cl.Phi[None]
@@ -74,32 +80,29 @@ def discrete_first_passage(cond, thetas: np.ndarray, gains, T: float,
     approximates, so P(F) from it minus eq. (24) is the error of the Poisson assumption alone.
     Unstable closed loops count as failures.
     """
-    from .response import lyapunov
-
-    def factor(M, rank=None):
-        """F with F Fᵀ = M, keeping the ``rank`` largest eigenvalues (all if None)."""
+    def factor(M):
+        """F with F Fᵀ = M (M symmetric positive semi-definite)."""
         w, V = np.linalg.eigh(0.5 * (M + M.T))
-        F = V * np.sqrt(np.maximum(w, 0.0))
-        return F if rank is None else F[:, F.shape[1] - rank:]
+        return V * np.sqrt(np.maximum(w, 0.0))
 
     gains = np.asarray(gains, dtype=float)
     thetas = np.atleast_2d(thetas)
     cls = [cond.closed_loop(t, gains) for t in thetas]
-    stable = np.repeat(np.array([stationary_response(c).stable for c in cls]), chains_per_theta)
+    resp = [stationary_response(c) for c in cls]          # one Lyapunov solve per θ
+    stable = np.repeat(np.array([r.stable for r in resp]), chains_per_theta)
     out = ~stable
-    keep = [c for c in cls if stationary_response(c).stable]
+    keep = [c for c, r in zip(cls, resp) if r.stable]
+    sigmas = [r.Sigma for r in resp if r.stable]
     if not keep:
         return out
     idx = np.flatnonzero(stable)
     rep = lambda x: np.repeat(np.stack(x), chains_per_theta, axis=0)  # noqa: E731
     Phi = rep([c.Phi for c in keep])
     a = rep([c.a for c in keep])
-    L0 = rep([factor(lyapunov(c.Phi, c.Q)) for c in keep])
+    L0 = rep([factor(S) for S in sigmas])
     # excitation and noise enter separately, so the noise also reaches q through b
-    Qw = [c.Q - (c.Bn * c.Sn) @ c.Bn.T for c in keep]
-    w0 = np.linalg.eigvalsh(Qw[0])
-    rank = int(np.sum(w0 > 1e-12 * w0.max()))          # the excitation's input count
-    Lw = rep([factor(M, rank) for M in Qw])
+    Lw = rep([excitation_input(c) for c in keep])
+    rank = Lw.shape[-1]                                 # the excitation's input count
     Bn = rep([c.Bn * np.sqrt(c.Sn) for c in keep])
     bs = rep([c.b * np.sqrt(c.Sn) for c in keep])
     n = Phi.shape[-1]
