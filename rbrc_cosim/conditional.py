@@ -27,10 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .discrete import ClosedLoop, Layout, close_loop, zoh
+from .discrete import ClosedLoop, Layout, close_loop, zoh, zoh_complex_step
 from .models import Plant, build_plant, parameter_values
 from .problem import Problem
-from .response import LyapunovPair, Moments, moment_weights, moments, spectral_radius
+from .response import LyapunovPair, Moments, moment_weights, moments
 
 _H = 1e-30  # complex step
 
@@ -140,13 +140,19 @@ class ConditionalModel:
         theta = np.asarray(theta)
         if theta.ndim == 1:
             return build_plant(self.problem, self.theta_dict(theta), sensors=self.sensors)
+        batch = theta.shape[:-1]
         plants = [build_plant(self.problem, self.theta_dict(t), sensors=self.sensors)
-                  for t in theta]
+                  for t in theta.reshape(-1, theta.shape[-1])]
         p0 = plants[0]
-        rows = {k: tuple(np.stack([p.rows[k][i] for p in plants]) for i in (0, 1))
+
+        def stack(xs):
+            xs = np.stack(xs)
+            return xs.reshape(batch + xs.shape[1:])
+
+        rows = {k: tuple(stack([p.rows[k][i] for p in plants]) for i in (0, 1))
                 for k in p0.rows}
-        return Plant(np.stack([p.A for p in plants]), np.stack([p.B for p in plants]),
-                     np.stack([p.Bc for p in plants]), p0.n_dof, p0.n_wf, p0.has_amd, rows)
+        return Plant(stack([p.A for p in plants]), stack([p.B for p in plants]),
+                     stack([p.Bc for p in plants]), p0.n_dof, p0.n_wf, p0.has_amd, rows)
 
     def _discrete(self, theta):
         key = tuple(np.asarray(theta, dtype=complex).tolist())
@@ -168,51 +174,77 @@ class ConditionalModel:
         With ``share`` = S (quantity indices), ``log_pf`` and the gradients are those of
         the group's share P_S(F|θ) (see the module's docstring)."""
         cl = self.closed_loop(theta, gains)
-        rho = spectral_radius(cl.Phi)
-        nq = len(self.quantities)
-        if not rho < 1.0:      # no stationary response: P(F) = 1, flat in every direction
-            inf = np.full(nq, np.inf)
-            return Evaluation(False, rho, 0.0, inf, inf, inf,
-                              np.zeros(len(self.names)) if gradient in ("theta", "both") else None,
-                              np.zeros(self.layout.n_free) if gradient in ("gains", "both") else None)
-        solver = LyapunovPair(cl.Phi)
-        Sigma = solver.forward(cl.Q)
-        m = moments(Sigma, cl)
-        logp, d_var, d_rate, log_nu = log_pf_from_moments(m, self.thresholds, self.T, share)
-        ev = Evaluation(True, rho, float(logp), np.sqrt(np.maximum(m.var, 0)),
-                        np.sqrt(np.maximum(m.var_rate, 0)), log_nu)
-        if gradient == "none" or not np.isfinite(logp):
+        ev, adj = self._solve(cl, gradient, share)
+        if adj is None:
             return ev
-        W = moment_weights(cl, d_var, d_rate)
-        Lam = solver.adjoint(W)
-        LPS = 2.0 * Lam @ cl.Phi @ Sigma
-
-        def total(cl_c: ClosedLoop):
-            """d log P along the complex perturbation(s) carried by cl_c (batched)."""
-            return _directional(Lam, LPS, d_var, d_rate, *_perturbation(Sigma, cl_c))
-
         gains = np.asarray(gains, dtype=float)
         if gradient in ("gains", "both") and gain_method == "analytic":
-            ev.grad_gains = _gain_gradient(self.layout, cl, Sigma, Lam, LPS, d_var, d_rate)
+            ev.grad_gains = _gain_gradient(self.layout, cl, *adj)
         elif gradient in ("gains", "both"):
             plant, disc = self._discrete(theta)
             g = np.zeros(self.layout.n_free)
             for j in range(self.layout.n_free):
                 gc = gains.astype(complex)
                 gc[j] += 1j * _H
-                g[j] = float(total(close_loop(self.problem, plant, disc, self.layout, gc,
-                                              self.quantities)))
+                g[j] = float(_directional(*adj[1:], *_perturbation(adj[0], close_loop(
+                    self.problem, plant, disc, self.layout, gc, self.quantities))))
             ev.grad_gains = g
         if gradient in ("theta", "both"):
-            ev.grad_theta = total(self._theta_directions(theta, gains))
+            ev.grad_theta = _directional(*adj[1:], *_perturbation(
+                adj[0], self._theta_directions(theta, gains)))
         return ev
 
+    def evaluate_many(self, thetas, gains, gradient: str = "none",
+                      share: tuple[int, ...] | None = None) -> list[Evaluation]:
+        """:meth:`evaluate` (analytic gain gradient) at each row of ``thetas``, the same
+        numbers: the plants, their ZOH and the closed loops (and the complex-step loops
+        of the θ gradient) are assembled for all rows at once, the Lyapunov equations
+        solved row by row. What a finite-difference Hessian's points cost less by."""
+        thetas = np.asarray(thetas, dtype=float)
+        plant = self.plant(thetas)
+        cl = close_loop(self.problem, plant, zoh(plant, self.problem.dt), self.layout,
+                        gains, self.quantities)
+        solved = [self._solve(cl.row(r), gradient, share) for r in range(len(thetas))]
+        live = [r for r, (_, adj) in enumerate(solved) if adj is not None]
+        if gradient in ("theta", "both") and live:
+            cl_theta = self._theta_directions(thetas[live], gains)
+        for i, r in enumerate(live):
+            ev, adj = solved[r]
+            if gradient in ("gains", "both"):
+                ev.grad_gains = _gain_gradient(self.layout, cl.row(r), *adj)
+            if gradient in ("theta", "both"):
+                ev.grad_theta = _directional(*adj[1:], *_perturbation(adj[0], cl_theta.row(i)))
+        return [ev for ev, _ in solved]
+
+    def _solve(self, cl: ClosedLoop, gradient: str, share):
+        """The stationary response of one closed loop and log P (eqs. 20-24); for a
+        gradient also the adjoint: (Σ_u, Λ, 2ΛΦΣ_u, ∂log P/∂σ², ∂log P/∂σ̇²), else None."""
+        solver, rho = LyapunovPair.if_stable(cl.Phi)
+        nq = len(self.quantities)
+        if solver is None:     # no stationary response: P(F) = 1, flat in every direction
+            inf = np.full(nq, np.inf)
+            return Evaluation(False, rho, 0.0, inf, inf, inf,
+                              np.zeros(len(self.names)) if gradient in ("theta", "both") else None,
+                              np.zeros(self.layout.n_free) if gradient in ("gains", "both")
+                              else None), None
+        Sigma = solver.forward(cl.Q)
+        m = moments(Sigma, cl)
+        logp, d_var, d_rate, log_nu = log_pf_from_moments(m, self.thresholds, self.T, share)
+        ev = Evaluation(True, rho, float(logp), np.sqrt(np.maximum(m.var, 0)),
+                        np.sqrt(np.maximum(m.var_rate, 0)), log_nu)
+        if gradient == "none" or not np.isfinite(logp):
+            return ev, None
+        Lam = solver.adjoint(moment_weights(cl, d_var, d_rate))
+        return ev, (Sigma, Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate)
+
     def _theta_directions(self, theta, gains) -> ClosedLoop:
-        """The closed loop at θ + i h e_j for every parameter j (batched, one per row)."""
+        """The closed loop at θ + i h e_j for every parameter j (batched, one per row; for
+        several θ (rows), batched over both)."""
         theta = np.asarray(theta, dtype=float)
-        tc = theta.astype(complex) + 1j * _H * np.eye(len(self.names))
+        tc = theta[..., None, :].astype(complex) + 1j * _H * np.eye(len(self.names))
         plant = self.plant(tc)
-        return close_loop(self.problem, plant, zoh(plant, self.problem.dt), self.layout,
+        return close_loop(self.problem, plant, zoh_complex_step(plant, self.problem.dt),
+                          self.layout,
                           gains, self.quantities)
 
 
@@ -222,9 +254,9 @@ class ConditionalModel:
         per group. Returns (values (n_groups,), gradients (n_groups, N_θ)), or None where
         the loop is unstable."""
         cl = self.closed_loop(theta, gains)
-        if not spectral_radius(cl.Phi) < 1.0:
+        solver, _ = LyapunovPair.if_stable(cl.Phi)
+        if solver is None:
             return None
-        solver = LyapunovPair(cl.Phi)
         Sigma = solver.forward(cl.Q)
         m = moments(Sigma, cl)
         pert = _perturbation(Sigma, self._theta_directions(theta, gains))

@@ -66,6 +66,14 @@ def expected_crossings(log_pf: float, grad: np.ndarray) -> tuple[float, np.ndarr
     return float(np.log(z)), dJ * grad
 
 
+def _curvature(res):
+    """A screened BFGS run's inverse-Hessian estimate, to continue the run without
+    learning the curvature anew; None where it is not safely positive definite."""
+    H = 0.5 * (res.hess_inv + res.hess_inv.T)
+    lam = np.linalg.eigvalsh(H)
+    return H if lam.min() > 1e-8 * lam.max() else None
+
+
 def gain_scale(problem: Problem, model: ConditionalModel) -> float:
     """A typical gain magnitude: the first modal ω² of the nominal structure, times 0.1
     (a force per unit mass that is a tenth of the stiffness force per unit displacement)."""
@@ -172,7 +180,7 @@ def design_gains(problem: Problem, controller: str, *, starts: int = 3, seed: in
         x0s.append(stable_start(rng.normal(0.0, 0.5, layout.n_free)))
     history: list[tuple[int, float, np.ndarray]] = []
 
-    def run(start: int, x0, state: dict, iters: int):
+    def run(start: int, x0, state: dict, iters: int, hess_inv=None):
         def objective(x):
             g = x * scale
             if draws is not None:
@@ -190,7 +198,7 @@ def design_gains(problem: Problem, controller: str, *, starts: int = 3, seed: in
             return expected_crossings(r.log_pf, r.grad_gains * scale)
 
         return minimize(objective, x0, jac=True, method="BFGS",
-                        options={"gtol": gtol, "maxiter": iters})
+                        options={"gtol": gtol, "maxiter": iters, "hess_inv0": hess_inv})
 
     def fresh(x):
         """Gains, P(F|Θ) and whether they are stable, at x with the design point searched
@@ -220,7 +228,7 @@ def design_gains(problem: Problem, controller: str, *, starts: int = 3, seed: in
     finished = []
     for _, res, state, start in sorted(runs, key=lambda r: r[0])[:2]:
         if len(x0s) > 1 and not res.success:
-            res = run(start, res.x, state, maxiter)
+            res = run(start, res.x, state, maxiter, _curvature(res))
         value = cold(res.x)
         for _ in range(2):
             if draws is not None or value <= res.fun + 1e-3:

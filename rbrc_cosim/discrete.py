@@ -9,7 +9,7 @@ U[k] = [v[k], z[k-1], ..., z[k-N_p]] (eq. 14), giving U[k+1] = Φ U[k] + B̄_u f
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.linalg import expm
@@ -29,8 +29,7 @@ class Discrete:
     dt: float
 
 
-def zoh(plant: Plant, dt: float) -> Discrete:
-    """Eq. (10): w and u held over each interval."""
+def _block(plant: Plant, dt: float) -> np.ndarray:
     n, nw, nu = plant.n, plant.B.shape[-1], plant.Bc.shape[-1]
     m = n + nw + nu
     blk = np.zeros(plant.A.shape[:-2] + (m, m),
@@ -38,8 +37,48 @@ def zoh(plant: Plant, dt: float) -> Discrete:
     blk[..., :n, :n] = plant.A
     blk[..., :n, n:n + nw] = plant.B
     blk[..., :n, n + nw:] = plant.Bc
-    E = expm(blk * dt)
+    return blk * dt
+
+
+def _split(E: np.ndarray, plant: Plant, dt: float) -> Discrete:
+    n, nw = plant.n, plant.B.shape[-1]
     return Discrete(E[..., :n, :n], E[..., :n, n:n + nw], E[..., :n, n + nw:], dt)
+
+
+def zoh(plant: Plant, dt: float) -> Discrete:
+    """Eq. (10): w and u held over each interval."""
+    return _split(expm(_block(plant, dt)), plant, dt)
+
+
+COND_MAX = 1e6   # eigenvector conditioning above which zoh_complex_step uses complex expm
+
+
+def zoh_complex_step(plant: Plant, dt: float) -> Discrete:
+    """:func:`zoh` of complex-step plants: along the last batch axis one real plant X plus
+    i times small perturbations E_j (θ + ih e_j). The same to rounding as the complex
+    exponential, e^{X + iE} = e^X + i L(X, E) + O(|E|²), but from one eigendecomposition
+    X = VΛV⁻¹ per real plant instead of one exponential per direction: the Fréchet
+    derivative is L(X, E) = V ((V⁻¹EV) ∘ D) V⁻¹ with D_ij = (e^λi - e^λj)/(λi - λj)
+    (e^λi where they meet), written e^λj expm1(λi - λj)/(λi - λj) to keep close
+    eigenvalues accurate. Where V is ill-conditioned (cond₁ > COND_MAX: near-defective),
+    the complex exponential is used."""
+    blk = _block(plant, dt)
+    X, E = np.real(blk[..., 0, :, :]), np.imag(blk)
+    lam, V = np.linalg.eig(X)
+    try:
+        Vi = np.linalg.inv(V)
+    except np.linalg.LinAlgError:
+        return zoh(plant, dt)
+    norm1 = lambda M: np.abs(M).sum(-2).max(-1)  # noqa: E731
+    if not np.all(norm1(V) * norm1(Vi) < COND_MAX):
+        return zoh(plant, dt)
+    z = lam[..., :, None] - lam[..., None, :]
+    tiny = np.abs(z) < 1e-8
+    phi = np.where(tiny, 1.0 + 0.5 * z, np.expm1(z) / np.where(tiny, 1.0, z))
+    D = np.exp(lam)[..., None, :] * phi
+    Vb, Vib = V[..., None, :, :], Vi[..., None, :, :]
+    L = np.real(Vb @ ((Vib @ E @ Vb) * D[..., None, :, :]) @ Vib)
+    return _split(expm(X)[..., None, :, :] + 1j * L, plant, dt)
 
 
 @dataclass(frozen=True)
@@ -125,6 +164,13 @@ class ClosedLoop:
     Bce: np.ndarray | None = None   # [B̄_c; 0]: u enters U[k+1] through it
     D: np.ndarray | None = None     # q = P v + D u
     PBc: np.ndarray | None = None   # q̇ = P A v + PBc u (0 where diff)
+
+    _BATCHED = ("Phi", "Q", "Bn", "a", "b", "ar", "br", "L0", "Bce", "D", "PBc")
+
+    def row(self, r: int) -> "ClosedLoop":
+        """Entry r of a closed loop assembled for several θ at once (leading batch axis)."""
+        return replace(self, **{k: getattr(self, k)[r] for k in self._BATCHED
+                                if getattr(self, k) is not None})
 
 
 def noise_variances(problem: Problem, layout: Layout) -> np.ndarray:

@@ -11,13 +11,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack, schur
+from scipy.linalg import lapack
 
 from .discrete import ClosedLoop
 
 
 def spectral_radius(Phi: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(Phi)))) if Phi.size else 0.0
+
+
+def _no_sort(wr, wi):
+    return False
 
 
 def lyapunov(Phi: np.ndarray, Q: np.ndarray) -> np.ndarray:
@@ -41,7 +45,21 @@ class LyapunovPair:
         eye = np.eye(n)
         self.inv_p = np.linalg.inv(Phi + eye)            # (Φ + I)⁻¹
         b = (Phi.T - eye) @ self.inv_p.T
-        self.T, self.U = schur(b, output="real")
+        self.T, _, wr, wi, self.U, _, info = lapack.dgees(_no_sort, b)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"dgees failed (info {info})")
+        mu = wr + 1j * wi                   # μ = (λ - 1)/(λ + 1) for the eigenvalues λ of Φ
+        self.spectral_radius = float(np.max(np.abs((1 + mu) / (1 - mu)))) if n else 0.0
+
+    @classmethod
+    def if_stable(cls, Phi: np.ndarray) -> tuple["LyapunovPair | None", float]:
+        """The pair and Φ's spectral radius, or (None, radius ≥ 1) where Φ is not stable
+        (no stationary response)."""
+        try:
+            pair = cls(Phi)
+        except np.linalg.LinAlgError:            # an eigenvalue at -1
+            return None, 1.0
+        return (pair if pair.spectral_radius < 1.0 else None), pair.spectral_radius
 
     def _solve(self, C: np.ndarray, trana: str, tranb: str) -> np.ndarray:
         Ct = self.U.T @ C @ self.U

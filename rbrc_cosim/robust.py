@@ -14,10 +14,10 @@ Three routes:
   shares (:mod:`conditional`). Where a mode fails in another region of θ than the rest
   (Example 2 with its AMD locked by the actuator: the first drift where ω_g meets the
   first mode, the actuator stroke at larger ζ_g), l(u) has several peaks and the single
-  expansion sees only the highest: it is biased low. So, after finding u*, each failure mode q is checked. Its own peak u_q* (height
-  ratio w to the peak at u*) is where the expansion about u* must represent its mass; if
-  that expansion's quadratic misses l(u_q*) by Δ, the mode's mass is off by about
-  w |1 - e^{-Δ}|. A mode for which this exceeds 1 % (:data:`MERGE_ERROR`, below the
+  expansion sees only the highest: it is biased low. So, after finding u*, each failure
+  mode q is checked. Its own peak u_q* (height ratio w to the peak at u*) is where the
+  expansion about u* must represent its mass; if that expansion's quadratic misses l(u_q*)
+  by Δ, the mode's mass is off by about w |1 - e^{-Δ}|. A mode for which this exceeds 1 % (:data:`MERGE_ERROR`, below the
   expansion's own error) is expanded about its own design point, the remaining modes'
   share about theirs, and the terms are summed. The search for u_q* is skipped where the
   Newton step δ from u* predicts the mode to matter less: where even a missed peak would
@@ -112,6 +112,18 @@ class RobustModel:
         gu = ev.grad_theta * self.prior.dtheta_du(u) - u if ev.grad_theta is not None else None
         return l, gu, ev.grad_gains, ev
 
+    def integrand_many(self, us, gains, gradient: str = "theta", modes=None):
+        """:meth:`integrand` at each row of ``us``, assembled together
+        (:meth:`ConditionalModel.evaluate_many`): (l, ∇_u l, ∇_G l, evaluations), arrays
+        with one row per point."""
+        us = np.asarray(us, dtype=float)
+        evs = self.cond.evaluate_many(self.theta(us), gains, gradient, modes)
+        l = np.array([ev.log_pf for ev in evs]) - 0.5 * np.sum(us**2, -1)
+        gu = (np.array([ev.grad_theta for ev in evs]) * self.prior.dtheta_du(us) - us
+              if gradient in ("theta", "both") else None)
+        gg = np.array([ev.grad_gains for ev in evs]) if gradient in ("gains", "both") else None
+        return l, gu, gg, evs
+
     def design_point(self, gains, u0=None, L0=None, hessian: bool = True,
                      modes=None) -> DesignPoint:
         """Maximise l(u). Given a start u0 and a Hessian L0 from a nearby problem (the
@@ -183,19 +195,13 @@ class RobustModel:
 
     def hessian(self, u, gains, with_gains: bool = False, modes=None):
         """∇²_u l by central differences of the exact gradient (and ∂²l/∂u∂G if asked)."""
-        h = self.step
-        H = np.zeros((self.n, self.n))
-        M = np.zeros((self.n, len(np.atleast_1d(gains)))) if with_gains else None
+        h, n = self.step, self.n
+        steps = h * np.eye(n)
         kind = "both" if with_gains else "theta"
-        for i in range(self.n):
-            e = np.zeros(self.n)
-            e[i] = h
-            _, gp, ggp, _ = self.integrand(u + e, gains, kind, modes)
-            _, gm, ggm, _ = self.integrand(u - e, gains, kind, modes)
-            H[i] = (gp - gm) / (2 * h)
-            if with_gains:
-                M[i] = (ggp - ggm) / (2 * h)
-        return H, M
+        _, gu, gg, _ = self.integrand_many(np.concatenate([u + steps, u - steps]), gains,
+                                           kind, modes)
+        H = (gu[:n] - gu[n:]) / (2 * h)
+        return H, ((gg[:n] - gg[n:]) / (2 * h) if with_gains else None)
 
     def _groups(self, gains, start: dict | None, with_gains: bool):
         """The terms of the expansion, [(modes, u*, H, M)] with H and M (∂²l/∂u∂G, if
@@ -309,15 +315,13 @@ class RobustModel:
         if np.any(lam <= 0):
             warnings.warn("the Hessian at the design point is not positive definite; "
                           "the asymptotic formula does not apply", RuntimeWarning)
-        h = self.step
-        _, gu0, gg0, _ = self.integrand(dp.u, gains, "both", modes)
-        t_u = np.zeros(self.n)
-        t_g = np.zeros_like(gains)
-        for m in range(self.n):
-            _, gup, ggp, _ = self.integrand(dp.u + h * V[:, m], gains, "both", modes)
-            _, gum, ggm, _ = self.integrand(dp.u - h * V[:, m], gains, "both", modes)
-            t_u -= (gup - 2 * gu0 + gum) / h**2 / lam[m]
-            t_g -= (ggp - 2 * gg0 + ggm) / h**2 / lam[m]
+        h, n = self.step, self.n
+        pts = np.concatenate([dp.u[None], dp.u + h * V.T, dp.u - h * V.T])
+        _, gu, gg, _ = self.integrand_many(pts, gains, "both", modes)
+        # second differences along each eigenvector, weighted by 1/λ_m
+        t_u = -np.sum((gu[1:n + 1] - 2 * gu[0] + gu[n + 1:]) / (h**2 * lam[:, None]), 0)
+        t_g = -np.sum((gg[1:n + 1] - 2 * gg[0] + gg[n + 1:]) / (h**2 * lam[:, None]), 0)
+        gg0 = gg[0]
         du_dg = np.linalg.solve(dp.L, M)
         return dp, gg0 - 0.5 * (t_g + t_u @ du_dg)
 

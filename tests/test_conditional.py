@@ -98,3 +98,58 @@ def test_affine_plant_expansion_equals_rebuild(four_storey):
     assert set(a.rows) == {"x_4"} | {q.name for q in four_storey.quantities}  # C3's sensor
     for k in a.rows:
         np.testing.assert_allclose(a.rows[k][0], b.rows[k][0], atol=1e-12)
+
+
+@pytest.mark.parametrize("problem, controller", [("four-storey", "C3"),
+                                                 ("amd-benchmark", "C1")])
+def test_evaluate_many_equals_one_at_a_time(problem, controller):
+    """The batched assembly (the affine plant of Example 1, the rebuilt non-affine plant
+    of Example 2's S0(ω_g, ζ_g)) gives each row's P, share and gradients as `evaluate`
+    does, unstable rows included."""
+    from rbrc_cosim import load_problem
+    p = load_problem(problem)
+    cond, rm = models(p, controller)
+    g = (paper_gains(p, controller) if problem == "four-storey"
+         else np.array([-0.53, -0.14, -1.28, 0.40, 0.17, 1.34]))      # a stable C1
+    thetas = rm.theta(np.random.default_rng(3).normal(size=(7, rm.n)) * 1.5)
+    for share in (None, (0,)):
+        many = cond.evaluate_many(thetas, g, "both", share)
+        for th, a in zip(thetas, many):
+            b = cond.evaluate(th, g, "both", share=share)
+            assert a.stable == b.stable
+            np.testing.assert_allclose(a.log_pf, b.log_pf, rtol=1e-10)
+            np.testing.assert_allclose(a.grad_theta, b.grad_theta, rtol=1e-8,
+                                       atol=1e-12 * np.abs(b.grad_theta).max())
+            np.testing.assert_allclose(a.grad_gains, b.grad_gains, rtol=1e-8,
+                                       atol=1e-12 * np.abs(b.grad_gains).max())
+    if problem == "four-storey":         # 40 × Table I's gains: stable for some θ only
+        many = cond.evaluate_many(thetas, 40 * g, "both")
+        one = [cond.evaluate(th, 40 * g, "both") for th in thetas]
+        assert [e.stable for e in many] == [e.stable for e in one]
+        assert 0 < sum(e.stable for e in one) < len(one)
+        for a, b in zip(many, one):
+            np.testing.assert_allclose(a.grad_theta, b.grad_theta, rtol=1e-8)
+
+
+def test_zoh_by_frechet_derivative_equals_the_complex_exponential(four_storey):
+    """The complex-step ZOH from one eigendecomposition per plant equals the complex
+    matrix exponential of every perturbed plant; a defective plant (a double integrator
+    block, V singular) falls back to the exponential."""
+    from rbrc_cosim.conditional import _H
+    from rbrc_cosim.discrete import zoh, zoh_complex_step
+    cond, rm = models(four_storey, "C3")
+    th = rm.theta(np.random.default_rng(1).normal(size=(3, rm.n)))
+    tc = th[:, None, :].astype(complex) + 1j * _H * np.eye(rm.n)
+    plant = cond.plant(tc)
+    a, b = zoh(plant, four_storey.dt), zoh_complex_step(plant, four_storey.dt)
+    for f in ("Ad", "Bd", "Bcd"):
+        x, y = getattr(a, f), getattr(b, f)
+        np.testing.assert_allclose(y.real, x.real, rtol=0, atol=1e-14 * np.abs(x.real).max())
+        np.testing.assert_allclose(y.imag, x.imag, rtol=0, atol=1e-10 * np.abs(x.imag).max())
+    from rbrc_cosim.models import Plant
+    A = np.array([[0.0, 1.0], [0.0, 0.0]]) + 1j * _H * np.array([[0.0, 0.0], [1.0, 0.0]])
+    A = A[None]
+    dbl = Plant(A, np.ones((1, 2, 1)) + 0j, np.ones((1, 2, 1)) + 0j, 1, 0, False, {})
+    a, b = zoh(dbl, 0.01), zoh_complex_step(dbl, 0.01)
+    np.testing.assert_allclose(b.Ad, a.Ad, rtol=1e-14)
+    np.testing.assert_allclose(b.Ad.imag, a.Ad.imag, rtol=1e-12, atol=1e-50)
