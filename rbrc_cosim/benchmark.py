@@ -15,6 +15,17 @@ normalised by the uncontrolled structure's:
              acceleration
 
 The uncontrolled structure is the frame without the AMD.
+
+J1–J5 are ratios of sample RMS values over a finite record, so they carry sampling error:
+the uncontrolled frame is damped 0.33 %, its response's envelope stays correlated for
+1/(ζω) ≈ 8 s, and 300 s hold only some 40 independent stretches of it (about 8 % on its
+RMS). :func:`jackknife_se` gives each ratio's standard error by the delete-one-segment
+jackknife over :data:`SEGMENTS` contiguous stretches of the record.
+
+:func:`stationary_criteria` is an independent route to J1–J5: the stationary covariances
+(eq. 20) of the *design* model, controlled and uncontrolled, in place of 300 s records of
+the evaluation model. The two differ by the evaluation model's extra dynamics (sensors,
+anti-aliasing, delay, converters) and by the records' sampling error.
 """
 
 from __future__ import annotations
@@ -23,8 +34,11 @@ import numpy as np
 import xarray as xr
 
 from .cosim.run import simulate
+from .discrete import Layout, close_loop, zoh
 from .errors import ProblemError
-from .problem import Problem
+from .models import build_plant, parameter_values
+from .problem import Problem, Quantity, Sensor
+from .response import lyapunov, moments
 
 
 def _responses(ds: xr.Dataset, case: str, n: int, dt: float) -> dict[str, np.ndarray]:
@@ -50,6 +64,21 @@ def _ratios(con: dict, unc: dict, stat) -> list[float]:
             float(stat(con["actuator_acc"]) / stat(unc["a_top"]))]
 
 
+SEGMENTS = 10   # contiguous stretches of the stochastic record for the jackknife
+
+
+def jackknife_se(con: dict, unc: dict, segments: int = SEGMENTS) -> list[float]:
+    """Standard errors of J1–J5 by the delete-one-segment jackknife: the record (last
+    axis) is cut into ``segments`` contiguous stretches, the ratios recomputed without each
+    in turn (J_(k)), and s.e. = √((K-1)/K Σ_k (J_(k) - mean)²). Stretches much longer than
+    the responses' correlation time are nearly independent, as the jackknife assumes."""
+    n = con["drift"].shape[-1]
+    label = np.minimum(np.arange(n) * segments // n, segments - 1)
+    J = np.array([_ratios(con, unc, lambda x, keep=label != k: rms(np.asarray(x)[..., keep]))
+                  for k in range(segments)])
+    return np.sqrt((segments - 1) / segments * ((J - J.mean(0)) ** 2).sum(0)).tolist()
+
+
 def rms(x: np.ndarray) -> np.ndarray:
     return np.sqrt(np.nanmean(np.asarray(x) ** 2, axis=-1))
 
@@ -60,7 +89,9 @@ def peak(x: np.ndarray) -> np.ndarray:
 
 def criteria(problem: Problem, controller: str, gains, *, seed: int = 0,
              duration: float | None = None, progress=None) -> dict:
-    """J1–J10 of ``controller`` with ``gains`` on the evaluation model."""
+    """J1–J10 of ``controller`` with ``gains`` on the evaluation model, and the standard
+    errors of J1–J5 (``standard_errors``). ``progress`` is called after each of the six
+    case runs (uncontrolled and controlled; stochastic, El Centro, Hachinohe)."""
     b = problem.benchmark
     if b is None:
         raise ProblemError(f"problem '{problem.name}' has no [benchmark] section")
@@ -74,24 +105,55 @@ def criteria(problem: Problem, controller: str, gains, *, seed: int = 0,
     cases = ("uncontrolled", "controlled")
     runs = {"stochastic": simulate(problem, controller, gains, "kanai-tajimi", duration=T,
                                    structure="nominal", seed=seed, cases=cases,
-                                   sensors=set())}
-    if progress:
-        progress("stochastic")
+                                   sensors=set(), progress=progress)}
     for rec in ("elcentro", "hachinohe"):
         runs[rec] = simulate(problem, controller, gains, rec, structure="nominal", seed=seed,
                              amplitude=b.record_amplitude, time_scale=b.record_time_scale,
-                             cases=cases, sensors=set())
-        if progress:
-            progress(rec)
+                             cases=cases, sensors=set(), progress=progress)
     diverged = {k: bool(int(ds["diverged"].sel(case="controlled"))) for k, ds in runs.items()}
     res = {k: (_responses(ds, "controlled", n, dt), _responses(ds, "uncontrolled", n, dt))
            for k, ds in runs.items()}
     J = _ratios(*res["stochastic"], rms)
+    se = jackknife_se(*res["stochastic"])
     quake = [_ratios(*res[r], peak) for r in ("elcentro", "hachinohe")]
     J += [max(a, b_) for a, b_ in zip(*quake)]
     out = {f"J{i + 1}": J[i] for i in range(10)}
-    out.update({"stable": not any(diverged.values()), "diverged": diverged,
+    out.update({"standard_errors": {f"J{i + 1}": se[i] for i in range(5)},
+                "stable": not any(diverged.values()), "diverged": diverged,
                 "stochastic_duration": T, "records": {
                     r: dict(zip([f"J{i}" for i in range(6, 11)], q))
                     for r, q in zip(("elcentro", "hachinohe"), quake)}})
     return out
+
+
+def stationary_criteria(problem: Problem, controller: str, gains) -> dict:
+    """J1–J5 from the stationary response of the design model at the nominal parameters:
+    σ of the drifts, floor accelerations, stroke, stroke velocity and AMD acceleration of
+    the closed loop (eqs. 15-21), over σ of the uncontrolled frame's drifts, floor
+    accelerations and top-floor displacement, velocity and acceleration."""
+    n = problem.structure.storeys
+    acc = [Quantity(name=f"_a_{i}", kind="floor-acceleration", storey=i, threshold=1.0)
+           for i in range(1, n + 1)]
+    top = [Sensor(name=f"_{k}_top", kind=kind, floor=n, noise_std=0.0)
+           for k, kind in (("x", "displacement"), ("v", "velocity"))]
+    p = problem.model_copy(update={"quantities": list(problem.quantities) + acc,
+                                   "sensors": list(problem.sensors) + top})
+    theta = parameter_values(p)
+    drifts = [f"drift_{i}" for i in range(1, n + 1)]
+    accs = [q.name for q in acc]
+
+    def sigma(with_amd, layout, g, names):
+        plant = build_plant(p, theta, with_amd)
+        cl = close_loop(p, plant, zoh(plant, p.dt), layout, g, names)
+        m = moments(lyapunov(cl.Phi, cl.Q), cl)
+        return dict(zip(names, np.sqrt(m.var))), dict(zip(names, np.sqrt(m.var_rate)))
+
+    con, con_rate = sigma(True, Layout.from_controller(p.controller(controller)),
+                          np.asarray(gains, float),
+                          drifts + accs + ["stroke", "actuator_acceleration"])
+    unc, _ = sigma(False, Layout((), ()), np.zeros(0), drifts + accs + ["_x_top", "_v_top"])
+    J = [max(con[d] for d in drifts) / max(unc[d] for d in drifts),
+         max(con[a] for a in accs) / max(unc[a] for a in accs),
+         con["stroke"] / unc["_x_top"], con_rate["stroke"] / unc["_v_top"],
+         con["actuator_acceleration"] / unc[accs[-1]]]
+    return {f"J{i + 1}": float(J[i]) for i in range(5)}

@@ -519,17 +519,28 @@ def validate(problem, controller, gains, design_path, samples, duration, warmup,
 @click.option("--json", "as_json", is_flag=True)
 def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
     """The benchmark criteria J1–J10 by co-simulation of the evaluation model."""
-    from .benchmark import criteria
+    from .benchmark import SEGMENTS, criteria, stationary_criteria
     prob = _problem(problem)
     prob, controller, g, source = resolve_gains(prob, controller, gains, design_path)
     if duration is not None and not duration > 0:
         raise ProblemError(f"--duration must be > 0, got {duration}")
-    J = criteria(prob, controller, g, seed=seed, duration=duration)
+    from tqdm import tqdm
+    with tqdm(total=6, desc="benchmark", unit=" run", file=sys.stderr,
+              disable=as_json or not sys.stderr.isatty()) as bar:
+        J = criteria(prob, controller, g, seed=seed, duration=duration,
+                     progress=lambda case: bar.update(1))
+    J["stationary"] = stationary_criteria(prob, controller, g)
     paper = (prob.paper.get("J") or {}).get(controller)
-    rows = [[f"J{i}", J[f"J{i}"]] + ([paper[i - 1]] if paper else []) for i in range(1, 11)]
+    se, st = J["standard_errors"], J["stationary"]
+    rows = [[f"J{i}", J[f"J{i}"], f"± {se[f'J{i}']:.2g}" if f"J{i}" in se else "",
+             st.get(f"J{i}", "")] + ([paper[i - 1]] if paper else []) for i in range(1, 11)]
     text = (f"{prob.name} / {controller} ({source} gains), {J['stochastic_duration']:g} s "
             f"stochastic, stable: {'yes' if J['stable'] else 'NO'}\n\n"
-            + table(["criterion", "ours"] + (["paper (Table V)"] if paper else []), rows))
+            + table(["criterion", "ours", "s.e.", "design model, stationary"]
+                    + (["paper (Table V)"] if paper else []), rows)
+            + f"\n\ns.e.: J1–J5's sampling error (jackknife over {SEGMENTS} stretches of the "
+            "record); J6–J10 are deterministic.\nstationary: J1–J5 from the design model's "
+            "stationary covariance (eq. 20), without the evaluation model's extra dynamics.")
     J.update({"problem": prob.name, "controller": controller, "gains": g.tolist()})
     _emit(J, as_json, text)
 

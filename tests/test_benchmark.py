@@ -89,12 +89,14 @@ def test_delayed_lag_designs_are_stable_and_improve_J1_to_J5(designs, name):
     300 s of Kanai–Tajimi excitation as the benchmark has it. Stable, and the RMS drifts,
     accelerations, actuator velocity and acceleration below the uncontrolled structure's
     (J1, J2, J4, J5 < 1). J3, the AMD's RMS stroke over the uncontrolled roof's RMS
-    displacement, is about 1.1 in this reconstruction (the paper: 0.37 and 0.74): reported,
-    not asserted below 1; its stroke stays far inside the 9 cm threshold."""
+    displacement, is 1.0 within its sampling error in this reconstruction (1.01 ± 0.08 at
+    300 s, 1.015 at 3000 s; the paper: 0.37 and 0.74): reported, not asserted below 1; the
+    stroke stays far inside the 9 cm threshold."""
     from rbrc_cosim.benchmark import criteria
     p, d = designs[name]
     J = criteria(p, name, d.gains, seed=2)
-    print(name, d.design_values, {k: round(J[k], 3) for k in J if k.startswith("J")})
+    print(name, d.design_values, {k: round(J[k], 3) for k in J if k.startswith("J")},
+          "s.e.", {k: round(v, 3) for k, v in J["standard_errors"].items()})
     assert J["stable"] and not any(J["diverged"].values())
     assert all(J[f"J{i}"] < 1.0 for i in (1, 2, 4, 5)), J
     assert J["J1"] < 0.5
@@ -194,3 +196,55 @@ def test_asymptotic_gain_gradient_with_two_terms_against_finite_differences(lock
     fd = [(rm.laplace(g + h * e).log_pf - rm.laplace(g - h * e).log_pf) / (2 * h)
           for e in np.eye(len(g))]
     np.testing.assert_allclose(r.grad_gains, fd, rtol=3e-3, atol=1e-3 * np.abs(fd).max())
+
+
+def test_jackknife_standard_errors_match_the_spread_over_records():
+    """J1–J5's standard errors (delete-one-segment jackknife) against the actual spread of
+    the ratios over 400 independent records of correlated (AR(1), correlation time 20
+    samples) responses: an i.i.d. formula would understate it about 4.5×."""
+    from scipy.signal import lfilter
+
+    from rbrc_cosim.benchmark import _ratios, jackknife_se, rms
+    rng = np.random.default_rng(0)
+    n, rho = 2000, np.exp(-1 / 20)
+
+    def ar1(shape):           # stationary from the first sample
+        e = rng.standard_normal(shape + (n,))
+        e[..., 0] /= np.sqrt(1 - rho**2)
+        return lfilter([np.sqrt(1 - rho**2)], [1, -rho], e, axis=-1)
+
+    scales = np.array([3.0, 1.0, 0.5])[:, None]
+    J, se = [], []
+    for _ in range(400):
+        con = {"drift": scales * ar1((3,)), "acc": scales * ar1((3,)), "stroke": ar1(()),
+               "stroke_velocity": ar1(()), "actuator_acc": ar1(())}
+        unc = {"drift": 2 * scales * ar1((3,)), "acc": 2 * scales * ar1((3,)),
+               "x_top": ar1(()), "v_top": 3 * ar1(()), "a_top": 2 * ar1(())}
+        J.append(_ratios(con, unc, rms))
+        se.append(jackknife_se(con, unc))
+    spread, mean_se = np.std(J, axis=0), np.sqrt(np.mean(np.square(se), axis=0))
+    print("spread of J1-J5 over records", np.round(spread, 4), "jackknife s.e.",
+          np.round(mean_se, 4))
+    np.testing.assert_allclose(mean_se, spread, rtol=0.15)
+
+
+def test_J1_to_J5_by_cosimulation_against_the_stationary_covariance(designs):
+    """The co-simulated criteria against an independent route: with the evaluation model's
+    extra effects switched off (no sensor dynamics, anti-aliasing, delay, converters or
+    saturation) the co-simulation plays the design model, so its 300 s J1–J5 estimate the
+    design model's stationary ratios (eq. 20, controlled and uncontrolled): within three
+    jackknife standard errors. A wrong normalisation (another floor, displacement for
+    velocity) would be off by far more."""
+    from rbrc_cosim.benchmark import criteria, stationary_criteria
+    p, d = designs["C1"]
+    ideal = p.cosim.model_copy(update=dict(
+        delay=0.0, command_limit=None, command_bits=None, command_range=None,
+        measurement_bits=None, measurement_range=None, anti_aliasing=None, accelerometer=None))
+    q = p.model_copy(update={"cosim": ideal})
+    J = criteria(q, "C1", d.gains, seed=0)
+    S = stationary_criteria(q, "C1", d.gains)
+    for k in S:
+        print(k, f"co-simulated {J[k]:.4f} ± {J['standard_errors'][k]:.4f}, "
+              f"stationary {S[k]:.4f}")
+        assert abs(J[k] - S[k]) < 3 * J["standard_errors"][k]
+        assert J["standard_errors"][k] < 0.1 * S[k]

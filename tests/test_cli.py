@@ -98,3 +98,16 @@ def test_missing_problem_file_exit_code_2_without_traceback():
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert "Traceback" not in r.stderr and "nope.toml" in r.stderr
+
+
+def test_benchmark_json_contract_and_bad_duration():
+    """`rbrc benchmark`: J1–J10, J1–J5's standard errors and their stationary design-model
+    values (short stochastic record, the two records in full); a bad --duration is exit 2."""
+    code, out = run("benchmark", "amd-benchmark", "-c", "C1", "--duration", "5", "--json")
+    assert code == 0, out
+    d = json.loads(out)
+    assert {f"J{i}" for i in range(1, 11)} <= set(d) and d["stable"] is True
+    assert set(d["standard_errors"]) == set(d["stationary"]) == {f"J{i}" for i in range(1, 6)}
+    assert all(v > 0 for v in d["standard_errors"].values())
+    code, out = run("benchmark", "amd-benchmark", "-c", "C1", "--duration", "-1")
+    assert code == 2 and "--duration" in out
