@@ -33,6 +33,7 @@ from .problem import Problem
 from .response import LyapunovPair, Moments, moment_weights, moments
 
 _H = 1e-30  # complex step
+_CHUNK = 256  # rows assembled together by evaluate_many
 
 
 def log_pf_from_moments(m: Moments, thresholds: np.ndarray, T: float,
@@ -199,8 +200,12 @@ class ConditionalModel:
         """:meth:`evaluate` (analytic gain gradient) at each row of ``thetas``, the same
         numbers: the plants, their ZOH and the closed loops (and the complex-step loops
         of the θ gradient) are assembled for all rows at once, the Lyapunov equations
-        solved row by row. What a finite-difference Hessian's points cost less by."""
+        solved row by row: what a finite-difference Hessian's points and a sampler's draws
+        cost less by. Rows are taken in chunks of ``_CHUNK``."""
         thetas = np.asarray(thetas, dtype=float)
+        if len(thetas) > _CHUNK:          # bounded memory for many draws
+            return [ev for k in range(0, len(thetas), _CHUNK)
+                    for ev in self.evaluate_many(thetas[k:k + _CHUNK], gains, gradient, share)]
         plant = self.plant(thetas)
         cl = close_loop(self.problem, plant, zoh(plant, self.problem.dt), self.layout,
                         gains, self.quantities)

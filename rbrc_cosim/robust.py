@@ -351,7 +351,7 @@ def average(cond: ConditionalModel, gains, thetas: np.ndarray) -> RobustResult:
     """P(F|Θ) ≈ mean of P(F|θ_j) over the given draws θ_j (rows), with the estimator's
     coefficient of variation (independent draws assumed)."""
     thetas = np.atleast_2d(thetas)
-    p = np.array([cond.evaluate(t, gains).pf for t in thetas])
+    p = np.array([ev.pf for ev in cond.evaluate_many(thetas, gains)])
     mean = float(p.mean())
     cov = float(p.std(ddof=1) / np.sqrt(len(p)) / mean) if len(p) > 1 and mean > 0 else np.inf
     return RobustResult(mean, float(np.log(mean)) if mean > 0 else -np.inf, "average",
@@ -363,7 +363,7 @@ def average_gradient(cond: ConditionalModel, gains, thetas: np.ndarray) -> Robus
     ∇ ln mean P_j = Σ_j P_j ∇ln P_j / Σ_j P_j (the draws are fixed, so it is smooth)."""
     thetas = np.atleast_2d(thetas)
     gains = np.asarray(gains, dtype=float)
-    evs = [cond.evaluate(t, gains, "gains") for t in thetas]
+    evs = cond.evaluate_many(thetas, gains, "gains")
     logp = np.array([e.log_pf if e.stable else 0.0 for e in evs])
     grads = np.array([e.grad_gains if e.stable else np.zeros_like(gains) for e in evs])
     top = logp.max()
@@ -411,7 +411,7 @@ def importance_sampling(model: RobustModel, gains, n: int, rng: np.random.Genera
         log_qk.append(np.log(alpha[k]) - 0.5 * np.sum(r**2, 1) - np.log(np.diag(chols[k])).sum())
     log_q = logsumexp(np.array(log_qk), axis=0)
     log_phi = -0.5 * np.sum(u**2, 1)
-    p = np.array([model.cond.evaluate(model.theta(ui), gains).pf for ui in u])
+    p = np.array([ev.pf for ev in model.cond.evaluate_many(model.theta(u), gains)])
     w = p * np.exp(log_phi - log_q)
     mean = float(w.mean())
     cov = float(w.std(ddof=1) / np.sqrt(n) / mean) if mean > 0 else np.inf

@@ -101,7 +101,7 @@ def run_chunk(spec: EnsembleSpec, indices: list[int]) -> list[dict]:
 def conditional_chunk(problem: Problem, controller: str, gains: tuple, thetas: np.ndarray):
     """P(F|θ) (eq. 24) for a block of θ: the sampling estimator of eq. (25) in parallel."""
     cond = ConditionalModel(problem, Layout.from_controller(problem.controller(controller)))
-    return np.array([cond.evaluate(t, np.array(gains)).pf for t in thetas])
+    return np.array([ev.pf for ev in cond.evaluate_many(thetas, np.array(gains))])
 
 
 def _chunks(n: int, size: int) -> list[list[int]]:
