@@ -209,14 +209,15 @@ class ConditionalModel:
         plant = self.plant(thetas)
         cl = close_loop(self.problem, plant, zoh(plant, self.problem.dt), self.layout,
                         gains, self.quantities)
-        solved = [self._solve(cl.row(r), gradient, share) for r in range(len(thetas))]
+        rows = [cl.row(r) for r in range(len(thetas))]
+        solved = [self._solve(cl_r, gradient, share) for cl_r in rows]
         live = [r for r, (_, adj) in enumerate(solved) if adj is not None]
         if gradient in ("theta", "both") and live:
             cl_theta = self._theta_directions(thetas[live], gains)
         for i, r in enumerate(live):
             ev, adj = solved[r]
             if gradient in ("gains", "both"):
-                ev.grad_gains = _gain_gradient(self.layout, cl.row(r), *adj)
+                ev.grad_gains = _gain_gradient(self.layout, rows[r], *adj)
             if gradient in ("theta", "both"):
                 ev.grad_theta = _directional(*adj[1:], *_perturbation(adj[0], cl_theta.row(i)))
         return [ev for ev, _ in solved]
@@ -249,8 +250,7 @@ class ConditionalModel:
         tc = theta[..., None, :].astype(complex) + 1j * _H * np.eye(len(self.names))
         plant = self.plant(tc)
         return close_loop(self.problem, plant, zoh_complex_step(plant, self.problem.dt),
-                          self.layout,
-                          gains, self.quantities)
+                          self.layout, gains, self.quantities)
 
 
     def share_gradients(self, theta, gains, groups):

@@ -8,7 +8,7 @@ exact gradient (:meth:`RobustModel.laplace_gradient`). Robustness of the search:
   expected number of out-crossings where P → 1: well scaled from 1 - 1e-10 to 1e-10;
 - it starts from several points (all gains zero, which is the stable passive AMD, and
   random points shrunk until stable at the nominal θ), runs a few iterations from each and
-  continues the best to convergence;
+  continues the best two (judged with fresh design-point searches) to convergence;
 - an unstable closed loop at the design point counts as P(F) = 1, so the line search
   backs away from it; the returned gains are checked stable at the nominal θ and at
   the design point.
@@ -200,18 +200,23 @@ def design_gains(problem: Problem, controller: str, *, starts: int = 3, seed: in
         return minimize(objective, x0, jac=True, method="BFGS",
                         options={"gtol": gtol, "maxiter": iters, "hess_inv0": hess_inv})
 
+    judged: dict = {}
+
     def fresh(x):
         """Gains, P(F|Θ) and whether they are stable, at x with the design point searched
         afresh: warm-started searches can follow a local maximum that is no longer the
-        highest and report too small a P."""
-        g = x * scale
-        if draws is not None:
-            r = average(model.cond, g, draws)
-            ok = np.isfinite(r.log_pf) and r.pf < 1.0
-        else:
-            r = model.laplace(g)
-            ok = r.design_point.stable
-        return g, r, ok and model.cond.evaluate(theta0, g).stable
+        highest and report too small a P. Each x is judged once."""
+        key = np.asarray(x, dtype=float).tobytes()
+        if key not in judged:
+            g = x * scale
+            if draws is not None:
+                r = average(model.cond, g, draws)
+                ok = np.isfinite(r.log_pf) and r.pf < 1.0
+            else:
+                r = model.laplace(g)
+                ok = r.design_point.stable
+            judged[key] = (g, r, ok and model.cond.evaluate(theta0, g).stable)
+        return judged[key]
 
     def cold(x) -> float:
         return expected_crossings(fresh(x)[1].log_pf, np.zeros(1))[0]

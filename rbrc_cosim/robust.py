@@ -17,13 +17,14 @@ Three routes:
   expansion sees only the highest: it is biased low. So, after finding u*, each failure
   mode q is checked. Its own peak u_q* (height ratio w to the peak at u*) is where the
   expansion about u* must represent its mass; if that expansion's quadratic misses l(u_q*)
-  by Δ, the mode's mass is off by about w |1 - e^{-Δ}|. A mode for which this exceeds 1 % (:data:`MERGE_ERROR`, below the
-  expansion's own error) is expanded about its own design point, the remaining modes'
-  share about theirs, and the terms are summed. The search for u_q* is skipped where the
-  Newton step δ from u* predicts the mode to matter less: where even a missed peak would
-  (w (1 - e^{-d²/2}(1 + d²/2)) below 1 %, the bias of leaving a unit Gaussian of weight w
-  at distance d, d² = δᵀLδ, inside the expansion), or where the mode's height found at
-  u* or u* + δ, times the expansion's miss of l at u* + δ, is below 1 %.
+  by Δ, the mode's mass is off by about w |1 - e^{-Δ}|. A mode for which this exceeds 1 %
+  (:data:`MERGE_ERROR`, below the expansion's own error) is expanded about its own design
+  point, the remaining modes' share about theirs, and the terms are summed. The search
+  for u_q* is skipped where the Newton step δ from u* predicts the mode to matter less:
+  where even a missed peak would bias the result by less than 1 % (w (1 - e^{-d²/2}
+  (1 + d²/2)), the bias of leaving a unit Gaussian of weight w at distance d, d² = δᵀLδ,
+  inside the expansion), or where the mode's height found at u* or u* + δ, times the
+  expansion's miss of l at u* + δ, is below 1 %.
   Where every mode peaks near u* (Example 1) this is eq. (28), at the cost of one extra
   gradient per mode. ``by_mode=False`` skips the check.
 - :func:`monte_carlo` over the prior and :func:`importance_sampling` around the design
@@ -321,9 +322,8 @@ class RobustModel:
         # second differences along each eigenvector, weighted by 1/λ_m
         t_u = -np.sum((gu[1:n + 1] - 2 * gu[0] + gu[n + 1:]) / (h**2 * lam[:, None]), 0)
         t_g = -np.sum((gg[1:n + 1] - 2 * gg[0] + gg[n + 1:]) / (h**2 * lam[:, None]), 0)
-        gg0 = gg[0]
         du_dg = np.linalg.solve(dp.L, M)
-        return dp, gg0 - 0.5 * (t_g + t_u @ du_dg)
+        return dp, gg[0] - 0.5 * (t_g + t_u @ du_dg)
 
 
 def _term_log_value(dp: DesignPoint) -> float | None:
