@@ -106,6 +106,34 @@ def test_delayed_lag_designs_are_stable_and_improve_J1_to_J5(designs, name):
     assert 4 * ev.sigma[stroke] < p.quantities[stroke].threshold
 
 
+def with_attachment(problem, hz, zeta=0.3):
+    """The problem with the AMD on a spring and damper to the roof of `hz`, `zeta`."""
+    w = 2 * np.pi * hz
+    amd = problem.amd.model_copy(update={"stiffness_per_mass": w**2,
+                                         "damping_per_mass": 2 * zeta * w})
+    return problem.model_copy(update={"amd": amd})
+
+
+def test_J3_hinges_on_the_assumed_amd_attachment(bench):
+    """The README's explanation of J3 >= 1, checked: C1 redesigned on a stiffer AMD
+    attachment (6 Hz instead of the assumed 2 Hz, both 30 %), design model, stationary
+    criteria. The stroke's low-frequency part goes, so J3 falls by a third and meets J4
+    (J3 ≈ J4, as in every column of the paper's Table V), while J1, J2 and J5 move by a
+    few per cent. Had the stroke come from something else (sensor noise, the
+    normalisation), J3 would not follow the attachment."""
+    from rbrc_cosim.benchmark import stationary_criteria
+    from rbrc_cosim.design import design_gains
+    J = {}
+    for hz in (2.0, 6.0):
+        p = with_attachment(bench, hz)
+        J[hz] = stationary_criteria(p, "C1", design_gains(p, "C1", starts=2).gains)
+        print(f"{hz} Hz:", {k: round(v, 3) for k, v in J[hz].items()})
+    assert J[2.0]["J3"] > 0.9 and J[6.0]["J3"] < 0.75 * J[2.0]["J3"]
+    assert abs(J[6.0]["J3"] / J[6.0]["J4"] - 1) < 0.1 < J[2.0]["J3"] / J[2.0]["J4"] - 1
+    for k in ("J1", "J2", "J5"):
+        assert abs(J[6.0][k] / J[2.0][k] - 1) < 0.08, k
+
+
 def test_delay_claim_current_acceleration_feedback_is_reported(designs, bench):
     """The paper: feeding back current accelerations while ignoring the delay loses
     stability. Here the G_0-free design C0 (designed without the delay) is co-simulated with

@@ -190,20 +190,22 @@ def plant_for(problem: Problem, theta: dict, case: str, fmus: dict | None = None
     return plant
 
 
-def default_substeps(plant: Plant, dt: float, cosim=None) -> int:
+def default_substeps(problem: Problem, plant: Plant) -> int:
     """Communication steps per Δt: 1 for a static actuator and no sensor filters (exact);
     with a hydraulic actuator, enough that a step is at most 1/20 of its time constant
-    1/|A_f| (eq. 7); with sensor filters or the co-simulation's sensor stages ([cosim]
-    accelerometer, anti_aliasing), at least 20 per filter period."""
-    stages = [] if cosim is None else [w for w in (cosim.accelerometer, cosim.anti_aliasing)
-                                       if w is not None]
+    1/|A_f| (eq. 7); with filter stages between the structure and a sensor's reading
+    (:func:`sensor_stages`: the accelerometers' dynamics, anti-aliasing, H_i or H_d), at
+    least 20 per period of the fastest."""
+    dt = problem.dt
     n = 1
     if plant.hydraulic:
         p = plant.actuator_params
         tau = p["V"] / (2.0 * p["beta"] * p["k_a"]) if p["k_a"] > 0 else math.inf
         n = int(max(1, math.ceil(20.0 * dt / tau))) if math.isfinite(tau) else 10
-    for w in list(plant.filters.values()) + stages:
-        n = max(n, math.ceil(20.0 * dt * w / (2 * math.pi)))
+    for sensor in problem.sensors:
+        for stage in sensor_stages(problem, sensor, plant.filters):
+            w = math.sqrt(-stage["A[2,1]"])
+            n = max(n, math.ceil(20.0 * dt * w / (2 * math.pi)))
     return n
 
 
@@ -337,7 +339,7 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
         y_start = np.zeros(len(stages))
         y_end = np.zeros(len(stages))
         filt = np.zeros((K, len(filters)))
-        n_sub = substeps or opts.substeps or default_substeps(plant, dt, opts)
+        n_sub = substeps or opts.substeps or default_substeps(problem, plant)
         # the structure's outputs at every communication point: the actuator needs its
         # velocity, the filters their input
         read_ends = bool(stages) or plant.hydraulic
