@@ -34,6 +34,7 @@ import numpy as np
 import xarray as xr
 
 from .cosim.run import simulate
+from .delayed_loop import loop_stability
 from .discrete import Layout, close_loop, zoh
 from .errors import ProblemError
 from .models import build_plant, parameter_values
@@ -91,7 +92,13 @@ def criteria(problem: Problem, controller: str, gains, *, seed: int = 0,
              duration: float | None = None, progress=None) -> dict:
     """J1–J10 of ``controller`` with ``gains`` on the evaluation model, and the standard
     errors of J1–J5 (``standard_errors``). ``progress`` is called after each of the six
-    case runs (uncontrolled and controlled; stochastic, El Centro, Hachinohe)."""
+    case runs (uncontrolled and controlled; stochastic, El Centro, Hachinohe).
+
+    ``stable``: no run diverged *and* the evaluation model's linear loop, delay included,
+    has spectral radius below 1 (:func:`~rbrc_cosim.delayed_loop.loop_stability`; given as
+    ``spectral_radius`` and ``unstable_frequency``). The command limit keeps an unstable
+    loop bounded, cycling at the limit, so not diverging alone does not show stability;
+    ``command_at_limit`` is the fraction of the stochastic run's steps spent there."""
     b = problem.benchmark
     if b is None:
         raise ProblemError(f"problem '{problem.name}' has no [benchmark] section")
@@ -117,9 +124,16 @@ def criteria(problem: Problem, controller: str, gains, *, seed: int = 0,
     se = jackknife_se(*res["stochastic"])
     quake = [_ratios(*res[r], peak) for r in ("elcentro", "hachinohe")]
     J += [max(a, b_) for a, b_ in zip(*quake)]
+    loop = loop_stability(problem, controller, gains)
+    u = runs["stochastic"]["command"].sel(case="controlled").values
+    lim = problem.cosim.command_limit
+    at_limit = float(np.mean(np.abs(u) >= lim * (1 - 1e-9))) if lim is not None else 0.0
     out = {f"J{i + 1}": J[i] for i in range(10)}
     out.update({"standard_errors": {f"J{i + 1}": se[i] for i in range(5)},
-                "stable": not any(diverged.values()), "diverged": diverged,
+                "stable": loop.stable and not any(diverged.values()), "diverged": diverged,
+                "spectral_radius": loop.spectral_radius,
+                "unstable_frequency": None if loop.stable else loop.frequency,
+                "command_at_limit": at_limit,
                 "stochastic_duration": T, "records": {
                     r: dict(zip([f"J{i}" for i in range(6, 11)], q))
                     for r, q in zip(("elcentro", "hachinohe"), quake)}})

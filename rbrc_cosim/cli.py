@@ -534,8 +534,13 @@ def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
     se, st = J["standard_errors"], J["stationary"]
     rows = [[f"J{i}", J[f"J{i}"], f"± {se[f'J{i}']:.2g}" if f"J{i}" in se else "",
              st.get(f"J{i}", "")] + ([paper[i - 1]] if paper else []) for i in range(1, 11)]
+    verdict = ("yes" if J["stable"] else "NO" + (
+        f", the linear loop grows at {J['unstable_frequency']:.1f} Hz"
+        if J["unstable_frequency"] is not None else ", a run diverged"))
     text = (f"{prob.name} / {controller} ({source} gains), {J['stochastic_duration']:g} s "
-            f"stochastic, stable: {'yes' if J['stable'] else 'NO'}\n\n"
+            f"stochastic, stable: {verdict}\nthe evaluation model's linear loop with the "
+            f"delay: spectral radius {J['spectral_radius']:.6f}; the command at its limit "
+            f"{100 * J['command_at_limit']:.1f} % of the time\n\n"
             + table(["criterion", "ours", "s.e.", "design model, stationary"]
                     + (["paper (Table V)"] if paper else []), rows)
             + f"\n\ns.e.: J1–J5's sampling error (jackknife over {SEGMENTS} stretches of the "

@@ -41,13 +41,14 @@ def test_evaluation_model_runs_with_delay_quantisation_saturation_and_anti_alias
 
 @pytest.fixture(scope="module")
 def designs(bench):
-    """C1; C2 with its ω_c searched (the outer search of `design`); C0 (current
-    accelerations, G_0 free, the delay ignored)."""
+    """C1; C2 with its ω_c searched (the outer search of `design`); C0 and C1_G0 (G_0
+    free: current accelerations only, and current and past; the delay ignored)."""
     from rbrc_cosim.design import design, design_gains
     c2 = design(bench, "C2", starts=2)
     return {"C1": (bench, design_gains(bench, "C1", starts=2)),
             "C2": (bench.with_values(c2.design_values), c2),
-            "C0": (bench, design_gains(bench, "C0", starts=2))}
+            "C0": (bench, design_gains(bench, "C0", starts=2)),
+            "C1_G0": (bench, design_gains(bench, "C1_G0", starts=2))}
 
 
 def test_design_model_modes_match_the_evaluation_model(bench):
@@ -97,7 +98,8 @@ def test_delayed_lag_designs_are_stable_and_improve_J1_to_J5(designs, name):
     J = criteria(p, name, d.gains, seed=2)
     print(name, d.design_values, {k: round(J[k], 3) for k in J if k.startswith("J")},
           "s.e.", {k: round(v, 3) for k, v in J["standard_errors"].items()})
-    assert J["stable"] and not any(J["diverged"].values())
+    assert J["stable"] and not any(J["diverged"].values()) and J["spectral_radius"] < 1
+    assert J["command_at_limit"] == 0
     assert all(J[f"J{i}"] < 1.0 for i in (1, 2, 4, 5)), J
     assert J["J1"] < 0.5
     ev = robust_model(p, name).cond.evaluate(robust_model(p, name).cond.nominal_theta(),
@@ -134,18 +136,37 @@ def test_J3_hinges_on_the_assumed_amd_attachment(bench):
         assert abs(J[6.0][k] / J[2.0][k] - 1) < 0.08, k
 
 
-def test_delay_claim_current_acceleration_feedback_is_reported(designs, bench):
-    """The paper: feeding back current accelerations while ignoring the delay loses
-    stability. Here the G_0-free design C0 (designed without the delay) is co-simulated with
-    the 0.2 ms delay and reported; in this reconstruction it stays stable. The delayed-lag
-    designs stay stable (test above)."""
+def test_delay_claim_current_acceleration_feedback_is_reported(designs):
+    """The paper (§4.2, after May & Beck): feeding back current accelerations while ignoring
+    the delay loses stability. Two G_0-free designs, made on the delay-free design model,
+    co-simulated with the evaluation model's 0.2 ms delay and judged by the linear loop's
+    spectral radius (delayed_loop.py; its growth rate is checked against the
+    co-simulation in test_delayed_loop.py):
+    - C0, current accelerations only (as May & Beck): stays stable here; its gains are
+      small (P(F|Θ) about 0.07, against C1's 2e-5);
+    - C1_G0, current and past accelerations (C1 with G_0 free): as good as C1 on the design
+      model, but with the delay its loop grows at about 33 Hz, and in co-simulation the
+      command cycles at the ±3 V limit instead of diverging.
+    The delayed-lag designs C1 and C2 stay stable (test above)."""
     from rbrc_cosim.benchmark import criteria
-    p, d = designs["C0"]
-    assert np.any(d.gains != 0) and d.layout.lags == (0,)
-    J = criteria(p, "C0", d.gains, duration=5.0, seed=2)
-    print("C0 with the 0.2 ms delay:", "stable" if J["stable"] else "UNSTABLE")
-    assert isinstance(J["stable"], bool)
-    assert J["stable"]          # what our reconstruction gives; the paper reports otherwise
+    from rbrc_cosim.delayed_loop import loop_stability
+    report = {}
+    for name in ("C0", "C1_G0"):
+        p, d = designs[name]
+        assert np.any(d.gains[:3] != 0) and d.layout.lags[0] == 0
+        J = criteria(p, name, d.gains, duration=10.0, seed=2)
+        report[name] = J
+        print(f"{name} (P = {d.pf:.3g}) with the 0.2 ms delay:",
+              "stable" if J["stable"] else f"UNSTABLE at {J['unstable_frequency']:.1f} Hz",
+              f"spectral radius {J['spectral_radius']:.6f}, command at its limit "
+              f"{100 * J['command_at_limit']:.0f} % of the time")
+    assert report["C0"]["stable"] and report["C0"]["command_at_limit"] == 0
+    assert not report["C1_G0"]["stable"] and not any(report["C1_G0"]["diverged"].values())
+    assert 30 < report["C1_G0"]["unstable_frequency"] < 35
+    assert report["C1_G0"]["command_at_limit"] > 0.05
+    p, d = designs["C1_G0"]
+    assert loop_stability(p, "C1_G0", d.gains, delay=0.0).stable
+    assert designs["C1_G0"][1].pf < 1.5 * designs["C1"][1].pf
 
 
 def test_robust_pf_over_excitation_parameters_asymptotic_against_monte_carlo(designs):

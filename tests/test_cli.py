@@ -107,6 +107,8 @@ def test_benchmark_json_contract_and_bad_duration():
     assert code == 0, out
     d = json.loads(out)
     assert {f"J{i}" for i in range(1, 11)} <= set(d) and d["stable"] is True
+    assert 0.99 < d["spectral_radius"] < 1 and d["unstable_frequency"] is None
+    assert 0 <= d["command_at_limit"] < 0.05      # the paper's gains, in its units
     assert set(d["standard_errors"]) == set(d["stationary"]) == {f"J{i}" for i in range(1, 6)}
     assert all(v > 0 for v in d["standard_errors"].values())
     code, out = run("benchmark", "amd-benchmark", "-c", "C1", "--duration", "-1")

@@ -428,6 +428,11 @@ def run_case(problem: Problem, plant: Plant, controller: Controller | None,
                         raise RuntimeError("fmi2DoStep failed in the actuator FMU")
                     if read_ends:
                         end = ends[0] if now is not ends[0] else ends[1]
+                        if plant.hydraulic:
+                            # the accelerations at the substep's end feel the force there,
+                            # not the step's mean (a first-order lag in h otherwise)
+                            s_vals[1] = a_out.values[0]
+                            S.set(s_in)
                         S.get(y_port, end.ctypes.data)
                         # filters see the mean of their input over the step (trapezoid)
                         for j, (src, prev, F, fi, fo) in enumerate(stages):

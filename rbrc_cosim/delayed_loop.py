@@ -1,0 +1,152 @@
+"""The evaluation model's loop as one linear discrete-time system, delay included: its
+stability, by a route independent of the co-simulation.
+
+The co-simulation (`cosim/master.py`) reads the sensors at t_k and applies the command
+u[k] = Σ_p G_p z[k-p] (eq. 12) from t_k + δΔt on (δ = `[cosim] delay`, in units of Δt). The
+readings pass through the stages the design model lacks: the accelerometers' dynamics and
+the anti-aliasing filter (:func:`~rbrc_cosim.cosim.master.sensor_stages`). Its converters
+and command limit are nonlinear; without them the loop is linear, and its exact
+discretisation (the ground acceleration held over each step, the command switching at the
+fractional delay; cf. eq. 10) is
+
+    v[k+1] = e^{AΔt} v[k] + e^{A(1-δ')Δt} Γ(δ'Δt) u[k-d-1] + Γ((1-δ')Δt) u[k-d] + Γ_w ẍ_g[k]
+
+with d = ⌊δ⌋, δ' = δ - d and Γ(h) = ∫₀ʰ e^{As} ds B_c. The loop is stable if and only if
+the spectral radius of its closed-loop matrix is below 1. A command limit keeps an unstable
+loop bounded: it then cycles at the limit instead of diverging, so a co-simulation that
+did not diverge does not show stability; this does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from .cosim.master import sensor_stages
+from .discrete import Layout
+from .models import Plant, build_plant, parameter_values
+from .problem import Problem
+
+
+def evaluation_plant(problem: Problem, theta: dict, sensors) -> Plant:
+    """The design plant (eqs. 4-9) of ``sensors`` with the co-simulation's extra sensor
+    stages appended to each reading. The stages and the sensor's own filter are linear and
+    single-input single-output, so their order along the reading does not matter."""
+    plant = build_plant(problem, theta, True, sensors=set(sensors))
+    chains = {s: sensor_stages(problem, problem.sensor(s), {}) for s in sensors}
+    n0 = plant.n
+    n = n0 + 2 * sum(len(c) for c in chains.values())
+    A = np.zeros((n, n))
+    A[:n0, :n0] = plant.A
+    B = np.zeros((n, plant.B.shape[1]))
+    B[:n0] = plant.B
+    Bc = np.zeros((n, 1))
+    Bc[:n0] = plant.Bc
+    pad = lambda P: np.pad(P, ((0, 0), (0, n - P.shape[1])))  # noqa: E731
+    rows = {k: (pad(P), D) for k, (P, D) in plant.rows.items()}
+    k = n0
+    for s, chain in chains.items():
+        P, D = rows[s]
+        for st in chain:
+            As = np.array([[st["A[1,1]"], st["A[1,2]"]], [st["A[2,1]"], st["A[2,2]"]]])
+            bs = np.array([st["B[1,1]"], st["B[2,1]"]])
+            A[k:k + 2, k:k + 2] = As
+            A[k:k + 2] += np.outer(bs, P[0])          # the stage's input: P v + D u
+            Bc[k:k + 2, 0] += bs * D[0, 0]
+            P = np.zeros((1, n))
+            P[0, k:k + 2] = st["C[1,1]"], st["C[1,2]"]
+            D = np.zeros((1, 1))
+            k += 2
+        rows[s] = (P, D)
+    out = Plant(A, B, Bc, plant.n_dof, plant.n_wf, plant.has_amd)
+    out.rows = rows
+    return out
+
+
+def _held(A: np.ndarray, Bm: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """e^{Ah} and ∫₀ʰ e^{As} ds Bm, from one exponential of [[A, Bm], [0, 0]] h."""
+    n, m = A.shape[0], Bm.shape[1]
+    blk = np.zeros((n + m, n + m))
+    blk[:n, :n], blk[:n, n:] = A, Bm
+    E = expm(blk * h)
+    return E[:n, :n], E[:n, n:]
+
+
+@dataclass
+class DelayedZOH:
+    """v[k+1] = Ad v[k] + G_prev u[k-d-1] + G_now u[k-d] + Gw ẍ_g[k] (module docstring)."""
+
+    Ad: np.ndarray
+    G_prev: np.ndarray
+    G_now: np.ndarray
+    Gw: np.ndarray
+    d: int
+
+
+def delayed_zoh(plant: Plant, dt: float, delay: float) -> DelayedZOH:
+    """The exact discretisation with the command applied ``delay`` Δt late."""
+    d = int(math.floor(delay + 1e-12))
+    frac = delay - d
+    Ad, Gw = _held(plant.A, plant.B, dt)
+    E_late, G_now = _held(plant.A, plant.Bc, (1.0 - frac) * dt)
+    _, G_early = _held(plant.A, plant.Bc, frac * dt)
+    return DelayedZOH(Ad, E_late @ G_early, G_now, Gw, d)
+
+
+def closed_loop_matrix(plant: Plant, disc: DelayedZOH, layout: Layout, gains) -> np.ndarray:
+    """X[k+1] = Φ X[k] for X[k] = [v[k], z[k-1] … z[k-N_p], u[k-1] … u[k-d-1]] and
+    u[k] = Σ_p G_p z[k-p], z[k] = L₀ v[k] (the readings; noise and excitation left out)."""
+    G = layout.gain_matrices(np.asarray(gains, float))[:, 0, :]     # (N_p + 1, n_o)
+    n, no, npl, d = plant.n, layout.n_o, layout.n_p, disc.d
+    L0 = (np.concatenate([plant.rows[s][0] for s in layout.sensors], 0) if no
+          else np.zeros((0, n)))
+    iz, iu = n, n + npl * no
+    N = iu + d + 1
+    K = np.zeros(N)                                   # u[k] = K X[k]
+    K[:n] = G[0] @ L0
+    for p in range(1, npl + 1):
+        K[iz + (p - 1) * no:iz + p * no] = G[p]
+    Phi = np.zeros((N, N))
+    Phi[:n, :n] = disc.Ad
+    Phi[:n, iu + d] += disc.G_prev[:, 0]              # u[k-d-1]
+    if d == 0:
+        Phi[:n] += np.outer(disc.G_now[:, 0], K)      # u[k], computed now
+    else:
+        Phi[:n, iu + d - 1] += disc.G_now[:, 0]       # u[k-d]
+    if npl:
+        Phi[iz:iz + no, :n] = L0
+        Phi[iz + no:iu, iz:iu - no] = np.eye((npl - 1) * no)
+    Phi[iu] = K
+    Phi[iu + 1:, iu:N - 1] = np.eye(d)
+    return Phi
+
+
+@dataclass
+class LoopStability:
+    spectral_radius: float
+    frequency: float      # Hz, of the eigenvalue of largest modulus
+    delay: float          # in Δt
+
+    @property
+    def stable(self) -> bool:
+        return self.spectral_radius < 1.0
+
+
+def loop_stability(problem: Problem, controller: str, gains, *, structure: str = "nominal",
+                   delay: float | None = None, stages: bool = True) -> LoopStability:
+    """Stability of ``controller`` with ``gains`` on the linear evaluation model (the
+    problem's `[cosim]` delay unless ``delay`` is given; ``stages=False`` leaves out the
+    co-simulation's extra sensor stages)."""
+    layout = Layout.from_controller(problem.controller(controller))
+    theta = parameter_values(problem, structure)
+    plant = (evaluation_plant(problem, theta, layout.sensors) if stages else
+             build_plant(problem, theta, True, sensors=set(layout.sensors)))
+    delay = problem.cosim.delay if delay is None else delay
+    Phi = closed_loop_matrix(plant, delayed_zoh(plant, problem.dt, delay), layout, gains)
+    lam = np.linalg.eigvals(Phi)
+    top = lam[np.argmax(np.abs(lam))]
+    return LoopStability(float(np.abs(top)), float(abs(np.angle(top)) / (2 * np.pi * problem.dt)),
+                         delay)
