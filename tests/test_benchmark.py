@@ -147,7 +147,9 @@ def test_delay_claim_current_acceleration_feedback_is_reported(designs):
     - C1_G0, current and past accelerations (C1 with G_0 free): as good as C1 on the design
       model, but with the delay its loop grows at about 33 Hz, and in co-simulation the
       command cycles at the ±3 V limit instead of diverging.
-    The delayed-lag designs C1 and C2 stay stable (test above)."""
+    The delayed-lag designs C1 and C2 stay stable (test above), C1 with a thin margin: it
+    would lose stability at a delay of one step, which it would survive without the
+    evaluation model's sensor stages."""
     from rbrc_cosim.benchmark import criteria
     from rbrc_cosim.delayed_loop import loop_stability
     report = {}
@@ -167,6 +169,12 @@ def test_delay_claim_current_acceleration_feedback_is_reported(designs):
     p, d = designs["C1_G0"]
     assert loop_stability(p, "C1_G0", d.gains, delay=0.0).stable
     assert designs["C1_G0"][1].pf < 1.5 * designs["C1"][1].pf
+    # C1's margin: G_0 = 0 absorbs a delay under Δt on the design model, but the
+    # accelerometers and the anti-aliasing filter lag the readings by about 1.9 ms more
+    p, d = designs["C1"]
+    assert loop_stability(p, "C1", d.gains).stable
+    assert not loop_stability(p, "C1", d.gains, delay=1.0).stable
+    assert loop_stability(p, "C1", d.gains, delay=1.0, stages=False).stable
 
 
 def test_robust_pf_over_excitation_parameters_asymptotic_against_monte_carlo(designs):
