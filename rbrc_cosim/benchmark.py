@@ -34,7 +34,7 @@ import numpy as np
 import xarray as xr
 
 from .cosim.run import simulate
-from .delayed_loop import loop_stability
+from .delayed_loop import command_at_limit, loop_stability
 from .discrete import Layout, close_loop, zoh
 from .errors import ProblemError
 from .models import build_plant, parameter_values
@@ -125,9 +125,7 @@ def criteria(problem: Problem, controller: str, gains, *, seed: int = 0,
     quake = [_ratios(*res[r], peak) for r in ("elcentro", "hachinohe")]
     J += [max(a, b_) for a, b_ in zip(*quake)]
     loop = loop_stability(problem, controller, gains)
-    u = runs["stochastic"]["command"].sel(case="controlled").values
-    lim = problem.cosim.command_limit
-    at_limit = float(np.mean(np.abs(u) >= lim * (1 - 1e-9))) if lim is not None else 0.0
+    at_limit = command_at_limit(problem, runs["stochastic"])
     out = {f"J{i + 1}": J[i] for i in range(10)}
     out.update({"standard_errors": {f"J{i + 1}": se[i] for i in range(5)},
                 "stable": loop.stable and not any(diverged.values()), "diverged": diverged,

@@ -285,6 +285,14 @@ def simulate(problem, controller, gains, design_path, excitation, duration, ampl
     obj = {"problem": prob.name, "controller": controller, "gains": g.tolist(),
            "excitation": excitation, "structure": structure, "seed": seed,
            "cases": stats, "diverged": bool(diverged), "out": out, "rrd": rrd}
+    loop_line = ""
+    if prob.amd is not None:
+        from .delayed_loop import command_at_limit, loop_stability, report
+        loop = loop_stability(prob, controller, g, structure=structure)
+        at_limit = command_at_limit(prob, ds)
+        obj.update({"spectral_radius": loop.spectral_radius, "stable": loop.stable,
+                    "command_at_limit": at_limit})
+        loop_line = "\n" + report(loop, at_limit)
     rows = []
     for q in names:
         row = [q]
@@ -295,7 +303,7 @@ def simulate(problem, controller, gains, design_path, excitation, duration, ampl
         rows.append(row)
     head = ["quantity"] + [f"{h} {c}" for c in stats for h in ("σ", "peak")]
     text = (f"{prob.name} / {controller} ({source} gains), {excitation}, {structure} structure, "
-            f"{ds.sizes['time'] * prob.dt:g} s\n\n" + table(head, rows)
+            f"{ds.sizes['time'] * prob.dt:g} s{loop_line}\n\n" + table(head, rows)
             + f"\n\nwritten: {out}" + (f", {rrd}" if rrd else ""))
     _emit(obj, as_json, text)
     if diverged:
@@ -534,13 +542,12 @@ def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
     se, st = J["standard_errors"], J["stationary"]
     rows = [[f"J{i}", J[f"J{i}"], f"± {se[f'J{i}']:.2g}" if f"J{i}" in se else "",
              st.get(f"J{i}", "")] + ([paper[i - 1]] if paper else []) for i in range(1, 11)]
-    verdict = ("yes" if J["stable"] else "NO" + (
-        f", the linear loop grows at {J['unstable_frequency']:.1f} Hz"
-        if J["unstable_frequency"] is not None else ", a run diverged"))
+    from .delayed_loop import LoopStability, report
+    loop = LoopStability(J["spectral_radius"], J["unstable_frequency"] or 0.0,
+                         prob.cosim.delay)
     text = (f"{prob.name} / {controller} ({source} gains), {J['stochastic_duration']:g} s "
-            f"stochastic, stable: {verdict}\nthe evaluation model's linear loop with the "
-            f"delay: spectral radius {J['spectral_radius']:.6f}; the command at its limit "
-            f"{100 * J['command_at_limit']:.1f} % of the time\n\n"
+            f"stochastic, stable: {'yes' if J['stable'] else 'NO'}\n"
+            f"{report(loop, J['command_at_limit'])}\n\n"
             + table(["criterion", "ours", "s.e.", "design model, stationary"]
                     + (["paper (Table V)"] if paper else []), rows)
             + f"\n\ns.e.: J1–J5's sampling error (jackknife over {SEGMENTS} stretches of the "

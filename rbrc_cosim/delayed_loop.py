@@ -150,3 +150,23 @@ def loop_stability(problem: Problem, controller: str, gains, *, structure: str =
     top = lam[np.argmax(np.abs(lam))]
     return LoopStability(float(np.abs(top)), float(abs(np.angle(top)) / (2 * np.pi * problem.dt)),
                          delay)
+
+
+def command_at_limit(problem: Problem, ds) -> float:
+    """The fraction of a run's control steps (its `controlled` case) with the command at
+    the `[cosim] command_limit`: well above 0 while the loop is unstable but bounded."""
+    lim = problem.cosim.command_limit
+    if lim is None:
+        return 0.0
+    u = ds["command"].sel(case="controlled").values
+    return float(np.mean(np.abs(u) >= lim * (1 - 1e-9)))
+
+
+def report(loop: LoopStability, at_limit: float) -> str:
+    """One line for the CLI: the verdict, and what a bounded unstable run means."""
+    verdict = ("stable" if loop.stable else
+               f"UNSTABLE, growing at {loop.frequency:.1f} Hz (a run that stays bounded is "
+               "the command limit holding it in a limit cycle)")
+    return (f"the linear loop with the delay of {loop.delay:g} Δt: spectral radius "
+            f"{loop.spectral_radius:.6f}, {verdict}; the command at its limit "
+            f"{100 * at_limit:.1f} % of the time")

@@ -1,6 +1,7 @@
 """The co-simulation against an independent exact discretisation in numpy, and its records."""
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -315,6 +316,22 @@ def test_simulate_json(tmp_path):
     assert set(d["cases"]["controlled"]["drift_1"]) == {"sigma", "peak"}
     assert d["cases"]["uncontrolled"]["stroke"]["sigma"] is None
     assert (tmp_path / "r.rrd").is_file()
+    assert d["stable"] is True and 0.99 < d["spectral_radius"] < 1
+    assert d["command_at_limit"] == 0.0
+
+
+def test_simulate_reports_an_unstable_loop_that_the_command_limit_bounds(tmp_path):
+    """A loop that grows (C1_G0 with the 0.2 ms delay it was not designed for) but stays
+    bounded at the ±3 V limit: the run does not diverge, and `rbrc simulate` says the loop
+    is unstable rather than printing its statistics as if it were not."""
+    gains = "-1.0166,0.5832,-1.0241,0.6463,0.0528,0.1486,0.1318,-0.4387,0.8478"
+    code, text = cli_run("simulate", "amd-benchmark", "-c", "C1_G0", f"--gains={gains}",
+                         "-e", "kanai-tajimi", "--structure", "nominal", "--duration", "10",
+                         "--out", str(tmp_path / "r.nc"))
+    assert code == 0, text
+    assert "UNSTABLE, growing at 32.6 Hz" in text and "limit cycle" in text
+    share = float(re.search(r"the command at its limit ([0-9.]+) %", text).group(1))
+    assert share > 5
 
 
 def test_structure_given_as_matrices_runs_as_a_linear_state_space_fmu(four_storey):
