@@ -126,6 +126,9 @@ def closed_loop_matrix(plant: Plant, disc: DelayedZOH, layout: Layout, gains) ->
 
 @dataclass
 class LoopStability:
+    """The closed-loop matrix's eigenvalue of largest modulus: its modulus (per Δt) and
+    frequency, for the computational delay it was computed with."""
+
     spectral_radius: float
     frequency: float      # Hz, of the eigenvalue of largest modulus
     delay: float          # in Δt
