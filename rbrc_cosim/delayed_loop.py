@@ -23,10 +23,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from .cosim.master import sensor_stages
-from .discrete import Layout
+from .discrete import Layout, zoh
 from .models import Plant, build_plant, parameter_values
 from .problem import Problem
 
@@ -66,15 +65,6 @@ def evaluation_plant(problem: Problem, theta: dict, sensors) -> Plant:
     return out
 
 
-def _held(A: np.ndarray, Bm: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """e^{Ah} and ∫₀ʰ e^{As} ds Bm, from one exponential of [[A, Bm], [0, 0]] h."""
-    n, m = A.shape[0], Bm.shape[1]
-    blk = np.zeros((n + m, n + m))
-    blk[:n, :n], blk[:n, n:] = A, Bm
-    E = expm(blk * h)
-    return E[:n, :n], E[:n, n:]
-
-
 @dataclass
 class DelayedZOH:
     """v[k+1] = Ad v[k] + G_prev u[k-d-1] + G_now u[k-d] + Gw ẍ_g[k] (module docstring)."""
@@ -87,13 +77,12 @@ class DelayedZOH:
 
 
 def delayed_zoh(plant: Plant, dt: float, delay: float) -> DelayedZOH:
-    """The exact discretisation with the command applied ``delay`` Δt late."""
+    """The exact discretisation with the command applied ``delay`` Δt late: eq. (10)'s ZOH
+    over the whole step for v and ẍ_g, and over the two parts of the step for u."""
     d = int(math.floor(delay + 1e-12))
     frac = delay - d
-    Ad, Gw = _held(plant.A, plant.B, dt)
-    E_late, G_now = _held(plant.A, plant.Bc, (1.0 - frac) * dt)
-    _, G_early = _held(plant.A, plant.Bc, frac * dt)
-    return DelayedZOH(Ad, E_late @ G_early, G_now, Gw, d)
+    whole, late, early = (zoh(plant, h) for h in (dt, (1.0 - frac) * dt, frac * dt))
+    return DelayedZOH(whole.Ad, late.Ad @ early.Bcd, late.Bcd, whole.Bd, d)
 
 
 def closed_loop_matrix(plant: Plant, disc: DelayedZOH, layout: Layout, gains) -> np.ndarray:

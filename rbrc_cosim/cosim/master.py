@@ -204,7 +204,7 @@ def default_substeps(problem: Problem, plant: Plant) -> int:
         n = int(max(1, math.ceil(20.0 * dt / tau))) if math.isfinite(tau) else 10
     for sensor in problem.sensors:
         for stage in sensor_stages(problem, sensor, plant.filters):
-            w = math.sqrt(-stage["A[2,1]"])
+            w = math.sqrt(-stage["A[2,1]"])      # ω0² (filter_parameters)
             n = max(n, math.ceil(20.0 * dt * w / (2 * math.pi)))
     return n
 
