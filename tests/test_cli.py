@@ -9,6 +9,8 @@ from click.testing import CliRunner
 from rbrc_cosim.cli import cli
 from rbrc_cosim.problem import builtin_text
 
+from .golden_cases import differences
+
 
 def run(*args):
     r = CliRunner().invoke(cli, list(args))
@@ -106,6 +108,7 @@ def test_benchmark_json_contract_and_bad_duration():
     code, out = run("benchmark", "amd-benchmark", "-c", "C1", "--duration", "5", "--json")
     assert code == 0, out
     d = json.loads(out)
+    assert not differences("benchmark_c1", d)        # as before the move into layers
     assert {f"J{i}" for i in range(1, 11)} <= set(d) and d["stable"] is True
     assert 0.99 < d["spectral_radius"] < 1 and d["unstable_frequency"] is None
     assert 0 <= d["command_at_limit"] < 0.05      # the paper's gains, in its units

@@ -8,13 +8,20 @@ from click.testing import CliRunner
 from rbrc_cosim.cli import cli
 from rbrc_cosim.records import open_dataset
 
+from .golden_cases import differences
+
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
     r = CliRunner().invoke(cli, ["demo", "--quick", "--out", str(out), "--json", "--seed", "0"])
     assert r.exit_code == 0, r.output
-    return out, json.loads(r.output)
+    return out, json.loads(r.stdout)
+
+
+def test_demo_json_is_unchanged(demo):
+    out, d = demo
+    assert not differences("demo_quick", d, str(out))     # as before the move into layers
 
 
 def test_demo_json_contract(demo):
