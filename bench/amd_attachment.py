@@ -16,8 +16,8 @@ import time
 import numpy as np
 
 from rbrc_cosim import load_problem
-from rbrc_cosim.benchmark import criteria, stationary_criteria
-from rbrc_cosim.design import design
+from rbrc_cosim.analysis.benchmark import criteria, stationary_criteria
+from rbrc_cosim.design.optimiser import design
 
 
 def with_attachment(problem, hz: float, zeta: float = 0.3):

@@ -11,8 +11,8 @@ import numpy as np
 
 from rbrc_cosim import load_problem
 from rbrc_cosim.cosim.master import Controller, plant_for, run_case
-from rbrc_cosim.discrete import Layout, zoh
-from rbrc_cosim.models import build_plant, parameter_values
+from rbrc_cosim.reliability.discrete import Layout, zoh
+from rbrc_cosim.model.plant import build_plant, parameter_values
 
 
 def numpy_loop(problem, theta, layout, gains, ag, noise):

@@ -9,7 +9,7 @@ adds 20 s of warm-up before the counted interval).
 import time
 
 from rbrc_cosim import load_problem
-from rbrc_cosim.validation import Executor, validate
+from rbrc_cosim.analysis.validation import Executor, validate
 
 
 def main(samples: int = 1000):

@@ -10,7 +10,7 @@ import sys
 import numpy as np
 
 from rbrc_cosim import load_problem
-from rbrc_cosim.design import design, robust_model
+from rbrc_cosim.design.optimiser import design, robust_model
 
 noise = float(sys.argv[1]) if len(sys.argv) > 1 else None
 problem = load_problem("four-storey").with_noise_std(noise)

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.priors import PriorSet
-from rbrc_cosim.problem import Problem
+from rbrc_cosim.model.priors import PriorSet
+from rbrc_cosim.model.problem import Problem
 
 from .data import load_data
 from .likelihood import Ambient, MeasuredExcitation

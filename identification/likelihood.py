@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 from scipy import fft as sp_fft
 
-from rbrc_cosim.conditional import ConditionalModel
-from rbrc_cosim.discrete import Layout, zoh
-from rbrc_cosim.problem import Problem, WhiteNoise
+from rbrc_cosim.reliability.conditional import ConditionalModel
+from rbrc_cosim.reliability.discrete import Layout, zoh
+from rbrc_cosim.model.problem import Problem, WhiteNoise
 
 from .data import Data
 

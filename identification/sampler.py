@@ -17,7 +17,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.priors import PriorSet
+from rbrc_cosim.model.priors import PriorSet
 
 
 @dataclass

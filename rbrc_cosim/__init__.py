@@ -2,16 +2,26 @@
 
 Yuen & Beck (2003): choose output-feedback gains u[k] = Σ_p G_p z[k-p] (eq. 12) that
 minimise the robust failure probability P(F|Θ) (eq. 25).
+
+The package is layered; a module imports only from its own folder and the layers below
+(``tests/test_layers.py`` checks it):
+
+    errors, version  what every layer may raise or print
+    io               atomic writes, netCDF records, rerun recordings
+    fmu              our FMUs: variable specifications and the reproducible build
+    model            problem files, priors, the plant of eqs. 1-9, sensor and quantity kinds
+    reliability      ZOH and closed loop (eqs. 10-19), Lyapunov (20-21), P(F|θ) (22-24),
+                     P(F|Θ) (25-28), first passage
+    design           the Controller, the optimiser, design records
+    cosim            the FMU co-simulation: binding, wiring, the stepping loop, run records
+    identification   (top-level package) Bayesian updating from recorded runs
+    analysis         validation by Monte Carlo, the AMD benchmark, loop stability
+    demo             the whole loop of the paper
+    cli              the ``rbrc`` command
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("rbrc-cosim")
-except PackageNotFoundError:  # running from a source tree
-    __version__ = "0.0.0+source"
-
-from .errors import ProblemError  # noqa: E402
-from .problem import Problem, load_problem  # noqa: E402
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.model.problem import Problem, load_problem
+from rbrc_cosim.version import __version__
 
 __all__ = ["ProblemError", "Problem", "load_problem", "__version__"]

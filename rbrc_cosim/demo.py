@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .conditional import ConditionalModel
-from .cosim.run import simulate
-from .design import design
-from .discrete import Layout
-from .problem import load_problem
-from .records import design_dataset, provenance, save_dataset
+from rbrc_cosim.reliability.conditional import ConditionalModel
+from rbrc_cosim.cosim.run import simulate
+from rbrc_cosim.design.optimiser import design
+from rbrc_cosim.reliability.discrete import Layout
+from rbrc_cosim.model.problem import load_problem
+from rbrc_cosim.io.records import design_dataset, provenance, save_dataset
 
 CONTROLLER = "C3"
 
@@ -96,7 +96,7 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
                          seed=seed, quick=int(quick)))
     save_dataset(evaluation, nc, group="evaluation", mode="a")
 
-    from .view import write_rrd
+    from rbrc_cosim.io.view import write_rrd
     chain_ds = xr.Dataset({n: (("chain", "draw"), post[n].values) for n in problem.uncertain})
     write_rrd(out_dir / "demo.rrd", run, names, chains=chain_ds)
 

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 from rbrc_cosim import load_problem
-from rbrc_cosim.conditional import ConditionalModel
-from rbrc_cosim.discrete import Layout
-from rbrc_cosim.priors import PriorSet
-from rbrc_cosim.robust import RobustModel
+from rbrc_cosim.reliability.conditional import ConditionalModel
+from rbrc_cosim.reliability.discrete import Layout
+from rbrc_cosim.model.priors import PriorSet
+from rbrc_cosim.reliability.robust import RobustModel
 
 
 @pytest.fixture(scope="session")

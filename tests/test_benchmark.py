@@ -4,8 +4,8 @@ import pytest
 
 from rbrc_cosim import load_problem
 from rbrc_cosim.cosim.run import simulate
-from rbrc_cosim.design import robust_model
-from rbrc_cosim.models import modal_properties, parameter_values, structure_mck
+from rbrc_cosim.design.optimiser import robust_model
+from rbrc_cosim.model.plant import modal_properties, parameter_values, structure_mck
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +43,7 @@ def test_evaluation_model_runs_with_delay_quantisation_saturation_and_anti_alias
 def designs(bench):
     """C1; C2 with its ω_c searched (the outer search of `design`); C0 and C1_G0 (G_0
     free: current accelerations only, and current and past; the delay ignored)."""
-    from rbrc_cosim.design import design, design_gains
+    from rbrc_cosim.design.optimiser import design, design_gains
     c2 = design(bench, "C2", starts=2)
     return {"C1": (bench, design_gains(bench, "C1", starts=2)),
             "C2": (bench.with_values(c2.design_values), c2),
@@ -60,7 +60,7 @@ def test_design_model_modes_match_the_evaluation_model(bench):
     (which the frame has with the AMD locked, test above) and the first is damped 0.8 %:
     the attachment's damper works on the roof."""
     from rbrc_cosim.cosim.master import plant_for, structure_state_space
-    from rbrc_cosim.models import build_plant
+    from rbrc_cosim.model.plant import build_plant
     th = parameter_values(bench)
     M, C, K, Tc = structure_mck(bench, th, with_amd=True)
     As, Bs, Cs, Ds, names = structure_state_space(M, C, K, Tc, 3)
@@ -93,7 +93,7 @@ def test_delayed_lag_designs_are_stable_and_improve_J1_to_J5(designs, name):
     displacement, is 1.0 within its sampling error in this reconstruction (1.01 ± 0.08 at
     300 s, 1.015 at 3000 s; the paper: 0.37 and 0.74): reported, not asserted below 1; the
     stroke stays far inside the 9 cm threshold."""
-    from rbrc_cosim.benchmark import criteria
+    from rbrc_cosim.analysis.benchmark import criteria
     p, d = designs[name]
     J = criteria(p, name, d.gains, seed=2)
     print(name, d.design_values, {k: round(J[k], 3) for k in J if k.startswith("J")},
@@ -123,8 +123,8 @@ def test_J3_hinges_on_the_assumed_amd_attachment(bench):
     (J3 ≈ J4, as in every column of the paper's Table V), while J1, J2 and J5 move by a
     few per cent. Had the stroke come from something else (sensor noise, the
     normalisation), J3 would not follow the attachment."""
-    from rbrc_cosim.benchmark import stationary_criteria
-    from rbrc_cosim.design import design_gains
+    from rbrc_cosim.analysis.benchmark import stationary_criteria
+    from rbrc_cosim.design.optimiser import design_gains
     J = {}
     for hz in (2.0, 6.0):
         p = with_attachment(bench, hz)
@@ -150,8 +150,8 @@ def test_delay_claim_current_acceleration_feedback_is_reported(designs):
     The delayed-lag designs C1 and C2 stay stable (test above), C1 with a thin margin: it
     would lose stability at a delay of one step, which it would survive without the
     evaluation model's sensor stages."""
-    from rbrc_cosim.benchmark import criteria
-    from rbrc_cosim.delayed_loop import loop_stability
+    from rbrc_cosim.analysis.benchmark import criteria
+    from rbrc_cosim.analysis.loop_stability import loop_stability
     report = {}
     for name in ("C0", "C1_G0"):
         p, d = designs[name]
@@ -183,7 +183,7 @@ def test_robust_pf_over_excitation_parameters_asymptotic_against_monte_carlo(des
     1 %) and of a quadrature on a grid in u, and within the resolution of direct Monte
     Carlo over the prior (20 000 draws: P ≈ 2e-5 is a tail event, the c.o.v. is about
     10 %)."""
-    from rbrc_cosim.robust import importance_sampling, monte_carlo
+    from rbrc_cosim.reliability.robust import importance_sampling, monte_carlo
     p, d = designs["C1"]
     rm = robust_model(p, "C1")
     lap = rm.laplace(d.gains)
@@ -224,7 +224,7 @@ def test_asymptotic_formula_with_a_term_per_failure_mode_on_a_two_peaked_integra
     """Where the stroke peaks apart from the drift, the expansion has a term for each and
     agrees with importance sampling and the quadrature within 3 %; the single expansion
     of eq. (28) as printed, about the highest peak only, is more than 10 % low."""
-    from rbrc_cosim.robust import importance_sampling
+    from rbrc_cosim.reliability.robust import importance_sampling
     p, g = locked
     rm = robust_model(p, "C1")
     lap = rm.laplace(g)
@@ -261,7 +261,7 @@ def test_jackknife_standard_errors_match_the_spread_over_records():
     samples) responses: an i.i.d. formula would understate it about 4.5×."""
     from scipy.signal import lfilter
 
-    from rbrc_cosim.benchmark import _ratios, jackknife_se, rms
+    from rbrc_cosim.analysis.benchmark import _ratios, jackknife_se, rms
     rng = np.random.default_rng(0)
     n, rho = 2000, np.exp(-1 / 20)
 
@@ -292,7 +292,7 @@ def test_J1_to_J5_by_cosimulation_against_the_stationary_covariance(designs):
     design model's stationary ratios (eq. 20, controlled and uncontrolled): within three
     jackknife standard errors. A wrong normalisation (another floor, displacement for
     velocity) would be off by far more."""
-    from rbrc_cosim.benchmark import criteria, stationary_criteria
+    from rbrc_cosim.analysis.benchmark import criteria, stationary_criteria
     p, d = designs["C1"]
     ideal = p.cosim.model_copy(update=dict(
         delay=0.0, command_limit=None, command_bits=None, command_range=None,

@@ -6,8 +6,8 @@ import sys
 import pytest
 from click.testing import CliRunner
 
-from rbrc_cosim.cli import cli
-from rbrc_cosim.problem import builtin_text
+from rbrc_cosim.cli.commands import cli
+from rbrc_cosim.model.problem import builtin_text
 
 from .golden_cases import differences
 

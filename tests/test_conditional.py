@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from rbrc_cosim.conditional import log_pf_from_moments
-from rbrc_cosim.response import Moments
+from rbrc_cosim.reliability.conditional import log_pf_from_moments
+from rbrc_cosim.reliability.response import Moments
 
 from .conftest import models, paper_gains
 
@@ -89,7 +89,7 @@ def test_analytic_gain_gradient_equals_complex_step(four_storey):
 
 
 def test_affine_plant_expansion_equals_rebuild(four_storey):
-    from rbrc_cosim.models import build_plant
+    from rbrc_cosim.model.plant import build_plant
     cond, _ = models(four_storey, "C3")
     assert cond._affine is not None
     th = cond.nominal_theta() * 1.3
@@ -135,8 +135,8 @@ def test_zoh_by_frechet_derivative_equals_the_complex_exponential(four_storey):
     """The complex-step ZOH from one eigendecomposition per plant equals the complex
     matrix exponential of every perturbed plant; a defective plant (a double integrator
     block, V singular) falls back to the exponential."""
-    from rbrc_cosim.conditional import _H
-    from rbrc_cosim.discrete import zoh, zoh_complex_step
+    from rbrc_cosim.reliability.conditional import _H
+    from rbrc_cosim.reliability.discrete import zoh, zoh_complex_step
     cond, rm = models(four_storey, "C3")
     th = rm.theta(np.random.default_rng(1).normal(size=(3, rm.n)))
     tc = th[:, None, :].astype(complex) + 1j * _H * np.eye(rm.n)
@@ -146,7 +146,7 @@ def test_zoh_by_frechet_derivative_equals_the_complex_exponential(four_storey):
         x, y = getattr(a, f), getattr(b, f)
         np.testing.assert_allclose(y.real, x.real, rtol=0, atol=1e-14 * np.abs(x.real).max())
         np.testing.assert_allclose(y.imag, x.imag, rtol=0, atol=1e-10 * np.abs(x.imag).max())
-    from rbrc_cosim.models import Plant
+    from rbrc_cosim.model.plant import Plant
     A = np.array([[0.0, 1.0], [0.0, 0.0]]) + 1j * _H * np.array([[0.0, 0.0], [1.0, 0.0]])
     A = A[None]
     dbl = Plant(A, np.ones((1, 2, 1)) + 0j, np.ones((1, 2, 1)) + 0j, 1, 0, False, {})

@@ -8,13 +8,13 @@ import pytest
 import xarray as xr
 from click.testing import CliRunner
 
-from rbrc_cosim.cli import cli
+from rbrc_cosim.cli.commands import cli
 from rbrc_cosim.cosim.master import Controller, plant_for, run_case
 from rbrc_cosim.cosim.run import simulate
-from rbrc_cosim.discrete import Layout, zoh
-from rbrc_cosim.models import build_plant, parameter_values
-from rbrc_cosim.problem import builtin_text, parse_problem
-from rbrc_cosim.records import open_dataset, save_dataset
+from rbrc_cosim.reliability.discrete import Layout, zoh
+from rbrc_cosim.model.plant import build_plant, parameter_values
+from rbrc_cosim.model.problem import builtin_text, parse_problem
+from rbrc_cosim.io.records import open_dataset, save_dataset
 
 from .conftest import models, paper_gains
 
@@ -217,7 +217,7 @@ def test_saturation_and_quantisation(four_storey):
 
 def test_rrd_holds_the_values_and_a_blueprint(tmp_path, run_ds, four_storey):
     import rerun as rr
-    from rbrc_cosim.view import write_rrd
+    from rbrc_cosim.io.view import write_rrd
     path = write_rrd(tmp_path / "run.rrd", run_ds, [q.name for q in four_storey.quantities])
     reader = rr.chunk.RrdReader(str(path))
     assert reader.blueprints(), "no blueprint in the recording"
@@ -242,7 +242,7 @@ def test_viewer_screenshot_headless(tmp_path, run_ds, four_storey):
         pytest.skip("Mesa's software Vulkan driver (lavapipe) is not installed here; "
                     "apt install mesa-vulkan-drivers libvulkan1 to run the screenshot test")
     import rerun.experimental as rx
-    from rbrc_cosim.view import viewer_executable, write_rrd
+    from rbrc_cosim.io.view import viewer_executable, write_rrd
     rrd = write_rrd(tmp_path / "run.rrd", run_ds, [q.name for q in four_storey.quantities])
     viewer = rx.ViewerClient.spawn(headless=True, port=9931, hide_welcome_screen=True,
                                    executable_path=viewer_executable())
@@ -337,7 +337,7 @@ def test_simulate_reports_an_unstable_loop_that_the_command_limit_bounds(tmp_pat
 def test_structure_given_as_matrices_runs_as_a_linear_state_space_fmu(four_storey):
     """The same building as M, C, K matrices (LinearStateSpace FMU) and as a shear building
     (ShearBuildingAMD FMU): both are exact ZOH of eq. (1), so the runs agree to rounding."""
-    from rbrc_cosim.models import structure_mck
+    from rbrc_cosim.model.plant import structure_mck
     M, C, K, _ = structure_mck(four_storey, parameter_values(four_storey), with_amd=False)
     text = builtin_text("four-storey")
     start, end = text.index("[structure]"), text.index("[amd]")

@@ -5,11 +5,11 @@ import pytest
 
 from rbrc_cosim import load_problem
 from rbrc_cosim.cosim.master import Controller, plant_for, run_case
-from rbrc_cosim.delayed_loop import (closed_loop_matrix, delayed_zoh, evaluation_plant,
+from rbrc_cosim.analysis.loop_stability import (closed_loop_matrix, delayed_zoh, evaluation_plant,
                                      loop_stability)
-from rbrc_cosim.discrete import Layout, close_loop, zoh
-from rbrc_cosim.models import build_plant, parameter_values
-from rbrc_cosim.problem import WhiteNoise
+from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
+from rbrc_cosim.model.plant import build_plant, parameter_values
+from rbrc_cosim.model.problem import WhiteNoise
 
 C1_GAINS = [-0.5327, -0.1403, -1.284, 0.3962, 0.1677, 1.338]        # a C1 design
 C1_G0_GAINS = [-1.0166, 0.5832, -1.0241, 0.6463, 0.0528, 0.1486,     # a C1_G0 design

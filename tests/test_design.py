@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from rbrc_cosim.design import design
-from rbrc_cosim.discrete import Layout
-from rbrc_cosim.records import design_dataset, design_gains, open_dataset, save_dataset
+from rbrc_cosim.design.optimiser import design
+from rbrc_cosim.reliability.discrete import Layout
+from rbrc_cosim.io.records import design_dataset, design_gains, open_dataset, save_dataset
 
 from .conftest import models, paper_gains
 
@@ -89,9 +89,9 @@ def test_design_parameter_filter_cutoff_is_optimised_with_the_gains(tmp_path):
     its gains re-optimised; the record carries it, and --design applies it."""
     import json
     from click.testing import CliRunner
-    from rbrc_cosim.cli import cli
-    from rbrc_cosim.design import design_gains
-    from rbrc_cosim.problem import builtin_text, parse_problem
+    from rbrc_cosim.cli.commands import cli
+    from rbrc_cosim.design.optimiser import design_gains
+    from rbrc_cosim.model.problem import builtin_text, parse_problem
     text = builtin_text("four-storey") + FILTERED
     p = parse_problem(text, "four-storey-filtered")
     d = design(p, "C2f")
@@ -114,8 +114,8 @@ def test_differentiator_sensor_is_H_d_of_the_velocity():
     """The sensor path of a differentiator (eq. 4) has the transfer function
     H_d(iω) = ω0² iω / (ω0² - ω² + √2 ω0 iω) from the floor velocity, computed here from the
     assembled A and the output row, and is ≈ iω (a derivative) well below ω0."""
-    from rbrc_cosim.models import build_plant, parameter_values
-    from rbrc_cosim.problem import builtin_text, parse_problem
+    from rbrc_cosim.model.plant import build_plant, parameter_values
+    from rbrc_cosim.model.problem import builtin_text, parse_problem
     w0 = 400.0
     p = parse_problem(builtin_text("four-storey") + f"""
 [[sensors]]

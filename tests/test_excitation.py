@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from rbrc_cosim.cosim.excitation import ground_motion, parse_record, read_record
-from rbrc_cosim.models import G, parameter_values
-from rbrc_cosim.problem import builtin_text, parse_problem
+from rbrc_cosim.model.plant import G, parameter_values
+from rbrc_cosim.model.problem import builtin_text, parse_problem
 from rbrc_cosim.errors import ProblemError
 
 

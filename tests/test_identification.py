@@ -8,9 +8,9 @@ from identification import identify, summary
 from identification.data import load_data
 from identification.likelihood import Ambient, MeasuredExcitation, filter_riccati
 from identification.posterior import load_posterior, save_posterior
-from rbrc_cosim.cli import cli
+from rbrc_cosim.cli.commands import cli
 from rbrc_cosim.cosim.run import simulate
-from rbrc_cosim.records import open_dataset, save_dataset
+from rbrc_cosim.io.records import open_dataset, save_dataset
 
 from .conftest import paper_gains
 

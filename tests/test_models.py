@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from rbrc_cosim.models import (build_plant, modal_properties, optimal_passive_amd,
+from rbrc_cosim.model.plant import (build_plant, modal_properties, optimal_passive_amd,
                                parameter_values, structure_mck)
 
 
@@ -39,8 +39,8 @@ def test_amd_and_control_force_conventions(four_storey):
 
 def test_matrices_structure_equals_shear_building(four_storey):
     """A structure given by M, C, K matrices gives the same plant as the shear building."""
-    from rbrc_cosim.problem import parse_problem
-    from rbrc_cosim.problem import builtin_text
+    from rbrc_cosim.model.problem import parse_problem
+    from rbrc_cosim.model.problem import builtin_text
     M, C, K, _ = structure_mck(four_storey, parameter_values(four_storey), with_amd=False)
     text = builtin_text("four-storey")
     start = text.index("[structure]")

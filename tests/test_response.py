@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.signal import cont2discrete
 
-from rbrc_cosim.models import build_plant, parameter_values
+from rbrc_cosim.model.plant import build_plant, parameter_values
 
 from .conftest import models, paper_gains
 
@@ -64,7 +64,7 @@ def test_unstable_closed_loop_is_a_result_not_an_exception(four_storey):
 def test_lyapunov_pair_against_scipy(n):
     """Both equations from one Schur form: residuals, and scipy's solver as a second route."""
     import scipy.linalg
-    from rbrc_cosim.response import LyapunovPair
+    from rbrc_cosim.reliability.response import LyapunovPair
     rng = np.random.default_rng(n)
     A = rng.normal(size=(n, n))
     A *= 0.995 / np.abs(np.linalg.eigvals(A)).max()

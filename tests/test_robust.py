@@ -2,13 +2,13 @@
 import numpy as np
 import pytest
 
-from rbrc_cosim.robust import importance_sampling, monte_carlo
+from rbrc_cosim.reliability.robust import importance_sampling, monte_carlo
 
 from .conftest import models, paper_gains
 
 
 def test_passive_laplace_against_monte_carlo(four_storey):
-    from rbrc_cosim.robust import RobustModel
+    from rbrc_cosim.reliability.robust import RobustModel
     _, rm = models(four_storey, "passive")
     single = RobustModel(rm.cond, rm.prior, by_mode=False).laplace([])
     assert single.pf == pytest.approx(0.565, abs=0.001)        # the notes' figure, eq. (28)
@@ -58,7 +58,7 @@ def test_laplace_gain_gradient_against_finite_differences(four_storey):
 
 
 def test_average_over_draws(four_storey):
-    from rbrc_cosim.robust import average
+    from rbrc_cosim.reliability.robust import average
     cond, rm = models(four_storey, "passive")
     draws = np.tile(cond.nominal_theta(), (3, 1))
     r = average(cond, [], draws)

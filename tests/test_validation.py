@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from rbrc_cosim.cli import cli
-from rbrc_cosim.validation import Executor, report, validate
+from rbrc_cosim.cli.commands import cli
+from rbrc_cosim.analysis.validation import Executor, report, validate
 
 
 def assert_same(a, b):

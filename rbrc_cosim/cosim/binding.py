@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ProblemError
-from ..fmu.specs import FmuSpec
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.fmu.specs import FmuSpec
 
 _c_double_p = ctypes.c_void_p  # value arrays are passed as raw addresses (numpy buffers)
 

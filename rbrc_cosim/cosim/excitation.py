@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import expm
 
-from ..errors import ProblemError
-from ..models import excitation_filter
-from ..problem import KanaiTajimi, Problem, WhiteNoise
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.model.plant import excitation_filter
+from rbrc_cosim.model.problem import KanaiTajimi, Problem, WhiteNoise
 
 EXCITATIONS = ("white", "kanai-tajimi", "elcentro", "hachinohe")
 RECORDS = {"elcentro": "elcentro_1940_ns.csv", "hachinohe": "hachinohe_1968_ns.csv"}

@@ -26,13 +26,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ProblemError
-from ..fmu.build import build_fmu, sha256
-from ..fmu.specs import hydraulic_actuator_spec, linear_state_space_spec, shear_building_spec
-from ..fmu.specs import FmuSpec
-from ..models import amd_mass, resolve, structure_mck
-from ..problem import HydraulicActuator, Problem, ShearBuilding
-from .binding import Slave, unpack
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.fmu.build import build_fmu, sha256
+from rbrc_cosim.fmu.specs import hydraulic_actuator_spec, linear_state_space_spec, shear_building_spec
+from rbrc_cosim.fmu.specs import FmuSpec
+from rbrc_cosim.model.plant import amd_mass, resolve, structure_mck
+from rbrc_cosim.model.problem import HydraulicActuator, Problem, ShearBuilding
+from rbrc_cosim.cosim.binding import Slave, unpack
 
 CASES = ("uncontrolled", "passive", "controlled")
 

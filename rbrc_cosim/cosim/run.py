@@ -12,13 +12,13 @@ import json
 import numpy as np
 import xarray as xr
 
-from ..discrete import Layout
-from ..errors import ProblemError
-from ..models import parameter_values
-from ..problem import Problem
-from ..records import provenance
-from .excitation import ground_motion
-from .master import (CASES, CaseRun, Controller, plant_for, run_case, sensor_output,
+from rbrc_cosim.reliability.discrete import Layout
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.model.plant import parameter_values
+from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.io.records import provenance
+from rbrc_cosim.cosim.excitation import ground_motion
+from rbrc_cosim.cosim.master import (CASES, CaseRun, Controller, plant_for, run_case, sensor_output,
                      sensor_stages)
 
 

@@ -17,9 +17,9 @@ from importlib import resources
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from ..atomic import atomic_path
-from ..errors import ProblemError
-from .specs import FmuSpec
+from rbrc_cosim.io.atomic import atomic_path
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.fmu.specs import FmuSpec
 
 CFLAGS = ["-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden"]
 CORE = "lti_fmu.c"
@@ -31,14 +31,16 @@ class BuildError(ProblemError):
 
 
 def sources_dir() -> Path:
-    """The C sources: installed as ``rbrc_cosim.fmu_sources``, or ``fmus/`` of a checkout."""
-    try:
-        return Path(str(resources.files("rbrc_cosim.fmu_sources")))
-    except ModuleNotFoundError:
-        here = Path(__file__).resolve().parents[2] / "fmus"
-        if (here / CORE).is_file():
-            return here
-        raise BuildError("the FMU C sources are missing from this installation") from None
+    """The C sources, as package data: ``rbrc_cosim.fmu_sources`` where the package is
+    installed, the ``fmus`` package of a source checkout otherwise (the same folder)."""
+    for package in ("rbrc_cosim.fmu_sources", "fmus"):
+        try:
+            folder = resources.files(package)
+        except ModuleNotFoundError:
+            continue
+        if folder.joinpath(CORE).is_file():
+            return Path(str(folder))
+    raise BuildError("the FMU C sources are missing from this installation")
 
 
 def fmi_headers() -> Path:
@@ -181,7 +183,7 @@ def _sha256(path: str, size: int, mtime_ns: int) -> str:
 
 def build_all(n_storeys: tuple[int, ...] = (4,), out_dir=None) -> list[Path]:
     """Every FMU the built-in problems use."""
-    from .specs import hydraulic_actuator_spec, linear_state_space_spec, shear_building_spec
+    from rbrc_cosim.fmu.specs import hydraulic_actuator_spec, linear_state_space_spec, shear_building_spec
     specs = [hydraulic_actuator_spec(), linear_state_space_spec(1, 1, 1)]
     for n in n_storeys:
         specs += [shear_building_spec(n, True), shear_building_spec(n, False)]

@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ProblemError
-from .problem import HydraulicActuator, KanaiTajimi, Matrices, Problem, ShearBuilding
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.model.problem import HydraulicActuator, KanaiTajimi, Matrices, Problem, ShearBuilding
 
 G = 9.80665  # standard gravity (m/s²)
 

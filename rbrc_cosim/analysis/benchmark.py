@@ -33,13 +33,13 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from .cosim.run import simulate
-from .delayed_loop import command_at_limit, loop_stability
-from .discrete import Layout, close_loop, zoh
-from .errors import ProblemError
-from .models import build_plant, parameter_values
-from .problem import Problem, Quantity, Sensor
-from .response import lyapunov, moments
+from rbrc_cosim.cosim.run import simulate
+from rbrc_cosim.analysis.loop_stability import command_at_limit, loop_stability
+from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.model.plant import build_plant, parameter_values
+from rbrc_cosim.model.problem import Problem, Quantity, Sensor
+from rbrc_cosim.reliability.response import lyapunov, moments
 
 
 def _responses(ds: xr.Dataset, case: str, n: int, dt: float) -> dict[str, np.ndarray]:

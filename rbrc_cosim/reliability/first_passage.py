@@ -16,8 +16,8 @@ import math
 import numpy as np
 from scipy.special import ndtr
 
-from .discrete import ClosedLoop
-from .response import stationary_response
+from rbrc_cosim.reliability.discrete import ClosedLoop
+from rbrc_cosim.reliability.response import stationary_response
 
 
 def excitation_input(cl: ClosedLoop) -> np.ndarray:

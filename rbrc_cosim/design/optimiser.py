@@ -22,12 +22,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
-from .conditional import ConditionalModel
-from .discrete import Layout
-from .errors import ProblemError
-from .priors import PriorSet
-from .problem import Problem
-from .robust import RobustModel, RobustResult, average, average_gradient
+from rbrc_cosim.reliability.conditional import ConditionalModel
+from rbrc_cosim.reliability.discrete import Layout
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.model.priors import PriorSet
+from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.reliability.robust import RobustModel, RobustResult, average, average_gradient
 
 
 @dataclass

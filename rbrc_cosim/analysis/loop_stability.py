@@ -24,10 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cosim.master import sensor_stages
-from .discrete import Layout, zoh
-from .models import Plant, build_plant, parameter_values
-from .problem import Problem
+from rbrc_cosim.cosim.master import sensor_stages
+from rbrc_cosim.reliability.discrete import Layout, zoh
+from rbrc_cosim.model.plant import Plant, build_plant, parameter_values
+from rbrc_cosim.model.problem import Problem
 
 
 def evaluation_plant(problem: Problem, theta: dict, sensors) -> Plant:

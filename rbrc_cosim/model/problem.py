@@ -20,7 +20,7 @@ from typing import Annotated, Literal, Union
 from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_validator,
                       model_validator)
 
-from .errors import ProblemError
+from rbrc_cosim.errors import ProblemError
 
 Value = Union[float, str]  # a number, or the name of a parameter
 

@@ -27,10 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .discrete import ClosedLoop, Layout, close_loop, zoh, zoh_complex_step
-from .models import Plant, build_plant, parameter_values
-from .problem import Problem
-from .response import LyapunovPair, Moments, moment_weights, moments
+from rbrc_cosim.reliability.discrete import ClosedLoop, Layout, close_loop, zoh, zoh_complex_step
+from rbrc_cosim.model.plant import Plant, build_plant, parameter_values
+from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.reliability.response import LyapunovPair, Moments, moment_weights, moments
 
 _H = 1e-30  # complex step
 _CHUNK = 256  # rows assembled together by evaluate_many

@@ -14,9 +14,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.linalg import expm
 
-from .errors import ProblemError
-from .models import Plant
-from .problem import Controller, Problem
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.model.plant import Plant
+from rbrc_cosim.model.problem import Controller, Problem
 
 
 @dataclass

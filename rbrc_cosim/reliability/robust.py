@@ -41,8 +41,8 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.special import logsumexp
 
-from .conditional import ConditionalModel
-from .priors import PriorSet
+from rbrc_cosim.reliability.conditional import ConditionalModel
+from rbrc_cosim.model.priors import PriorSet
 
 
 U_MAX = 8.0          # the design point search's box in standard coordinates

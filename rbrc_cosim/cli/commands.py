@@ -9,7 +9,7 @@ import time
 import click
 import numpy as np
 
-from .errors import ProblemError
+from rbrc_cosim.errors import ProblemError
 
 G = 9.80665
 
@@ -38,7 +38,7 @@ def cli():
 # -- helpers ---------------------------------------------------------------------------
 
 def _problem(source: str, noise_std: float | None = None):
-    from .problem import load_problem
+    from rbrc_cosim.model.problem import load_problem
     return load_problem(source).with_noise_std(noise_std)
 
 
@@ -60,9 +60,9 @@ def _parse_gains(text: str | None, n: int, controller: str):
 def resolve_gains(problem, controller: str, gains_text: str | None, design_path: str | None):
     """(problem, controller, gains, label): gains from --design (whose design parameters are
     applied to the problem), --gains, the controller's paper gains, or zeros."""
-    from .discrete import Layout
+    from rbrc_cosim.reliability.discrete import Layout
     if design_path is not None:
-        from .records import design_gains, design_values, open_dataset
+        from rbrc_cosim.io.records import design_gains, design_values, open_dataset
         ds = open_dataset(design_path)
         pname, cname, gains = design_gains(ds)
         if controller is not None and cname != controller:
@@ -131,7 +131,7 @@ def example():
 @example.command("list")
 def example_list():
     """List the built-in problems."""
-    from .problem import builtin_names, load_problem
+    from rbrc_cosim.model.problem import builtin_names, load_problem
     for n in builtin_names():
         click.echo(f"{n:16s} {load_problem(n).title}")
 
@@ -140,7 +140,7 @@ def example_list():
 @click.argument("name")
 def example_show(name):
     """Print a built-in problem file (a start for your own)."""
-    from .problem import builtin_text
+    from rbrc_cosim.model.problem import builtin_text
     click.echo(builtin_text(name), nl=False)
 
 
@@ -155,10 +155,10 @@ def example_show(name):
 @click.option("--json", "as_json", is_flag=True, help="print JSON")
 def evaluate(problem, controller, gains, design_path, theta, noise_std, as_json):
     """Response statistics and failure probabilities of a controller (eqs. 20-28)."""
-    from .conditional import ConditionalModel
-    from .discrete import Layout
-    from .priors import PriorSet
-    from .robust import RobustModel
+    from rbrc_cosim.reliability.conditional import ConditionalModel
+    from rbrc_cosim.reliability.discrete import Layout
+    from rbrc_cosim.model.priors import PriorSet
+    from rbrc_cosim.reliability.robust import RobustModel
 
     prob = _problem(problem, noise_std)
     prob, controller, g, source = resolve_gains(prob, controller, gains, design_path)
@@ -206,8 +206,8 @@ def design(problem, controller, noise_std, seed, starts, out, as_json):
     """Gains that minimise the robust failure probability P(F|Θ)."""
     from tqdm import tqdm
 
-    from .design import design as run_design
-    from .records import design_dataset, save_dataset
+    from rbrc_cosim.design.optimiser import design as run_design
+    from rbrc_cosim.io.records import design_dataset, save_dataset
 
     prob = _problem(problem, noise_std)
     prob.controller(controller)
@@ -262,8 +262,8 @@ def simulate(problem, controller, gains, design_path, excitation, duration, ampl
     """Closed-loop co-simulation of the FMUs: uncontrolled, passive and controlled cases."""
     from tqdm import tqdm
 
-    from .cosim.run import simulate as run_simulation, summary
-    from .records import save_dataset
+    from rbrc_cosim.cosim.run import simulate as run_simulation, summary
+    from rbrc_cosim.io.records import save_dataset
 
     if structure not in ("nominal", "actual"):
         raise ProblemError(f"--structure must be 'nominal' or 'actual', got '{structure}'")
@@ -278,7 +278,7 @@ def simulate(problem, controller, gains, design_path, excitation, duration, ampl
     save_dataset(ds, out)
     names = [q.name for q in prob.quantities]
     if rrd:
-        from .view import write_rrd
+        from rbrc_cosim.io.view import write_rrd
         write_rrd(rrd, ds, names)
     stats = summary(ds, names)
     diverged = json.loads(ds.attrs["messages"])
@@ -287,7 +287,7 @@ def simulate(problem, controller, gains, design_path, excitation, duration, ampl
            "cases": stats, "diverged": bool(diverged), "out": out, "rrd": rrd}
     loop_line = ""
     if prob.amd is not None:
-        from .delayed_loop import command_at_limit, loop_stability, report
+        from rbrc_cosim.analysis.loop_stability import command_at_limit, loop_stability, report
         loop = loop_stability(prob, controller, g, structure=structure)
         at_limit = command_at_limit(prob, ds)
         obj.update({"spectral_radius": loop.spectral_radius, "stable": loop.stable,
@@ -325,7 +325,7 @@ def fmus_build(storeys, out_dir):
     """Build (or find in the cache) every FMU, validate each, print path and sha256."""
     import fmpy.validation
 
-    from .fmu.build import build_all, sha256
+    from rbrc_cosim.fmu.build import build_all, sha256
     try:
         sizes = tuple(int(x) for x in storeys.split(","))
     except ValueError:
@@ -340,7 +340,7 @@ def fmus_build(storeys, out_dir):
 @click.argument("rrd", type=click.Path())
 def view(rrd):
     """Open a rerun recording in the viewer."""
-    from .view import open_viewer
+    from rbrc_cosim.io.view import open_viewer
     sys.exit(open_viewer(rrd))
 
 
@@ -401,8 +401,8 @@ def redesign(problem, posterior_path, controller, draws, seed, out, as_json):
     from identification import load_posterior
     from identification.posterior import draws as posterior_draws
 
-    from .design import design as run_design
-    from .records import design_dataset, save_dataset
+    from rbrc_cosim.design.optimiser import design as run_design
+    from rbrc_cosim.io.records import design_dataset, save_dataset
     prob = _problem(problem)
     prob.controller(controller)
     post = load_posterior(posterior_path, prob)
@@ -427,7 +427,7 @@ def redesign(problem, posterior_path, controller, draws, seed, out, as_json):
 @click.option("--json", "as_json", is_flag=True)
 def demo(out_dir, quick, seed, as_json):
     """Design, co-simulate, identify, redesign and evaluate: Example 1 end to end."""
-    from .demo import run_demo
+    from rbrc_cosim.demo import run_demo
     r = run_demo(out_dir, quick=quick, seed=seed, quiet=as_json)
     names = list(next(iter(r["designs"].values()))["sigma"])
     rows = []
@@ -471,8 +471,8 @@ def validate(problem, controller, gains, design_path, samples, duration, warmup,
     """Monte Carlo co-simulation ensembles against the designer's P(F) (Rice, eq. 28)."""
     from tqdm import tqdm
 
-    from .records import save_dataset
-    from .validation import report, validate as run_validate
+    from rbrc_cosim.io.records import save_dataset
+    from rbrc_cosim.analysis.validation import report, validate as run_validate
 
     prob = _problem(problem)
     prob, controller, g, source = resolve_gains(prob, controller, gains, design_path)
@@ -527,7 +527,7 @@ def validate(problem, controller, gains, design_path, samples, duration, warmup,
 @click.option("--json", "as_json", is_flag=True)
 def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
     """The benchmark criteria J1–J10 by co-simulation of the evaluation model."""
-    from .benchmark import SEGMENTS, criteria, stationary_criteria
+    from rbrc_cosim.analysis.benchmark import SEGMENTS, criteria, stationary_criteria
     prob = _problem(problem)
     prob, controller, g, source = resolve_gains(prob, controller, gains, design_path)
     if duration is not None and not duration > 0:
@@ -542,7 +542,7 @@ def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
     se, st = J["standard_errors"], J["stationary"]
     rows = [[f"J{i}", J[f"J{i}"], f"± {se[f'J{i}']:.2g}" if f"J{i}" in se else "",
              st.get(f"J{i}", "")] + ([paper[i - 1]] if paper else []) for i in range(1, 11)]
-    from .delayed_loop import LoopStability, report
+    from rbrc_cosim.analysis.loop_stability import LoopStability, report
     loop = LoopStability(J["spectral_radius"], J["unstable_frequency"] or 0.0,
                          prob.cosim.delay)
     text = (f"{prob.name} / {controller} ({source} gains), {J['stochastic_duration']:g} s "

@@ -20,14 +20,14 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from .conditional import ConditionalModel
-from .discrete import Layout
-from .errors import ProblemError
-from .first_passage import discrete_first_passage, vanmarcke_pf
-from .models import parameter_values
-from .priors import PriorSet
-from .problem import Problem
-from .records import provenance
+from rbrc_cosim.reliability.conditional import ConditionalModel
+from rbrc_cosim.reliability.discrete import Layout
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.reliability.first_passage import discrete_first_passage, vanmarcke_pf
+from rbrc_cosim.model.plant import parameter_values
+from rbrc_cosim.model.priors import PriorSet
+from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.io.records import provenance
 
 
 @dataclass(frozen=True)
@@ -57,9 +57,9 @@ def _theta(spec: EnsembleSpec, rng: np.random.Generator) -> np.ndarray:
 
 def run_sample(spec: EnsembleSpec, index: int, cond: ConditionalModel | None = None) -> dict:
     """One co-simulation: θ, first-passage times per quantity, and the designer's P(F|θ)."""
-    from .cosim.excitation import ground_motion
-    from .cosim.master import Controller, plant_for, run_case
-    from .cosim.run import performance_quantities
+    from rbrc_cosim.cosim.excitation import ground_motion
+    from rbrc_cosim.cosim.master import Controller, plant_for, run_case
+    from rbrc_cosim.cosim.run import performance_quantities
 
     problem = spec.problem
     rng = np.random.default_rng([spec.seed, index])
@@ -223,7 +223,7 @@ def _dataset(problem, controller, gains, spec, results, lyap, discrete) -> xr.Da
     pf_rice_se = float(pf_rice_i.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
     pf_asym = None
     if spec.theta == "prior":
-        from .design import robust_model
+        from rbrc_cosim.design.optimiser import robust_model
         pf_asym = robust_model(problem, controller).laplace(gains).pf
     elif spec.theta == "actual":
         pf_asym = pf_rice           # a single θ: nothing to integrate

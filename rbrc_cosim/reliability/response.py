@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import lapack
 
-from .discrete import ClosedLoop
+from rbrc_cosim.reliability.discrete import ClosedLoop
 
 
 def spectral_radius(Phi: np.ndarray) -> float:

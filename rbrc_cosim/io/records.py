@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from . import __version__
-from .atomic import atomic_path
-from .errors import ProblemError
+from rbrc_cosim.version import __version__
+from rbrc_cosim.io.atomic import atomic_path
+from rbrc_cosim.errors import ProblemError
 
 ENGINE = "h5netcdf"
 

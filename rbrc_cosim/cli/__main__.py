@@ -1,0 +1,3 @@
+from rbrc_cosim.cli import main
+
+main()

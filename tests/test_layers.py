@@ -1,0 +1,90 @@
+"""Imports run one way only: down the layers (rbrc_cosim/__init__.py lists them). A module
+may import from its own layer's folder and from any layer below, never from one above,
+whether at the top of the file or inside a function."""
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# lowest first; a name is a module or folder of rbrc_cosim, or a top-level package
+LAYERS = [
+    ["rbrc_cosim.errors", "rbrc_cosim.version", "rbrc_cosim.data", "rbrc_cosim.examples"],
+    ["rbrc_cosim.io"],
+    ["rbrc_cosim.fmu", "rbrc_cosim.fmu_sources", "fmus"],
+    ["rbrc_cosim.model"],
+    ["rbrc_cosim.reliability"],
+    ["rbrc_cosim.design"],
+    ["rbrc_cosim.cosim"],
+    ["identification"],
+    ["rbrc_cosim.analysis"],
+    ["rbrc_cosim.demo"],
+    ["rbrc_cosim.cli"],
+]
+
+
+def layer_of(module: str) -> tuple[int, str] | None:
+    for rank, names in enumerate(LAYERS):
+        for name in names:
+            if module == name or module.startswith(name + "."):
+                return rank, name
+    return None
+
+
+def imports(path: Path, module: str):
+    tree = ast.parse(path.read_text(), str(path))
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield node.lineno, a.name
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[:len(base) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module
+            yield node.lineno, target
+            for a in node.names:          # `from rbrc_cosim import model` names a module
+                yield node.lineno, f"{target}.{a.name}"
+
+
+def modules():
+    for top in ("rbrc_cosim", "identification", "fmus"):
+        for path in sorted((ROOT / top).rglob("*.py")):
+            rel = path.relative_to(ROOT).with_suffix("")
+            parts = list(rel.parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            yield path, ".".join(parts)
+
+
+def test_every_module_has_a_layer():
+    unplaced = [m for _, m in modules() if m != "rbrc_cosim" and layer_of(m) is None]
+    assert not unplaced, f"modules outside every layer: {unplaced}"
+
+
+def test_imports_go_down_the_layers():
+    upward = []
+    for path, module in modules():
+        if module == "rbrc_cosim":       # the package's front door re-exports from below
+            continue
+        own_rank, own = layer_of(module)
+        for line, target in imports(path, module):
+            placed = layer_of(target)
+            if target == "rbrc_cosim":
+                upward.append(f"{module}:{line} imports the package root")
+            elif placed is not None and (placed[0] > own_rank or (
+                    placed[0] == own_rank and placed[1] != own)):
+                upward.append(f"{module}:{line} imports {target} ({placed[1]}, a layer above "
+                              f"or beside {own})")
+    assert not upward, "\n".join(upward)
+
+
+def test_the_check_sees_an_upward_import(tmp_path):
+    """The walker finds an import inside a function, relative or absolute."""
+    p = tmp_path / "x.py"
+    p.write_text("def f():\n    from ..cosim.run import simulate\n    import rbrc_cosim.cli\n")
+    found = [t for _, t in imports(p, "rbrc_cosim.model.x")]
+    assert "rbrc_cosim.cosim.run" in found and "rbrc_cosim.cli" in found
+    assert layer_of("rbrc_cosim.cosim.run")[0] > layer_of("rbrc_cosim.model.x")[0]
