@@ -17,6 +17,7 @@ import numpy as np
 
 from rbrc_cosim import load_problem
 from rbrc_cosim.analysis.benchmark import criteria, stationary_criteria
+from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.design.optimiser import design
 
 
@@ -43,11 +44,11 @@ def main():
         p = with_attachment(base, hz)
         t = time.perf_counter()
         d = design(p, "C1", seed=args.seed)
-        S = stationary_criteria(p, "C1", d.gains)
+        S = stationary_criteria(p, Controller.of(p, "C1", d.gains))
         print(f"{hz:8.1f} Hz  {d.pf:9.3e}  " + "  ".join(f"{S[k]:6.3f}" for k in keys)
               + f"   {S['J3'] / S['J4']:5.2f}   ({time.perf_counter() - t:.1f} s)", flush=True)
         if args.cosim:
-            J = criteria(p, "C1", d.gains, seed=args.seed)
+            J = criteria(p, Controller.of(p, "C1", d.gains), seed=args.seed)
             se = J["standard_errors"]
             print(f"{'co-sim':>10}  {'':9}  " + "  ".join(f"{J[k]:6.3f}" for k in keys)
                   + "   s.e. " + " ".join(f"{se[k]:.3f}" for k in keys)

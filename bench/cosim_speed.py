@@ -10,9 +10,12 @@ import time
 import numpy as np
 
 from rbrc_cosim import load_problem
-from rbrc_cosim.cosim.master import Controller, plant_for, run_case
+from rbrc_cosim.cosim.loop import run_case
+from rbrc_cosim.cosim.wiring import plant_for
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.model.parameters import parameter_values
+from rbrc_cosim.model.plant import build_plant
 from rbrc_cosim.reliability.discrete import Layout, zoh
-from rbrc_cosim.model.plant import build_plant, parameter_values
 
 
 def numpy_loop(problem, theta, layout, gains, ag, noise):
@@ -37,12 +40,12 @@ def numpy_loop(problem, theta, layout, gains, ag, noise):
 
 def timed(problem, steps, rng):
     theta = parameter_values(problem, "actual")
-    layout = Layout.from_controller(problem.controller("C3"))
-    gains = np.array(problem.controller("C3").paper_gains)
+    layout = Layout.of(problem, "C3")
+    gains = np.array(problem.controller_config("C3").paper_gains)
     ag = rng.standard_normal(steps) * np.sqrt(2 * np.pi * problem.excitation.S0 / problem.dt)
     noise = {s.name: s.noise_std * rng.standard_normal(steps) for s in problem.sensors}
     plant = plant_for(problem, theta, "controlled")
-    ctl = Controller.of(layout, gains)
+    ctl = Controller("C3", layout, gains)
     t = time.perf_counter()
     run_case(problem, plant, ctl, ag, noise)
     t_fmu = time.perf_counter() - t

@@ -16,17 +16,19 @@ from scipy.optimize import minimize
 
 from rbrc_cosim import load_problem
 from rbrc_cosim.design.optimiser import design, gain_scale, robust_model
+from rbrc_cosim.reliability.conditional import Gradient
+from rbrc_cosim.reliability.discrete import Layout
 
 
 def baseline_design(problem, controller):
-    rm = robust_model(problem, controller)
+    rm = robust_model(problem, Layout.of(problem, controller))
     n = rm.n
     scale = gain_scale(problem, rm.cond)
     evals = {"pf": 0}
 
     def l_value(u, g):
         evals["pf"] += 1
-        return rm.integrand(u, g, "none")[0]
+        return rm.integrand(u, g, Gradient.NONE)[0]
 
     def robust_log_pf(x):
         g = x * scale
@@ -78,7 +80,7 @@ def main():
         d = ours[c]
         print(f"{c:10s} baseline {secs:8.2f} s  P(F|Θ) = {pf:.5f}  gains {np.round(gains, 2).tolist()}"
               f"  ({n_pf} P(F|θ) evaluations)")
-        exact = robust_model(problem, c).laplace(gains).pf
+        exact = robust_model(problem, Layout.of(problem, c)).laplace(gains).pf
         print(f"{'':10s} baseline gains by the exact route (our design point and Hessian): "
               f"P(F|Θ) = {exact:.5f}")
         print(f"{'':10s} ours     {d.seconds:8.2f} s  P(F|Θ) = {d.pf:.5f}   speed-up {secs / d.seconds:.1f}×"

@@ -10,19 +10,22 @@ import time
 
 from rbrc_cosim import load_problem
 from rbrc_cosim.analysis.validation import Executor, validate
+from rbrc_cosim.design.controller import Controller
 
 
 def main(samples: int = 1000):
     problem = load_problem("four-storey")
-    gains = problem.controller("C3").paper_gains
+    gains = problem.controller_config("C3").paper_gains
     rates = {}
     for workers in (1, 2):
         with Executor(workers=workers) as ex:
             # warm the workers (imports, FMU extraction) outside the timing
-            validate(problem, "C3", gains, samples=2 * workers, warmup=0.0, executor=ex,
+            validate(problem, Controller.of(problem, "C3", gains),
+                     samples=2 * workers, warmup=0.0, executor=ex,
                      poisson_check=False)
             t = time.perf_counter()
-            ds = validate(problem, "C3", gains, samples=samples, warmup=0.0, seed=1,
+            ds = validate(problem, Controller.of(problem, "C3", gains),
+                          samples=samples, warmup=0.0, seed=1,
                           executor=ex, poisson_check=False)
             dt = time.perf_counter() - t
         rates[workers] = samples / dt

@@ -11,6 +11,7 @@ import numpy as np
 
 from rbrc_cosim import load_problem
 from rbrc_cosim.design.optimiser import design, robust_model
+from rbrc_cosim.reliability.discrete import Layout
 
 noise = float(sys.argv[1]) if len(sys.argv) > 1 else None
 problem = load_problem("four-storey").with_noise_std(noise)
@@ -20,13 +21,13 @@ print(f"{'controller':10s} {'gains':8s} {'P(F|θnom)':>10s} {'P(F|θact)':>10s} 
       f"{'Table II':>9s}   gains")
 sig = {}
 for c in ["passive", "C1", "C2", "C3", "C4"]:
-    rm = robust_model(problem, c)
+    rm = robust_model(problem, Layout.of(problem, c))
     cond = rm.cond
     rows = []
     if c == "passive":
         rows.append(("-", np.zeros(0)))
     else:
-        rows.append(("paper", np.array(problem.controller(c).paper_gains)))
+        rows.append(("paper", np.array(problem.controller_config(c).paper_gains)))
         rows.append(("ours", design(problem, c).gains))
     for label, g in rows:
         ev = cond.evaluate(cond.nominal_theta(), g)

@@ -18,6 +18,7 @@ from identification.data import load_data
 from identification.likelihood import Ambient, MeasuredExcitation
 from rbrc_cosim import load_problem
 from rbrc_cosim.cosim.run import simulate
+from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.design.optimiser import design
 from rbrc_cosim.io.records import save_dataset
 
@@ -33,7 +34,8 @@ def main():
     problem = load_problem("four-storey")
     tmp = Path(tempfile.mkdtemp(prefix="rbrc-bench-"))
     gains = design(problem, "C3").gains
-    run = save_dataset(simulate(problem, "C3", gains, "white", duration=20.0, seed=0),
+    run = save_dataset(simulate(problem, Controller.of(problem, "C3", gains),
+                                "white", duration=20.0, seed=0),
                        tmp / "run.nc")
     data = load_data(run, problem)
     rng = np.random.default_rng(0)

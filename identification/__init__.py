@@ -7,7 +7,7 @@ with the excitation withheld (:class:`~identification.likelihood.Ambient`); the 
 emcee's ensemble sampler in the prior's standard coordinates.
 """
 
-from .identify import identify
+from .identify import Identification, identify
 from .posterior import load_posterior, save_posterior, summary
 
-__all__ = ["identify", "load_posterior", "save_posterior", "summary"]
+__all__ = ["Identification", "identify", "load_posterior", "save_posterior", "summary"]

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.io.records import open_dataset
+from rbrc_cosim.model.problem import Problem
 
 REQUIRED = ("ground_acceleration", "command", "measurement")
 

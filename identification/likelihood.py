@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 from scipy import fft as sp_fft
 
+from rbrc_cosim.model.problem import Problem, WhiteNoise
 from rbrc_cosim.reliability.conditional import ConditionalModel
 from rbrc_cosim.reliability.discrete import Layout, zoh
-from rbrc_cosim.model.problem import Problem, WhiteNoise
 
 from .data import Data
 
@@ -137,7 +137,7 @@ class MeasuredExcitation(_Model):
     def _S0(self, thetas):
         s0 = self.problem.excitation.S0
         if isinstance(s0, str):
-            return np.array([self.cond.theta_dict(t)[s0] for t in thetas])
+            return np.array([self.cond.values_at(t)[s0] for t in thetas])
         return np.full(len(thetas), float(s0))
 
     def __call__(self, thetas: np.ndarray) -> np.ndarray:

@@ -9,8 +9,8 @@ import numpy as np
 import xarray as xr
 
 from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.io.records import open_dataset, provenance, save_dataset
+from rbrc_cosim.model.problem import Problem
 
 from .sampler import Chains
 

@@ -16,7 +16,7 @@ import emcee
 import numpy as np
 from scipy.optimize import minimize
 
-from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.model.priors import PriorSet
 
 
@@ -74,14 +74,14 @@ def find_map(logpost: LogPosterior, dim: int) -> tuple[np.ndarray, np.ndarray]:
 
 def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
            burn: int | None = None, seed: int = 0, checkpoint: str | Path | None = None,
-           progress: bool = False) -> Chains:
+           show_progress: bool = False) -> Chains:
     """Run the ensemble sampler; resume from ``checkpoint`` (HDF5) if it holds a run."""
     dim = len(prior)
     if walkers < 2 * dim:
-        raise ProblemError(f"--walkers must be at least twice the number of parameters "
-                           f"({2 * dim}), got {walkers}")
+        raise ParameterError("walkers", f"the number of walkers must be at least twice the "
+                             f"number of parameters ({2 * dim}), got {walkers}")
     if steps < 10:
-        raise ProblemError(f"--steps must be at least 10, got {steps}")
+        raise ParameterError("steps", f"the number of steps must be at least 10, got {steps}")
     burn = steps // 4 if burn is None else burn
     logpost = LogPosterior(likelihood, prior)
     backend = None
@@ -92,9 +92,10 @@ def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
             try:
                 done = backend.iteration
                 if backend.shape != (walkers, dim):
-                    raise ProblemError(f"checkpoint '{checkpoint}' is for {backend.shape[0]} "
-                                       f"walkers × {backend.shape[1]} parameters; delete it "
-                                       "or give the same --walkers")
+                    raise ParameterError("checkpoint", f"the checkpoint '{checkpoint}' is for "
+                                         f"{backend.shape[0]} walkers × {backend.shape[1]} "
+                                         "parameters; delete it or give the same number of "
+                                         "walkers")
             except (OSError, KeyError):
                 done = 0
     moves = [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
@@ -109,12 +110,12 @@ def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
             with backend.open("a") as f:
                 f[backend.name].attrs["map_u"] = u_map
         sampler.random_state = np.random.RandomState(seed).get_state()
-        sampler.run_mcmc(p0, steps, progress=progress)
+        sampler.run_mcmc(p0, steps, progress=show_progress)
     else:
         with backend.open() as f:
             u_map = np.asarray(f[backend.name].attrs["map_u"])
         if done < steps:
-            sampler.run_mcmc(None, steps - done, progress=progress)
+            sampler.run_mcmc(None, steps - done, progress=show_progress)
     chain = sampler.get_chain()                  # (steps, walkers, dim)
     lp = sampler.get_log_prob()
     if chain.shape[0] < steps:

@@ -12,19 +12,24 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-from rbrc_cosim.reliability.conditional import ConditionalModel
+from identification import identify, summary
+from identification.posterior import draws as posterior_draws
 from rbrc_cosim.cosim.run import simulate
 from rbrc_cosim.design.optimiser import design
-from rbrc_cosim.reliability.discrete import Layout
+from rbrc_cosim.design.record import design_dataset
+from rbrc_cosim.io.records import provenance, save_dataset
+from rbrc_cosim.io.view import write_rrd
 from rbrc_cosim.model.problem import load_problem
-from rbrc_cosim.io.records import design_dataset, provenance, save_dataset
+from rbrc_cosim.reliability.conditional import ConditionalModel
 
 CONTROLLER = "C3"
 
@@ -34,11 +39,28 @@ def _say(msg: str, quiet: bool):
         print(msg, file=sys.stderr, flush=True)
 
 
-def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: int = 0,
-             quiet: bool = False) -> dict:
-    from identification import identify, summary
-    from identification.posterior import draws as posterior_draws
+@dataclass
+class DemoResult:
+    """What ``rbrc demo`` found: per design (prior, posterior) its gains, P(F|θ_actual),
+    P(F|Θ) or P(F|D), σ on the actual structure and the El Centro peaks; the posterior's
+    summary beside the actual values; the files written."""
 
+    designs: dict
+    parameters: dict
+    acceptance_fraction: float
+    warnings: list[str]
+    files: dict
+    seconds: float
+    quick: bool
+    seed: int
+
+    def to_dict(self) -> dict:
+        """The ``--json`` contract of ``rbrc demo``."""
+        return dataclasses.asdict(self)
+
+
+def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: int = 0,
+             quiet: bool = False) -> DemoResult:
     t0 = time.perf_counter()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -53,14 +75,14 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
     save_dataset(design_dataset(prior), nc, group="prior_design")
 
     _say(f"[2/5] co-simulating the actual structure, {cfg['duration']:g} s of white noise …", quiet)
-    run = simulate(problem, CONTROLLER, prior.gains, "white", duration=cfg["duration"],
+    run = simulate(problem, prior.controller, "white", duration=cfg["duration"],
                    structure="actual", seed=seed)
     save_dataset(run, nc, group="run", mode="a")
 
     _say(f"[3/5] identifying θ: {cfg['walkers']} walkers × {cfg['steps']} steps …", quiet)
-    post, stats, chains = identify(problem, nc, group="run", walkers=cfg["walkers"],
-                                   steps=cfg["steps"], burn=cfg["burn"], seed=seed,
-                                   progress=not quiet and sys.stderr.isatty())
+    ident = identify(problem, nc, group="run", walkers=cfg["walkers"], steps=cfg["steps"],
+                     burn=cfg["burn"], seed=seed, show_progress=not quiet and sys.stderr.isatty())
+    post, stats, chains = ident.posterior, ident.sample_stats, ident.chains
     save_dataset(post, nc, group="posterior", mode="a")
     save_dataset(stats, nc, group="sample_stats", mode="a")
 
@@ -70,12 +92,12 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
     save_dataset(design_dataset(redesign), nc, group="posterior_design", mode="a")
 
     _say("[5/5] evaluating both designs on the actual structure and under El Centro …", quiet)
-    layout = Layout.from_controller(problem.controller(CONTROLLER))
+    layout = prior.layout
     cond = ConditionalModel(problem, layout)
     names = [q.name for q in problem.quantities]
     designs = {"prior": prior, "posterior": redesign}
     ev = {k: cond.evaluate(cond.actual_theta(), d.gains) for k, d in designs.items()}
-    quakes = {k: simulate(problem, CONTROLLER, d.gains, "elcentro", structure="actual",
+    quakes = {k: simulate(problem, d.controller, "elcentro", structure="actual",
                           seed=seed, cases=("controlled",) if k == "posterior" else
                           ("uncontrolled", "passive", "controlled"))
               for k, d in designs.items()}
@@ -96,24 +118,20 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
                          seed=seed, quick=int(quick)))
     save_dataset(evaluation, nc, group="evaluation", mode="a")
 
-    from rbrc_cosim.io.view import write_rrd
     chain_ds = xr.Dataset({n: (("chain", "draw"), post[n].values) for n in problem.uncertain})
     write_rrd(out_dir / "demo.rrd", run, names, chains=chain_ds)
 
     summ = summary(post)
     actual = {n: problem.parameters[n].actual for n in problem.uncertain}
-    result = {
-        "designs": {k: {"gains": d.gains.tolist(), "pf_actual": ev[k].pf, "pf_robust": d.pf,
-                        "sigma": dict(zip(names, ev[k].sigma.tolist())),
-                        "elcentro_peak": dict(zip(names, peaks[k]))}
-                    for k, d in designs.items()},
-        "parameters": {n: {"mean": summ[n]["mean"], "sd": summ[n]["sd"], "q025": summ[n]["q025"],
-                           "q975": summ[n]["q975"], "actual": actual[n], "tau": summ[n]["tau"],
-                           "ess": summ[n]["ess"]} for n in problem.uncertain},
-        "acceptance_fraction": float(np.mean(chains.acceptance_fraction)),
-        "warnings": chains.warnings,
-        "files": {"nc": str(nc), "rrd": str(out_dir / "demo.rrd")},
-        "seconds": time.perf_counter() - t0,
-        "quick": quick, "seed": seed,
-    }
-    return result
+    return DemoResult(
+        designs={k: {"gains": d.gains.tolist(), "pf_actual": ev[k].pf, "pf_robust": d.pf,
+                     "sigma": dict(zip(names, ev[k].sigma.tolist())),
+                     "elcentro_peak": dict(zip(names, peaks[k]))}
+                 for k, d in designs.items()},
+        parameters={n: {"mean": summ[n]["mean"], "sd": summ[n]["sd"], "q025": summ[n]["q025"],
+                        "q975": summ[n]["q975"], "actual": actual[n], "tau": summ[n]["tau"],
+                        "ess": summ[n]["ess"]} for n in problem.uncertain},
+        acceptance_fraction=float(np.mean(chains.acceptance_fraction)),
+        warnings=chains.warnings,
+        files={"nc": str(nc), "rrd": str(out_dir / "demo.rrd")},
+        seconds=time.perf_counter() - t0, quick=quick, seed=seed)

@@ -4,8 +4,11 @@ import pytest
 
 from rbrc_cosim import load_problem
 from rbrc_cosim.cosim.run import simulate
+from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.design.optimiser import robust_model
-from rbrc_cosim.model.plant import modal_properties, parameter_values, structure_mck
+from rbrc_cosim.model.parameters import parameter_values
+from rbrc_cosim.model.plant import modal_properties, structure_mck
+from rbrc_cosim.reliability.discrete import Layout
 
 
 @pytest.fixture(scope="module")
@@ -26,9 +29,10 @@ def test_evaluation_model_runs_with_delay_quantisation_saturation_and_anti_alias
     """May & Beck's published gains and ω_c (their units, not ours) in the co-simulation:
     the loop runs at 1 ms with the 0.2 ms delay, the D/A and A/D converters, saturation and
     the anti-aliasing stage, and its commands respect the converter's grid and limit."""
-    c = bench.controller("MB")
+    c = bench.controller_config("MB")
     p = bench.with_values(c.paper_parameters)
-    ds = simulate(p, "MB", c.paper_gains, "kanai-tajimi", duration=2.0, structure="nominal",
+    ds = simulate(p, Controller.of(p, "MB", c.paper_gains),
+                  "kanai-tajimi", duration=2.0, structure="nominal",
                   seed=1, cases=("controlled",))
     u = ds["command"].sel(case="controlled").values
     assert int(ds["diverged"].sel(case="controlled")) == 0
@@ -43,12 +47,12 @@ def test_evaluation_model_runs_with_delay_quantisation_saturation_and_anti_alias
 def designs(bench):
     """C1; C2 with its ω_c searched (the outer search of `design`); C0 and C1_G0 (G_0
     free: current accelerations only, and current and past; the delay ignored)."""
-    from rbrc_cosim.design.optimiser import design, design_gains
+    from rbrc_cosim.design.optimiser import design, optimise_gains
     c2 = design(bench, "C2", starts=2)
-    return {"C1": (bench, design_gains(bench, "C1", starts=2)),
+    return {"C1": (bench, optimise_gains(bench, "C1", starts=2)),
             "C2": (bench.with_values(c2.design_values), c2),
-            "C0": (bench, design_gains(bench, "C0", starts=2)),
-            "C1_G0": (bench, design_gains(bench, "C1_G0", starts=2))}
+            "C0": (bench, optimise_gains(bench, "C0", starts=2)),
+            "C1_G0": (bench, optimise_gains(bench, "C1_G0", starts=2))}
 
 
 def test_design_model_modes_match_the_evaluation_model(bench):
@@ -59,7 +63,7 @@ def test_design_model_modes_match_the_evaluation_model(bench):
     (2 Hz, 30 %) rather than locked, those modes sit 0.3-1.7 % above the published ones
     (which the frame has with the AMD locked, test above) and the first is damped 0.8 %:
     the attachment's damper works on the roof."""
-    from rbrc_cosim.cosim.master import plant_for, structure_state_space
+    from rbrc_cosim.cosim.wiring import plant_for, structure_state_space
     from rbrc_cosim.model.plant import build_plant
     th = parameter_values(bench)
     M, C, K, Tc = structure_mck(bench, th, with_amd=True)
@@ -86,24 +90,26 @@ def test_design_model_modes_match_the_evaluation_model(bench):
 
 @pytest.mark.parametrize("name", ["C1", "C2"])
 def test_delayed_lag_designs_are_stable_and_improve_J1_to_J5(designs, name):
-    """C1 and C2 on the evaluation model (delay, converters, saturation, anti-aliasing),
-    300 s of Kanai–Tajimi excitation as the benchmark has it. Stable, and the RMS drifts,
-    accelerations, actuator velocity and acceleration below the uncontrolled structure's
-    (J1, J2, J4, J5 < 1). J3, the AMD's RMS stroke over the uncontrolled roof's RMS
-    displacement, is 1.0 within its sampling error in this reconstruction (1.01 ± 0.08 at
-    300 s, 1.015 at 3000 s; the paper: 0.37 and 0.74): reported, not asserted below 1; the
-    stroke stays far inside the 9 cm threshold."""
+    """C1 and C2 on the evaluation model (delay, converters, saturation, anti-aliasing).
+    Stable, and the RMS drifts, accelerations, actuator velocity and acceleration below the
+    uncontrolled structure's (J1, J2, J4, J5 < 1). 60 s of Kanai–Tajimi excitation (the
+    benchmark's 300 s run in `rbrc benchmark`): the ratios' standard errors are then about
+    0.1 at most (each is printed), against margins of 0.26 and more. J3, the AMD's RMS
+    stroke over the uncontrolled roof's RMS displacement, is 1.0 within its sampling error
+    in this reconstruction (1.01 ± 0.08 at 300 s, 1.015 at 3000 s; the paper: 0.37 and
+    0.74): reported, not asserted below 1; the stroke stays far inside the 9 cm
+    threshold."""
     from rbrc_cosim.analysis.benchmark import criteria
     p, d = designs[name]
-    J = criteria(p, name, d.gains, seed=2)
+    J = criteria(p, d.controller, seed=2, duration=60.0)
     print(name, d.design_values, {k: round(J[k], 3) for k in J if k.startswith("J")},
           "s.e.", {k: round(v, 3) for k, v in J["standard_errors"].items()})
     assert J["stable"] and not any(J["diverged"].values()) and J["spectral_radius"] < 1
     assert J["command_at_limit"] == 0
     assert all(J[f"J{i}"] < 1.0 for i in (1, 2, 4, 5)), J
     assert J["J1"] < 0.5
-    ev = robust_model(p, name).cond.evaluate(robust_model(p, name).cond.nominal_theta(),
-                                             d.gains)
+    cond = robust_model(p, Layout.of(p, name)).cond
+    ev = cond.evaluate(cond.nominal_theta(), d.gains)
     stroke = [q.name for q in p.quantities].index("stroke")
     assert 4 * ev.sigma[stroke] < p.quantities[stroke].threshold
 
@@ -124,11 +130,11 @@ def test_J3_hinges_on_the_assumed_amd_attachment(bench):
     few per cent. Had the stroke come from something else (sensor noise, the
     normalisation), J3 would not follow the attachment."""
     from rbrc_cosim.analysis.benchmark import stationary_criteria
-    from rbrc_cosim.design.optimiser import design_gains
+    from rbrc_cosim.design.optimiser import optimise_gains
     J = {}
     for hz in (2.0, 6.0):
         p = with_attachment(bench, hz)
-        J[hz] = stationary_criteria(p, "C1", design_gains(p, "C1", starts=2).gains)
+        J[hz] = stationary_criteria(p, optimise_gains(p, "C1", starts=2).controller)
         print(f"{hz} Hz:", {k: round(v, 3) for k, v in J[hz].items()})
     assert J[2.0]["J3"] > 0.9 and J[6.0]["J3"] < 0.75 * J[2.0]["J3"]
     assert abs(J[6.0]["J3"] / J[6.0]["J4"] - 1) < 0.1 < J[2.0]["J3"] / J[2.0]["J4"] - 1
@@ -156,7 +162,7 @@ def test_delay_claim_current_acceleration_feedback_is_reported(designs):
     for name in ("C0", "C1_G0"):
         p, d = designs[name]
         assert np.any(d.gains[:3] != 0) and d.layout.lags[0] == 0
-        J = criteria(p, name, d.gains, duration=10.0, seed=2)
+        J = criteria(p, Controller.of(p, name, d.gains), duration=10.0, seed=2)
         report[name] = J
         print(f"{name} (P = {d.pf:.3g}) with the 0.2 ms delay:",
               "stable" if J["stable"] else f"UNSTABLE at {J['unstable_frequency']:.1f} Hz",
@@ -167,14 +173,14 @@ def test_delay_claim_current_acceleration_feedback_is_reported(designs):
     assert 30 < report["C1_G0"]["unstable_frequency"] < 35
     assert report["C1_G0"]["command_at_limit"] > 0.05
     p, d = designs["C1_G0"]
-    assert loop_stability(p, "C1_G0", d.gains, delay=0.0).stable
+    assert loop_stability(p, Controller.of(p, "C1_G0", d.gains), delay=0.0).stable
     assert designs["C1_G0"][1].pf < 1.5 * designs["C1"][1].pf
     # C1's margin: G_0 = 0 absorbs a delay under Δt on the design model, but the
     # accelerometers and the anti-aliasing filter lag the readings by about 1.9 ms more
     p, d = designs["C1"]
-    assert loop_stability(p, "C1", d.gains).stable
-    assert not loop_stability(p, "C1", d.gains, delay=1.0).stable
-    assert loop_stability(p, "C1", d.gains, delay=1.0, stages=False).stable
+    assert loop_stability(p, Controller.of(p, "C1", d.gains)).stable
+    assert not loop_stability(p, Controller.of(p, "C1", d.gains), delay=1.0).stable
+    assert loop_stability(p, Controller.of(p, "C1", d.gains), delay=1.0, stages=False).stable
 
 
 def test_robust_pf_over_excitation_parameters_asymptotic_against_monte_carlo(designs):
@@ -185,7 +191,7 @@ def test_robust_pf_over_excitation_parameters_asymptotic_against_monte_carlo(des
     10 %)."""
     from rbrc_cosim.reliability.robust import importance_sampling, monte_carlo
     p, d = designs["C1"]
-    rm = robust_model(p, "C1")
+    rm = robust_model(p, Layout.of(p, "C1"))
     lap = rm.laplace(d.gains)
     isr = importance_sampling(rm, d.gains, 1000, np.random.default_rng(2), lap)
     mc = monte_carlo(rm, d.gains, 20000, np.random.default_rng(4))
@@ -226,9 +232,9 @@ def test_asymptotic_formula_with_a_term_per_failure_mode_on_a_two_peaked_integra
     of eq. (28) as printed, about the highest peak only, is more than 10 % low."""
     from rbrc_cosim.reliability.robust import importance_sampling
     p, g = locked
-    rm = robust_model(p, "C1")
+    rm = robust_model(p, Layout.of(p, "C1"))
     lap = rm.laplace(g)
-    single = robust_model(p, "C1", by_mode=False).laplace(g)
+    single = robust_model(p, Layout.of(p, "C1"), by_mode=False).laplace(g)
     isr = importance_sampling(rm, g, 1000, np.random.default_rng(2), lap)
     quad = grid_quadrature(rm, g)
     names = [[p.quantities[q].name for q in dp.modes] for dp in lap.design_points]
@@ -245,7 +251,7 @@ def test_asymptotic_gain_gradient_with_two_terms_against_finite_differences(lock
     """The gradient of the two-term formula that the designer follows, against central
     differences of the formula itself."""
     p, g = locked
-    rm = robust_model(p, "C1")
+    rm = robust_model(p, Layout.of(p, "C1"))
     g = g * np.resize([1.05, 0.95], len(g))       # off the optimum, where it is zero
     r = rm.laplace_gradient(g)
     assert len(r.design_points) == 2
@@ -298,8 +304,8 @@ def test_J1_to_J5_by_cosimulation_against_the_stationary_covariance(designs):
         delay=0.0, command_limit=None, command_bits=None, command_range=None,
         measurement_bits=None, measurement_range=None, anti_aliasing=None, accelerometer=None))
     q = p.model_copy(update={"cosim": ideal})
-    J = criteria(q, "C1", d.gains, seed=0)
-    S = stationary_criteria(q, "C1", d.gains)
+    J = criteria(q, Controller.of(q, "C1", d.gains), seed=0)
+    S = stationary_criteria(q, Controller.of(q, "C1", d.gains))
     for k in S:
         print(k, f"co-simulated {J[k]:.4f} ± {J['standard_errors'][k]:.4f}, "
               f"stationary {S[k]:.4f}")

@@ -6,7 +6,7 @@ import sys
 import pytest
 from click.testing import CliRunner
 
-from rbrc_cosim.cli.commands import cli
+from rbrc_cosim.cli import cli
 from rbrc_cosim.model.problem import builtin_text
 
 from .golden_cases import differences

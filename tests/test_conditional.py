@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from rbrc_cosim.reliability.conditional import log_pf_from_moments
+from rbrc_cosim.reliability.conditional import Gradient, log_pf_from_moments
 from rbrc_cosim.reliability.response import Moments
 
 from .conftest import models, paper_gains
@@ -35,7 +35,7 @@ def test_gradients_against_finite_differences(four_storey, controller):
     cond, _ = models(four_storey, controller)
     g = paper_gains(four_storey, controller)
     th = cond.nominal_theta() * np.linspace(0.95, 1.05, 8)
-    ev = cond.evaluate(th, g, "both")
+    ev = cond.evaluate(th, g, Gradient.BOTH)
     h = 1e-4 * np.abs(g).max()
     fd_g = [(cond.evaluate(th, g + h * e).log_pf - cond.evaluate(th, g - h * e).log_pf) / (2 * h)
             for e in np.eye(len(g))]
@@ -60,7 +60,7 @@ def test_failure_mode_shares_split_pf_and_their_gradients(four_storey):
     assert cond.evaluate(th, [], share=(0, 1, 2, 3, 4, 5)).log_pf == pytest.approx(ev.log_pf)
     values, grads = cond.share_gradients(th, [], groups + [(0, 2)])
     for S, v, gr in zip(groups + [(0, 2)], values, grads):
-        e = cond.evaluate(th, [], "theta", share=S)
+        e = cond.evaluate(th, [], Gradient.THETA, share=S)
         if not np.isfinite(e.log_pf):
             continue
         assert v == pytest.approx(e.log_pf, rel=1e-12)
@@ -72,7 +72,7 @@ def test_failure_mode_shares_split_pf_and_their_gradients(four_storey):
         np.testing.assert_allclose(e.grad_theta, fd, rtol=1e-4, atol=1e-8)
     cond3, _ = models(four_storey, "C3")
     g = paper_gains(four_storey, "C3")
-    e = cond3.evaluate(th, g, "gains", share=(1,))
+    e = cond3.evaluate(th, g, Gradient.GAINS, share=(1,))
     h = 1e-4 * np.abs(g).max()
     fd = [(cond3.evaluate(th, g + h * k, share=(1,)).log_pf
            - cond3.evaluate(th, g - h * k, share=(1,)).log_pf) / (2 * h) for k in np.eye(3)]
@@ -83,8 +83,8 @@ def test_analytic_gain_gradient_equals_complex_step(four_storey):
     cond, _ = models(four_storey.with_noise_std(1e-3), "C3")
     g = paper_gains(four_storey, "C3")
     th = cond.nominal_theta()
-    a = cond.evaluate(th, g, "gains").grad_gains
-    b = cond.evaluate(th, g, "gains", gain_method="complex").grad_gains
+    a = cond.evaluate(th, g, Gradient.GAINS).grad_gains
+    b = cond.evaluate(th, g, Gradient.GAINS, gain_method="complex").grad_gains
     np.testing.assert_allclose(a, b, rtol=1e-10)
 
 
@@ -93,7 +93,7 @@ def test_affine_plant_expansion_equals_rebuild(four_storey):
     cond, _ = models(four_storey, "C3")
     assert cond._affine is not None
     th = cond.nominal_theta() * 1.3
-    a, b = cond.plant(th), build_plant(four_storey, cond.theta_dict(th))
+    a, b = cond.plant(th), build_plant(four_storey, cond.values_at(th))
     np.testing.assert_allclose(a.A, b.A, rtol=1e-10, atol=1e-10)
     assert set(a.rows) == {"x_4"} | {q.name for q in four_storey.quantities}  # C3's sensor
     for k in a.rows:
@@ -113,9 +113,9 @@ def test_evaluate_many_equals_one_at_a_time(problem, controller):
          else np.array([-0.53, -0.14, -1.28, 0.40, 0.17, 1.34]))      # a stable C1
     thetas = rm.theta(np.random.default_rng(3).normal(size=(7, rm.n)) * 1.5)
     for share in (None, (0,)):
-        many = cond.evaluate_many(thetas, g, "both", share)
+        many = cond.evaluate_many(thetas, g, Gradient.BOTH, share)
         for th, a in zip(thetas, many):
-            b = cond.evaluate(th, g, "both", share=share)
+            b = cond.evaluate(th, g, Gradient.BOTH, share=share)
             assert a.stable == b.stable
             np.testing.assert_allclose(a.log_pf, b.log_pf, rtol=1e-10)
             np.testing.assert_allclose(a.grad_theta, b.grad_theta, rtol=1e-8,
@@ -123,8 +123,8 @@ def test_evaluate_many_equals_one_at_a_time(problem, controller):
             np.testing.assert_allclose(a.grad_gains, b.grad_gains, rtol=1e-8,
                                        atol=1e-12 * np.abs(b.grad_gains).max())
     if problem == "four-storey":         # 40 × Table I's gains: stable for some θ only
-        many = cond.evaluate_many(thetas, 40 * g, "both")
-        one = [cond.evaluate(th, 40 * g, "both") for th in thetas]
+        many = cond.evaluate_many(thetas, 40 * g, Gradient.BOTH)
+        one = [cond.evaluate(th, 40 * g, Gradient.BOTH) for th in thetas]
         assert [e.stable for e in many] == [e.stable for e in one]
         assert 0 < sum(e.stable for e in one) < len(one)
         for a, b in zip(many, one):

@@ -8,13 +8,16 @@ import pytest
 import xarray as xr
 from click.testing import CliRunner
 
-from rbrc_cosim.cli.commands import cli
-from rbrc_cosim.cosim.master import Controller, plant_for, run_case
+from rbrc_cosim.cli import cli
+from rbrc_cosim.cosim.loop import run_case
 from rbrc_cosim.cosim.run import simulate
-from rbrc_cosim.reliability.discrete import Layout, zoh
-from rbrc_cosim.model.plant import build_plant, parameter_values
-from rbrc_cosim.model.problem import builtin_text, parse_problem
+from rbrc_cosim.cosim.wiring import plant_for
+from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.io.records import open_dataset, save_dataset
+from rbrc_cosim.model.parameters import parameter_values
+from rbrc_cosim.model.plant import build_plant
+from rbrc_cosim.model.problem import builtin_text, parse_problem
+from rbrc_cosim.reliability.discrete import Layout, zoh
 
 from .conftest import models, paper_gains
 
@@ -105,14 +108,14 @@ def test_fmus_against_exact_discretisation(four_storey, case, problem_kind, dela
     problem = with_cosim(problem, delay=delay)
     controller = "CA" if problem_kind == "filtered" else ("C3" if delay == 0 else "C4")
     theta = parameter_values(problem, "actual")
-    layout = Layout.from_controller(problem.controller(controller))
+    layout = Layout.of(problem, controller)
     gains = paper_gains(problem, controller)
     rng = np.random.default_rng(5)
     K = 3000
     ag = rng.standard_normal(K) * math.sqrt(2 * math.pi * 0.01 / problem.dt)
     noise = {s.name: s.noise_std * rng.standard_normal(K) for s in problem.sensors}
     plant = plant_for(problem, theta, case)
-    ctl = Controller.of(layout, gains) if case == "controlled" else None
+    ctl = Controller(controller, layout, gains) if case == "controlled" else None
     run = run_case(problem, plant, ctl, ag, noise)
     x = run.outputs[:, :4]
     fmu_drifts = np.column_stack([x[:, 0], np.diff(x, axis=1)])
@@ -139,14 +142,14 @@ def test_accelerometer_stage_equals_the_design_models_sensor_filter():
     problem = with_cosim(problem, accelerometer=62.83, accelerometer_damping=1 / math.sqrt(2))
     assert problem.sensor("a_4").cutoff is None
     theta = parameter_values(problem, "actual")
-    layout = Layout.from_controller(problem.controller("CA"))
+    layout = Layout.of(problem, "CA")
     gains = paper_gains(problem, "CA")
     rng = np.random.default_rng(6)
     K = 3000
     ag = rng.standard_normal(K) * math.sqrt(2 * math.pi * 0.01 / problem.dt)
     noise = {s.name: s.noise_std * rng.standard_normal(K) for s in problem.sensors}
     run = run_case(problem, plant_for(problem, theta, "controlled"),
-                   Controller.of(layout, gains), ag, noise)
+                   Controller("CA", layout, gains), ag, noise)
     x = run.outputs[:, :4]
     drifts = np.column_stack([x[:, 0], np.diff(x, axis=1)])
     ref = numpy_closed_loop(ref_problem, theta, True, gains, layout, ag, noise)
@@ -159,7 +162,8 @@ def test_long_white_noise_sigma_matches_lyapunov(four_storey):
     """2000 s of design excitation on the actual structure: sample σ of the drifts within 5 %
     of the designer's Lyapunov σ for the same gains and θ."""
     gains = paper_gains(four_storey, "C3")
-    ds = simulate(four_storey, "C3", gains, "white", duration=2000.0, seed=11,
+    ds = simulate(four_storey, Controller.of(four_storey, "C3", gains),
+                  "white", duration=2000.0, seed=11,
                   cases=("controlled",))
     cond, _ = models(four_storey, "C3")
     ev = cond.evaluate(cond.actual_theta(), gains)
@@ -170,14 +174,17 @@ def test_long_white_noise_sigma_matches_lyapunov(four_storey):
 
 @pytest.fixture(scope="module")
 def run_ds(four_storey):
-    return simulate(four_storey, "C3", paper_gains(four_storey, "C3"), "white", seed=3)
+    return simulate(four_storey, Controller.of(four_storey, "C3", paper_gains(four_storey, "C3")),
+                    "white", seed=3)
 
 
 def test_same_seed_same_run_bit_for_bit(four_storey, run_ds):
-    again = simulate(four_storey, "C3", paper_gains(four_storey, "C3"), "white", seed=3)
+    again = simulate(four_storey, Controller.of(four_storey, "C3", paper_gains(four_storey, "C3")),
+                     "white", seed=3)
     for k in run_ds.data_vars:
         np.testing.assert_array_equal(run_ds[k].values, again[k].values)
-    other = simulate(four_storey, "C3", paper_gains(four_storey, "C3"), "white", seed=4)
+    other = simulate(four_storey, Controller.of(four_storey, "C3", paper_gains(four_storey, "C3")),
+                     "white", seed=4)
     assert not np.array_equal(other["drift_1"].values, run_ds["drift_1"].values)
 
 
@@ -207,7 +214,8 @@ def test_noise_is_in_the_measurement_not_in_the_truth(run_ds):
 
 def test_saturation_and_quantisation(four_storey):
     p = with_cosim(four_storey, command_limit=0.5, command_bits=8, command_range=1.0)
-    ds = simulate(p, "C3", paper_gains(p, "C3"), "white", seed=2, cases=("controlled",))
+    ds = simulate(p, Controller.of(p, "C3", paper_gains(p, "C3")),
+                  "white", seed=2, cases=("controlled",))
     u = ds["command"].sel(case="controlled").values
     assert np.abs(u).max() <= 0.5 + 1e-12
     lsb = 2.0 / 256
@@ -217,6 +225,7 @@ def test_saturation_and_quantisation(four_storey):
 
 def test_rrd_holds_the_values_and_a_blueprint(tmp_path, run_ds, four_storey):
     import rerun as rr
+
     from rbrc_cosim.io.view import write_rrd
     path = write_rrd(tmp_path / "run.rrd", run_ds, [q.name for q in four_storey.quantities])
     reader = rr.chunk.RrdReader(str(path))
@@ -242,6 +251,7 @@ def test_viewer_screenshot_headless(tmp_path, run_ds, four_storey):
         pytest.skip("Mesa's software Vulkan driver (lavapipe) is not installed here; "
                     "apt install mesa-vulkan-drivers libvulkan1 to run the screenshot test")
     import rerun.experimental as rx
+
     from rbrc_cosim.io.view import viewer_executable, write_rrd
     rrd = write_rrd(tmp_path / "run.rrd", run_ds, [q.name for q in four_storey.quantities])
     viewer = rx.ViewerClient.spawn(headless=True, port=9931, hide_welcome_screen=True,
@@ -348,8 +358,10 @@ def test_structure_given_as_matrices_runs_as_a_linear_state_space_fmu(four_store
         text = text.replace(f'prior = {{ kind = "truncated-normal", cov = {cov}, lower = 0.0 }}', "")
     matrices = parse_problem(text, "four-storey")
     gains = paper_gains(four_storey, "C3")
-    a = simulate(four_storey, "C3", gains, "white", duration=10.0, structure="nominal", seed=8)
-    b = simulate(matrices, "C3", gains, "white", duration=10.0, structure="nominal", seed=8)
+    a = simulate(four_storey, Controller.of(four_storey, "C3", gains),
+                 "white", duration=10.0, structure="nominal", seed=8)
+    b = simulate(matrices, Controller.of(matrices, "C3", gains),
+                 "white", duration=10.0, structure="nominal", seed=8)
     assert "LinearStateSpace_10x2x17" in json.loads(b.attrs["fmu_sha256"])
     for k in ("drift_1", "drift_4", "stroke", "fcn", "measurement", "floor_acceleration"):
         x, y = a[k].values, b[k].values
@@ -359,7 +371,7 @@ def test_structure_given_as_matrices_runs_as_a_linear_state_space_fmu(four_store
 
 def test_record_names_every_fmu_it_ran_including_sensor_filters():
     p = filtered_problem()
-    ds = simulate(p, "CA", paper_gains(p, "CA"), "white", duration=1.0)
+    ds = simulate(p, Controller.of(p, "CA", paper_gains(p, "CA")), "white", duration=1.0)
     assert set(json.loads(ds.attrs["fmu_sha256"])) == {
         "ShearBuilding_N4", "ShearBuildingAMD_N4", "HydraulicActuator", "LinearStateSpace_2x1x1"}
     z = ds["measurement"].sel(case="controlled", sensor="a_4").values

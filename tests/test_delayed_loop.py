@@ -4,12 +4,19 @@ import numpy as np
 import pytest
 
 from rbrc_cosim import load_problem
-from rbrc_cosim.cosim.master import Controller, plant_for, run_case
-from rbrc_cosim.analysis.loop_stability import (closed_loop_matrix, delayed_zoh, evaluation_plant,
-                                     loop_stability)
-from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
-from rbrc_cosim.model.plant import build_plant, parameter_values
+from rbrc_cosim.analysis.loop_stability import (
+    closed_loop_matrix,
+    delayed_zoh,
+    evaluation_plant,
+    loop_stability,
+)
+from rbrc_cosim.cosim.loop import run_case
+from rbrc_cosim.cosim.wiring import plant_for
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.model.parameters import parameter_values
+from rbrc_cosim.model.plant import build_plant
 from rbrc_cosim.model.problem import WhiteNoise
+from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
 
 C1_GAINS = [-0.5327, -0.1403, -1.284, 0.3962, 0.1677, 1.338]        # a C1 design
 C1_G0_GAINS = [-1.0166, 0.5832, -1.0241, 0.6463, 0.0528, 0.1486,     # a C1_G0 design
@@ -31,7 +38,7 @@ def linear():
 def test_without_delay_or_stages_it_is_the_design_models_closed_loop(linear):
     """Delay 0 and no extra sensor stages: the same eigenvalues as Φ of eqs. (15)-(19),
     plus one zero (the stored previous command, which then has no effect)."""
-    layout = Layout.from_controller(linear.controller("C1"))
+    layout = Layout.of(linear, "C1")
     th = parameter_values(linear)
     plant = build_plant(linear, th, True, sensors=set(layout.sensors))
     ours = np.linalg.eigvals(closed_loop_matrix(plant, delayed_zoh(plant, linear.dt, 0.0),
@@ -47,13 +54,13 @@ def test_without_delay_or_stages_it_is_the_design_models_closed_loop(linear):
 def free_run(problem, controller, gains, steps, substeps=None):
     """A short ground-acceleration pulse, no sensor noise: the co-simulated command and
     first-floor displacement, and the same from the linear loop's difference equation."""
-    layout = Layout.from_controller(problem.controller(controller))
+    layout = Layout.of(problem, controller)
     th = parameter_values(problem)
     ag = np.zeros(steps)
     ag[10:20] = 1.0
     noise = {s.name: np.zeros(steps) for s in problem.sensors}
     r = run_case(problem, plant_for(problem, th, "controlled"),
-                 Controller.of(layout, gains), ag, noise, substeps=substeps)
+                 Controller(controller, layout, gains), ag, noise, substeps=substeps)
     plant = evaluation_plant(problem, th, layout.sensors)
     disc = delayed_zoh(plant, problem.dt, problem.cosim.delay)
     G = layout.gain_matrices(np.asarray(gains))[:, 0, :]
@@ -93,9 +100,9 @@ def test_an_unstable_loop_grows_in_cosimulation_at_its_spectral_radius(linear):
     largest eigenvalue is outside the unit circle, near 33 Hz; without the delay it is
     inside. The co-simulation's free response grows at that rate per step (within 2e-5,
     a tenth of the excess over 1) and at that frequency."""
-    s = loop_stability(linear, "C1_G0", C1_G0_GAINS)
+    s = loop_stability(linear, Controller.of(linear, "C1_G0", C1_G0_GAINS))
     assert not s.stable and 30 < s.frequency < 35
-    assert loop_stability(linear, "C1_G0", C1_G0_GAINS, delay=0.0).stable
+    assert loop_stability(linear, Controller.of(linear, "C1_G0", C1_G0_GAINS), delay=0.0).stable
     _, u, _, _ = free_run(linear, "C1_G0", C1_G0_GAINS, 12000)
     w = 1000
     env = np.array([np.abs(u[i:i + w]).max() for i in range(4000, len(u) - w + 1, w)])

@@ -5,7 +5,7 @@ import json
 import pytest
 from click.testing import CliRunner
 
-from rbrc_cosim.cli.commands import cli
+from rbrc_cosim.cli import cli
 from rbrc_cosim.io.records import open_dataset
 
 from .golden_cases import differences

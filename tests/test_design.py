@@ -3,8 +3,9 @@ import numpy as np
 import pytest
 
 from rbrc_cosim.design.optimiser import design
+from rbrc_cosim.design.record import design_dataset, recorded_gains
+from rbrc_cosim.io.records import open_dataset, save_dataset
 from rbrc_cosim.reliability.discrete import Layout
-from rbrc_cosim.io.records import design_dataset, design_gains, open_dataset, save_dataset
 
 from .conftest import models, paper_gains
 
@@ -17,7 +18,7 @@ def c4_design(four_storey):
 def test_free_gain_count_and_fixed_zeros(four_storey, c4_design):
     counts = {"passive": 0, "C1": 4, "C2": 1, "C3": 3, "C4": 2}
     for name, n in counts.items():
-        assert Layout.from_controller(four_storey.controller(name)).n_free == n
+        assert Layout.of(four_storey, name).n_free == n
     G = c4_design.layout.gain_matrices(c4_design.gains)
     assert G.shape == (3, 1, 1)
     assert G[0, 0, 0] == 0.0                    # G_0 is fixed at zero for C4
@@ -37,7 +38,7 @@ def test_optimiser_never_returns_unstable_gains(four_storey, c4_design):
     assert cond.evaluate(cond.nominal_theta(), c4_design.gains).stable
     assert c4_design.robust.design_point.stable
     # every point the optimiser accepted as its best is stable; unstable trials score 1
-    assert max(h[1] for h in c4_design.history) <= 0.0
+    assert max(h.log_pf for h in c4_design.history) <= 0.0
 
 
 def test_unstable_gains_give_pf_one(four_storey):
@@ -52,7 +53,7 @@ def test_design_record_round_trip(tmp_path, c4_design):
     path = save_dataset(ds, tmp_path / "d.nc")
     back = open_dataset(path)
     assert back["gains"].dims == ("lag", "input", "sensor")
-    problem, controller, gains = design_gains(back)
+    problem, controller, gains = recorded_gains(back)
     assert (problem, controller) == ("four-storey", "C4")
     np.testing.assert_array_equal(gains, c4_design.gains)
     assert float(back["pf_robust"]) == c4_design.pf
@@ -88,9 +89,11 @@ def test_design_parameter_filter_cutoff_is_optimised_with_the_gains(tmp_path):
     search returns a value no worse than the range's ends and its nominal value, each with
     its gains re-optimised; the record carries it, and --design applies it."""
     import json
+
     from click.testing import CliRunner
-    from rbrc_cosim.cli.commands import cli
-    from rbrc_cosim.design.optimiser import design_gains
+
+    from rbrc_cosim.cli import cli
+    from rbrc_cosim.design.optimiser import optimise_gains
     from rbrc_cosim.model.problem import builtin_text, parse_problem
     text = builtin_text("four-storey") + FILTERED
     p = parse_problem(text, "four-storey-filtered")
@@ -98,7 +101,7 @@ def test_design_parameter_filter_cutoff_is_optimised_with_the_gains(tmp_path):
     w = d.design_values["omega_c"]
     assert 10.0 <= w <= 300.0
     for other in (10.0, 60.0, 300.0):
-        e = design_gains(p.with_values({"omega_c": other}), "C2f", starts=1, initial=d.gains)
+        e = optimise_gains(p.with_values({"omega_c": other}), "C2f", starts=1, initial=d.gains)
         assert d.pf <= e.pf * 1.01, (w, d.pf, other, e.pf)
     path = tmp_path / "four-storey-filtered.toml"
     path.write_text(text)
@@ -114,7 +117,8 @@ def test_differentiator_sensor_is_H_d_of_the_velocity():
     """The sensor path of a differentiator (eq. 4) has the transfer function
     H_d(iω) = ω0² iω / (ω0² - ω² + √2 ω0 iω) from the floor velocity, computed here from the
     assembled A and the output row, and is ≈ iω (a derivative) well below ω0."""
-    from rbrc_cosim.model.plant import build_plant, parameter_values
+    from rbrc_cosim.model.parameters import parameter_values
+    from rbrc_cosim.model.plant import build_plant
     from rbrc_cosim.model.problem import builtin_text, parse_problem
     w0 = 400.0
     p = parse_problem(builtin_text("four-storey") + f"""

@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 
 from rbrc_cosim.cosim.excitation import ground_motion, parse_record, read_record
-from rbrc_cosim.model.plant import G, parameter_values
-from rbrc_cosim.model.problem import builtin_text, parse_problem
 from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.model.parameters import parameter_values
+from rbrc_cosim.model.units import G
+from rbrc_cosim.model.problem import builtin_text, parse_problem
 
 
 def kanai_tajimi_problem(omega_g, zeta_g, dt):

@@ -9,8 +9,11 @@ from scipy.signal import cont2discrete
 
 from rbrc_cosim.cosim.binding import Slave, unpack
 from rbrc_cosim.fmu.build import build_fmu, model_description, sha256
-from rbrc_cosim.fmu.specs import (hydraulic_actuator_spec, linear_state_space_spec,
-                                  shear_building_spec)
+from rbrc_cosim.fmu.specs import (
+    hydraulic_actuator_spec,
+    linear_state_space_spec,
+    shear_building_spec,
+)
 
 SPECS = [shear_building_spec(4, True), shear_building_spec(4, False),
          hydraulic_actuator_spec(), linear_state_space_spec(2, 1, 1)]

@@ -8,8 +8,9 @@ from identification import identify, summary
 from identification.data import load_data
 from identification.likelihood import Ambient, MeasuredExcitation, filter_riccati
 from identification.posterior import load_posterior, save_posterior
-from rbrc_cosim.cli.commands import cli
+from rbrc_cosim.cli import cli
 from rbrc_cosim.cosim.run import simulate
+from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.io.records import open_dataset, save_dataset
 
 from .conftest import paper_gains
@@ -21,14 +22,16 @@ DAMPING = ["c_1", "c_2", "c_3", "c_4"]
 @pytest.fixture(scope="module")
 def record(four_storey, tmp_path_factory):
     """20 s of white-noise shaking of the actual structure with C3 running (FMUs)."""
-    ds = simulate(four_storey, "C3", paper_gains(four_storey, "C3"), "white", duration=20.0,
+    ds = simulate(four_storey, Controller.of(four_storey, "C3", paper_gains(four_storey, "C3")),
+                  "white", duration=20.0,
                   seed=0)
     return save_dataset(ds, tmp_path_factory.mktemp("id") / "run.nc")
 
 
 @pytest.fixture(scope="module")
 def posterior(four_storey, record):
-    post, stats, chains = identify(four_storey, record, walkers=32, steps=1500, burn=400, seed=0)
+    r = identify(four_storey, record, walkers=32, steps=1500, burn=400, seed=0)
+    post, stats, chains = r.posterior, r.sample_stats, r.chains
     return post, stats, chains
 
 
@@ -73,8 +76,8 @@ def test_doubling_riccati_against_scipy(four_storey, record):
 def test_ambient_likelihood_recovers_stiffnesses_without_the_excitation(four_storey, record, tmp_path):
     ds = open_dataset(record).drop_vars("ground_acceleration")
     path = save_dataset(ds, tmp_path / "ambient.nc")
-    post, _, _ = identify(four_storey, path, likelihood="ambient", walkers=16, steps=500,
-                          burn=150, seed=1)
+    post = identify(four_storey, path, likelihood="ambient", walkers=16, steps=500,
+                    burn=150, seed=1).posterior
     s = summary(post)
     for k in STIFFNESS:
         actual = four_storey.parameters[k].actual
@@ -85,13 +88,14 @@ def test_ambient_likelihood_recovers_stiffnesses_without_the_excitation(four_sto
 
 
 def test_same_seed_same_posterior_and_resume_equals_uninterrupted(four_storey, record, tmp_path):
-    a, _, _ = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5)
-    b, _, _ = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5)
+    a = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5).posterior
+    b = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5).posterior
     for k in a.data_vars:
         np.testing.assert_array_equal(a[k].values, b[k].values)
     ck = tmp_path / "chain.h5"
     identify(four_storey, record, walkers=16, steps=25, burn=10, seed=5, checkpoint=ck)  # "interrupted"
-    c, _, _ = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5, checkpoint=ck)
+    c = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5,
+                 checkpoint=ck).posterior
     for k in a.data_vars:
         np.testing.assert_array_equal(a[k].values, c[k].values)
 

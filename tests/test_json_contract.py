@@ -5,7 +5,7 @@ import json
 
 from click.testing import CliRunner
 
-from rbrc_cosim.cli.commands import cli
+from rbrc_cosim.cli import cli
 
 from .golden_cases import CASES, differences
 

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from rbrc_cosim.model.plant import (build_plant, modal_properties, optimal_passive_amd,
-                               parameter_values, structure_mck)
+from rbrc_cosim.model.parameters import parameter_values
+from rbrc_cosim.model.plant import build_plant, modal_properties, optimal_passive_amd, structure_mck
 
 
 def test_nominal_modal_frequencies_and_damping(four_storey):
@@ -39,8 +39,7 @@ def test_amd_and_control_force_conventions(four_storey):
 
 def test_matrices_structure_equals_shear_building(four_storey):
     """A structure given by M, C, K matrices gives the same plant as the shear building."""
-    from rbrc_cosim.model.problem import parse_problem
-    from rbrc_cosim.model.problem import builtin_text
+    from rbrc_cosim.model.problem import builtin_text, parse_problem
     M, C, K, _ = structure_mck(four_storey, parameter_values(four_storey), with_amd=False)
     text = builtin_text("four-storey")
     start = text.index("[structure]")

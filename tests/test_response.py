@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from scipy.signal import cont2discrete
 
-from rbrc_cosim.model.plant import build_plant, parameter_values
+from rbrc_cosim.model.parameters import parameter_values
+from rbrc_cosim.model.plant import build_plant
 
 from .conftest import models, paper_gains
 
@@ -20,7 +21,7 @@ def simulate_sigma(problem, controller, gains, steps=40_000, chains=32, seed=1):
     Ad, Bd, *_ = cont2discrete((plant.A, B, np.eye(n), np.zeros((n, 2))), problem.dt,
                                method="zoh")
     Bw, Bu = Bd[:, :1], Bd[:, 1:]
-    c = problem.controller(controller)
+    c = problem.controller_config(controller)
     L0 = np.vstack([plant.rows[s][0] for s in c.sensors]) if c.sensors else np.zeros((0, n))
     noise = np.array([problem.sensor(s).noise_std for s in c.sensors])
     n_p = max(c.lags) if c.lags else 0
@@ -64,6 +65,7 @@ def test_unstable_closed_loop_is_a_result_not_an_exception(four_storey):
 def test_lyapunov_pair_against_scipy(n):
     """Both equations from one Schur form: residuals, and scipy's solver as a second route."""
     import scipy.linalg
+
     from rbrc_cosim.reliability.response import LyapunovPair
     rng = np.random.default_rng(n)
     A = rng.normal(size=(n, n))

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from rbrc_cosim.reliability.conditional import Gradient
 from rbrc_cosim.reliability.robust import importance_sampling, monte_carlo
 
 from .conftest import models, paper_gains
@@ -42,8 +43,8 @@ def test_design_point_is_a_maximum_and_hessian_matches_values(four_storey):
     for i in (0, 4):
         e = np.zeros(8)
         e[i] = h
-        lp = rm.integrand(dp.u + e, g, "none")[0]
-        lm = rm.integrand(dp.u - e, g, "none")[0]
+        lp = rm.integrand(dp.u + e, g, Gradient.NONE)[0]
+        lm = rm.integrand(dp.u - e, g, Gradient.NONE)[0]
         assert -(lp - 2 * l0 + lm) / h**2 == pytest.approx(dp.L[i, i], rel=1e-3)
 
 

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from rbrc_cosim.cli.commands import cli
 from rbrc_cosim.analysis.validation import Executor, report, validate
+from rbrc_cosim.cli import cli
+from rbrc_cosim.design.controller import Controller
 
 
 def assert_same(a, b):
@@ -19,15 +20,15 @@ def assert_same(a, b):
 
 @pytest.fixture(scope="module")
 def serial(four_storey):
-    return validate(four_storey, "C3", four_storey.controller("C3").paper_gains, samples=24,
+    return validate(four_storey, Controller.of(four_storey, "C3"), samples=24,
                     duration=5.0, warmup=2.0, seed=3, workers=0, poisson_check=False)
 
 
 def test_two_worker_cluster_equals_serial(four_storey, serial):
-    dask = validate(four_storey, "C3", four_storey.controller("C3").paper_gains, samples=24,
+    dask = validate(four_storey, Controller.of(four_storey, "C3"), samples=24,
                     duration=5.0, warmup=2.0, seed=3, workers=2, chunk=5, poisson_check=False)
     assert_same(serial, dask)
-    other = validate(four_storey, "C3", four_storey.controller("C3").paper_gains, samples=24,
+    other = validate(four_storey, Controller.of(four_storey, "C3"), samples=24,
                      duration=5.0, warmup=2.0, seed=4, workers=0, poisson_check=False)
     assert not np.array_equal(other["theta"].values, serial["theta"].values)
 
@@ -43,7 +44,7 @@ def test_a_killed_worker_does_not_change_the_result(four_storey, serial):
                 os.kill(victim, signal.SIGKILL)
                 state["killed"] = True
 
-        ds = validate(four_storey, "C3", four_storey.controller("C3").paper_gains, samples=24,
+        ds = validate(four_storey, Controller.of(four_storey, "C3"), samples=24,
                       duration=5.0, warmup=2.0, seed=3, chunk=2, executor=ex, progress=progress,
                       poisson_check=False)
     assert state["killed"]
@@ -58,7 +59,8 @@ def test_passive_monte_carlo_against_rice_with_the_poisson_bias_quantified(four_
     3 s.e., and with Rice within 3 s.e. plus that bias. For this lightly damped, two-mode
     (structure + AMD) response the crossings clump and Rice is conservative by a factor
     of about 1.8."""
-    ds = validate(four_storey, "passive", [], samples=2000, seed=0, workers=2)
+    ds = validate(four_storey, Controller.of(four_storey, "passive", []),
+                  samples=2000, seed=0, workers=2)
     r = report(ds)
     mc, se = r["pf_monte_carlo"], r["pf_monte_carlo_se"]
     exact, se_d = r["pf_discrete"], r["pf_discrete_se"]

@@ -30,30 +30,59 @@ anti-aliasing, delay, converters) and by the records' sampling error.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import xarray as xr
 
+from rbrc_cosim.analysis.loop_stability import LoopStability, command_at_limit, loop_stability
 from rbrc_cosim.cosim.run import simulate
-from rbrc_cosim.analysis.loop_stability import command_at_limit, loop_stability
-from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
-from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.model.plant import build_plant, parameter_values
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.errors import ParameterError, ProblemError
+from rbrc_cosim.model.parameters import parameter_values
+from rbrc_cosim.model.plant import build_plant
 from rbrc_cosim.model.problem import Problem, Quantity, Sensor
+from rbrc_cosim.progress import Progress
+from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
 from rbrc_cosim.reliability.response import lyapunov, moments
 
 
-def _responses(ds: xr.Dataset, case: str, n: int, dt: float) -> dict[str, np.ndarray]:
+@dataclass(frozen=True)
+class Measured:
+    """The problem's quantities the criteria read, found by their kinds."""
+
+    drifts: tuple[str, ...]       # one per storey, in storey order
+    stroke: str
+    actuator_acceleration: str
+
+    @classmethod
+    def of(cls, problem: Problem) -> "Measured":
+        n = problem.structure.storeys
+        by_kind: dict = {}
+        for q in problem.quantities:
+            by_kind.setdefault((q.kind, q.storey if q.kind == "drift" else None), q.name)
+        need = [("drift", i) for i in range(1, n + 1)] + [("stroke", None),
+                                                           ("actuator-acceleration", None)]
+        missing = [f"{k}{f' {i}' if i else ''}" for k, i in need if (k, i) not in by_kind]
+        if missing:
+            raise ProblemError(f"the benchmark needs quantities of the kinds {missing}")
+        return cls(tuple(by_kind[("drift", i)] for i in range(1, n + 1)),
+                   by_kind[("stroke", None)], by_kind[("actuator-acceleration", None)])
+
+
+def _responses(ds: xr.Dataset, case: str, n: int, dt: float,
+               measured: Measured) -> dict[str, np.ndarray]:
     c = ds.sel(case=case)
-    drifts = [c[f"drift_{i}"].values for i in range(1, n + 1)]
+    drifts = [c[name].values for name in measured.drifts]
     acc = c["floor_acceleration"].values.T                     # (floor, time)
     x_top = c["floor_displacement"].sel(floor=n).values
     out = {"drift": np.array(drifts), "acc": acc, "x_top": x_top,
            "v_top": np.gradient(x_top, dt), "a_top": acc[-1]}
     if case != "uncontrolled":
-        stroke = c["stroke"].values
+        stroke = c[measured.stroke].values
         out["stroke"] = stroke
         out["stroke_velocity"] = np.gradient(stroke, dt)
-        out["actuator_acc"] = c["actuator_acceleration"].values
+        out["actuator_acc"] = c[measured.actuator_acceleration].values
     return out
 
 
@@ -88,9 +117,9 @@ def peak(x: np.ndarray) -> np.ndarray:
     return np.nanmax(np.abs(np.asarray(x)), axis=-1)
 
 
-def criteria(problem: Problem, controller: str, gains, *, seed: int = 0,
-             duration: float | None = None, progress=None) -> dict:
-    """J1–J10 of ``controller`` with ``gains`` on the evaluation model, and the standard
+def criteria(problem: Problem, controller: Controller, *, seed: int = 0,
+             duration: float | None = None, progress: Progress | None = None) -> dict:
+    """J1–J10 of ``controller`` on the evaluation model, and the standard
     errors of J1–J5 (``standard_errors``). ``progress`` is called after each of the six
     case runs (uncontrolled and controlled; stochastic, El Centro, Hachinohe).
 
@@ -102,29 +131,26 @@ def criteria(problem: Problem, controller: str, gains, *, seed: int = 0,
     b = problem.benchmark
     if b is None:
         raise ProblemError(f"problem '{problem.name}' has no [benchmark] section")
-    needed = {f"drift_{i}" for i in range(1, problem.structure.storeys + 1)} | {
-        "stroke", "actuator_acceleration"}
-    missing = needed - {q.name for q in problem.quantities}
-    if missing:
-        raise ProblemError(f"the benchmark needs the quantities {sorted(missing)}")
+    measured = Measured.of(problem)
     n, dt = problem.structure.storeys, problem.dt
     T = b.stochastic_duration if duration is None else duration
     cases = ("uncontrolled", "controlled")
-    runs = {"stochastic": simulate(problem, controller, gains, "kanai-tajimi", duration=T,
+    runs = {"stochastic": simulate(problem, controller, "kanai-tajimi", duration=T,
                                    structure="nominal", seed=seed, cases=cases,
                                    sensors=set(), progress=progress)}
     for rec in ("elcentro", "hachinohe"):
-        runs[rec] = simulate(problem, controller, gains, rec, structure="nominal", seed=seed,
+        runs[rec] = simulate(problem, controller, rec, structure="nominal", seed=seed,
                              amplitude=b.record_amplitude, time_scale=b.record_time_scale,
                              cases=cases, sensors=set(), progress=progress)
     diverged = {k: bool(int(ds["diverged"].sel(case="controlled"))) for k, ds in runs.items()}
-    res = {k: (_responses(ds, "controlled", n, dt), _responses(ds, "uncontrolled", n, dt))
+    res = {k: (_responses(ds, "controlled", n, dt, measured),
+               _responses(ds, "uncontrolled", n, dt, measured))
            for k, ds in runs.items()}
     J = _ratios(*res["stochastic"], rms)
     se = jackknife_se(*res["stochastic"])
     quake = [_ratios(*res[r], peak) for r in ("elcentro", "hachinohe")]
     J += [max(a, b_) for a, b_ in zip(*quake)]
-    loop = loop_stability(problem, controller, gains)
+    loop = loop_stability(problem, controller)
     at_limit = command_at_limit(problem, runs["stochastic"])
     out = {f"J{i + 1}": J[i] for i in range(10)}
     out.update({"standard_errors": {f"J{i + 1}": se[i] for i in range(5)},
@@ -138,7 +164,7 @@ def criteria(problem: Problem, controller: str, gains, *, seed: int = 0,
     return out
 
 
-def stationary_criteria(problem: Problem, controller: str, gains) -> dict:
+def stationary_criteria(problem: Problem, controller: Controller) -> dict:
     """J1–J5 from the stationary response of the design model at the nominal parameters:
     σ of the drifts, floor accelerations, stroke, stroke velocity and AMD acceleration of
     the closed loop (eqs. 15-21), over σ of the uncontrolled frame's drifts, floor
@@ -150,22 +176,59 @@ def stationary_criteria(problem: Problem, controller: str, gains) -> dict:
            for k, kind in (("x", "displacement"), ("v", "velocity"))]
     p = problem.model_copy(update={"quantities": list(problem.quantities) + acc,
                                    "sensors": list(problem.sensors) + top})
-    theta = parameter_values(p)
-    drifts = [f"drift_{i}" for i in range(1, n + 1)]
+    values = parameter_values(p)
+    measured = Measured.of(problem)
+    drifts = list(measured.drifts)
     accs = [q.name for q in acc]
 
     def sigma(with_amd, layout, g, names):
-        plant = build_plant(p, theta, with_amd)
+        plant = build_plant(p, values, with_amd)
         cl = close_loop(p, plant, zoh(plant, p.dt), layout, g, names)
         m = moments(lyapunov(cl.Phi, cl.Q), cl)
         return dict(zip(names, np.sqrt(m.var))), dict(zip(names, np.sqrt(m.var_rate)))
 
-    con, con_rate = sigma(True, Layout.from_controller(p.controller(controller)),
-                          np.asarray(gains, float),
-                          drifts + accs + ["stroke", "actuator_acceleration"])
+    con, con_rate = sigma(True, controller.layout, controller.gains,
+                          drifts + accs + [measured.stroke, measured.actuator_acceleration])
     unc, _ = sigma(False, Layout((), ()), np.zeros(0), drifts + accs + ["_x_top", "_v_top"])
     J = [max(con[d] for d in drifts) / max(unc[d] for d in drifts),
          max(con[a] for a in accs) / max(unc[a] for a in accs),
-         con["stroke"] / unc["_x_top"], con_rate["stroke"] / unc["_v_top"],
-         con["actuator_acceleration"] / unc[accs[-1]]]
+         con[measured.stroke] / unc["_x_top"], con_rate[measured.stroke] / unc["_v_top"],
+         con[measured.actuator_acceleration] / unc[accs[-1]]]
     return {f"J{i + 1}": float(J[i]) for i in range(5)}
+
+
+@dataclass
+class BenchmarkResult:
+    """J1–J10 by co-simulation (:func:`criteria`), J1–J5 of the design model
+    (:func:`stationary_criteria`), and the paper's Table V where the problem has it."""
+
+    problem: str
+    controller: Controller
+    criteria: dict
+    stationary: dict
+    paper: list[float] | None
+    delay: float = 0.0              # the computational delay the loop was judged with (Δt)
+
+    @property
+    def loop(self) -> LoopStability:
+        c = self.criteria
+        return LoopStability(c["spectral_radius"], c["unstable_frequency"] or 0.0, self.delay)
+
+    def to_dict(self) -> dict:
+        """The ``--json`` contract of ``rbrc benchmark``."""
+        return self.criteria | {"stationary": self.stationary, "problem": self.problem,
+                                "controller": self.controller.name,
+                                "gains": self.controller.gains.tolist()}
+
+
+def benchmark(problem: Problem, controller: Controller, *, seed: int = 0,
+              duration: float | None = None, progress: Progress | None = None
+              ) -> BenchmarkResult:
+    """The benchmark criteria of ``controller``: co-simulated, stationary, and the paper's."""
+    if duration is not None and not duration > 0:
+        raise ParameterError("duration", f"the stochastic record's duration must be > 0, "
+                             f"got {duration}")
+    J = criteria(problem, controller, seed=seed, duration=duration, progress=progress)
+    paper = (problem.paper.get("J") or {}).get(controller.name)
+    return BenchmarkResult(problem.name, controller, J, stationary_criteria(problem, controller),
+                           paper, problem.cosim.delay)

@@ -1,10 +1,10 @@
 """The evaluation model's loop as one linear discrete-time system, delay included: its
 stability, by a route independent of the co-simulation.
 
-The co-simulation (`cosim/master.py`) reads the sensors at t_k and applies the command
+The co-simulation (`cosim/loop.py`) reads the sensors at t_k and applies the command
 u[k] = Σ_p G_p z[k-p] (eq. 12) from t_k + δΔt on (δ = `[cosim] delay`, in units of Δt). The
 readings pass through the stages the design model lacks: the accelerometers' dynamics and
-the anti-aliasing filter (:func:`~rbrc_cosim.cosim.master.sensor_stages`). Its converters
+the anti-aliasing filter (:func:`~rbrc_cosim.model.stages.evaluation_stages`). Its converters
 and command limit are nonlinear; without them the loop is linear, and its exact
 discretisation (the ground acceleration held over each step, the command switching at the
 fractional delay; cf. eq. 10) is
@@ -24,18 +24,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rbrc_cosim.cosim.master import sensor_stages
-from rbrc_cosim.reliability.discrete import Layout, zoh
-from rbrc_cosim.model.plant import Plant, build_plant, parameter_values
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.model.parameters import ParameterValues, Which, parameter_values
+from rbrc_cosim.model.plant import Plant, append_stage, build_plant
 from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.stages import evaluation_stages
+from rbrc_cosim.reliability.discrete import Layout, feedback_gain, shift_history, zoh
 
 
-def evaluation_plant(problem: Problem, theta: dict, sensors) -> Plant:
+def evaluation_plant(problem: Problem, values: ParameterValues, sensors) -> Plant:
     """The design plant (eqs. 4-9) of ``sensors`` with the co-simulation's extra sensor
-    stages appended to each reading. The stages and the sensor's own filter are linear and
-    single-input single-output, so their order along the reading does not matter."""
-    plant = build_plant(problem, theta, True, sensors=set(sensors))
-    chains = {s: sensor_stages(problem, problem.sensor(s), {}) for s in sensors}
+    stages (:func:`~rbrc_cosim.model.stages.evaluation_stages`) appended to each reading.
+    The stages and the sensor's own filter are linear and single-input single-output, so
+    their order along the reading does not matter."""
+    plant = build_plant(problem, values, True, sensors=set(sensors))
+    chains = {s: evaluation_stages(problem, problem.sensor(s)) for s in sensors}
     n0 = plant.n
     n = n0 + 2 * sum(len(c) for c in chains.values())
     A = np.zeros((n, n))
@@ -49,20 +52,11 @@ def evaluation_plant(problem: Problem, theta: dict, sensors) -> Plant:
     k = n0
     for s, chain in chains.items():
         P, D = rows[s]
-        for st in chain:
-            As = np.array([[st["A[1,1]"], st["A[1,2]"]], [st["A[2,1]"], st["A[2,2]"]]])
-            bs = np.array([st["B[1,1]"], st["B[2,1]"]])
-            A[k:k + 2, k:k + 2] = As
-            A[k:k + 2] += np.outer(bs, P[0])          # the stage's input: P v + D u
-            Bc[k:k + 2, 0] += bs * D[0, 0]
-            P = np.zeros((1, n))
-            P[0, k:k + 2] = st["C[1,1]"], st["C[1,2]"]
-            D = np.zeros((1, 1))
+        for stage in chain:
+            P, D = append_stage(A, Bc, P, D, k, stage)
             k += 2
         rows[s] = (P, D)
-    out = Plant(A, B, Bc, plant.n_dof, plant.n_wf, plant.has_amd)
-    out.rows = rows
-    return out
+    return Plant(A, B, Bc, plant.n_dof, plant.n_wf, plant.has_amd, rows)
 
 
 @dataclass
@@ -88,16 +82,14 @@ def delayed_zoh(plant: Plant, dt: float, delay: float) -> DelayedZOH:
 def closed_loop_matrix(plant: Plant, disc: DelayedZOH, layout: Layout, gains) -> np.ndarray:
     """X[k+1] = Φ X[k] for X[k] = [v[k], z[k-1] … z[k-N_p], u[k-1] … u[k-d-1]] and
     u[k] = Σ_p G_p z[k-p], z[k] = L₀ v[k] (the readings; noise and excitation left out)."""
-    G = layout.gain_matrices(np.asarray(gains, float))[:, 0, :]     # (N_p + 1, n_o)
+    G = layout.gain_matrices(np.asarray(gains, float))
     n, no, npl, d = plant.n, layout.n_o, layout.n_p, disc.d
     L0 = (np.concatenate([plant.rows[s][0] for s in layout.sensors], 0) if no
           else np.zeros((0, n)))
-    iz, iu = n, n + npl * no
+    iu = n + npl * no
     N = iu + d + 1
     K = np.zeros(N)                                   # u[k] = K X[k]
-    K[:n] = G[0] @ L0
-    for p in range(1, npl + 1):
-        K[iz + (p - 1) * no:iz + p * no] = G[p]
+    K[:iu] = feedback_gain(G, L0)[0]
     Phi = np.zeros((N, N))
     Phi[:n, :n] = disc.Ad
     Phi[:n, iu + d] += disc.G_prev[:, 0]              # u[k-d-1]
@@ -105,9 +97,7 @@ def closed_loop_matrix(plant: Plant, disc: DelayedZOH, layout: Layout, gains) ->
         Phi[:n] += np.outer(disc.G_now[:, 0], K)      # u[k], computed now
     else:
         Phi[:n, iu + d - 1] += disc.G_now[:, 0]       # u[k-d]
-    if npl:
-        Phi[iz:iz + no, :n] = L0
-        Phi[iz + no:iu, iz:iu - no] = np.eye((npl - 1) * no)
+    shift_history(Phi, L0, npl)
     Phi[iu] = K
     Phi[iu + 1:, iu:N - 1] = np.eye(d)
     return Phi
@@ -127,17 +117,18 @@ class LoopStability:
         return self.spectral_radius < 1.0
 
 
-def loop_stability(problem: Problem, controller: str, gains, *, structure: str = "nominal",
+def loop_stability(problem: Problem, controller: Controller, *, structure: Which = "nominal",
                    delay: float | None = None, stages: bool = True) -> LoopStability:
-    """Stability of ``controller`` with ``gains`` on the linear evaluation model (the
-    problem's `[cosim]` delay unless ``delay`` is given; ``stages=False`` leaves out the
-    co-simulation's extra sensor stages)."""
-    layout = Layout.from_controller(problem.controller(controller))
-    theta = parameter_values(problem, structure)
-    plant = (evaluation_plant(problem, theta, layout.sensors) if stages else
-             build_plant(problem, theta, True, sensors=set(layout.sensors)))
+    """Stability of ``controller`` on the linear evaluation model (the problem's `[cosim]`
+    delay unless ``delay`` is given; ``stages=False`` leaves out the co-simulation's extra
+    sensor stages)."""
+    layout = controller.layout
+    values = parameter_values(problem, structure)
+    plant = (evaluation_plant(problem, values, layout.sensors) if stages else
+             build_plant(problem, values, True, sensors=set(layout.sensors)))
     delay = problem.cosim.delay if delay is None else delay
-    Phi = closed_loop_matrix(plant, delayed_zoh(plant, problem.dt, delay), layout, gains)
+    Phi = closed_loop_matrix(plant, delayed_zoh(plant, problem.dt, delay), layout,
+                             controller.gains)
     lam = np.linalg.eigvals(Phi)
     top = lam[np.argmax(np.abs(lam))]
     return LoopStability(float(np.abs(top)), float(abs(np.angle(top)) / (2 * np.pi * problem.dt)),
@@ -152,13 +143,3 @@ def command_at_limit(problem: Problem, ds) -> float:
         return 0.0
     u = ds["command"].sel(case="controlled").values
     return float(np.mean(np.abs(u) >= lim * (1 - 1e-9)))
-
-
-def report(loop: LoopStability, at_limit: float) -> str:
-    """One line for the CLI: the verdict, and what a bounded unstable run means."""
-    verdict = ("stable" if loop.stable else
-               f"UNSTABLE, growing at {loop.frequency:.1f} Hz (a run that stays bounded is "
-               "the command limit holding it in a limit cycle)")
-    return (f"the linear loop with the delay of {loop.delay:g} Δt: spectral radius "
-            f"{loop.spectral_radius:.6f}, {verdict}; the command at its limit "
-            f"{100 * at_limit:.1f} % of the time")

@@ -16,18 +16,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import xarray as xr
 
-from rbrc_cosim.reliability.conditional import ConditionalModel
-from rbrc_cosim.reliability.discrete import Layout
-from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.reliability.first_passage import discrete_first_passage, vanmarcke_pf
-from rbrc_cosim.model.plant import parameter_values
+from rbrc_cosim.cosim.excitation import ground_motion
+from rbrc_cosim.cosim.loop import run_case
+from rbrc_cosim.cosim.run import performance_quantities
+from rbrc_cosim.cosim.wiring import plant_for
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.design.optimiser import robust_model
+from rbrc_cosim.errors import ParameterError, ProblemError
+from rbrc_cosim.io.records import provenance
+from rbrc_cosim.model.parameters import Theta, parameter_values, uncertain_vector
 from rbrc_cosim.model.priors import PriorSet
 from rbrc_cosim.model.problem import Problem
-from rbrc_cosim.io.records import provenance
+from rbrc_cosim.progress import Progress
+from rbrc_cosim.reliability.conditional import ConditionalModel
+from rbrc_cosim.reliability.first_passage import discrete_first_passage, vanmarcke_pf
+
+ThetaSource = Literal["prior", "actual", "draws"]   # where each sample's θ comes from
 
 
 @dataclass(frozen=True)
@@ -35,9 +44,8 @@ class EnsembleSpec:
     """Everything a worker needs for its samples (picklable)."""
 
     problem: Problem
-    controller: str
-    gains: tuple[float, ...]
-    theta: str                      # "prior", "actual" or "draws"
+    controller: Controller
+    theta: ThetaSource
     draws: np.ndarray | None
     seed: int
     duration: float
@@ -45,37 +53,31 @@ class EnsembleSpec:
     vanmarcke: bool = True
 
 
-def _theta(spec: EnsembleSpec, rng: np.random.Generator) -> np.ndarray:
-    names = spec.problem.uncertain
+def _theta(spec: EnsembleSpec, rng: np.random.Generator) -> Theta:
     if spec.theta == "prior":
         return PriorSet(spec.problem).sample(1, rng)[0]
     if spec.theta == "draws":
         return spec.draws[rng.integers(len(spec.draws))]
-    actual = parameter_values(spec.problem, "actual")
-    return np.array([actual[n] for n in names])
+    return uncertain_vector(spec.problem, parameter_values(spec.problem, "actual"))
 
 
 def run_sample(spec: EnsembleSpec, index: int, cond: ConditionalModel | None = None) -> dict:
     """One co-simulation: θ, first-passage times per quantity, and the designer's P(F|θ)."""
-    from rbrc_cosim.cosim.excitation import ground_motion
-    from rbrc_cosim.cosim.master import Controller, plant_for, run_case
-    from rbrc_cosim.cosim.run import performance_quantities
-
     problem = spec.problem
     rng = np.random.default_rng([spec.seed, index])
     theta = _theta(spec, rng)
-    layout = Layout.from_controller(problem.controller(spec.controller))
-    cond = cond or ConditionalModel(problem, layout)
-    full = cond.theta_dict(theta)
+    controller = spec.controller
+    cond = cond or ConditionalModel(problem, controller.layout)
+    full = cond.values_at(theta)
     dt = problem.dt
     n_warm = int(round(spec.warmup / dt))
     n_steps = n_warm + int(round(spec.duration / dt))
     gm = ground_motion(problem, full, "white", n_steps, rng)
     noise = {s.name: s.noise_std * rng.standard_normal(n_steps) for s in problem.sensors}
-    gains = np.array(spec.gains)
+    gains = controller.gains
     plant = plant_for(problem, full, "controlled")
-    ctl = Controller.of(layout, gains) if layout.n_free else None
-    run = run_case(problem, plant, ctl, gm.values, noise)
+    run = run_case(problem, plant, controller if controller.layout.n_free else None,
+                   gm.values, noise)
     q = performance_quantities(problem, run, plant)
     first = np.full(len(problem.quantities), np.nan)
     for j, qq in enumerate(problem.quantities):
@@ -93,15 +95,14 @@ def run_sample(spec: EnsembleSpec, index: int, cond: ConditionalModel | None = N
 
 
 def run_chunk(spec: EnsembleSpec, indices: list[int]) -> list[dict]:
-    cond = ConditionalModel(spec.problem,
-                            Layout.from_controller(spec.problem.controller(spec.controller)))
+    cond = ConditionalModel(spec.problem, spec.controller.layout)
     return [run_sample(spec, i, cond) for i in indices]
 
 
-def conditional_chunk(problem: Problem, controller: str, gains: tuple, thetas: np.ndarray):
+def conditional_chunk(problem: Problem, controller: Controller, thetas: np.ndarray):
     """P(F|θ) (eq. 24) for a block of θ: the sampling estimator of eq. (25) in parallel."""
-    cond = ConditionalModel(problem, Layout.from_controller(problem.controller(controller)))
-    return np.array([ev.pf for ev in cond.evaluate_many(thetas, np.array(gains))])
+    cond = ConditionalModel(problem, controller.layout)
+    return np.array([ev.pf for ev in cond.evaluate_many(thetas, controller.gains)])
 
 
 def _chunks(n: int, size: int) -> list[list[int]]:
@@ -154,29 +155,31 @@ class Executor:
         self.close()
 
 
-def validate(problem: Problem, controller: str, gains, *, samples: int = 1000,
-             duration: float | None = None, warmup: float = 20.0, theta: str = "prior",
-             draws: np.ndarray | None = None, seed: int = 0, workers: int = 0,
-             scheduler: str | None = None, chunk: int | None = None,
-             lyapunov_samples: int = 0, poisson_check: bool = True, progress=None,
+def validate(problem: Problem, controller: Controller, *, samples: int = 1000,
+             duration: float | None = None, warmup: float = 20.0,
+             theta: ThetaSource = "prior", draws: np.ndarray | None = None, seed: int = 0,
+             workers: int = 0, scheduler: str | None = None, chunk: int | None = None,
+             lyapunov_samples: int = 0, poisson_check: bool = True,
+             progress: Progress | None = None,
              executor: Executor | None = None) -> xr.Dataset:
-    """Monte Carlo first-passage P(F) beside the designer's estimates (one dataset)."""
+    """Monte Carlo first-passage P(F) beside the designer's estimates (one dataset);
+    ``progress(1)`` after each chunk of samples."""
     if samples < 1:
-        raise ProblemError(f"--samples must be ≥ 1, got {samples}")
+        raise ParameterError("samples", f"the number of samples must be ≥ 1, got {samples}")
     if theta not in ("prior", "actual", "draws"):
-        raise ProblemError(f"θ must be 'prior', 'actual' or posterior draws, got '{theta}'")
+        raise ParameterError("theta", f"θ must be 'prior', 'actual' or posterior draws, "
+                             f"got '{theta}'")
     if theta == "prior" and not problem.uncertain:
-        raise ProblemError("--theta prior needs uncertain parameters in the problem")
+        raise ParameterError("theta", "θ from the prior needs uncertain parameters in the "
+                             "problem")
     duration = problem.duration if duration is None else duration
-    if not (duration > 0 and warmup >= 0):
-        raise ProblemError(f"need --duration > 0 and --warmup ≥ 0, got {duration}, {warmup}")
-    layout = Layout.from_controller(problem.controller(controller))
-    gains = np.asarray(gains, dtype=float)
-    if gains.shape != (layout.n_free,):
-        raise ProblemError(f"controller '{controller}' has {layout.n_free} free gains, "
-                           f"got {gains.size}")
-    spec = EnsembleSpec(problem, controller, tuple(gains.tolist()), theta, draws, seed,
-                        duration, warmup, vanmarcke=poisson_check)
+    if not duration > 0:
+        raise ParameterError("duration", f"the counted duration must be > 0, got {duration}")
+    if not warmup >= 0:
+        raise ParameterError("warmup", f"the warm-up must be ≥ 0, got {warmup}")
+    layout, gains = controller.layout, controller.gains
+    spec = EnsembleSpec(problem, controller, theta, draws, seed, duration, warmup,
+                        vanmarcke=poisson_check)
     own = executor is None
     ex = executor or Executor(workers, scheduler)
     try:
@@ -188,8 +191,8 @@ def validate(problem: Problem, controller: str, gains, *, samples: int = 1000,
             rng = np.random.default_rng([seed, 2**31 - 1])
             thetas = PriorSet(problem).sample(lyapunov_samples, rng)
             blocks = [thetas[i:i + 200] for i in range(0, lyapunov_samples, 200)]
-            lyap = np.concatenate(ex.map(conditional_chunk, [(problem, controller,
-                                                               spec.gains, b) for b in blocks]))
+            lyap = np.concatenate(ex.map(conditional_chunk,
+                                         [(problem, controller, b) for b in blocks]))
     finally:
         if own:
             ex.close()
@@ -203,10 +206,11 @@ def validate(problem: Problem, controller: str, gains, *, samples: int = 1000,
         per = max(1, math.ceil(5000 / len(thetas)))
         discrete = discrete_first_passage(cond, thetas, gains, duration,
                                           np.random.default_rng([seed, 2**31 - 2]), per)
-    return _dataset(problem, controller, gains, spec, results, lyap, discrete)
+    return _dataset(problem, controller, spec, results, lyap, discrete)
 
 
-def _dataset(problem, controller, gains, spec, results, lyap, discrete) -> xr.Dataset:
+def _dataset(problem, controller, spec, results, lyap, discrete) -> xr.Dataset:
+    gains = controller.gains
     names = [q.name for q in problem.quantities]
     n = len(results)
     first = np.array([r["first_passage"] for r in results])
@@ -223,8 +227,7 @@ def _dataset(problem, controller, gains, spec, results, lyap, discrete) -> xr.Da
     pf_rice_se = float(pf_rice_i.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
     pf_asym = None
     if spec.theta == "prior":
-        from rbrc_cosim.design.optimiser import robust_model
-        pf_asym = robust_model(problem, controller).laplace(gains).pf
+        pf_asym = robust_model(problem, controller.layout).laplace(gains).pf
     elif spec.theta == "actual":
         pf_asym = pf_rice           # a single θ: nothing to integrate
     data = {
@@ -257,7 +260,7 @@ def _dataset(problem, controller, gains, spec, results, lyap, discrete) -> xr.Da
     return xr.Dataset(data, coords={"sample": np.arange(n), "quantity": names,
                                     "parameter": problem.uncertain},
                       attrs=provenance(kind="validation", problem=problem.name,
-                                       controller=controller, gains=gains.tolist(),
+                                       controller=controller.name, gains=gains.tolist(),
                                        theta=spec.theta, seed=int(spec.seed),
                                        duration=float(spec.duration),
                                        warmup=float(spec.warmup), samples=n))
@@ -282,3 +285,29 @@ def report(ds: xr.Dataset) -> dict:
     out["samples"] = int(ds.sizes["sample"])
     out["diverged"] = int(ds["diverged"].sum())
     return out
+
+
+@dataclass
+class ValidationReport:
+    """The figures of a validation record (:func:`report`) for one controller, and the
+    ratios of each estimate to the Monte Carlo first-passage probability."""
+
+    problem: str
+    controller: Controller
+    theta: str                       # prior, actual, or the posterior file
+    figures: dict
+
+    @classmethod
+    def of(cls, ds: xr.Dataset, problem: Problem, controller: Controller,
+           theta: str) -> "ValidationReport":
+        return cls(problem.name, controller, theta, report(ds))
+
+    def ratio(self, key: str) -> float | None:
+        """An estimate over the Monte Carlo P(F) (None where either is missing or 0)."""
+        mc, x = self.figures["pf_monte_carlo"], self.figures.get(key)
+        return x / mc if mc and x else None
+
+    def to_dict(self) -> dict:
+        """The ``--json`` contract of ``rbrc validate`` (without the written file)."""
+        return self.figures | {"problem": self.problem, "controller": self.controller.name,
+                               "gains": self.controller.gains.tolist(), "theta": self.theta}

@@ -1,5 +1,14 @@
-"""The ``rbrc`` command line. User errors print one message and exit with code 2."""
+"""The ``rbrc`` command line: one module per command group (:mod:`.problems`,
+:mod:`.designer`, :mod:`.cosim`, :mod:`.identify`, :mod:`.analysis`, :mod:`.demo`), the
+options they share (:mod:`.options`) and the formatting of their results
+(:mod:`.format`). User errors print one message and exit with code 2."""
 
-from rbrc_cosim.cli.commands import cli, main
+from rbrc_cosim.cli import analysis, cosim, demo, designer, identify, problems  # noqa: F401
+from rbrc_cosim.cli.app import cli
+
+
+def main():
+    cli(prog_name="rbrc")
+
 
 __all__ = ["cli", "main"]

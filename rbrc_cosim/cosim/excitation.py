@@ -16,11 +16,13 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-from scipy.linalg import expm
 
-from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.errors import ParameterError, ProblemError
+from rbrc_cosim.model.parameters import ParameterValues
 from rbrc_cosim.model.plant import excitation_filter
 from rbrc_cosim.model.problem import KanaiTajimi, Problem, WhiteNoise
+from rbrc_cosim.model.units import G
+from rbrc_cosim.reliability.discrete import hold
 
 EXCITATIONS = ("white", "kanai-tajimi", "elcentro", "hachinohe")
 RECORDS = {"elcentro": "elcentro_1940_ns.csv", "hachinohe": "hachinohe_1968_ns.csv"}
@@ -58,7 +60,7 @@ def parse_record(text: str, label: str) -> tuple[np.ndarray, np.ndarray, str]:
     if np.any(np.diff(t) <= 0):
         raise ProblemError(f"ground motion '{label}': times must increase")
     if "g" == rows[0].split(",")[-1].strip().split("_")[-1]:
-        a = a * 9.80665
+        a = a * G
     return t, a, prov
 
 
@@ -69,17 +71,20 @@ def resample(t: np.ndarray, a: np.ndarray, dt: float, n: int, time_scale: float 
     return np.interp(tk, t * time_scale, a, left=0.0, right=0.0)
 
 
-def ground_motion(problem: Problem, theta: dict, kind: str, n_steps: int | None,
+def ground_motion(problem: Problem, values: ParameterValues, kind: str, n_steps: int | None,
                   rng: np.random.Generator, amplitude: float = 1.0,
                   time_scale: float = 1.0) -> GroundMotion:
     """A sample of the excitation ``kind`` for ``n_steps`` control steps of Δt."""
     is_file = kind.endswith(".csv") and Path(kind).is_file()
     if kind not in EXCITATIONS and not is_file:
-        raise ProblemError(f"unknown excitation '{kind}'; allowed: {', '.join(EXCITATIONS)}, "
-                           "or a CSV file of time_s,acceleration (m/s²)")
-    if not (math.isfinite(amplitude) and math.isfinite(time_scale) and time_scale > 0):
-        raise ProblemError(f"amplitude and time scale must be finite, time scale > 0; got "
-                           f"{amplitude}, {time_scale}")
+        raise ParameterError("excitation", f"unknown excitation '{kind}'; allowed: "
+                             f"{', '.join(EXCITATIONS)}, or a CSV file of time_s,acceleration "
+                             "(m/s²)")
+    if not math.isfinite(amplitude):
+        raise ParameterError("amplitude", f"the amplitude must be finite, got {amplitude}")
+    if not (math.isfinite(time_scale) and time_scale > 0):
+        raise ParameterError("time_scale", f"the time scale must be finite and > 0, got "
+                             f"{time_scale}")
     dt = problem.dt
     if kind in RECORDS or is_file:
         t, a, prov = read_record(kind) if not is_file else parse_record(
@@ -89,15 +94,12 @@ def ground_motion(problem: Problem, theta: dict, kind: str, n_steps: int | None,
     n = n_steps if n_steps is not None else int(round(problem.duration / dt))
     w = rng.standard_normal(n) * math.sqrt(2 * math.pi / dt)   # unit spectral intensity
     if kind == "white":
-        _, _, _, Dwf = excitation_filter(_as_white(problem), theta)
+        _, _, _, Dwf = excitation_filter(_as_white(problem), values)
         return GroundMotion(kind, dt, amplitude * float(Dwf[0, 0]) * w)
-    Awf, Bwf, Cwf, _ = excitation_filter(_as_kanai_tajimi(problem), theta)
-    m = Awf.shape[0]
-    blk = np.zeros((m + 1, m + 1))
-    blk[:m, :m], blk[:m, m:] = Awf, Bwf
-    E = expm(blk * dt)
-    Ad, Bd = E[:m, :m], E[:m, m]
-    x = np.zeros(m)
+    Awf, Bwf, Cwf, _ = excitation_filter(_as_kanai_tajimi(problem), values)
+    Ad, (Bd,) = hold(Awf, (Bwf,), dt)
+    Bd = Bd[:, 0]
+    x = np.zeros(Awf.shape[0])
     out = np.empty(n)
     for k in range(n):
         out[k] = Cwf[0] @ x
@@ -108,12 +110,13 @@ def ground_motion(problem: Problem, theta: dict, kind: str, n_steps: int | None,
 def _as_white(problem: Problem) -> Problem:
     if isinstance(problem.excitation, WhiteNoise):
         return problem
-    raise ProblemError("--excitation white needs a white-noise excitation model in the "
-                       "problem ([excitation] kind = \"white-noise\")")
+    raise ParameterError("excitation", "the white excitation needs a white-noise excitation "
+                         "model in the problem ([excitation] kind = \"white-noise\")")
 
 
 def _as_kanai_tajimi(problem: Problem) -> Problem:
     if isinstance(problem.excitation, KanaiTajimi):
         return problem
-    raise ProblemError("--excitation kanai-tajimi needs a Kanai–Tajimi excitation model in "
-                       "the problem ([excitation] kind = \"kanai-tajimi\")")
+    raise ParameterError("excitation", "the kanai-tajimi excitation needs a Kanai–Tajimi "
+                         "excitation model in the problem ([excitation] kind = "
+                         "\"kanai-tajimi\")")

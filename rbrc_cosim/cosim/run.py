@@ -12,78 +12,65 @@ import json
 import numpy as np
 import xarray as xr
 
-from rbrc_cosim.reliability.discrete import Layout
-from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.model.plant import parameter_values
-from rbrc_cosim.model.problem import Problem
-from rbrc_cosim.io.records import provenance
 from rbrc_cosim.cosim.excitation import ground_motion
-from rbrc_cosim.cosim.master import (CASES, CaseRun, Controller, plant_for, run_case, sensor_output,
-                     sensor_stages)
+from rbrc_cosim.cosim.loop import CaseRun, run_case
+from rbrc_cosim.cosim.wiring import CASES, FmuPlant, plant_for
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.errors import ParameterError
+from rbrc_cosim.io.records import provenance
+from rbrc_cosim.model.kinds import QUANTITY_KINDS, Columns, sensor_source
+from rbrc_cosim.model.parameters import ParameterValues, Which, parameter_values
+from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.stages import sensor_stages
+from rbrc_cosim.progress import Progress
 
 
-def simulate(problem: Problem, controller: str, gains, excitation: str, *,
-             duration: float | None = None, structure: str = "actual", seed: int = 0,
+def simulate(problem: Problem, controller: Controller, excitation: str, *,
+             duration: float | None = None, structure: Which = "actual", seed: int = 0,
              amplitude: float = 1.0, time_scale: float = 1.0, fmus: dict | None = None,
              cases: tuple[str, ...] = CASES, sensors: set[str] | None = None,
-             progress=None) -> xr.Dataset:
-    """Co-simulate ``cases`` and return the run record (``sensors``: see run_case)."""
+             progress: Progress | None = None) -> xr.Dataset:
+    """Co-simulate ``cases`` under one ground motion and return the run record
+    (``sensors``: see :func:`~rbrc_cosim.cosim.loop.run_case`; ``progress(1)`` after each
+    case)."""
     for c in cases:
         if c not in CASES:
-            raise ProblemError(f"unknown case '{c}'; allowed: {', '.join(CASES)}")
-    theta = parameter_values(problem, structure)
-    layout = Layout.from_controller(problem.controller(controller))
-    gains = np.asarray(gains, dtype=float)
-    if gains.shape != (layout.n_free,):
-        raise ProblemError(f"controller '{controller}' has {layout.n_free} free gains, "
-                           f"got {gains.size}")
+            raise ParameterError("cases", f"unknown case '{c}'; allowed: {', '.join(CASES)}")
+    values = parameter_values(problem, structure)
     if duration is not None and not (np.isfinite(duration) and duration > 0):
-        raise ProblemError(f"--duration must be a positive number of seconds, got {duration}")
+        raise ParameterError("duration", f"the duration must be a positive number of "
+                             f"seconds, got {duration}")
     ss = np.random.SeedSequence(seed)
     rng_ex, rng_noise = (np.random.default_rng(s) for s in ss.spawn(2))
     n_steps = None if duration is None else int(round(duration / problem.dt))
-    gm = ground_motion(problem, theta, excitation, n_steps, rng_ex, amplitude, time_scale)
+    gm = ground_motion(problem, values, excitation, n_steps, rng_ex, amplitude, time_scale)
     K = len(gm.values)
     noise = {s.name: s.noise_std * rng_noise.standard_normal(K) for s in problem.sensors}
-    runs: dict[str, CaseRun] = {}
+    runs: dict[str, tuple[CaseRun, FmuPlant]] = {}
     shas: dict[str, str] = {}
     for c in cases:
-        plant = plant_for(problem, theta, c, fmus)
+        plant = plant_for(problem, values, c, fmus)
         shas.update(plant.sha256)
-        ctl = None
-        if c == "controlled" and layout.n_free:
-            ctl = Controller.of(layout, gains)
-        runs[c] = (run_case(problem, plant, ctl, gm.values, noise, sensors=sensors), plant)
+        fed_back = controller if c == "controlled" and controller.layout.n_free else None
+        runs[c] = (run_case(problem, plant, fed_back, gm.values, noise, sensors=sensors), plant)
         if progress is not None:
-            progress(c)
-    return run_dataset(problem, controller, gains, theta, structure, seed, gm, noise,
-                       runs, shas)
+            progress(1)
+    return run_dataset(problem, controller, values, structure, seed, gm, noise, runs, shas)
 
 
-def performance_quantities(problem: Problem, r: CaseRun, plant) -> dict[str, np.ndarray]:
+def performance_quantities(problem: Problem, r: CaseRun, plant: FmuPlant) -> dict[str, np.ndarray]:
     """The true performance quantities q (eq. 21, without m) of one case's run; those the
     case has no AMD for are left out."""
-    col = {name: r.outputs[:, i] for i, name in enumerate(r.output_names)}
-    out = {}
-    for q in problem.quantities:
-        if q.kind == "drift":
-            i = q.storey
-            out[q.name] = col[f"x_{i}"] - (col[f"x_{i - 1}"] if i > 1 else 0.0)
-        elif q.kind == "floor-acceleration":
-            out[q.name] = col[f"a_{q.storey}"]
-        elif not plant.has_amd:
-            continue
-        elif q.kind == "stroke":
-            out[q.name] = col["stroke"]
-        elif q.kind == "force-per-actuator-mass":
-            out[q.name] = r.force / plant.m_amd
-        elif q.kind == "actuator-acceleration":
-            out[q.name] = col["amd_a"]
-    return out
+    cols = Columns(r.outputs, r.output_names, r.force, plant.m_amd)
+    return {q.name: QUANTITY_KINDS[q.kind].extract(cols, q) for q in problem.quantities
+            if plant.has_amd or not QUANTITY_KINDS[q.kind].needs_amd}
 
 
-def run_dataset(problem: Problem, controller: str, gains, theta: dict, structure: str,
-                seed: int, gm, noise: dict, runs: dict, shas: dict) -> xr.Dataset:
+def run_dataset(problem: Problem, controller: Controller, values: ParameterValues,
+                structure: Which, seed: int, gm, noise: dict, runs: dict,
+                shas: dict) -> xr.Dataset:
+    """The run record: per case and control step the excitation, command, force, the
+    measured outputs z and the true responses and performance quantities."""
     K = len(gm.values)
     n = problem.structure.storeys
     cases = list(runs)
@@ -106,7 +93,7 @@ def run_dataset(problem: Problem, controller: str, gains, theta: dict, structure
             disp[ci, :m, i] = col[f"x_{i + 1}"]
             acc[ci, :m, i] = col[f"a_{i + 1}"]
         for j, s in enumerate(sensors):
-            out = sensor_output(problem, s, n)
+            out = sensor_source(problem.sensor(s), n)
             staged = bool(sensor_stages(problem, problem.sensor(s), plant.filters))
             if s in r.filtered:
                 meas[ci, :m, j] = r.filtered[s] + noise[s][:m]
@@ -115,13 +102,11 @@ def run_dataset(problem: Problem, controller: str, gains, theta: dict, structure
         if plant.has_amd:
             cmd[ci, :m] = r.command
             force[ci, :m] = r.force
-        for name, values in performance_quantities(problem, r, plant).items():
-            qty[name][ci, :m] = values
+        for name, series in performance_quantities(problem, r, plant).items():
+            qty[name][ci, :m] = series
         diverged[ci] = int(r.diverged)
         if r.diverged:
             messages.append(f"{c}: {r.message}")
-    units = {"drift": "m", "stroke": "m", "force-per-actuator-mass": "m/s2",
-             "actuator-acceleration": "m/s2", "floor-acceleration": "m/s2"}
     data = {
         "ground_acceleration": (("time",), gm.values,
                                 {"long_name": f"ground acceleration ({gm.name})", "units": "m/s2"}),
@@ -140,14 +125,15 @@ def run_dataset(problem: Problem, controller: str, gains, theta: dict, structure
     }
     for q in problem.quantities:
         data[q.name] = (("case", "time"), qty[q.name],
-                        {"long_name": f"{q.kind}" + (f" {q.storey}" if q.storey else ""),
-                         "units": units[q.kind], "threshold": q.threshold})
+                        {"long_name": QUANTITY_KINDS[q.kind].describe(q),
+                         "units": QUANTITY_KINDS[q.kind].unit, "threshold": q.threshold})
     ds = xr.Dataset(
         data,
         coords={"case": cases, "time": ("time", time, {"units": "s"}),
                 "floor": np.arange(1, n + 1), "sensor": sensors},
-        attrs=provenance(kind="run", problem=problem.name, controller=controller,
-                         gains=[float(x) for x in gains], theta=theta, structure=structure,
+        attrs=provenance(kind="run", problem=problem.name, controller=controller.name,
+                         gains=[float(x) for x in controller.gains], theta=values,
+                         structure=structure,
                          seed=int(seed), excitation=gm.name, dt=problem.dt,
                          fmu_sha256=shas, diverged=int(diverged.any()),
                          noise_std={s.name: s.noise_std for s in problem.sensors},

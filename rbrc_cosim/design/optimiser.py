@@ -22,31 +22,67 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
-from rbrc_cosim.reliability.conditional import ConditionalModel
-from rbrc_cosim.reliability.discrete import Layout
+from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.priors import PriorSet
 from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.progress import Progress
+from rbrc_cosim.reliability.conditional import ConditionalModel
+from rbrc_cosim.reliability.discrete import Layout
 from rbrc_cosim.reliability.robust import RobustModel, RobustResult, average, average_gradient
+
+
+@dataclass(frozen=True)
+class Step:
+    """One evaluation of the objective: which start, ln P(F|Θ), the free gains."""
+
+    start: int
+    log_pf: float
+    gains: np.ndarray
 
 
 @dataclass
 class Design:
-    """The result of :func:`design`: gains, P(F|Θ), design point and history."""
+    """The result of :func:`design`: the controller, P(F|Θ), design point and history."""
 
     problem: Problem
-    controller: str
-    layout: Layout
-    gains: np.ndarray
+    controller: Controller
     robust: RobustResult
     seconds: float
-    history: list[tuple[int, float, np.ndarray]] = field(default_factory=list)
+    history: list[Step] = field(default_factory=list)
     starts: int = 1
-    design_values: dict = field(default_factory=dict)   # chosen design parameters
+
+    @property
+    def gains(self) -> np.ndarray:
+        return self.controller.gains
+
+    @property
+    def layout(self) -> Layout:
+        return self.controller.layout
+
+    @property
+    def design_values(self) -> dict[str, float]:
+        return self.controller.design_values
 
     @property
     def pf(self) -> float:
         return self.robust.pf
+
+    def to_dict(self) -> dict:
+        """The ``--json`` contract of ``rbrc design`` (prior, eq. 28) or ``rbrc redesign``
+        (an average over posterior draws)."""
+        G = self.layout.gain_matrices(self.gains)
+        by_lag = [G[p, 0].tolist() for p in self.layout.lags]
+        base = {"problem": self.problem.name, "controller": self.controller.name,
+                "gains": by_lag}
+        if self.robust.method == "average":
+            return base | {"pf_robust": self.pf, "cov": self.robust.cov, "draws": self.robust.n,
+                           "seconds": self.seconds}
+        dp = self.robust.design_point
+        point = dict(zip(self.problem.uncertain, dp.theta.tolist())) if dp is not None else {}
+        return base | {"lags": list(self.layout.lags), "sensors": list(self.layout.sensors),
+                       "pf_robust": self.pf, "design_point": point, "seconds": self.seconds,
+                       "design_parameters": self.design_values}
 
 
 def expected_crossings(log_pf: float, grad: np.ndarray) -> tuple[float, np.ndarray]:
@@ -83,26 +119,26 @@ def gain_scale(problem: Problem, model: ConditionalModel) -> float:
     return 0.1 * w1**2
 
 
-def robust_model(problem: Problem, controller: str, by_mode: bool = True) -> RobustModel:
-    """P(F|Θ) of ``controller``'s layout; ``by_mode=False``: eq. (28) as printed, one
-    expansion of P(F|θ) about one design point."""
-    layout = Layout.from_controller(problem.controller(controller))
+def robust_model(problem: Problem, layout: Layout, by_mode: bool = True) -> RobustModel:
+    """P(F|Θ) of a controller layout; ``by_mode=False``: eq. (28) as printed, one expansion
+    of P(F|θ) about one design point."""
     return RobustModel(ConditionalModel(problem, layout), PriorSet(problem), by_mode=by_mode)
 
 
 def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
-           draws: np.ndarray | None = None, initial=None, progress=None, **options) -> Design:
-    """Minimise ln P(F|Θ) over the free gains of ``controller`` and over the problem's
-    design parameters (those with a `design` range, e.g. a filter cut-off).
+           draws: np.ndarray | None = None, initial=None, progress: Progress | None = None,
+           **options) -> Design:
+    """Minimise ln P(F|Θ) over the free gains of the configuration ``controller`` and over
+    the problem's design parameters (those with a `design` range, e.g. a filter cut-off).
 
     Design parameters are searched in an outer loop (bounded Brent for one, bounded
     Nelder–Mead for several), each trial value with the gains optimised by
-    :func:`design_gains`, warm-started from the best gains so far.
+    :func:`optimise_gains`, warm-started from the best gains so far.
     """
     t0 = time.perf_counter()
     names = problem.designed_for(controller)
     if not names:
-        return design_gains(problem, controller, starts=starts, seed=seed, draws=draws,
+        return optimise_gains(problem, controller, starts=starts, seed=seed, draws=draws,
                             initial=initial, progress=progress, **options)
     lo = np.array([problem.parameters[n].design.lower for n in names])
     hi = np.array([problem.parameters[n].design.upper for n in names])
@@ -112,7 +148,7 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
         values = np.clip(np.asarray(values, dtype=float), lo, hi)
         prob = problem.with_values(dict(zip(names, values.tolist())))
         first = not best
-        d = design_gains(prob, controller, starts=starts if first else 1, seed=seed,
+        d = optimise_gains(prob, controller, starts=starts if first else 1, seed=seed,
                          draws=draws, initial=initial if first else best["d"].gains,
                          progress=progress, **options)
         if first or d.robust.log_pf < best["d"].robust.log_pf:
@@ -134,14 +170,88 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
                  bounds=list(zip(xlo, xhi)), options={"xatol": float(tol.min()), "fatol": 1e-4})
     d = best["d"]
     d.problem = problem
-    d.design_values = dict(zip(names, best["values"].tolist()))
+    d.controller = d.controller.with_gains(d.gains, design_values=dict(
+        zip(names, best["values"].tolist())))
     d.seconds = time.perf_counter() - t0
     return d
 
 
-def design_gains(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
-                 maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 3,
-                 draws: np.ndarray | None = None, initial=None, progress=None) -> Design:
+@dataclass(frozen=True)
+class Judged:
+    """Gains judged afresh: P(F|Θ) with the design point searched anew, and whether the
+    loop is stable there and at the nominal θ."""
+
+    gains: np.ndarray
+    robust: RobustResult
+    stable: bool
+
+
+class _GainSearch:
+    """The state of one :func:`optimise_gains` call: the objective in scaled gains
+    x = G / scale, its history, and every fresh judgement made."""
+
+    def __init__(self, model: RobustModel, scale: float, theta0, draws, gtol: float,
+                 progress: Progress | None):
+        self.model, self.scale, self.theta0, self.draws = model, scale, theta0, draws
+        self.gtol, self.progress = gtol, progress
+        self.history: list[Step] = []
+        self._judged: dict[bytes, Judged] = {}
+
+    def stable_start(self, x: np.ndarray) -> np.ndarray:
+        """x shrunk by halves until the loop is stable at the nominal θ (zero gains, the
+        passive AMD, always are: where few random gains are stable, drawing until one is
+        could take very long)."""
+        for _ in range(40):
+            if self.model.cond.evaluate(self.theta0, x * self.scale).stable:
+                return x
+            x = 0.5 * x
+        return np.zeros_like(x)
+
+    def objective(self, x, start: int, state: dict):
+        """J = ln(-ln(1 - P(F|Θ))) and its gradient in x; ``state`` carries the design
+        points' warm starts from one evaluation to the next."""
+        g = x * self.scale
+        if self.draws is not None:
+            r = average_gradient(self.model.cond, g, self.draws)
+        else:
+            r = self.model.laplace_gradient(g, state)
+            if r.design_point.stable:           # warm starts for the next gains
+                state.update(r.searched)
+        self.history.append(Step(start, r.log_pf, g.copy()))
+        if self.progress is not None:
+            self.progress(1)
+        return expected_crossings(r.log_pf, r.grad_gains * self.scale)
+
+    def run(self, start: int, x0, state: dict, iters: int, hess_inv=None):
+        return minimize(self.objective, x0, args=(start, state), jac=True, method="BFGS",
+                        options={"gtol": self.gtol, "maxiter": iters, "hess_inv0": hess_inv})
+
+    def fresh(self, x) -> Judged:
+        """The gains at x judged with the design point searched afresh: warm-started
+        searches can follow a local maximum that is no longer the highest and report too
+        small a P. Each x is judged once."""
+        key = np.asarray(x, dtype=float).tobytes()
+        if key not in self._judged:
+            g = x * self.scale
+            if self.draws is not None:
+                r = average(self.model.cond, g, self.draws)
+                ok = np.isfinite(r.log_pf) and r.pf < 1.0
+            else:
+                r = self.model.laplace(g)
+                ok = r.design_point.stable
+            self._judged[key] = Judged(g, r, bool(ok and self.model.cond.evaluate(
+                self.theta0, g).stable))
+        return self._judged[key]
+
+    def cold(self, x) -> float:
+        """The objective at x, judged afresh."""
+        return expected_crossings(self.fresh(x).robust.log_pf, np.zeros(1))[0]
+
+
+def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
+                   maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 3,
+                   draws: np.ndarray | None = None, initial=None,
+                   progress: Progress | None = None) -> Design:
     """Minimise ln P(F|Θ) over the free gains of ``controller`` (design parameters fixed
     at their nominal values).
 
@@ -149,103 +259,51 @@ def design_gains(problem: Problem, controller: str, *, starts: int = 3, seed: in
     ``draws`` (rows of θ, e.g. thinned posterior draws), the average of P(F|θ) over them
     (eq. 25 with p(θ|D, Θ) in place of the prior). ``initial`` gains, if given, are one of
     the starts.
+
+    A few BFGS iterations from every start, then the best two (judged afresh) to
+    convergence, each restarted without warm starts while its value proves too
+    optimistic; the better of the two wins (the gain landscape can have several basins,
+    and three iterations do not always tell which start reaches the deepest).
     """
     t0 = time.perf_counter()
-    model = robust_model(problem, controller)
-    layout = model.cond.layout
+    layout = Layout.of(problem, controller)
+    model = robust_model(problem, layout)
+    config = Controller(controller, layout, np.zeros(layout.n_free), source="designed")
     if not problem.uncertain:
         raise ProblemError("the problem has no uncertain parameters; robust design needs "
                            "at least one parameter with a `prior`")
     if layout.n_free == 0:
         r = model.laplace(np.zeros(0))
-        return Design(problem, controller, layout, np.zeros(0), r, time.perf_counter() - t0)
+        return Design(problem, config, r, time.perf_counter() - t0)
     scale = gain_scale(problem, model.cond)
     rng = np.random.default_rng(seed)
     theta0 = model.cond.nominal_theta() if draws is None else np.median(draws, axis=0)
-
-    def stable_start(x):
-        """x shrunk by halves until the loop is stable at the nominal θ (zero gains, the
-        passive AMD, always are: where few random gains are stable, drawing until one is
-        could take very long)."""
-        for _ in range(40):
-            if model.cond.evaluate(theta0, x * scale).stable:
-                return x
-            x = 0.5 * x
-        return np.zeros_like(x)
-
+    search = _GainSearch(model, scale, theta0, draws, gtol, progress)
     x0s = [np.zeros(layout.n_free)]
     if initial is not None:       # one of the starts; with starts=1, the only one
-        x0s = x0s[:max(0, starts - 1)] + [stable_start(np.asarray(initial, float) / scale)]
+        x0s = x0s[:max(0, starts - 1)] + [search.stable_start(np.asarray(initial, float) / scale)]
     while len(x0s) < starts:
-        x0s.append(stable_start(rng.normal(0.0, 0.5, layout.n_free)))
-    history: list[tuple[int, float, np.ndarray]] = []
-
-    def run(start: int, x0, state: dict, iters: int, hess_inv=None):
-        def objective(x):
-            g = x * scale
-            if draws is not None:
-                r = average_gradient(model.cond, g, draws)
-                history.append((start, r.log_pf, g.copy()))
-                if progress is not None:
-                    progress(len(history))
-                return expected_crossings(r.log_pf, r.grad_gains * scale)
-            r = model.laplace_gradient(g, state)
-            if r.design_point.stable:           # warm starts for the next gains
-                state.update(r.searched)
-            history.append((start, r.log_pf, g.copy()))
-            if progress is not None:
-                progress(len(history))
-            return expected_crossings(r.log_pf, r.grad_gains * scale)
-
-        return minimize(objective, x0, jac=True, method="BFGS",
-                        options={"gtol": gtol, "maxiter": iters, "hess_inv0": hess_inv})
-
-    judged: dict = {}
-
-    def fresh(x):
-        """Gains, P(F|Θ) and whether they are stable, at x with the design point searched
-        afresh: warm-started searches can follow a local maximum that is no longer the
-        highest and report too small a P. Each x is judged once."""
-        key = np.asarray(x, dtype=float).tobytes()
-        if key not in judged:
-            g = x * scale
-            if draws is not None:
-                r = average(model.cond, g, draws)
-                ok = np.isfinite(r.log_pf) and r.pf < 1.0
-            else:
-                r = model.laplace(g)
-                ok = r.design_point.stable
-            judged[key] = (g, r, ok and model.cond.evaluate(theta0, g).stable)
-        return judged[key]
-
-    def cold(x) -> float:
-        return expected_crossings(fresh(x)[1].log_pf, np.zeros(1))[0]
-
-    # a few BFGS iterations from every start, then the best two (judged afresh) to
-    # convergence, each restarted without warm starts while its value proves too
-    # optimistic; the better of the two wins (the gain landscape can have several basins,
-    # and three iterations do not always tell which start reaches the deepest)
-    runs = []
+        x0s.append(search.stable_start(rng.normal(0.0, 0.5, layout.n_free)))
+    screened = []
     for start, x0 in enumerate(x0s):
         state: dict = {}
-        res = run(start, x0, state, screen_iterations if len(x0s) > 1 else maxiter)
-        runs.append((cold(res.x) if len(x0s) > 1 else res.fun, res, state, start))
+        res = search.run(start, x0, state, screen_iterations if len(x0s) > 1 else maxiter)
+        screened.append((search.cold(res.x) if len(x0s) > 1 else res.fun, res, state, start))
     finished = []
-    for _, res, state, start in sorted(runs, key=lambda r: r[0])[:2]:
+    for _, res, state, start in sorted(screened, key=lambda r: r[0])[:2]:
         if len(x0s) > 1 and not res.success:
-            res = run(start, res.x, state, maxiter, _curvature(res))
-        value = cold(res.x)
+            res = search.run(start, res.x, state, maxiter, _curvature(res))
+        value = search.cold(res.x)
         for _ in range(2):
             if draws is not None or value <= res.fun + 1e-3:
                 break
-            res = run(start, res.x, {}, maxiter)
-            value = cold(res.x)
+            res = search.run(start, res.x, {}, maxiter)
+            value = search.cold(res.x)
         finished.append((value, res))
-    res = min(finished, key=lambda r: r[0])[1]
-    gains, final, ok = fresh(res.x)       # the reported value needs no history
-    if not ok:        # a given initial guess, stable at θ0, may be unstable elsewhere
-        gains, final, ok = fresh(run(len(x0s), np.zeros(layout.n_free), {}, maxiter).x)
-    if not ok:
+    best = search.fresh(min(finished, key=lambda r: r[0])[1].x)   # needs no history
+    if not best.stable:   # a given initial guess, stable at θ0, may be unstable elsewhere
+        best = search.fresh(search.run(len(x0s), np.zeros(layout.n_free), {}, maxiter).x)
+    if not best.stable:
         raise RuntimeError("the optimiser ended on unstable gains; this is a bug")
-    return Design(problem, controller, layout, gains, final, time.perf_counter() - t0,
-                  history, len(x0s))
+    return Design(problem, config.with_gains(best.gains), best.robust,
+                  time.perf_counter() - t0, search.history, len(x0s))

@@ -2,9 +2,13 @@
 (:mod:`.build`). The C sources live in the project's ``fmus/`` folder, shipped inside the
 package as ``rbrc_cosim.fmu_sources``."""
 
-from rbrc_cosim.fmu.build import BuildError, build_fmu, build_all
-from rbrc_cosim.fmu.specs import (FmuSpec, hydraulic_actuator_spec, linear_state_space_spec,
-                    shear_building_spec)
+from rbrc_cosim.fmu.build import BuildError, build_all, build_fmu
+from rbrc_cosim.fmu.specs import (
+                    FmuSpec,
+                    hydraulic_actuator_spec,
+                    linear_state_space_spec,
+                    shear_building_spec,
+)
 
 __all__ = ["BuildError", "build_fmu", "build_all", "FmuSpec", "hydraulic_actuator_spec",
            "linear_state_space_spec", "shear_building_spec"]

@@ -17,9 +17,9 @@ from importlib import resources
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from rbrc_cosim.io.atomic import atomic_path
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.fmu.specs import FmuSpec
+from rbrc_cosim.io.atomic import atomic_path
 
 CFLAGS = ["-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden"]
 CORE = "lti_fmu.c"
@@ -183,7 +183,11 @@ def _sha256(path: str, size: int, mtime_ns: int) -> str:
 
 def build_all(n_storeys: tuple[int, ...] = (4,), out_dir=None) -> list[Path]:
     """Every FMU the built-in problems use."""
-    from rbrc_cosim.fmu.specs import hydraulic_actuator_spec, linear_state_space_spec, shear_building_spec
+    from rbrc_cosim.fmu.specs import (
+        hydraulic_actuator_spec,
+        linear_state_space_spec,
+        shear_building_spec,
+    )
     specs = [hydraulic_actuator_spec(), linear_state_space_spec(1, 1, 1)]
     for n in n_storeys:
         specs += [shear_building_spec(n, True), shear_building_spec(n, False)]

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from rbrc_cosim.io.atomic import atomic_path
 from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.io.atomic import atomic_path
 
 COLORS = {"uncontrolled": [160, 160, 160], "passive": [80, 140, 220], "controlled": [220, 60, 40]}
 

@@ -20,10 +20,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.model.problem import HydraulicActuator, KanaiTajimi, Matrices, Problem, ShearBuilding
-
-G = 9.80665  # standard gravity (m/s²)
+from rbrc_cosim.model.kinds import QUANTITY_KINDS, Rows, measured_state
+from rbrc_cosim.model.parameters import ParameterValues, resolve
+from rbrc_cosim.model.problem import (
+    HydraulicActuator,
+    KanaiTajimi,
+    Matrices,
+    Problem,
+    ShearBuilding,
+)
+from rbrc_cosim.model.stages import FilterStage, sensor_filter
+from rbrc_cosim.model.units import G
 
 
 @dataclass
@@ -47,24 +54,6 @@ class Plant:
         return self.A.shape[-1]
 
 
-def resolve(value, theta: dict):
-    """A number, or the value of the named parameter in θ."""
-    return theta[value] if isinstance(value, str) else value
-
-
-def parameter_values(problem: Problem, which: str = "nominal") -> dict[str, float]:
-    """Every parameter at its nominal or actual value."""
-    if which not in ("nominal", "actual"):
-        raise ProblemError(f"--theta must be 'nominal' or 'actual', got '{which}'")
-    out = {}
-    for name, p in problem.parameters.items():
-        v = p.actual if which == "actual" else p.nominal
-        if v is None:
-            raise ProblemError(f"parameter '{name}' has no `actual` value in this problem")
-        out[name] = v
-    return out
-
-
 def shear_building_mck(masses, k_per_m, c_per_m):
     """M, C, K of a shear building: storey i (stiffness k_i = (k/M)_i M_i) joins floor i-1
     and floor i; floor 0 is the ground."""
@@ -85,13 +74,13 @@ def shear_building_mck(masses, k_per_m, c_per_m):
     return M, C, K
 
 
-def structure_mck(problem: Problem, theta: dict, with_amd: bool = True):
+def structure_mck(problem: Problem, values: ParameterValues, with_amd: bool = True):
     """M, C, K and the control-force distribution T_c (eq. 1), AMD included if asked."""
     st = problem.structure
     if isinstance(st, ShearBuilding):
         M, C, K = shear_building_mck(st.floor_mass,
-                                     [resolve(v, theta) for v in st.stiffness_per_mass],
-                                     [resolve(v, theta) for v in st.damping_per_mass])
+                                     [resolve(v, values) for v in st.stiffness_per_mass],
+                                     [resolve(v, values) for v in st.damping_per_mass])
     else:
         assert isinstance(st, Matrices)
         M, C, K = (np.array(getattr(st, k), dtype=float) for k in ("M", "C", "K"))
@@ -99,9 +88,9 @@ def structure_mck(problem: Problem, theta: dict, with_amd: bool = True):
     if not (with_amd and problem.amd is not None):
         return M, C, K, np.zeros((n, 0))
     amd = problem.amd
-    ms = resolve(amd.mass_ratio, theta) * np.real(np.trace(M))
-    ks = resolve(amd.stiffness_per_mass, theta) * ms
-    cs = resolve(amd.damping_per_mass, theta) * ms
+    ms = resolve(amd.mass_ratio, values) * np.real(np.trace(M))
+    ks = resolve(amd.stiffness_per_mass, values) * ms
+    cs = resolve(amd.damping_per_mass, values) * ms
     dtype = np.result_type(M, C, K, np.asarray(ms), np.asarray(ks), np.asarray(cs))
     Ma, Ca, Ka = (np.zeros((n + 1, n + 1), dtype) for _ in range(3))
     Ma[:n, :n], Ca[:n, :n], Ka[:n, :n] = M, C, K
@@ -116,10 +105,10 @@ def structure_mck(problem: Problem, theta: dict, with_amd: bool = True):
     return Ma, Ca, Ka, Tc
 
 
-def amd_mass(problem: Problem, theta: dict):
+def amd_mass(problem: Problem, values: ParameterValues):
     st = problem.structure
     total = sum(st.floor_mass) if isinstance(st, ShearBuilding) else float(np.trace(st.M))
-    return resolve(problem.amd.mass_ratio, theta) * total
+    return resolve(problem.amd.mass_ratio, values) * total
 
 
 def kanai_tajimi_S0(omega_g, zeta_g):
@@ -127,16 +116,16 @@ def kanai_tajimi_S0(omega_g, zeta_g):
     return 0.03 * zeta_g / (math.pi * omega_g * (4 * zeta_g**2 + 1)) * G**2
 
 
-def excitation_filter(problem: Problem, theta: dict):
+def excitation_filter(problem: Problem, values: ParameterValues):
     """Eq. (2): A_wf, B_wf, C_wf, and the direct term D_wf for white noise (f = D_wf w)."""
     ex = problem.excitation
     if ex.kind == "white-noise":
-        S0 = resolve(ex.S0, theta)
+        S0 = resolve(ex.S0, values)
         return (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
                 np.sqrt(S0) * np.ones((1, 1)))
     assert isinstance(ex, KanaiTajimi)
-    wg, zg = resolve(ex.omega_g, theta), resolve(ex.zeta_g, theta)
-    S0 = kanai_tajimi_S0(wg, zg) if ex.S0 == "eq31" else resolve(ex.S0, theta)
+    wg, zg = resolve(ex.omega_g, values), resolve(ex.zeta_g, values)
+    S0 = kanai_tajimi_S0(wg, zg) if ex.S0 == "eq31" else resolve(ex.S0, values)
     # x_f'' + 2ζω x_f' + ω² x_f = √S0 w ;  ẍ_g = -(2ζω x_f' + ω² x_f)  gives eq. (30)
     dtype = np.result_type(np.asarray(wg), np.asarray(zg), float)
     A = np.array([[0, 1], [-wg**2, -2 * zg * wg]], dtype=dtype)
@@ -145,17 +134,17 @@ def excitation_filter(problem: Problem, theta: dict):
     return A, B, C, np.zeros((1, 1))
 
 
-def build_plant(problem: Problem, theta: dict, with_amd: bool = True,
+def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True,
                 sensors=None) -> Plant:
-    """Assemble eq. (8)-(9) for parameter values θ (a dict over all parameter names).
+    """Assemble eq. (8)-(9) at the parameter values (every parameter by name).
 
     ``sensors``: the sensors to include (default all); a controller's design model needs
     only its own, and leaving the others' filter states out changes no response statistic.
     """
-    M, C, K, Tc = structure_mck(problem, theta, with_amd)
+    M, C, K, Tc = structure_mck(problem, values, with_amd)
     nd = M.shape[0]
     has_amd = Tc.shape[1] == 1
-    Awf, Bwf, Cwf, Dwf = excitation_filter(problem, theta)
+    Awf, Bwf, Cwf, Dwf = excitation_filter(problem, values)
     nwf = Awf.shape[0]
     Minv = np.linalg.inv(M)
     ones = np.ones((nd, 1))
@@ -164,7 +153,7 @@ def build_plant(problem: Problem, theta: dict, with_amd: bool = True,
     filtered = [s for s in problem.sensors if s.cutoff is not None and keep(s)]
     nyf = int(hydraulic) + 2 * len(filtered)
     n = nwf + 2 * nd + nyf
-    cut = [np.asarray(resolve(s.cutoff, theta)) for s in filtered]
+    cut = [np.asarray(resolve(s.cutoff, values)) for s in filtered]
     dtype = np.result_type(M, C, K, Awf, Bwf, Cwf, Dwf, float, *cut)
     A = np.zeros((n, n), dtype)
     B = np.zeros((n, 1), dtype)
@@ -184,9 +173,9 @@ def build_plant(problem: Problem, theta: dict, with_amd: bool = True,
     if has_amd:
         if hydraulic:
             act = problem.actuator
-            beta, V = resolve(act.bulk_modulus, theta), resolve(act.volume, theta)
-            ka, kq, area = (resolve(act.k_a, theta), resolve(act.k_q, theta),
-                            resolve(act.area, theta))
+            beta, V = resolve(act.bulk_modulus, values), resolve(act.volume, values)
+            ka, kq, area = (resolve(act.k_a, values), resolve(act.k_q, values),
+                            resolve(act.area, values))
             Af, Bf, Bfu = -2 * beta * ka / V, -2 * beta * area**2 / V, 2 * beta * area * kq / V
             A[if0, if0] = Af
             A[if0, iv + nd - 1] += Bf      # ẋ_a = ẋ_AMD - ẋ_roof
@@ -210,63 +199,37 @@ def build_plant(problem: Problem, theta: dict, with_amd: bool = True,
             D = D + (Minv @ Tc)[dof, 0] * fc_D
         return P, D
 
-    def dof_row(offset, dof):
-        P = np.zeros((1, n), dtype)
-        P[0, offset + dof] = 1.0
-        return P, np.zeros((1, 1), dtype)
-
-    # sensors (eq. 4 for the filtered ones: H_i(s) = ω0² / (s² + √2 ω0 s + ω0²))
+    rows = Rows(n, nd, ix, iv, dtype, abs_accel, fc_P, fc_D,
+                amd_mass(problem, values) if has_amd else None)
+    # sensors (eq. 4 for the filtered ones: H_i or H_d, a FilterStage on the reading)
     k = if0 + int(hydraulic)
     for s in problem.sensors:
         dof = s.floor - 1
         if dof >= nd or not keep(s):
             continue  # not asked for, or the AMD's sensor on a structure built without it
-        if s.kind == "displacement":
-            P, D = dof_row(ix, dof)
-        elif s.kind == "velocity":
-            P, D = dof_row(iv, dof)
-        else:
-            P, D = abs_accel(dof)
+        P, D = rows.state(measured_state(s), dof)
         if s.cutoff is not None:
-            w0 = resolve(s.cutoff, theta)
-            if s.filter == "differentiator":     # H_d on the velocity: ≈ relative acceleration
-                P, D = dof_row(iv, dof)
-            A[k, k + 1] = 1.0
-            A[k + 1, k] = -w0**2
-            A[k + 1, k + 1] = -math.sqrt(2) * w0
-            A[k + 1] += w0**2 * P[0]
-            Bc[k + 1, 0] += w0**2 * D[0, 0]
-            P = np.zeros((1, n), dtype=np.result_type(dtype, np.asarray(w0)))
-            if s.filter == "differentiator":
-                P[0, k + 1] = 1.0                  # y = x₂ = s x₁: the numerator ω0² s
-            else:
-                P[0, k] = 1.0
-            D = np.zeros((1, 1), dtype)
+            P, D = append_stage(A, Bc, P, D, k, sensor_filter(s, resolve(s.cutoff, values)))
             k += 2
         plant.rows[s.name] = (P, D)
-
-    ms = amd_mass(problem, theta) if has_amd else None
     for q in problem.quantities:
-        if q.kind == "drift":
-            i = q.storey - 1
-            P = np.zeros((1, n), dtype)
-            P[0, ix + i] = 1.0
-            if i > 0:
-                P[0, ix + i - 1] = -1.0
-            plant.rows[q.name] = (P, np.zeros((1, 1), dtype))
-        elif q.kind == "floor-acceleration":
-            plant.rows[q.name] = abs_accel(q.storey - 1)
-        elif not has_amd:
-            continue
-        elif q.kind == "stroke":
-            P = np.zeros((1, n), dtype)
-            P[0, ix + nd - 1], P[0, ix + nd - 2] = 1.0, -1.0
-            plant.rows[q.name] = (P, np.zeros((1, 1), dtype))
-        elif q.kind == "force-per-actuator-mass":
-            plant.rows[q.name] = (fc_P / ms, fc_D / ms)
-        elif q.kind == "actuator-acceleration":
-            plant.rows[q.name] = abs_accel(nd - 1)
+        kind = QUANTITY_KINDS[q.kind]
+        if has_amd or not kind.needs_amd:
+            plant.rows[q.name] = kind.row(rows, q)
     return plant
+
+
+def append_stage(A: np.ndarray, Bc: np.ndarray, P: np.ndarray, D: np.ndarray, k: int,
+                 stage: FilterStage) -> tuple[np.ndarray, np.ndarray]:
+    """Put ``stage`` on the reading P v + D u, its two states at k, k+1 of A (in place):
+    returns the filtered reading's row."""
+    As, bs, cs = stage.matrices()
+    A[k:k + 2, k:k + 2] = As
+    A[k:k + 2] += np.outer(bs, P[0])              # the stage's input: P v + D u
+    Bc[k:k + 2, 0] += bs * D[0, 0]
+    P = np.zeros((1, A.shape[-1]), dtype=np.result_type(A.dtype, As.dtype))
+    P[0, k:k + 2] = cs
+    return P, np.zeros((1, 1), D.dtype)
 
 
 def modal_properties(M, C, K):

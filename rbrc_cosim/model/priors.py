@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
-from rbrc_cosim.model.problem import Problem, Prior
+from rbrc_cosim.model.problem import Prior, Problem
 
 
 @dataclass(frozen=True)

@@ -17,10 +17,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import (BaseModel, ConfigDict, Field, ValidationError, field_validator,
-                      model_validator)
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.errors import ParameterError, ProblemError
+from rbrc_cosim.model.kinds import QUANTITY_KINDS, SENSOR_KINDS
 
 Value = Union[float, str]  # a number, or the name of a parameter
 
@@ -138,6 +138,10 @@ class Matrices(_Strict):
     C: list[list[float]]
     K: list[list[float]]
 
+    @property
+    def storeys(self) -> int:
+        return len(self.M)
+
     @model_validator(mode="after")
     def _square(self):
         n = len(self.M)
@@ -148,10 +152,6 @@ class Matrices(_Strict):
             if any(not math.isfinite(x) for r in rows for x in r):
                 raise ValueError(f"`{k}` has a non-finite entry")
         return self
-
-    @property
-    def storeys(self) -> int:
-        return len(self.M)
 
 
 class AMD(_Strict):
@@ -192,7 +192,7 @@ class KanaiTajimi(_Strict):
 
 class Sensor(_Strict):
     name: str
-    kind: Literal["displacement", "velocity", "acceleration"]
+    kind: Literal[tuple(SENSOR_KINDS)]
     floor: int = Field(ge=1, description="1..N, or N+1 for the AMD")
     noise_std: float = Field(ge=0.0)
     cutoff: Value | None = Field(None, description="filter ω0 (rad/s), or a parameter name")
@@ -211,8 +211,7 @@ class Sensor(_Strict):
 
 class Quantity(_Strict):
     name: str
-    kind: Literal["drift", "stroke", "force-per-actuator-mass", "actuator-acceleration",
-                  "floor-acceleration"]
+    kind: Literal[tuple(QUANTITY_KINDS)]   # the registry in :mod:`rbrc_cosim.model.kinds`
     storey: int | None = Field(None, ge=1)
     threshold: float
 
@@ -222,7 +221,10 @@ class Quantity(_Strict):
         return _finite_positive("threshold", v)
 
 
-class Controller(_Strict):
+class ControllerConfig(_Strict):
+    """A controller configuration as the problem file names it: which sensors, which lags
+    p have free G_p (eq. 12), and the paper's gains if it gives them."""
+
     sensors: list[str]
     lags: list[int]
     paper_gains: list[float] | None = None
@@ -286,7 +288,7 @@ class Problem(_Strict):
     parameters: dict[str, Parameter] = {}
     sensors: list[Sensor] = []
     quantities: list[Quantity] = Field(min_length=1)
-    controllers: dict[str, Controller] = {}
+    controllers: dict[str, ControllerConfig] = {}
     cosim: Cosim = Cosim()
     benchmark: Benchmark | None = None
     paper: dict = {}
@@ -322,10 +324,10 @@ class Problem(_Strict):
             if s.floor > top:
                 raise ValueError(f"sensor '{s.name}': floor {s.floor} does not exist (1..{top})")
         for q in self.quantities:
-            if q.kind in ("drift", "floor-acceleration") and (q.storey is None or q.storey > n):
+            kind = QUANTITY_KINDS[q.kind]
+            if kind.needs_storey and (q.storey is None or q.storey > n):
                 raise ValueError(f"quantity '{q.name}': `storey` must be 1..{n}, got {q.storey}")
-            if q.kind in ("stroke", "force-per-actuator-mass", "actuator-acceleration") \
-                    and self.amd is None:
+            if kind.needs_amd and self.amd is None:
                 raise ValueError(f"quantity '{q.name}' ({q.kind}) needs an [amd]")
         for cname, c in self.controllers.items():
             for s in c.sensors:
@@ -353,7 +355,7 @@ class Problem(_Strict):
         """Names of the parameters with a prior, in file order: the θ of eq. (25)."""
         return [k for k, p in self.parameters.items() if p.prior is not None]
 
-    def controller(self, name: str) -> Controller:
+    def controller_config(self, name: str) -> ControllerConfig:
         if name not in self.controllers:
             raise ProblemError(f"unknown controller '{name}'; this problem defines: "
                                f"{', '.join(self.controllers) or 'none'}")
@@ -371,7 +373,7 @@ class Problem(_Strict):
         """The design parameters that ``controller``'s design model depends on: those
         referenced outside the sensors, or by a sensor the controller reads (C1 of
         Example 2 reads unfiltered accelerations, so the filter's ω_c is not among its)."""
-        used = set(self.controller(controller).sensors)
+        used = set(self.controller_config(controller).sensors)
 
         def read(path: str) -> bool:
             if not path.startswith("sensors["):
@@ -398,7 +400,8 @@ class Problem(_Strict):
         if noise_std is None:
             return self
         if not math.isfinite(noise_std) or noise_std < 0:
-            raise ProblemError(f"--noise-std must be a finite number ≥ 0, got {noise_std}")
+            raise ParameterError("noise_std", f"the measurement-noise standard deviation must "
+                                 f"be a finite number ≥ 0, got {noise_std}")
         sensors = [s.model_copy(update={"noise_std": noise_std}) for s in self.sensors]
         return self.model_copy(update={"sensors": sensors})
 

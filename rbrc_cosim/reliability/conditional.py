@@ -23,16 +23,37 @@ step (exact to rounding; the assembly, including the matrix exponential, is anal
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
-from rbrc_cosim.reliability.discrete import ClosedLoop, Layout, close_loop, zoh, zoh_complex_step
-from rbrc_cosim.model.plant import Plant, build_plant, parameter_values
+from rbrc_cosim.model.parameters import (
+    ParameterValues,
+    Theta,
+    parameter_values,
+    uncertain_vector,
+    with_theta,
+)
+from rbrc_cosim.model.plant import Plant, build_plant
 from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.reliability.discrete import ClosedLoop, Layout, close_loop, zoh, zoh_complex_step
 from rbrc_cosim.reliability.response import LyapunovPair, Moments, moment_weights, moments
 
 _H = 1e-30  # complex step
+
+
+class Gradient(enum.Flag):
+    """Which gradients of ln P(F|θ) an evaluation also computes."""
+
+    NONE = 0
+    GAINS = enum.auto()
+    THETA = enum.auto()
+    BOTH = GAINS | THETA
+
+
+GainMethod = Literal["analytic", "complex"]
 _CHUNK = 256  # rows assembled together by evaluate_many
 
 
@@ -82,6 +103,22 @@ def log_pf_from_moments(m: Moments, thresholds: np.ndarray, T: float,
 
 
 @dataclass
+class Adjoint:
+    """What a gradient needs of one solved closed loop: Σ_u (eq. 20), the adjoint Λ of
+    Λ = ΦᵀΛΦ + W, 2ΛΦΣ_u, and ∂ln P/∂σ², ∂ln P/∂σ̇² of every quantity."""
+
+    Sigma: np.ndarray
+    Lam: np.ndarray
+    LPS: np.ndarray
+    d_var: np.ndarray
+    d_rate: np.ndarray
+
+    def along(self, dPhi, dQ, dvar, drate):
+        """d ln P along a perturbation of the closed loop (:func:`_perturbation`)."""
+        return _directional(self.Lam, self.LPS, self.d_var, self.d_rate, dPhi, dQ, dvar, drate)
+
+
+@dataclass
 class Evaluation:
     """P(F|θ) for one θ and one set of gains."""
 
@@ -121,17 +158,15 @@ class ConditionalModel:
         self._affine = _affine_plant(problem, self.fixed, self.names, self.nominal_theta(),
                                      self.sensors)
 
-    def theta_dict(self, theta) -> dict:
-        d = dict(self.fixed)
-        d.update(zip(self.names, theta))
-        return d
+    def values_at(self, theta: Theta) -> ParameterValues:
+        """Every parameter's value: the known ones nominal, the uncertain ones θ."""
+        return with_theta(self.problem, self.fixed, theta)
 
-    def nominal_theta(self) -> np.ndarray:
-        return np.array([self.problem.parameters[n].nominal for n in self.names])
+    def nominal_theta(self) -> Theta:
+        return uncertain_vector(self.problem, parameter_values(self.problem, "nominal"))
 
-    def actual_theta(self) -> np.ndarray:
-        d = parameter_values(self.problem, "actual")
-        return np.array([d[n] for n in self.names])
+    def actual_theta(self) -> Theta:
+        return uncertain_vector(self.problem, parameter_values(self.problem, "actual"))
 
     def plant(self, theta) -> Plant:
         """Eq. (8) at θ: by the affine expansion when the model is affine in θ (checked at
@@ -140,9 +175,9 @@ class ConditionalModel:
             return self._affine(theta)
         theta = np.asarray(theta)
         if theta.ndim == 1:
-            return build_plant(self.problem, self.theta_dict(theta), sensors=self.sensors)
+            return build_plant(self.problem, self.values_at(theta), sensors=self.sensors)
         batch = theta.shape[:-1]
-        plants = [build_plant(self.problem, self.theta_dict(t), sensors=self.sensors)
+        plants = [build_plant(self.problem, self.values_at(t), sensors=self.sensors)
                   for t in theta.reshape(-1, theta.shape[-1])]
         p0 = plants[0]
 
@@ -167,11 +202,11 @@ class ConditionalModel:
         plant, disc = self._discrete(theta)
         return close_loop(self.problem, plant, disc, self.layout, gains, self.quantities)
 
-    def evaluate(self, theta, gains, gradient: str = "none",
-                 gain_method: str = "analytic",
+    def evaluate(self, theta, gains, gradient: Gradient = Gradient.NONE,
+                 gain_method: GainMethod = "analytic",
                  share: tuple[int, ...] | None = None) -> Evaluation:
-        """P(F|θ, G); ``gradient`` is 'none', 'gains', 'theta' or 'both'. The gain gradient
-        is analytic (``gain_method='analytic'``) or by the complex step ('complex').
+        """P(F|θ, G), and the ``gradient`` asked for. The gain gradient is analytic
+        (``gain_method='analytic'``) or by the complex step ('complex').
         With ``share`` = S (quantity indices), ``log_pf`` and the gradients are those of
         the group's share P_S(F|θ) (see the module's docstring)."""
         cl = self.closed_loop(theta, gains)
@@ -179,23 +214,23 @@ class ConditionalModel:
         if adj is None:
             return ev
         gains = np.asarray(gains, dtype=float)
-        if gradient in ("gains", "both") and gain_method == "analytic":
-            ev.grad_gains = _gain_gradient(self.layout, cl, *adj)
-        elif gradient in ("gains", "both"):
+        if Gradient.GAINS in gradient and gain_method == "analytic":
+            ev.grad_gains = _gain_gradient(self.layout, cl, adj)
+        elif Gradient.GAINS in gradient:
             plant, disc = self._discrete(theta)
             g = np.zeros(self.layout.n_free)
             for j in range(self.layout.n_free):
                 gc = gains.astype(complex)
                 gc[j] += 1j * _H
-                g[j] = float(_directional(*adj[1:], *_perturbation(adj[0], close_loop(
+                g[j] = float(adj.along(*_perturbation(adj.Sigma, close_loop(
                     self.problem, plant, disc, self.layout, gc, self.quantities))))
             ev.grad_gains = g
-        if gradient in ("theta", "both"):
-            ev.grad_theta = _directional(*adj[1:], *_perturbation(
-                adj[0], self._theta_directions(theta, gains)))
+        if Gradient.THETA in gradient:
+            ev.grad_theta = adj.along(*_perturbation(adj.Sigma,
+                                                     self._theta_directions(theta, gains)))
         return ev
 
-    def evaluate_many(self, thetas, gains, gradient: str = "none",
+    def evaluate_many(self, thetas, gains, gradient: Gradient = Gradient.NONE,
                       share: tuple[int, ...] | None = None) -> list[Evaluation]:
         """:meth:`evaluate` (analytic gain gradient) at each row of ``thetas``, the same
         numbers: the plants, their ZOH and the closed loops (and the complex-step loops
@@ -212,36 +247,37 @@ class ConditionalModel:
         rows = [cl.row(r) for r in range(len(thetas))]
         solved = [self._solve(cl_r, gradient, share) for cl_r in rows]
         live = [r for r, (_, adj) in enumerate(solved) if adj is not None]
-        if gradient in ("theta", "both") and live:
+        if Gradient.THETA in gradient and live:
             cl_theta = self._theta_directions(thetas[live], gains)
         for i, r in enumerate(live):
             ev, adj = solved[r]
-            if gradient in ("gains", "both"):
-                ev.grad_gains = _gain_gradient(self.layout, rows[r], *adj)
-            if gradient in ("theta", "both"):
-                ev.grad_theta = _directional(*adj[1:], *_perturbation(adj[0], cl_theta.row(i)))
+            if Gradient.GAINS in gradient:
+                ev.grad_gains = _gain_gradient(self.layout, rows[r], adj)
+            if Gradient.THETA in gradient:
+                ev.grad_theta = adj.along(*_perturbation(adj.Sigma, cl_theta.row(i)))
         return [ev for ev, _ in solved]
 
-    def _solve(self, cl: ClosedLoop, gradient: str, share):
+    def _solve(self, cl: ClosedLoop, gradient: Gradient,
+               share) -> tuple[Evaluation, Adjoint | None]:
         """The stationary response of one closed loop and log P (eqs. 20-24); for a
-        gradient also the adjoint: (Σ_u, Λ, 2ΛΦΣ_u, ∂log P/∂σ², ∂log P/∂σ̇²), else None."""
+        gradient also the :class:`Adjoint`, else None."""
         solver, rho = LyapunovPair.if_stable(cl.Phi)
         nq = len(self.quantities)
         if solver is None:     # no stationary response: P(F) = 1, flat in every direction
             inf = np.full(nq, np.inf)
             return Evaluation(False, rho, 0.0, inf, inf, inf,
-                              np.zeros(len(self.names)) if gradient in ("theta", "both") else None,
-                              np.zeros(self.layout.n_free) if gradient in ("gains", "both")
+                              np.zeros(len(self.names)) if Gradient.THETA in gradient else None,
+                              np.zeros(self.layout.n_free) if Gradient.GAINS in gradient
                               else None), None
         Sigma = solver.forward(cl.Q)
         m = moments(Sigma, cl)
         logp, d_var, d_rate, log_nu = log_pf_from_moments(m, self.thresholds, self.T, share)
         ev = Evaluation(True, rho, float(logp), np.sqrt(np.maximum(m.var, 0)),
                         np.sqrt(np.maximum(m.var_rate, 0)), log_nu)
-        if gradient == "none" or not np.isfinite(logp):
+        if not gradient or not np.isfinite(logp):
             return ev, None
         Lam = solver.adjoint(moment_weights(cl, d_var, d_rate))
-        return ev, (Sigma, Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate)
+        return ev, Adjoint(Sigma, Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate)
 
     def _theta_directions(self, theta, gains) -> ClosedLoop:
         """The closed loop at θ + i h e_j for every parameter j (batched, one per row; for
@@ -290,9 +326,10 @@ def _directional(Lam, LPS, d_var, d_rate, dPhi, dQ, dvar, drate):
             + dvar @ d_var + drate @ d_rate)
 
 
-def _gain_gradient(layout: Layout, cl: ClosedLoop, Sigma, Lam, LPS, d_var, d_rate):
+def _gain_gradient(layout: Layout, cl: ClosedLoop, adj: Adjoint):
     """d ln P / dg_j for all free gains at once, by differentiating eqs. (15)-(21) by hand:
     Φ, B̄_u and the quantity rows are affine in the gains (u = K_U U + K_n n)."""
+    Sigma, Lam, LPS, d_var, d_rate = adj.Sigma, adj.Lam, adj.LPS, adj.d_var, adj.d_rate
     n = cl.L0.shape[1]
     dKU, dKn = layout.gain_directions(cl.L0, n)
     Bce, Bn, Sn, a, b, D = cl.Bce, cl.Bn, cl.Sn, cl.a, cl.b, cl.D
@@ -317,8 +354,8 @@ def _gain_gradient(layout: Layout, cl: ClosedLoop, Sigma, Lam, LPS, d_var, d_rat
     return t_phi + t_q + d_var @ ds + d_rate @ dr
 
 
-def _affine_plant(problem: Problem, fixed: dict, names: list[str], theta0: np.ndarray,
-                  sensors=None):
+def _affine_plant(problem: Problem, fixed: ParameterValues, names: list[str],
+                  theta0: Theta, sensors=None):
     """If eq. (8) is affine in θ (A = A_0 + Σ θ_j A_j, likewise B, B_c and the output rows),
     a function evaluating it cheaply; else None. Affinity is checked numerically."""
     def build(theta):

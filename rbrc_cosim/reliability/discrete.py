@@ -16,7 +16,7 @@ from scipy.linalg import expm
 
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.plant import Plant
-from rbrc_cosim.model.problem import Controller, Problem
+from rbrc_cosim.model.problem import Problem
 
 
 @dataclass
@@ -29,25 +29,39 @@ class Discrete:
     dt: float
 
 
-def _block(plant: Plant, dt: float) -> np.ndarray:
-    n, nw, nu = plant.n, plant.B.shape[-1], plant.Bc.shape[-1]
-    m = n + nw + nu
-    blk = np.zeros(plant.A.shape[:-2] + (m, m),
-                   dtype=np.result_type(plant.A, plant.B, plant.Bc))
-    blk[..., :n, :n] = plant.A
-    blk[..., :n, n:n + nw] = plant.B
-    blk[..., :n, n + nw:] = plant.Bc
+def _block(A: np.ndarray, Bs: tuple[np.ndarray, ...], dt: float) -> np.ndarray:
+    """[[A, B_1, B_2, …], [0, 0, 0, …]]Δt, batched over leading axes."""
+    n = A.shape[-1]
+    m = n + sum(B.shape[-1] for B in Bs)
+    blk = np.zeros(A.shape[:-2] + (m, m), dtype=np.result_type(A, *Bs))
+    blk[..., :n, :n] = A
+    k = n
+    for B in Bs:
+        blk[..., :n, k:k + B.shape[-1]] = B
+        k += B.shape[-1]
     return blk * dt
 
 
-def _split(E: np.ndarray, plant: Plant, dt: float) -> Discrete:
-    n, nw = plant.n, plant.B.shape[-1]
-    return Discrete(E[..., :n, :n], E[..., :n, n:n + nw], E[..., :n, n + nw:], dt)
+def _split(E: np.ndarray, n: int, widths: list[int]) -> tuple[np.ndarray, list[np.ndarray]]:
+    bounds = np.cumsum([n] + widths)
+    return E[..., :n, :n], [E[..., :n, a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def hold(A: np.ndarray, Bs: tuple[np.ndarray, ...], dt: float):
+    """The exact discretisation of ẋ = A x + Σ B_i u_i with every u_i held over Δt
+    (eq. 10): (e^{AΔt}, [Γ_1, Γ_2, …]), Γ_i = ∫₀^Δt e^{As} ds B_i, from one exponential of
+    the block matrix (no A⁻¹, so a singular A is no problem)."""
+    return _split(expm(_block(A, Bs, dt)), A.shape[-1], [B.shape[-1] for B in Bs])
+
+
+def _plant_discrete(E: np.ndarray, plant: Plant, dt: float) -> Discrete:
+    Ad, (Bd, Bcd) = _split(E, plant.n, [plant.B.shape[-1], plant.Bc.shape[-1]])
+    return Discrete(Ad, Bd, Bcd, dt)
 
 
 def zoh(plant: Plant, dt: float) -> Discrete:
     """Eq. (10): w and u held over each interval."""
-    return _split(expm(_block(plant, dt)), plant, dt)
+    return _plant_discrete(expm(_block(plant.A, (plant.B, plant.Bc), dt)), plant, dt)
 
 
 COND_MAX = 1e6   # eigenvector conditioning above which zoh_complex_step uses complex expm
@@ -62,7 +76,7 @@ def zoh_complex_step(plant: Plant, dt: float) -> Discrete:
     (e^λi where they meet), written e^λj expm1(λi - λj)/(λi - λj) to keep close
     eigenvalues accurate. Where V is ill-conditioned (cond₁ > COND_MAX: near-defective),
     the complex exponential is used."""
-    blk = _block(plant, dt)
+    blk = _block(plant.A, (plant.B, plant.Bc), dt)
     X, E = np.real(blk[..., 0, :, :]), np.imag(blk)
     lam, V = np.linalg.eig(X)
     try:
@@ -78,7 +92,7 @@ def zoh_complex_step(plant: Plant, dt: float) -> Discrete:
     D = np.exp(lam)[..., None, :] * phi
     Vb, Vib = V[..., None, :, :], Vi[..., None, :, :]
     L = np.real(Vb @ ((Vib @ E @ Vb) * D[..., None, :, :]) @ Vib)
-    return _split(expm(X)[..., None, :, :] + 1j * L, plant, dt)
+    return _plant_discrete(expm(X)[..., None, :, :] + 1j * L, plant, dt)
 
 
 @dataclass(frozen=True)
@@ -92,7 +106,9 @@ class Layout:
     lags: tuple[int, ...]
 
     @classmethod
-    def from_controller(cls, c: Controller) -> "Layout":
+    def of(cls, problem: Problem, name: str) -> "Layout":
+        """The layout of the problem's controller configuration ``name``."""
+        c = problem.controller_config(name)
         return cls(tuple(c.sensors), tuple(c.lags))
 
     @property
@@ -173,6 +189,28 @@ class ClosedLoop:
                                 if getattr(self, k) is not None})
 
 
+def feedback_gain(G: np.ndarray, L0: np.ndarray, dtype=None) -> np.ndarray:
+    """K_U of eq. (12) closed around U[k] = [v[k], z[k-1], …, z[k-N_p]] (eq. 14):
+    u[k] = K_U U[k] + G_0 n[k], with z[k] = L₀ v[k] + n[k]. ``G`` is (N_p + 1, 1, N_o),
+    ``L0`` (…, N_o, n) with any leading batch axes."""
+    npl, no, n = G.shape[0] - 1, G.shape[-1], L0.shape[-1]
+    KU = np.zeros(L0.shape[:-2] + (1, n + npl * no), dtype or np.result_type(G, L0))
+    KU[..., :n] = G[0] @ L0
+    for p in range(1, npl + 1):
+        KU[..., n + (p - 1) * no:n + p * no] = G[p]
+    return KU
+
+
+def shift_history(Phi: np.ndarray, L0: np.ndarray, npl: int) -> None:
+    """The rows of Φ (eq. 15) that move the measurement history on by one step: z[k] =
+    L₀ v[k] into the first slot, z[k-p] into slot p + 1 (in place; noise enters via B̄_u).
+    The history occupies rows and columns n … n + N_p N_o of Φ."""
+    no, n = L0.shape[-2], L0.shape[-1]
+    if npl:
+        Phi[..., n:n + no, :n] = L0
+        Phi[..., n + no:n + npl * no, n:n + (npl - 1) * no] = np.eye((npl - 1) * no)
+
+
 def noise_variances(problem: Problem, layout: Layout) -> np.ndarray:
     return np.array([problem.sensor(s).noise_std ** 2 for s in layout.sensors])
 
@@ -197,18 +235,12 @@ def close_loop(problem: Problem, plant: Plant, disc: Discrete, layout: Layout, g
     L0 = (np.concatenate([plant.rows[s][0] for s in layout.sensors], -2) if no
           else np.zeros(batch + (0, n)))
     dtype = np.result_type(disc.Ad, disc.Bd, disc.Bcd, G, L0)
-    # u[k] = K_U U[k] + K_n n[k]
-    KU = np.zeros(batch + (1, nU), dtype)
-    KU[..., :n] = G[0] @ L0
-    for p in range(1, npl + 1):
-        KU[..., n + (p - 1) * no:n + p * no] = G[p]
+    KU = feedback_gain(G, L0, dtype)     # u[k] = K_U U[k] + K_n n[k]
     Kn = G[0]
     Phi = np.zeros(batch + (nU, nU), dtype)
     Phi[..., :n, :n] = disc.Ad + disc.Bcd @ KU[..., :n]
     Phi[..., :n, n:] = disc.Bcd @ KU[..., n:]
-    if npl:
-        Phi[..., n:n + no, :n] = L0
-        Phi[..., n + no:, n:nU - no] = np.eye((npl - 1) * no)
+    shift_history(Phi, L0, npl)
     Bw = np.zeros(batch + (nU, disc.Bd.shape[-1]), dtype)
     Bw[..., :n, :] = disc.Bd
     Bn = np.zeros(batch + (nU, no), dtype)

@@ -41,9 +41,8 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.special import logsumexp
 
-from rbrc_cosim.reliability.conditional import ConditionalModel
 from rbrc_cosim.model.priors import PriorSet
-
+from rbrc_cosim.reliability.conditional import ConditionalModel, Gradient
 
 U_MAX = 8.0          # the design point search's box in standard coordinates
 MERGE_ERROR = 0.01   # a mode whose mass the expansion about u* would miss by more than this
@@ -105,7 +104,7 @@ class RobustModel:
     def theta(self, u) -> np.ndarray:
         return self.prior.from_standard(u)
 
-    def integrand(self, u, gains, gradient: str = "theta", modes=None):
+    def integrand(self, u, gains, gradient: Gradient = Gradient.THETA, modes=None):
         """l(u), ∇_u l and (if asked) ∇_G l, of P(F|θ) or of the share of ``modes``."""
         u = np.asarray(u, dtype=float)
         ev = self.cond.evaluate(self.theta(u), gains, gradient, share=modes)
@@ -113,7 +112,7 @@ class RobustModel:
         gu = ev.grad_theta * self.prior.dtheta_du(u) - u if ev.grad_theta is not None else None
         return l, gu, ev.grad_gains, ev
 
-    def integrand_many(self, us, gains, gradient: str = "theta", modes=None):
+    def integrand_many(self, us, gains, gradient: Gradient = Gradient.THETA, modes=None):
         """:meth:`integrand` at each row of ``us``, assembled together
         (:meth:`ConditionalModel.evaluate_many`): (l, ∇_u l, ∇_G l, evaluations), arrays
         with one row per point."""
@@ -121,13 +120,18 @@ class RobustModel:
         evs = self.cond.evaluate_many(self.theta(us), gains, gradient, modes)
         l = np.array([ev.log_pf for ev in evs]) - 0.5 * np.sum(us**2, -1)
         gu = (np.array([ev.grad_theta for ev in evs]) * self.prior.dtheta_du(us) - us
-              if gradient in ("theta", "both") else None)
-        gg = np.array([ev.grad_gains for ev in evs]) if gradient in ("gains", "both") else None
+              if Gradient.THETA in gradient else None)
+        gg = np.array([ev.grad_gains for ev in evs]) if Gradient.GAINS in gradient else None
         return l, gu, gg, evs
 
-    def design_point(self, gains, u0=None, L0=None, hessian: bool = True,
-                     modes=None) -> DesignPoint:
-        """Maximise l(u). Given a start u0 and a Hessian L0 from a nearby problem (the
+    def design_point(self, gains, u0=None, L0=None, modes=None) -> DesignPoint:
+        """The design point u* (:meth:`locate`) with L = -∇²l there."""
+        return self._point(*self._locate(gains, u0, L0, modes), gains=gains, modes=modes)
+
+    def locate(self, gains, u0=None, L0=None, modes=None) -> np.ndarray:
+        """u*: the maximum of l(u) (eq. 27), without its Hessian.
+
+        Maximise l(u). Given a start u0 and a Hessian L0 from a nearby problem (the
         previous gains of an optimiser), by Newton steps with L0 fixed; otherwise by BFGS
         with the exact gradient, then Newton steps with the finite-difference Hessian of
         the gradient (checked for symmetry and definiteness).
@@ -135,6 +139,10 @@ class RobustModel:
         A warm start can follow a local maximum that is no longer the highest (and an
         optimiser then exploits the too-small P it gives); so where the prior mean u = 0
         is higher than the point found, the search is repeated from there."""
+        return self._locate(gains, u0, L0, modes)[0]
+
+    def _locate(self, gains, u0, L0, modes) -> tuple[np.ndarray, np.ndarray | None]:
+        """u* and the finite-difference Hessian where the search computed it (else None)."""
         warm = u0 is not None
         u0 = np.zeros(self.n) if u0 is None else np.clip(np.asarray(u0, float), -U_MAX, U_MAX)
         u, H = None, None
@@ -154,15 +162,13 @@ class RobustModel:
         if u is None:
             u, H = self._search(u0, gains, modes)
         if warm:
-            l_u = self.integrand(u, gains, "none", modes)[0]
+            l_u = self.integrand(u, gains, Gradient.NONE, modes)[0]
             zero = np.zeros(self.n)
-            if self.integrand(zero, gains, "none", modes)[0] > l_u:
+            if self.integrand(zero, gains, Gradient.NONE, modes)[0] > l_u:
                 u_cold, H_cold = self._search(zero, gains, modes)
-                if self.integrand(u_cold, gains, "none", modes)[0] > l_u:
+                if self.integrand(u_cold, gains, Gradient.NONE, modes)[0] > l_u:
                     u, H = u_cold, H_cold
-        if not hessian:
-            return u
-        return self._point(u, gains, H, modes)
+        return u, H
 
     def _search(self, u0, gains, modes=None) -> tuple[np.ndarray, np.ndarray]:
 
@@ -186,10 +192,10 @@ class RobustModel:
             u = np.clip(u + step, -U_MAX, U_MAX)
         return u, H
 
-    def _point(self, u, gains, H=None, modes=None) -> DesignPoint:
+    def _point(self, u, H=None, *, gains, modes=None) -> DesignPoint:
         if H is None:
             H, _ = self.hessian(u, gains, modes=modes)
-        l, _, _, ev = self.integrand(u, gains, "none", modes)
+        l, _, _, ev = self.integrand(u, gains, Gradient.NONE, modes)
         asym = float(np.linalg.norm(H - H.T) / max(np.linalg.norm(H), 1e-300))
         L = -0.5 * (H + H.T)
         return DesignPoint(u, self.theta(u), ev.log_pf, l, L, asym, ev.stable, modes)
@@ -198,7 +204,7 @@ class RobustModel:
         """∇²_u l by central differences of the exact gradient (and ∂²l/∂u∂G if asked)."""
         h, n = self.step, self.n
         steps = h * np.eye(n)
-        kind = "both" if with_gains else "theta"
+        kind = Gradient.BOTH if with_gains else Gradient.THETA
         _, gu, gg, _ = self.integrand_many(np.concatenate([u + steps, u - steps]), gains,
                                            kind, modes)
         H = (gu[:n] - gu[n:]) / (2 * h)
@@ -215,12 +221,12 @@ class RobustModel:
             u, L = start.get(modes, (u_guess, L_guess))
             if L is None:
                 L = L_guess
-            return self.design_point(gains, u, L, hessian=False, modes=modes)
+            return self.locate(gains, u, L, modes=modes)
 
         u0 = search(None, None, None)
         H0, M0 = self.hessian(u0, gains, with_gains)
         L0 = -0.5 * (H0 + H0.T)
-        _, _, _, ev = self.integrand(u0, gains, "none")
+        _, _, _, ev = self.integrand(u0, gains, Gradient.NONE)
         definite = bool(np.all(np.linalg.eigvalsh(L0) > 0))
         found[None] = (u0, L0 if definite else None)
         live = [q for q in range(len(ev.log_nu)) if np.isfinite(ev.log_nu[q])]
@@ -278,7 +284,7 @@ class RobustModel:
         ``start``: the ``searched`` maxima of a result for nearby gains, to warm-start the
         searches."""
         groups, found = self._groups(gains, start, False)
-        r = _combine([self._point(u, gains, H, m) for m, u, H, _ in groups])
+        r = _combine([self._point(u, H, gains=gains, modes=m) for m, u, H, _ in groups])
         r.searched = found
         return r
 
@@ -309,7 +315,7 @@ class RobustModel:
     def _term_gradient(self, gains, u, modes, H=None, M=None):
         if H is None or M is None:
             H, M = self.hessian(u, gains, with_gains=True, modes=modes)
-        dp = self._point(u, gains, H, modes)
+        dp = self._point(u, H, gains=gains, modes=modes)
         if not dp.stable:
             return dp, np.zeros_like(gains)
         lam, V = np.linalg.eigh(dp.L)
@@ -318,7 +324,7 @@ class RobustModel:
                           "the asymptotic formula does not apply", RuntimeWarning)
         h, n = self.step, self.n
         pts = np.concatenate([dp.u[None], dp.u + h * V.T, dp.u - h * V.T])
-        _, gu, gg, _ = self.integrand_many(pts, gains, "both", modes)
+        _, gu, gg, _ = self.integrand_many(pts, gains, Gradient.BOTH, modes)
         # second differences along each eigenvector, weighted by 1/λ_m
         t_u = -np.sum((gu[1:n + 1] - 2 * gu[0] + gu[n + 1:]) / (h**2 * lam[:, None]), 0)
         t_g = -np.sum((gg[1:n + 1] - 2 * gg[0] + gg[n + 1:]) / (h**2 * lam[:, None]), 0)
@@ -363,7 +369,7 @@ def average_gradient(cond: ConditionalModel, gains, thetas: np.ndarray) -> Robus
     ∇ ln mean P_j = Σ_j P_j ∇ln P_j / Σ_j P_j (the draws are fixed, so it is smooth)."""
     thetas = np.atleast_2d(thetas)
     gains = np.asarray(gains, dtype=float)
-    evs = cond.evaluate_many(thetas, gains, "gains")
+    evs = cond.evaluate_many(thetas, gains, Gradient.GAINS)
     logp = np.array([e.log_pf if e.stable else 0.0 for e in evs])
     grads = np.array([e.grad_gains if e.stable else np.zeros_like(gains) for e in evs])
     top = logp.max()

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from click.testing import CliRunner
 
-from rbrc_cosim.cli.commands import cli
+from rbrc_cosim.cli import cli
 from tests.golden_cases import CASES, normalise
 
 HERE = Path(__file__).parent

@@ -1,0 +1,52 @@
+"""What ``rbrc simulate`` reports of a run record: σ and peak of every performance
+quantity per case, and, with an AMD, the stability of the evaluation model's linear loop
+with its delay and the share of steps with the command at its limit."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import xarray as xr
+
+from rbrc_cosim.analysis.loop_stability import LoopStability, command_at_limit, loop_stability
+from rbrc_cosim.cosim.run import summary
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.model.parameters import Which
+from rbrc_cosim.model.problem import Problem
+
+
+@dataclass
+class RunReport:
+    problem: Problem
+    controller: Controller
+    excitation: str
+    structure: Which
+    seed: int
+    duration: float                   # seconds recorded
+    cases: dict                       # case -> quantity -> {"sigma", "peak"}
+    diverged: list[str]               # the divergence messages, one per diverged case
+    loop: LoopStability | None = None
+    at_limit: float = 0.0
+
+    @classmethod
+    def of(cls, problem: Problem, controller: Controller, ds: xr.Dataset, *, excitation: str,
+           structure: Which, seed: int) -> "RunReport":
+        r = cls(problem, controller, excitation, structure, seed,
+                ds.sizes["time"] * problem.dt, summary(ds, [q.name for q in problem.quantities]),
+                json.loads(ds.attrs["messages"]))
+        if problem.amd is not None:
+            r.loop = loop_stability(problem, controller, structure=structure)
+            r.at_limit = command_at_limit(problem, ds)
+        return r
+
+    def to_dict(self) -> dict:
+        """The ``--json`` contract of ``rbrc simulate`` (without the written files)."""
+        out = {"problem": self.problem.name, "controller": self.controller.name,
+               "gains": self.controller.gains.tolist(), "excitation": self.excitation,
+               "structure": self.structure, "seed": self.seed, "cases": self.cases,
+               "diverged": bool(self.diverged)}
+        if self.loop is not None:
+            out.update({"spectral_radius": self.loop.spectral_radius, "stable": self.loop.stable,
+                        "command_at_limit": self.at_limit})
+        return out

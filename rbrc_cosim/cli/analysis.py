@@ -1,0 +1,68 @@
+"""``rbrc validate``, ``rbrc benchmark``: analyses of a design by co-simulation."""
+
+from __future__ import annotations
+
+import click
+
+from rbrc_cosim.cli.app import bar, cli
+from rbrc_cosim.cli.format import benchmark_text, emit, validation_text
+from rbrc_cosim.cli.options import controller_options, gain_options, json_option, problem_option
+
+
+@cli.command()
+@click.argument("problem")
+@gain_options
+@click.option("--samples", type=int, default=1000, show_default=True)
+@click.option("--duration", type=float, help="counted interval T (default: the problem's)")
+@click.option("--warmup", type=float, default=20.0, show_default=True,
+              help="seconds simulated before T, so the response is stationary")
+@click.option("--theta", default="prior", show_default=True,
+              help="θ of each sample: prior, actual, or a posterior file (.nc)")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--workers", type=click.IntRange(0, 256), default=2, show_default=True,
+              help="processes of a Dask LocalCluster; 0 runs serially in this process")
+@click.option("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+@click.option("--lyapunov-samples", type=click.IntRange(0, 10**7), default=0,
+              help="also the sampling estimator of P(F|Θ) from this many prior draws")
+@click.option("--out", required=True, type=click.Path(dir_okay=False))
+@json_option
+def validate(problem, controller, gains, design_path, samples, duration, warmup, theta, seed,
+             workers, scheduler, lyapunov_samples, out, as_json):
+    """Monte Carlo co-simulation ensembles against the designer's P(F) (Rice, eq. 28)."""
+    from rbrc_cosim.analysis.validation import ValidationReport
+    from rbrc_cosim.analysis.validation import validate as run_validate
+    from rbrc_cosim.io.records import save_dataset
+
+    prob, ctl = controller_options(problem_option(problem), controller, gains, design_path)
+    draws, mode = None, theta
+    if theta not in ("prior", "actual"):
+        from identification import load_posterior
+        from identification.posterior import draws as posterior_draws
+        draws = posterior_draws(load_posterior(theta, prob), prob.uncertain)
+        mode = "draws"
+    with bar("ensemble", " chunk", quiet=as_json) as b:
+        ds = run_validate(prob, ctl, samples=samples, duration=duration, warmup=warmup,
+                          theta=mode, draws=draws, seed=seed, workers=workers,
+                          scheduler=scheduler, lyapunov_samples=lyapunov_samples,
+                          progress=b.update)
+    save_dataset(ds, out)
+    r = ValidationReport.of(ds, prob, ctl, theta)
+    emit(r.to_dict() | {"out": out}, as_json, validation_text(r, ctl.describes, out))
+
+
+@cli.command()
+@click.argument("problem")
+@gain_options
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--duration", type=float, help="seconds of stochastic excitation for J1–J5 "
+              "(default: the problem's [benchmark] stochastic_duration)")
+@json_option
+def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
+    """The benchmark criteria J1–J10 by co-simulation of the evaluation model."""
+    from rbrc_cosim.analysis.benchmark import SEGMENTS
+    from rbrc_cosim.analysis.benchmark import benchmark as run_benchmark
+
+    prob, ctl = controller_options(problem_option(problem), controller, gains, design_path)
+    with bar("benchmark", " run", total=6, quiet=as_json) as b:
+        r = run_benchmark(prob, ctl, seed=seed, duration=duration, progress=b.update)
+    emit(r.to_dict(), as_json, benchmark_text(r, SEGMENTS))

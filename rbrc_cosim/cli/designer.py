@@ -1,0 +1,76 @@
+"""``rbrc evaluate``, ``rbrc design``, ``rbrc redesign``: the designer (eqs. 20-28)."""
+
+from __future__ import annotations
+
+import click
+
+from rbrc_cosim.cli.app import bar, cli
+from rbrc_cosim.cli.format import design_text, emit, evaluation_text, redesign_text
+from rbrc_cosim.cli.options import controller_options, gain_options, json_option
+from rbrc_cosim.cli.options import noise_option, problem_option
+from rbrc_cosim.model.parameters import WHICH
+
+
+@cli.command()
+@click.argument("problem")
+@gain_options
+@click.option("--theta", type=click.Choice(WHICH), default="nominal", show_default=True,
+              help="θ for P(F|θ)")
+@noise_option
+@json_option
+def evaluate(problem, controller, gains, design_path, theta, noise_std, as_json):
+    """Response statistics and failure probabilities of a controller (eqs. 20-28)."""
+    from rbrc_cosim.design.evaluation import evaluate as run_evaluate
+    prob, ctl = controller_options(problem_option(problem, noise_std), controller, gains,
+                                   design_path)
+    r = run_evaluate(prob, ctl, theta)
+    emit(r.to_dict(), as_json, evaluation_text(r))
+
+
+@cli.command()
+@click.argument("problem")
+@click.option("--controller", "-c", required=True, help="a controller configuration")
+@noise_option
+@click.option("--seed", type=int, default=0, show_default=True, help="seed of the random starts")
+@click.option("--starts", type=click.IntRange(1, 50), default=3, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), help="write the design record (netCDF)")
+@json_option
+def design(problem, controller, noise_std, seed, starts, out, as_json):
+    """Gains that minimise the robust failure probability P(F|Θ)."""
+    from rbrc_cosim.design.optimiser import design as run_design
+    from rbrc_cosim.design.record import design_dataset
+    from rbrc_cosim.io.records import save_dataset
+
+    prob = problem_option(problem, noise_std)
+    prob.controller_config(controller)
+    with bar(f"design {controller}", " eval", quiet=as_json) as b:
+        d = run_design(prob, controller, starts=starts, seed=seed, progress=b.update)
+    if out:
+        save_dataset(design_dataset(d), out)
+    emit(d.to_dict(), as_json, design_text(d, out))
+
+
+@cli.command()
+@click.argument("problem")
+@click.option("--posterior", "posterior_path", required=True, type=click.Path())
+@click.option("--controller", "-c", required=True)
+@click.option("--draws", type=click.IntRange(2, 100000), default=200, show_default=True,
+              help="thinned posterior draws to average P(F|θ) over")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--out", required=True, type=click.Path(dir_okay=False))
+@json_option
+def redesign(problem, posterior_path, controller, draws, seed, out, as_json):
+    """Re-optimise the gains under the posterior: P(F|D) averaged over posterior draws."""
+    from identification import load_posterior
+    from identification.posterior import draws as posterior_draws
+    from rbrc_cosim.design.optimiser import design as run_design
+    from rbrc_cosim.design.record import design_dataset
+    from rbrc_cosim.io.records import save_dataset
+
+    prob = problem_option(problem)
+    prob.controller_config(controller)
+    D = posterior_draws(load_posterior(posterior_path, prob), prob.uncertain, draws)
+    with bar(f"redesign {controller}", " eval", quiet=as_json) as b:
+        d = run_design(prob, controller, draws=D, seed=seed, progress=b.update)
+    save_dataset(design_dataset(d), out)
+    emit(d.to_dict(), as_json, redesign_text(d, out))

@@ -1,0 +1,191 @@
+"""How the commands show their results: plain tables for a person, JSON for machines.
+Every command's text is formatted here, from the result object its library call
+returns."""
+
+from __future__ import annotations
+
+import json
+
+import click
+import numpy as np
+
+from rbrc_cosim.model.units import G
+
+
+def table(headers: list[str], rows: list[list], floatfmt: str = "{:.4g}") -> str:
+    cells = [[h for h in headers]] + [
+        [floatfmt.format(x) if isinstance(x, float) else str(x) for x in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    lines = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in
+                       enumerate(zip(r, widths))) for r in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def finite(obj):
+    """JSON has no inf/nan: they become null."""
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite(v) for v in obj]
+    return obj
+
+
+def emit(obj: dict, as_json: bool, text: str) -> None:
+    if as_json:
+        click.echo(json.dumps(finite(obj), indent=2))
+    else:
+        click.echo(text)
+
+
+def _num(x) -> str:
+    return "-" if x is None else f"{x:.4g}"
+
+
+def written(*paths) -> str:
+    return "written: " + ", ".join(str(p) for p in paths if p)
+
+
+# -- the designer -------------------------------------------------------------------------
+
+def evaluation_text(r) -> str:
+    """``rbrc evaluate`` (a ControllerEvaluation)."""
+    c, ev = r.controller, r.conditional
+    rows = [[k, v["sigma"], v["sigma_rate"], v["threshold"], v["crossing_rate"]]
+            for k, v in r.quantities().items()]
+    return (f"{r.problem.name} / {c.name}   gains ({c.describes}): "
+            f"{', '.join(f'{x:.4g}' for x in c.gains) or 'none'}\n\n"
+            + table(["quantity", "σ", "σ of rate", "threshold", "ν (1/s)"], rows)
+            + f"\n\nstable: {'yes' if ev.stable else 'NO'} (spectral radius "
+              f"{ev.spectral_radius:.6f})"
+            + f"\nP(F|θ {r.which}) = {r.pf_conditional:.4g}"
+            + (f"\nP(F|Θ) robust = {r.robust.pf:.4g}  (asymptotic, eq. 28)" if r.robust else ""))
+
+
+def _gain_rows(d) -> list[list]:
+    return [[lab, float(v)] for lab, v in zip(d.layout.labels(), d.gains)]
+
+
+def design_text(d, out: str | None) -> str:
+    """``rbrc design`` (a Design from the prior)."""
+    rows = _gain_rows(d) + [[k, float(v)] for k, v in d.design_values.items()]
+    point = d.to_dict()["design_point"]
+    return ((table(["gain", "value"], rows) if rows else "no free gains (passive)")
+            + f"\n\nP(F|Θ) = {d.pf:.4g}   ({d.seconds:.1f} s, {len(d.history)} evaluations, "
+              f"{d.starts} starts)\ndesign point θ*: "
+            + ", ".join(f"{k} = {v:.4g}" for k, v in point.items())
+            + (f"\n{written(out)}" if out else ""))
+
+
+def redesign_text(d, out: str) -> str:
+    """``rbrc redesign`` (a Design from posterior draws)."""
+    return (table(["gain", "value"], _gain_rows(d)) + f"\n\nP(F|D) = {d.pf:.4g} (c.o.v. "
+            f"{d.robust.cov:.2g}, {d.robust.n} posterior draws), {d.seconds:.1f} s\n"
+            + written(out))
+
+
+# -- co-simulation ------------------------------------------------------------------------
+
+def loop_line(loop, at_limit: float) -> str:
+    """The verdict on the evaluation model's loop, and what a bounded unstable run means."""
+    verdict = ("stable" if loop.stable else
+               f"UNSTABLE, growing at {loop.frequency:.1f} Hz (a run that stays bounded is "
+               "the command limit holding it in a limit cycle)")
+    return (f"the linear loop with the delay of {loop.delay:g} Δt: spectral radius "
+            f"{loop.spectral_radius:.6f}, {verdict}; the command at its limit "
+            f"{100 * at_limit:.1f} % of the time")
+
+
+def run_text(r, out: str, rrd: str | None) -> str:
+    """``rbrc simulate`` (a RunReport)."""
+    rows = []
+    for q in (q.name for q in r.problem.quantities):
+        row = [q]
+        for c in r.cases:
+            v = r.cases[c][q]
+            row += [v["sigma"] if v["sigma"] is not None else "-",
+                    v["peak"] if v["peak"] is not None else "-"]
+        rows.append(row)
+    head = ["quantity"] + [f"{h} {c}" for c in r.cases for h in ("σ", "peak")]
+    loop = f"\n{loop_line(r.loop, r.at_limit)}" if r.loop is not None else ""
+    return (f"{r.problem.name} / {r.controller.name} ({r.controller.describes} gains), "
+            f"{r.excitation}, {r.structure} structure, {r.duration:g} s{loop}\n\n"
+            + table(head, rows) + "\n\n" + written(out, rrd))
+
+
+# -- identification -----------------------------------------------------------------------
+
+def posterior_table(summ: dict, actual: dict | None = None) -> str:
+    heads = ["parameter", "mean", "sd", "2.5 %", "97.5 %", "τ", "ESS"] + (
+        ["actual"] if actual else [])
+    rows = [[n, v["mean"], v["sd"], v["q025"], v["q975"], v["tau"], v["ess"]]
+            + ([actual[n]] if actual else []) for n, v in summ.items()]
+    return table(heads, rows, floatfmt="{:.6g}")
+
+
+def identification_text(r, walkers: int, steps: int, out: str) -> str:
+    """``rbrc identify`` (an Identification)."""
+    d = r.to_dict()
+    return (posterior_table(d["parameters"]) + f"\n\nacceptance fraction "
+            f"{d['acceptance_fraction']:.2f}, {walkers} walkers × {steps} steps, "
+            f"{r.seconds:.1f} s\n" + written(out))
+
+
+def demo_text(r) -> str:
+    """``rbrc demo`` (a DemoResult)."""
+    names = list(next(iter(r.designs.values()))["sigma"])
+    rows = [[f"{k} design", d["pf_actual"], d["pf_robust"]] + [d["sigma"][n] for n in names]
+            + [d["elcentro_peak"]["drift_1"], d["elcentro_peak"]["fcn"] / G]
+            for k, d in r.designs.items()]
+    t1 = table(["", "P(F|θ act)", "P(F|Θ or D)"] + [f"σ {n}" for n in names]
+               + ["El Centro peak drift_1", "peak fcn (g)"], rows)
+    gains = "\n".join(f"  {k}: " + ", ".join(f"{g:.4g}" for g in d["gains"])
+                      for k, d in r.designs.items())
+    t2 = posterior_table(r.parameters, {n: v["actual"] for n, v in r.parameters.items()})
+    return (f"Example 1, controller C3{' (quick)' if r.quick else ''}, seed {r.seed}\n\n"
+            f"{t1}\n\ngains G_0, G_1, G_2 (x_4):\n{gains}\n\nposterior:\n{t2}\n\n"
+            f"written: {r.files['nc']}, {r.files['rrd']}   ({r.seconds:.0f} s)")
+
+
+# -- analyses -----------------------------------------------------------------------------
+
+def validation_text(r, source: str, out: str) -> str:
+    """``rbrc validate`` (a ValidationReport)."""
+    f = r.figures
+    rows = [["Monte Carlo first passage (co-simulation)", _num(f["pf_monte_carlo"]),
+             _num(f["pf_monte_carlo_se"]), "1"],
+            ["Rice, Poisson (eq. 24), mean over the θ draws", _num(f["pf_rice"]),
+             _num(f["pf_rice_se"]), _num(f["ratio_rice"])],
+            ["Vanmarcke's clumping correction", _num(f["pf_vanmarcke"]), "",
+             _num(r.ratio("pf_vanmarcke"))],
+            ["exact first passage of the discrete model", _num(f["pf_discrete"]),
+             _num(f["pf_discrete_se"]), _num(r.ratio("pf_discrete"))],
+            ["asymptotic robust P(F|Θ) (eq. 28)", _num(f["pf_asymptotic"]), "",
+             _num(f["ratio_asymptotic"])]]
+    if f["pf_sampling"] is not None:
+        rows.append(["sampling estimator of P(F|Θ) (Lyapunov)", _num(f["pf_sampling"]),
+                     f"c.o.v. {f['pf_sampling_cov']:.2g}", ""])
+    qrows = [[q, v["pf_monte_carlo"], v["se"]] for q, v in f["quantities"].items()]
+    return (f"{r.problem} / {r.controller.name} ({source} gains), {f['samples']} samples, "
+            f"θ: {r.theta}, {f['diverged']} diverged\n\n"
+            + table(["estimate", "P(F)", "s.e.", "ratio to MC"], rows)
+            + "\n\nper quantity (Monte Carlo):\n" + table(["quantity", "P(F_i)", "s.e."], qrows)
+            + "\n\n" + written(out))
+
+
+def benchmark_text(r, segments: int) -> str:
+    """``rbrc benchmark`` (a BenchmarkResult)."""
+    J, st = r.criteria, r.stationary
+    se = J["standard_errors"]
+    rows = [[f"J{i}", J[f"J{i}"], f"± {se[f'J{i}']:.2g}" if f"J{i}" in se else "",
+             st.get(f"J{i}", "")] + ([r.paper[i - 1]] if r.paper else []) for i in range(1, 11)]
+    return (f"{r.problem} / {r.controller.name} ({r.controller.describes} gains), "
+            f"{J['stochastic_duration']:g} s stochastic, stable: "
+            f"{'yes' if J['stable'] else 'NO'}\n{loop_line(r.loop, J['command_at_limit'])}\n\n"
+            + table(["criterion", "ours", "s.e.", "design model, stationary"]
+                    + (["paper (Table V)"] if r.paper else []), rows)
+            + f"\n\ns.e.: J1–J5's sampling error (jackknife over {segments} stretches of the "
+            "record); J6–J10 are deterministic.\nstationary: J1–J5 from the design model's "
+            "stationary covariance (eq. 20), without the evaluation model's extra dynamics.")

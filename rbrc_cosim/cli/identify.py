@@ -1,0 +1,40 @@
+"""``rbrc identify``: Bayesian updating of θ from a run record (emcee)."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from rbrc_cosim.cli.app import cli
+from rbrc_cosim.cli.format import emit, identification_text
+from rbrc_cosim.cli.options import json_option, problem_option
+
+
+@cli.command()
+@click.argument("run", type=click.Path())
+@click.option("--problem", "problem_name", required=True, help="built-in name or TOML file")
+@click.option("--likelihood", type=click.Choice(["measured", "ambient"]), default="measured",
+              show_default=True)
+@click.option("--walkers", type=int, default=32, show_default=True)
+@click.option("--steps", type=int, default=2000, show_default=True)
+@click.option("--burn", type=int, help="burn-in steps (default: a quarter)")
+@click.option("--case", default="controlled", show_default=True, help="which case of the record")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--checkpoint", type=click.Path(dir_okay=False),
+              help="HDF5 file to save the chain to and resume from")
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="posterior (netCDF)")
+@json_option
+def identify(run, problem_name, likelihood, walkers, steps, burn, case, seed, checkpoint, out,
+             as_json):
+    """Bayesian updating of θ from a run record (emcee)."""
+    from identification import identify as run_identify
+    from identification import save_posterior
+    prob = problem_option(problem_name)
+    r = run_identify(prob, run, likelihood=likelihood, walkers=walkers, steps=steps, burn=burn,
+                     seed=seed, checkpoint=checkpoint, case=case,
+                     show_progress=not as_json and sys.stderr.isatty())
+    save_posterior(out, r.posterior, r.sample_stats)
+    for w in r.chains.warnings:
+        click.echo(f"warning: {w}", err=True)
+    emit(r.to_dict() | {"out": out}, as_json, identification_text(r, walkers, steps, out))

@@ -1,0 +1,60 @@
+"""What several commands read from their options: the problem, and the controller
+(--controller, --gains, --design), validated once into a Controller."""
+
+from __future__ import annotations
+
+import click
+
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.design.record import read_controller
+from rbrc_cosim.errors import ParameterError, ProblemError
+from rbrc_cosim.model.problem import Problem, load_problem
+
+
+def problem_option(source: str, noise_std: float | None = None) -> Problem:
+    """The problem named by a command's PROBLEM argument, with --noise-std applied."""
+    return load_problem(source).with_noise_std(noise_std)
+
+
+def parse_gains(text: str) -> list[float]:
+    try:
+        vals = [float(x) for x in text.replace(" ", "").split(",") if x != ""]
+    except ValueError:
+        raise ParameterError("gains", f"give comma-separated numbers, got '{text}'") from None
+    return vals
+
+
+def controller_options(problem: Problem, name: str | None, gains: str | None,
+                       design_path: str | None) -> tuple[Problem, Controller]:
+    """The controller the options name, and the problem with its design parameters set:
+    from --design (a design record), else --controller with --gains, the paper's gains,
+    or zeros."""
+    if design_path is not None:
+        try:
+            c = read_controller(design_path, problem, name)
+        except ProblemError as e:
+            raise ParameterError("design_path", str(e)) from None
+    elif name is None:
+        raise ProblemError("give --controller NAME (or --design FILE)")
+    else:
+        c = Controller.of(problem, name, None if gains is None else parse_gains(gains))
+    return c.applied_to(problem), c
+
+
+def gain_options(f):
+    """--controller, --gains, --design: the controller a command works with."""
+    for opt in reversed([
+            click.option("--controller", "-c", help="a controller configuration of the problem"),
+            click.option("--gains", help="free gains, comma-separated, lag-major"),
+            click.option("--design", "design_path", help="take the gains from a design record")]):
+        f = opt(f)
+    return f
+
+
+def json_option(f):
+    return click.option("--json", "as_json", is_flag=True, help="print JSON")(f)
+
+
+def noise_option(f):
+    return click.option("--noise-std", type=float,
+                        help="override every sensor's noise std")(f)

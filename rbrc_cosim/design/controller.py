@@ -1,0 +1,88 @@
+"""The controller of eq. (12), u[k] = Σ_p G_p z[k-p]: one object from the command line to
+the co-simulation's loop.
+
+A :class:`Controller` is the problem's configuration (which gains are free: the
+:class:`~rbrc_cosim.reliability.discrete.Layout`), the values of its free gains and the
+design parameters chosen with them (e.g. a filter cut-off). It is validated once, where a
+command starts (:meth:`Controller.of`, or :func:`~rbrc_cosim.design.record.read_controller`
+from a design record), and passed down.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from rbrc_cosim.errors import ParameterError
+from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.reliability.discrete import Layout
+
+GainSource = Literal["given", "paper", "zero", "designed", "record"]
+
+
+@dataclass(frozen=True)
+class Controller:
+    """A configuration of the problem with its gains.
+
+    ``gains`` are the free gains, lag-major (for each free lag p, one per sensor);
+    ``design_values`` the design parameters that go with them (applied to the problem by
+    :meth:`applied_to`); ``source`` says where the gains came from.
+    """
+
+    name: str
+    layout: Layout
+    gains: np.ndarray
+    design_values: dict[str, float] = field(default_factory=dict)
+    source: GainSource = "given"
+    label: str = ""           # how a table names the source ("design c3.nc")
+
+    def __post_init__(self):
+        g = np.asarray(self.gains, dtype=float)
+        if g.shape != (self.layout.n_free,):
+            raise ParameterError(
+                "gains", f"controller '{self.name}' has {self.layout.n_free} free gains "
+                f"(lag-major: {len(self.layout.lags)} lags × {self.layout.n_o} sensors), "
+                f"got {g.size}")
+        if not np.all(np.isfinite(g)):
+            raise ParameterError("gains", f"the gains must be finite numbers, got {g.tolist()}")
+        g.setflags(write=False)
+        object.__setattr__(self, "gains", g)
+
+    @classmethod
+    def of(cls, problem: Problem, name: str, gains=None) -> "Controller":
+        """The problem's configuration ``name`` with ``gains`` if given, else the paper's
+        gains (and their design parameters) where the file gives them, else zeros."""
+        config = problem.controller_config(name)
+        layout = Layout.of(problem, name)
+        if gains is not None:
+            return cls(name, layout, np.asarray(gains, dtype=float), {}, "given")
+        if config.paper_gains is not None:
+            return cls(name, layout, np.array(config.paper_gains), dict(config.paper_parameters),
+                       "paper")
+        return cls(name, layout, np.zeros(layout.n_free), {}, "zero")
+
+    def with_gains(self, gains, source: GainSource = "designed",
+                   design_values: dict[str, float] | None = None) -> "Controller":
+        return Controller(self.name, self.layout, np.asarray(gains, dtype=float),
+                          dict(self.design_values if design_values is None else design_values),
+                          source)
+
+    def applied_to(self, problem: Problem) -> Problem:
+        """The problem with this controller's design parameters set."""
+        return problem.with_values(self.design_values)
+
+    @property
+    def sensors(self) -> tuple[str, ...]:
+        return self.layout.sensors
+
+    @property
+    def G(self) -> np.ndarray:
+        """G_0 … G_Np as an (N_p + 1, N_o) array (one command); fixed entries zero."""
+        return self.layout.gain_matrices(self.gains)[:, 0, :]
+
+    @property
+    def describes(self) -> str:
+        """Where the gains came from, for a table: 'paper', 'design c3.nc', …"""
+        return self.label or self.source

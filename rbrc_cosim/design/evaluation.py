@@ -1,0 +1,59 @@
+"""A controller's response statistics and failure probabilities (eqs. 20-28): what
+``rbrc evaluate`` reports."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.design.optimiser import robust_model
+from rbrc_cosim.model.parameters import Which, parameter_values, uncertain_vector
+from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.reliability.conditional import Evaluation
+from rbrc_cosim.reliability.robust import RobustResult
+
+
+@dataclass
+class ControllerEvaluation:
+    """P(F|θ) at the nominal or actual parameters (eqs. 22-24, with σ, σ̇ and the
+    out-crossing rate ν of each quantity) and P(F|Θ) over the prior (eq. 28)."""
+
+    problem: Problem
+    controller: Controller
+    which: Which
+    conditional: Evaluation
+    robust: RobustResult | None
+
+    @property
+    def pf_conditional(self) -> float:
+        return self.conditional.pf if self.conditional.stable else 1.0
+
+    def quantities(self) -> dict[str, dict]:
+        ev = self.conditional
+        return {q.name: {"sigma": float(ev.sigma[i]), "sigma_rate": float(ev.sigma_rate[i]),
+                         "threshold": q.threshold,
+                         "crossing_rate": float(ev.crossing_rate[i]) if ev.stable
+                         else float("inf")}
+                for i, q in enumerate(self.problem.quantities)}
+
+    def to_dict(self) -> dict:
+        """The ``--json`` contract of ``rbrc evaluate``."""
+        c = self.controller
+        return {"problem": self.problem.name, "controller": c.name, "gains": c.gains.tolist(),
+                "gains_source": c.describes, "theta": self.which,
+                "quantities": self.quantities(), "pf_conditional": self.pf_conditional,
+                "pf_robust": self.robust.pf if self.robust else None,
+                "stable": bool(self.conditional.stable),
+                "spectral_radius": self.conditional.spectral_radius}
+
+
+def evaluate(problem: Problem, controller: Controller, which: Which = "nominal"
+             ) -> ControllerEvaluation:
+    """``controller`` on ``problem`` (its design parameters applied by the caller): P(F|θ)
+    at the nominal or actual θ, and P(F|Θ) by the asymptotic formula where the problem has
+    uncertain parameters."""
+    rm = robust_model(problem, controller.layout)
+    theta = uncertain_vector(problem, parameter_values(problem, which))
+    ev = rm.cond.evaluate(theta, controller.gains)
+    robust = rm.laplace(controller.gains) if problem.uncertain else None
+    return ControllerEvaluation(problem, controller, which, ev, robust)

@@ -1,0 +1,139 @@
+"""The registry of sensor and performance-quantity kinds: what each kind measures in the
+design model (its output row q = P v + D u of eq. 8-9, or z of eq. 11), where the
+co-simulation finds it among the structure FMU's outputs, and its unit. A new kind is one
+entry here.
+
+Output rows are built on a :class:`Rows` of the plant being assembled; co-simulation
+values are taken from a :class:`Columns` of one run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable, Literal
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from rbrc_cosim.model.problem import Quantity, Sensor
+
+State = Literal["x", "v", "a"]   # displacement, velocity, absolute acceleration of a DOF
+
+
+class Rows:
+    """The output rows of one plant under assembly (state v = [w_f, x, ẋ, y_f], eq. 8):
+    a degree of freedom's displacement, velocity and absolute acceleration, and the
+    control force f_c = fc_P v + fc_D u."""
+
+    def __init__(self, n: int, n_dof: int, ix: int, iv: int, dtype, accel, fc_P, fc_D,
+                 m_amd):
+        self.n, self.n_dof, self.ix, self.iv, self.dtype = n, n_dof, ix, iv, dtype
+        self._accel = accel
+        self.fc_P, self.fc_D, self.m_amd = fc_P, fc_D, m_amd
+
+    def _unit(self, offset: int, dof: int):
+        P = np.zeros((1, self.n), self.dtype)
+        P[0, offset + dof] = 1.0
+        return P, np.zeros((1, 1), self.dtype)
+
+    def state(self, state: State, dof: int):
+        """(P, D) of a DOF's displacement, velocity or absolute acceleration."""
+        if state == "x":
+            return self._unit(self.ix, dof)
+        if state == "v":
+            return self._unit(self.iv, dof)
+        return self._accel(dof)
+
+    def relative(self, state: State, dof: int, below: int | None):
+        """(P, D) of DOF ``dof`` relative to DOF ``below`` (None: the ground)."""
+        P, D = self.state(state, dof)
+        if below is not None:
+            Pb, Db = self.state(state, below)
+            P, D = P - Pb, D - Db
+        return P, D
+
+
+class Columns:
+    """One co-simulation case's recorded structure outputs by FMU variable name
+    (x_i, v_i, a_i, amd_x, amd_v, amd_a, stroke, stroke_velocity), its control force and
+    the AMD's mass."""
+
+    def __init__(self, outputs: np.ndarray, names: list[str], force: np.ndarray,
+                 m_amd: float):
+        self._col = {name: outputs[:, i] for i, name in enumerate(names)}
+        self.force, self.m_amd = force, m_amd
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._col[name]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._col
+
+
+@dataclass(frozen=True)
+class QuantityKind:
+    """A performance quantity's kind (the ``kind`` of a [[quantities]] entry)."""
+
+    name: str
+    unit: str
+    needs_amd: bool
+    needs_storey: bool
+    row: Callable[[Rows, "Quantity"], tuple]          # design model: (P, D)
+    extract: Callable[[Columns, "Quantity"], np.ndarray]  # co-simulation: values per step
+
+    def describe(self, q: "Quantity") -> str:
+        return self.name + (f" {q.storey}" if q.storey else "")
+
+
+def _drift_row(r: Rows, q):
+    i = q.storey - 1
+    return r.relative("x", i, i - 1 if i > 0 else None)
+
+
+def _drift_values(c: Columns, q):
+    i = q.storey
+    return c[f"x_{i}"] - (c[f"x_{i - 1}"] if i > 1 else 0.0)
+
+
+QUANTITY_KINDS: dict[str, QuantityKind] = {k.name: k for k in (
+    QuantityKind("drift", "m", False, True, _drift_row, _drift_values),
+    QuantityKind("floor-acceleration", "m/s2", False, True,
+                 lambda r, q: r.state("a", q.storey - 1), lambda c, q: c[f"a_{q.storey}"]),
+    QuantityKind("stroke", "m", True, False,
+                 lambda r, q: r.relative("x", r.n_dof - 1, r.n_dof - 2),
+                 lambda c, q: c["stroke"]),
+    QuantityKind("force-per-actuator-mass", "m/s2", True, False,
+                 lambda r, q: (r.fc_P / r.m_amd, r.fc_D / r.m_amd),
+                 lambda c, q: c.force / c.m_amd),
+    QuantityKind("actuator-acceleration", "m/s2", True, False,
+                 lambda r, q: r.state("a", r.n_dof - 1), lambda c, q: c["amd_a"]),
+)}
+
+
+@dataclass(frozen=True)
+class SensorKind:
+    """A sensor's kind (the ``kind`` of a [[sensors]] entry)."""
+
+    name: str
+    unit: str
+    state: State
+
+
+SENSOR_KINDS: dict[str, SensorKind] = {k.name: k for k in (
+    SensorKind("displacement", "m", "x"),
+    SensorKind("velocity", "m/s", "v"),
+    SensorKind("acceleration", "m/s2", "a"),
+)}
+
+
+def measured_state(sensor: "Sensor") -> State:
+    """What reaches the sensor's filter (or its reading): the differentiator H_d reads the
+    velocity (eq. 4, an approximate relative acceleration), every other sensor its kind's
+    state."""
+    return "v" if sensor.filter == "differentiator" else SENSOR_KINDS[sensor.kind].state
+
+
+def sensor_source(sensor: "Sensor", n_storeys: int) -> str:
+    """The structure FMU output a sensor reads (floor N+1 is the AMD)."""
+    prefix = measured_state(sensor)
+    return f"amd_{prefix}" if sensor.floor == n_storeys + 1 else f"{prefix}_{sensor.floor}"
