@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
@@ -57,13 +57,23 @@ GainMethod = Literal["analytic", "complex"]
 _CHUNK = 256  # rows assembled together by evaluate_many
 
 
+class LogPf(NamedTuple):
+    """ln P(F|θ) (or a share's) with its partials in σ_i² and σ̇_i², and ln ν_i."""
+
+    log_pf: float
+    d_var: np.ndarray
+    d_rate: np.ndarray
+    log_nu: np.ndarray
+
+
 def log_pf_from_moments(m: Moments, thresholds: np.ndarray, T: float,
-                        share: tuple[int, ...] | None = None):
+                        share: tuple[int, ...] | None = None) -> LogPf:
     """log P(F|θ) (eq. 24), or with ``share`` = S (quantity indices) the log of the group's
     share log P_S = log P + log Σ_{q∈S} ν_q - log Σ_i ν_i, and its partials with respect to
     σ_i² and σ̇_i².
 
-    Returns (log P or log P_S, ∂/∂var, ∂/∂var_rate, log ν (per quantity, -inf where σ = 0)).
+    Returns a :class:`LogPf`: log P or log P_S, ∂/∂var, ∂/∂var_rate, and log ν (per
+    quantity, -inf where σ = 0).
     """
     var, var_rate = np.real(m.var), np.real(m.var_rate)
     live = (var > 0) & (var_rate > 0)
@@ -72,7 +82,7 @@ def log_pf_from_moments(m: Moments, thresholds: np.ndarray, T: float,
         log_nu[live] = (0.5 * np.log(var_rate[live] / var[live]) - np.log(np.pi)
                         - thresholds[live] ** 2 / (2 * var[live]))
     if not live.any():
-        return -np.inf, np.zeros_like(var), np.zeros_like(var), log_nu
+        return LogPf(-np.inf, np.zeros_like(var), np.zeros_like(var), log_nu)
     top = log_nu[live].max()
     lx = top + np.log(np.exp(log_nu[live] - top).sum()) + np.log(T)   # log(νT)
     x = np.exp(lx)
@@ -89,7 +99,7 @@ def log_pf_from_moments(m: Moments, thresholds: np.ndarray, T: float,
         S[list(share)] = True
         S &= live
         if not S.any():
-            return -np.inf, np.zeros_like(var), np.zeros_like(var), log_nu
+            return LogPf(-np.inf, np.zeros_like(var), np.zeros_like(var), log_nu)
         top_S = log_nu[S].max()
         log_nu_S = top_S + np.log(np.exp(log_nu[S] - top_S).sum())
         logp = logp + log_nu_S + np.log(T) - lx
@@ -99,7 +109,7 @@ def log_pf_from_moments(m: Moments, thresholds: np.ndarray, T: float,
     d_rate = np.zeros_like(var)
     d_var[live] = g[live] * (-0.5 / var[live] + thresholds[live] ** 2 / (2 * var[live] ** 2))
     d_rate[live] = g[live] * 0.5 / var_rate[live]
-    return logp, d_var, d_rate, log_nu
+    return LogPf(logp, d_var, d_rate, log_nu)
 
 
 @dataclass

@@ -36,13 +36,14 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import minimize
 from scipy.special import logsumexp
 
 from rbrc_cosim.model.priors import PriorSet
-from rbrc_cosim.reliability.conditional import ConditionalModel, Gradient
+from rbrc_cosim.reliability.conditional import ConditionalModel, Evaluation, Gradient
 
 U_MAX = 8.0          # the design point search's box in standard coordinates
 MERGE_ERROR = 0.01   # a mode whose mass the expansion about u* would miss by more than this
@@ -89,6 +90,15 @@ class RobustResult:
                                                    # warm starts for nearby gains
 
 
+class Integrand(NamedTuple):
+    """l(u) (eq. 27), ∇_u l and ∇_G l where asked (else None), and the evaluation(s)."""
+
+    l: float | np.ndarray
+    grad_u: np.ndarray | None
+    grad_gains: np.ndarray | None
+    evaluation: Evaluation | list[Evaluation]
+
+
 class RobustModel:
     """l(u) = ln P(F|θ(u), G) - |u|²/2 (or with a group of failure modes' share in place of
     P) for one problem and controller layout."""
@@ -104,15 +114,17 @@ class RobustModel:
     def theta(self, u) -> np.ndarray:
         return self.prior.from_standard(u)
 
-    def integrand(self, u, gains, gradient: Gradient = Gradient.THETA, modes=None):
+    def integrand(self, u, gains, gradient: Gradient = Gradient.THETA,
+                  modes=None) -> Integrand:
         """l(u), ∇_u l and (if asked) ∇_G l, of P(F|θ) or of the share of ``modes``."""
         u = np.asarray(u, dtype=float)
         ev = self.cond.evaluate(self.theta(u), gains, gradient, share=modes)
         l = ev.log_pf - 0.5 * u @ u
         gu = ev.grad_theta * self.prior.dtheta_du(u) - u if ev.grad_theta is not None else None
-        return l, gu, ev.grad_gains, ev
+        return Integrand(l, gu, ev.grad_gains, ev)
 
-    def integrand_many(self, us, gains, gradient: Gradient = Gradient.THETA, modes=None):
+    def integrand_many(self, us, gains, gradient: Gradient = Gradient.THETA,
+                       modes=None) -> Integrand:
         """:meth:`integrand` at each row of ``us``, assembled together
         (:meth:`ConditionalModel.evaluate_many`): (l, ∇_u l, ∇_G l, evaluations), arrays
         with one row per point."""
@@ -122,7 +134,7 @@ class RobustModel:
         gu = (np.array([ev.grad_theta for ev in evs]) * self.prior.dtheta_du(us) - us
               if Gradient.THETA in gradient else None)
         gg = np.array([ev.grad_gains for ev in evs]) if Gradient.GAINS in gradient else None
-        return l, gu, gg, evs
+        return Integrand(l, gu, gg, evs)
 
     def design_point(self, gains, u0=None, L0=None, modes=None) -> DesignPoint:
         """The design point u* (:meth:`locate`) with L = -∇²l there."""
