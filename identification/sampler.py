@@ -83,6 +83,9 @@ def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
     if steps < 10:
         raise ParameterError("steps", f"the number of steps must be at least 10, got {steps}")
     burn = steps // 4 if burn is None else burn
+    if not 0 <= burn < steps - 1:
+        raise ParameterError("burn", f"the burn-in must leave at least two steps of the "
+                             f"{steps}, got {burn}")
     logpost = LogPosterior(likelihood, prior)
     backend = None
     done = 0

@@ -15,6 +15,8 @@ workers or the chunking.
 from __future__ import annotations
 
 import math
+import re
+import threading
 from dataclasses import dataclass
 from typing import Literal
 
@@ -27,7 +29,7 @@ from rbrc_cosim.cosim.run import performance_quantities
 from rbrc_cosim.cosim.wiring import plant_for
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.design.optimiser import robust_model
-from rbrc_cosim.errors import ParameterError, ProblemError
+from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.io.records import provenance
 from rbrc_cosim.model.parameters import Theta, parameter_values, uncertain_vector
 from rbrc_cosim.model.priors import PriorSet
@@ -36,6 +38,7 @@ from rbrc_cosim.progress import Progress
 from rbrc_cosim.reliability.conditional import ConditionalModel
 from rbrc_cosim.reliability.first_passage import discrete_first_passage, vanmarcke_pf
 
+SCHEDULER = re.compile(r"^(tcp|tls|inproc|ucx)://[^\s/:]+:\d{1,5}$")
 ThetaSource = Literal["prior", "actual", "draws"]   # where each sample's θ comes from
 
 
@@ -109,6 +112,29 @@ def _chunks(n: int, size: int) -> list[list[int]]:
     return [list(range(i, min(i + size, n))) for i in range(0, n, size)]
 
 
+def connect(address: str, seconds: float = 15.0):
+    """A Dask client of the scheduler at ``address``, or a ParameterError within about
+    ``seconds``: a refused connection, or a listener that is not a Dask scheduler (whose
+    handshake would otherwise wait for ever)."""
+    from dask.distributed import Client
+    box: dict = {}
+
+    def attempt():
+        try:
+            box["client"] = Client(address, timeout=f"{seconds:g}s")
+        except Exception as e:          # refused, timed out, or not a Dask scheduler
+            box["error"] = e
+
+    t = threading.Thread(target=attempt, daemon=True)
+    t.start()
+    t.join(seconds + 5.0)
+    if "client" in box:
+        return box["client"]
+    why = (f"{type(box['error']).__name__}: {box['error']}" if "error" in box else
+           f"no answer in {seconds + 5.0:g} s; is it a Dask scheduler?")
+    raise ParameterError("scheduler", f"cannot reach a Dask scheduler at '{address}': {why}")
+
+
 class Executor:
     """Serial, or a Dask client (a LocalCluster of processes or an existing scheduler)."""
 
@@ -117,11 +143,10 @@ class Executor:
         if scheduler or workers > 0:
             from dask.distributed import Client, LocalCluster
             if scheduler:
-                try:
-                    self.client = Client(scheduler, timeout="10s")
-                except (OSError, TimeoutError) as e:
-                    raise ProblemError(f"cannot reach the Dask scheduler at '{scheduler}': {e}") \
-                        from None
+                if not SCHEDULER.match(scheduler):
+                    raise ParameterError("scheduler", f"a Dask scheduler's address is "
+                                         f"tcp://HOST:PORT, got '{scheduler}'")
+                self.client = connect(scheduler)
             else:
                 self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
                                             processes=True, dashboard_address=None)

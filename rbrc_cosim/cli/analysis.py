@@ -6,25 +6,26 @@ import click
 
 from rbrc_cosim.cli.app import bar, cli
 from rbrc_cosim.cli.format import benchmark_text, emit, validation_text
-from rbrc_cosim.cli.options import controller_options, gain_options, json_option, problem_option
+from rbrc_cosim.cli.options import (OUTPUT, controller_options, gain_options, json_option,
+                                    problem_option, seed_option)
 
 
 @cli.command()
 @click.argument("problem")
 @gain_options
-@click.option("--samples", type=int, default=1000, show_default=True)
+@click.option("--samples", type=click.IntRange(1, 10**7), default=1000, show_default=True)
 @click.option("--duration", type=float, help="counted interval T (default: the problem's)")
-@click.option("--warmup", type=float, default=20.0, show_default=True,
+@click.option("--warmup", type=click.FloatRange(0, 1e6), default=20.0, show_default=True,
               help="seconds simulated before T, so the response is stationary")
 @click.option("--theta", default="prior", show_default=True,
               help="θ of each sample: prior, actual, or a posterior file (.nc)")
-@click.option("--seed", type=int, default=0, show_default=True)
+@seed_option()
 @click.option("--workers", type=click.IntRange(0, 256), default=2, show_default=True,
               help="processes of a Dask LocalCluster; 0 runs serially in this process")
 @click.option("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
 @click.option("--lyapunov-samples", type=click.IntRange(0, 10**7), default=0,
               help="also the sampling estimator of P(F|Θ) from this many prior draws")
-@click.option("--out", required=True, type=click.Path(dir_okay=False))
+@click.option("--out", required=True, type=OUTPUT)
 @json_option
 def validate(problem, controller, gains, design_path, samples, duration, warmup, theta, seed,
              workers, scheduler, lyapunov_samples, out, as_json):
@@ -53,7 +54,7 @@ def validate(problem, controller, gains, design_path, samples, duration, warmup,
 @cli.command()
 @click.argument("problem")
 @gain_options
-@click.option("--seed", type=int, default=0, show_default=True)
+@seed_option()
 @click.option("--duration", type=float, help="seconds of stochastic excitation for J1–J5 "
               "(default: the problem's [benchmark] stochastic_duration)")
 @json_option

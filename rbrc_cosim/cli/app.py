@@ -1,14 +1,18 @@
 """The ``rbrc`` group and what every command shares: user errors (exit code 2, one line,
-no traceback), internal errors (exit code 1, one line), and the mapping of a library
-parameter named in an error to the command's own flag."""
+no traceback), internal errors (exit code 1, one line; ``--debug`` or ``RBRC_DEBUG=1``
+shows the traceback), and the mapping of a library parameter named in an error to the
+command's own flag."""
 
 from __future__ import annotations
 
+import os
 import sys
 
 import click
 
 from rbrc_cosim.errors import ParameterError, ProblemError
+
+INTERRUPTED = 130
 
 
 class UserError(click.ClickException):
@@ -16,6 +20,14 @@ class UserError(click.ClickException):
 
     def show(self, file=None):
         click.echo(f"error: {self.format_message()}", err=True)
+
+
+class InternalError(click.ClickException):
+    exit_code = 1
+
+    def show(self, file=None):
+        click.echo(f"internal error: {self.format_message()} (this is a bug; run with --debug "
+                   "or RBRC_DEBUG=1 to see the traceback)", err=True)
 
 
 def flag_message(e: ProblemError, ctx: click.Context | None) -> str:
@@ -28,6 +40,18 @@ def flag_message(e: ProblemError, ctx: click.Context | None) -> str:
     return str(e)
 
 
+def os_message(e: OSError) -> str:
+    """One line for a file the user named that cannot be read or written."""
+    what = e.strerror or str(e)
+    return f"{what}: '{e.filename}'" if e.filename else what
+
+
+def debugging(ctx: click.Context) -> bool:
+    root = ctx.find_root()
+    return bool((root.params or {}).get("debug")) or os.environ.get("RBRC_DEBUG", "") not in (
+        "", "0")
+
+
 class Group(click.Group):
     def invoke(self, ctx):
         try:
@@ -37,11 +61,27 @@ class Group(click.Group):
                 if ctx.invoked_subcommand else None
             inner = click.Context(sub, parent=ctx) if sub is not None else None
             raise UserError(flag_message(e, inner)) from None
+        except (click.ClickException, click.exceptions.Exit, click.Abort, SystemExit):
+            raise
+        except OSError as e:
+            if debugging(ctx):
+                raise
+            raise UserError(os_message(e)) from None
+        except KeyboardInterrupt:
+            if ctx.parent is not None or debugging(ctx):
+                raise
+            click.echo("interrupted", err=True)
+            ctx.exit(INTERRUPTED)
+        except Exception as e:
+            if ctx.parent is not None or debugging(ctx):
+                raise
+            raise InternalError(f"{type(e).__name__}: {e}") from None
 
 
 @click.group(cls=Group)
 @click.version_option(package_name="rbrc-cosim")
-def cli():
+@click.option("--debug", is_flag=True, help="show the traceback of an internal error")
+def cli(debug):
     """Reliability-based robust control of uncertain structures (Yuen & Beck 2003)."""
 
 

@@ -8,9 +8,10 @@ import click
 
 from rbrc_cosim.cli.app import Group, UserError, bar, cli
 from rbrc_cosim.cli.format import emit, run_text
-from rbrc_cosim.cli.options import controller_options, gain_options, json_option
-from rbrc_cosim.cli.options import noise_option, problem_option
+from rbrc_cosim.cli.options import (OUTPUT, OUTPUT_FOLDER, controller_options, gain_options,
+                                    json_option, noise_option, problem_option, seed_option)
 from rbrc_cosim.errors import ParameterError
+from rbrc_cosim.fmu.specs import MAX_STOREYS
 from rbrc_cosim.model.parameters import WHICH
 
 
@@ -27,11 +28,11 @@ from rbrc_cosim.model.parameters import WHICH
 @click.option("--structure", type=click.Choice(WHICH), default="actual", show_default=True,
               help="the structure's parameters")
 @noise_option
-@click.option("--seed", type=int, default=0, show_default=True)
+@seed_option()
 @click.option("--structure-fmu", type=click.Path(), help="use this structure FMU (with AMD)")
 @click.option("--actuator-fmu", type=click.Path(), help="use this actuator FMU")
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="run record (netCDF)")
-@click.option("--rrd", type=click.Path(dir_okay=False), help="also write a rerun recording")
+@click.option("--out", required=True, type=OUTPUT, help="run record (netCDF)")
+@click.option("--rrd", type=OUTPUT, help="also write a rerun recording")
 @json_option
 def simulate(problem, controller, gains, design_path, excitation, duration, amplitude,
              time_scale, structure, noise_std, seed, structure_fmu, actuator_fmu, out, rrd,
@@ -67,7 +68,7 @@ def fmus():
 @fmus.command("build")
 @click.option("--storeys", default="4,3", show_default=True,
               help="shear-building sizes to build, comma-separated")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False),
+@click.option("--out", "out_dir", type=OUTPUT_FOLDER,
               help="write the FMUs here instead of the cache")
 def fmus_build(storeys, out_dir):
     """Build (or find in the cache) every FMU, validate each, print path and sha256."""
@@ -79,6 +80,9 @@ def fmus_build(storeys, out_dir):
     except ValueError:
         raise ParameterError("storeys", f"give comma-separated integers, got '{storeys}'") \
             from None
+    bad = [n for n in sizes if not 1 <= n <= MAX_STOREYS]
+    if bad:
+        raise ParameterError("storeys", f"a building has 1 to {MAX_STOREYS} storeys, got {bad}")
     for path in build_all(sizes, out_dir):
         problems = fmpy.validation.validate_fmu(str(path))
         status = "valid" if not problems else "INVALID: " + "; ".join(problems)

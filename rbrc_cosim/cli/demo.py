@@ -6,14 +6,14 @@ import click
 
 from rbrc_cosim.cli.app import cli
 from rbrc_cosim.cli.format import demo_text, emit
-from rbrc_cosim.cli.options import json_option
+from rbrc_cosim.cli.options import OUTPUT_FOLDER, json_option, seed_option
 
 
 @cli.command()
 @click.option("--out", "out_dir", default="rbrc-demo", show_default=True,
-              type=click.Path(file_okay=False))
+              type=OUTPUT_FOLDER)
 @click.option("--quick", is_flag=True, help="short records and chains (a smoke test)")
-@click.option("--seed", type=int, default=0, show_default=True)
+@seed_option()
 @json_option
 def demo(out_dir, quick, seed, as_json):
     """Design, co-simulate, identify, redesign and evaluate: Example 1 end to end."""

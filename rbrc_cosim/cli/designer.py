@@ -6,8 +6,8 @@ import click
 
 from rbrc_cosim.cli.app import bar, cli
 from rbrc_cosim.cli.format import design_text, emit, evaluation_text, redesign_text
-from rbrc_cosim.cli.options import controller_options, gain_options, json_option
-from rbrc_cosim.cli.options import noise_option, problem_option
+from rbrc_cosim.cli.options import (OUTPUT, controller_options, gain_options, json_option,
+                                    noise_option, problem_option, seed_option)
 from rbrc_cosim.model.parameters import WHICH
 
 
@@ -31,9 +31,9 @@ def evaluate(problem, controller, gains, design_path, theta, noise_std, as_json)
 @click.argument("problem")
 @click.option("--controller", "-c", required=True, help="a controller configuration")
 @noise_option
-@click.option("--seed", type=int, default=0, show_default=True, help="seed of the random starts")
+@seed_option("seed of the random starts")
 @click.option("--starts", type=click.IntRange(1, 50), default=3, show_default=True)
-@click.option("--out", type=click.Path(dir_okay=False), help="write the design record (netCDF)")
+@click.option("--out", type=OUTPUT, help="write the design record (netCDF)")
 @json_option
 def design(problem, controller, noise_std, seed, starts, out, as_json):
     """Gains that minimise the robust failure probability P(F|Θ)."""
@@ -56,8 +56,8 @@ def design(problem, controller, noise_std, seed, starts, out, as_json):
 @click.option("--controller", "-c", required=True)
 @click.option("--draws", type=click.IntRange(2, 100000), default=200, show_default=True,
               help="thinned posterior draws to average P(F|θ) over")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--out", required=True, type=click.Path(dir_okay=False))
+@seed_option()
+@click.option("--out", required=True, type=OUTPUT)
 @json_option
 def redesign(problem, posterior_path, controller, draws, seed, out, as_json):
     """Re-optimise the gains under the posterior: P(F|D) averaged over posterior draws."""

@@ -8,7 +8,7 @@ import click
 
 from rbrc_cosim.cli.app import cli
 from rbrc_cosim.cli.format import emit, identification_text
-from rbrc_cosim.cli.options import json_option, problem_option
+from rbrc_cosim.cli.options import OUTPUT, json_option, problem_option, seed_option
 
 
 @cli.command()
@@ -16,14 +16,15 @@ from rbrc_cosim.cli.options import json_option, problem_option
 @click.option("--problem", "problem_name", required=True, help="built-in name or TOML file")
 @click.option("--likelihood", type=click.Choice(["measured", "ambient"]), default="measured",
               show_default=True)
-@click.option("--walkers", type=int, default=32, show_default=True)
-@click.option("--steps", type=int, default=2000, show_default=True)
-@click.option("--burn", type=int, help="burn-in steps (default: a quarter)")
+@click.option("--walkers", type=click.IntRange(2, 10_000), default=32, show_default=True)
+@click.option("--steps", type=click.IntRange(10, 10**7), default=2000, show_default=True)
+@click.option("--burn", type=click.IntRange(0, None),
+              help="burn-in steps, fewer than --steps (default: a quarter)")
 @click.option("--case", default="controlled", show_default=True, help="which case of the record")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--checkpoint", type=click.Path(dir_okay=False),
+@seed_option()
+@click.option("--checkpoint", type=OUTPUT,
               help="HDF5 file to save the chain to and resume from")
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="posterior (netCDF)")
+@click.option("--out", required=True, type=OUTPUT, help="posterior (netCDF)")
 @json_option
 def identify(run, problem_name, likelihood, walkers, steps, burn, case, seed, checkpoint, out,
              as_json):

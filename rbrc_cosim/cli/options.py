@@ -3,11 +3,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.design.record import read_controller
 from rbrc_cosim.errors import ParameterError, ProblemError
+from rbrc_cosim.io.atomic import writable_problem
 from rbrc_cosim.model.problem import Problem, load_problem
 
 
@@ -51,10 +54,50 @@ def gain_options(f):
     return f
 
 
+class OutputFile(click.ParamType):
+    """A file a command will write: checked writable when the command starts, before any
+    work (io.atomic.writable_problem)."""
+
+    name = "file"
+
+    def convert(self, value, param, ctx):
+        why = writable_problem(value)
+        if why is not None:
+            self.fail(why, param, ctx)
+        return str(value)
+
+
+class OutputFolder(click.ParamType):
+    """A folder a command will write its files into, checked like :class:`OutputFile`."""
+
+    name = "folder"
+
+    def convert(self, value, param, ctx):
+        if Path(value).exists() and not Path(value).is_dir():
+            self.fail(f"'{value}' exists and is not a folder", param, ctx)
+        why = writable_problem(Path(value) / "probe")
+        if why is not None:
+            self.fail(why.replace(f"'{Path(value) / 'probe'}'", f"into '{value}'"), param, ctx)
+        return str(value)
+
+
+OUTPUT = OutputFile()
+OUTPUT_FOLDER = OutputFolder()
+
+
+MAX_SEED = 2**32 - 1
+
+
+def seed_option(help: str = "seed: the same seed gives the same numbers"):
+    return click.option("--seed", type=click.IntRange(0, MAX_SEED), default=0,
+                        show_default=True, help=help)
+
+
 def json_option(f):
     return click.option("--json", "as_json", is_flag=True, help="print JSON")(f)
 
 
 def noise_option(f):
-    return click.option("--noise-std", type=float,
-                        help="override every sensor's noise std")(f)
+    return click.option("--noise-std", type=click.FloatRange(0.0, 1e3),
+                        help="override every sensor's noise std (its own units: m, m/s, "
+                        "m/s²)")(f)

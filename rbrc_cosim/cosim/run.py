@@ -20,7 +20,7 @@ from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.io.records import provenance
 from rbrc_cosim.model.kinds import QUANTITY_KINDS, Columns, sensor_source
 from rbrc_cosim.model.parameters import ParameterValues, Which, parameter_values
-from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.problem import MAX_STEPS, Problem
 from rbrc_cosim.model.stages import sensor_stages
 from rbrc_cosim.progress import Progress
 
@@ -37,9 +37,12 @@ def simulate(problem: Problem, controller: Controller, excitation: str, *,
         if c not in CASES:
             raise ParameterError("cases", f"unknown case '{c}'; allowed: {', '.join(CASES)}")
     values = parameter_values(problem, structure)
-    if duration is not None and not (np.isfinite(duration) and duration > 0):
-        raise ParameterError("duration", f"the duration must be a positive number of "
-                             f"seconds, got {duration}")
+    if duration is not None and not (np.isfinite(duration) and duration >= problem.dt):
+        raise ParameterError("duration", f"the duration must be at least one control step "
+                             f"(Δt = {problem.dt:g} s), got {duration}")
+    if duration is not None and duration / problem.dt > MAX_STEPS:
+        raise ParameterError("duration", f"{duration:g} s is {duration / problem.dt:.3g} "
+                             f"steps of Δt; at most {MAX_STEPS:.0e} are supported")
     ss = np.random.SeedSequence(seed)
     rng_ex, rng_noise = (np.random.default_rng(s) for s in ss.spawn(2))
     n_steps = None if duration is None else int(round(duration / problem.dt))

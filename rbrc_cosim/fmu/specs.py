@@ -37,10 +37,13 @@ class FmuSpec:
                      self.parameters, self.inputs, self.outputs))
 
 
+MAX_STOREYS = 500   # the ShearBuilding FMU's state is 2(N + 1) long
+
+
 def shear_building_spec(n_storeys: int, with_amd: bool = True) -> FmuSpec:
     n = int(n_storeys)
-    if n < 1:
-        raise ValueError(f"n_storeys must be ≥ 1, got {n_storeys}")
+    if not 1 <= n <= MAX_STOREYS:
+        raise ValueError(f"n_storeys must be 1 to {MAX_STOREYS}, got {n_storeys}")
     params = ([Variable(f"m_{i}", "kg", f"mass of floor {i}", 1.0) for i in range(1, n + 1)]
               + [Variable(f"k_{i}", "N/m", f"stiffness of storey {i}", 1000.0)
                  for i in range(1, n + 1)]

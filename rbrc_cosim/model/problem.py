@@ -93,6 +93,18 @@ class Parameter(_Strict):
                                             <= self.design.upper):
             raise ValueError(f"`nominal` = {self.nominal} lies outside its design range "
                              f"[{self.design.lower}, {self.design.upper}]")
+        pr = self.prior
+        if pr is not None:
+            lo = -math.inf if pr.lower is None else pr.lower
+            hi = math.inf if pr.upper is None else pr.upper
+            for which in ("nominal", "actual"):
+                v = getattr(self, which)
+                if v is not None and not lo <= v <= hi:
+                    raise ValueError(f"`{which}` = {v} lies outside the prior's bounds "
+                                     f"[{pr.lower}, {pr.upper}], where the prior is zero")
+            if pr.kind == "lognormal" and not self.nominal > 0:
+                raise ValueError(f"a lognormal prior needs `nominal` > 0 (its median), got "
+                                 f"{self.nominal}")
         return self
 
     @field_validator("nominal", "actual")
@@ -162,7 +174,8 @@ class AMD(_Strict):
 
 class IdealActuator(_Strict):
     kind: Literal["ideal"]
-    force_per_command: float = 1.0
+    force_per_command: float = Field(1.0, gt=0.0, allow_inf_nan=False,
+                                     description="f_c per unit command (N)")
 
 
 class HydraulicActuator(_Strict):
@@ -235,14 +248,19 @@ class ControllerConfig(_Strict):
     def _lags(cls, v):
         if any(p < 0 for p in v) or len(set(v)) != len(v):
             raise ValueError(f"lags must be distinct integers ≥ 0, got {v}")
+        if v and max(v) > MAX_LAG:
+            raise ValueError(f"lags above {MAX_LAG} steps are not supported (each lag adds "
+                             f"the sensors' readings to the state), got {max(v)}")
         return sorted(v)
 
 
 class Cosim(_Strict):
     """What a real installation has between the sensors and the actuator (co-simulation)."""
 
-    delay: float = Field(0.0, ge=0.0, description="computational delay, in units of Δt")
-    substeps: int | None = Field(None, ge=1, description="communication steps per Δt")
+    delay: float = Field(0.0, ge=0.0, le=100.0, allow_inf_nan=False,
+                         description="computational delay, in units of Δt (at most 100)")
+    substeps: int | None = Field(None, ge=1, le=10_000,
+                                 description="communication steps per Δt (at most 10 000)")
     command_limit: float | None = Field(None, gt=0.0, description="saturation |u| ≤ limit")
     command_bits: int | None = Field(None, ge=2, le=32, description="D/A converter bits")
     command_range: float | None = Field(None, gt=0.0, description="D/A range ±")
@@ -300,6 +318,15 @@ class Problem(_Strict):
         return _finite_positive(info.field_name, v)
 
     @model_validator(mode="after")
+    def _times(self):
+        if self.dt >= self.duration:
+            raise ValueError(f"`dt` ({self.dt} s) must be below `duration` ({self.duration} s)")
+        if self.duration / self.dt > MAX_STEPS:
+            raise ValueError(f"`duration` / `dt` = {self.duration / self.dt:.3g} steps; at "
+                             f"most {MAX_STEPS:.0e} are supported")
+        return self
+
+    @model_validator(mode="after")
     def _references(self):
         params = set(self.parameters)
         for path, v in _values(self):
@@ -311,6 +338,10 @@ class Problem(_Strict):
             if isinstance(v, (int, float)) and key in _POSITIVE and not (
                     math.isfinite(v) and v > 0):
                 raise ValueError(f"`{path}` = {v}: must be a finite number > 0")
+            if isinstance(v, (int, float)) and key in _POSITIVE and not (
+                    SMALLEST <= v <= LARGEST):
+                raise ValueError(f"`{path}` = {v}: must lie between {SMALLEST:g} and "
+                                 f"{LARGEST:g}, where the model's matrices stay well scaled")
         for name, p in self.parameters.items():
             _check_parameter_value(self, name, p.nominal, "nominal")
             if p.actual is not None:
@@ -318,6 +349,12 @@ class Problem(_Strict):
         sensor_names = [s.name for s in self.sensors]
         if len(set(sensor_names)) != len(sensor_names):
             raise ValueError(f"sensor names must be unique, got {sensor_names}")
+        names = [q.name for q in self.quantities]
+        if len(set(names)) != len(names):
+            raise ValueError(f"quantity names must be unique, got {names}")
+        both = sorted(set(names) & set(sensor_names))
+        if both:
+            raise ValueError(f"a quantity and a sensor may not share a name: {both}")
         n = self.structure.storeys
         for s in self.sensors:
             top = n + 1 if self.amd else n
@@ -406,6 +443,10 @@ class Problem(_Strict):
         return self.model_copy(update={"sensors": sensors})
 
 
+MAX_LAG = 1000          # steps of measurement history in eq. (14)
+SMALLEST, LARGEST = 1e-12, 1e15   # a physical value's magnitude (SI units)
+MAX_STEPS = 1e8         # control steps in T (a co-simulation record of that many rows)
+
 # physical constraints on values that may be parameters
 _POSITIVE = {"stiffness_per_mass", "damping_per_mass", "mass_ratio", "S0", "omega_g",
              "zeta_g", "bulk_modulus", "volume", "area", "cutoff"}
@@ -436,6 +477,9 @@ def _check_parameter_value(problem: Problem, name: str, value: float, which: str
         if v == name and key in _POSITIVE and not value > 0:
             raise ValueError(f"parameters.{name}.{which} = {value}: used as `{path}`, "
                              "which must be > 0")
+        if v == name and key in _POSITIVE and not SMALLEST <= value <= LARGEST:
+            raise ValueError(f"parameters.{name}.{which} = {value}: used as `{path}`, "
+                             f"which must lie between {SMALLEST:g} and {LARGEST:g}")
 
 
 # -- loading --------------------------------------------------------------------------
