@@ -59,8 +59,11 @@ def identify(problem: Problem, run_path, *, likelihood: str = "measured", walker
     except ValueError as e:
         raise ProblemError(str(e)) from None
     prior = PriorSet(problem)
+    fingerprint = {"record": data.checksum, "likelihood": likelihood, "case": case,
+                   "problem": problem.name, "parameters": list(problem.uncertain)}
     chains = sample(lik, prior, walkers=walkers, steps=steps, burn=burn, seed=seed,
-                    checkpoint=checkpoint, show_progress=show_progress)
+                    checkpoint=checkpoint, fingerprint=fingerprint,
+                    show_progress=show_progress)
     post, stats = posterior_datasets(chains, problem, data_checksum=data.checksum, seed=seed,
                                      likelihood=likelihood, source=str(run_path))
     return Identification(problem.name, likelihood, post, stats, chains,

@@ -7,6 +7,7 @@ posteriori point found by an optimiser, scaled by the curvature there.
 
 from __future__ import annotations
 
+import json
 import logging
 import warnings
 from dataclasses import dataclass
@@ -72,10 +73,34 @@ def find_map(logpost: LogPosterior, dim: int) -> tuple[np.ndarray, np.ndarray]:
     return u, np.minimum(scale, 1.0)
 
 
+def _fingerprint(fingerprint: dict | None, seed: int) -> str:
+    return json.dumps({"seed": int(seed), **(fingerprint or {})}, sort_keys=True)
+
+
+def _check_fingerprint(backend, checkpoint, fingerprint: dict | None, seed: int) -> None:
+    """Refuse a checkpoint of another record, seed or setting: its chain would be returned
+    as if it were this one's."""
+    with backend.open() as f:
+        stored = f[backend.name].attrs.get("fingerprint")
+    if stored is None:
+        raise ParameterError("checkpoint", f"the checkpoint '{checkpoint}' does not say which "
+                             "record, seed and settings it was made with; delete it to start "
+                             "afresh")
+    old, new = json.loads(stored), json.loads(_fingerprint(fingerprint, seed))
+    differ = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    if differ:
+        detail = ", ".join(f"{k} {old.get(k)}" for k in differ)[:200]
+        raise ParameterError("checkpoint", f"the checkpoint '{checkpoint}' was made with "
+                             f"another {' and '.join(differ)} ({detail}); delete it, or give "
+                             "the same ones to resume it")
+
+
 def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
            burn: int | None = None, seed: int = 0, checkpoint: str | Path | None = None,
-           show_progress: bool = False) -> Chains:
-    """Run the ensemble sampler; resume from ``checkpoint`` (HDF5) if it holds a run."""
+           fingerprint: dict | None = None, show_progress: bool = False) -> Chains:
+    """Run the ensemble sampler; resume from ``checkpoint`` (HDF5) if it holds a run of the
+    same ``fingerprint`` (what the chain depends on besides its length: the data's
+    checksum, the seed, the likelihood, ...), and refuse one of another."""
     dim = len(prior)
     if walkers < 2 * dim:
         raise ParameterError("walkers", f"the number of walkers must be at least twice the "
@@ -101,6 +126,8 @@ def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
                                          "walkers")
             except (OSError, KeyError):
                 done = 0
+            if done:
+                _check_fingerprint(backend, checkpoint, fingerprint, seed)
     moves = [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
     sampler = emcee.EnsembleSampler(walkers, dim, logpost, vectorize=True, backend=backend,
                                     moves=moves)
@@ -112,6 +139,7 @@ def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
             backend.reset(walkers, dim)
             with backend.open("a") as f:
                 f[backend.name].attrs["map_u"] = u_map
+                f[backend.name].attrs["fingerprint"] = _fingerprint(fingerprint, seed)
         sampler.random_state = np.random.RandomState(seed).get_state()
         sampler.run_mcmc(p0, steps, progress=show_progress)
     else:

@@ -63,6 +63,9 @@ class Group(click.Group):
             raise UserError(flag_message(e, inner)) from None
         except (click.ClickException, click.exceptions.Exit, click.Abort, SystemExit):
             raise
+        except BrokenPipeError:          # `rbrc … | head`: the reader has gone
+            sys.stdout = open(os.devnull, "w")
+            ctx.exit(0)
         except OSError as e:
             if debugging(ctx):
                 raise

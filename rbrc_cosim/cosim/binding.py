@@ -67,11 +67,15 @@ def unpack(path: str | Path, spec: FmuSpec) -> Unpacked:
     if missing or wrong:
         raise ProblemError(
             f"FMU '{path}' does not match {spec.model_name}: "
-            + (f"missing variables {missing[:8]}{' …' if len(missing) > 8 else ''}" if missing else "")
+            + (f"missing variables {missing[:8]}{' …' if len(missing) > 8 else ''}"
+               if missing else "")
             + ("; " if missing and wrong else "")
             + (f"wrong causality or type: {wrong[:8]}" if wrong else ""))
     ident = md.coSimulation.modelIdentifier
-    unzipdir = fmpy.extract(str(path))
+    try:
+        unzipdir = fmpy.extract(str(path))
+    except (zipfile.BadZipFile, EOFError, OSError) as e:
+        raise ProblemError(f"FMU '{path}' cannot be extracted: {e}") from None
     lib = Path(unzipdir) / "binaries" / "linux64" / f"{ident}.so"
     if not lib.is_file():
         raise ProblemError(f"FMU '{path}' has no linux64 binary ({lib.name})")
@@ -88,7 +92,14 @@ class _Functions:
     _cache: dict[str, "_Functions"] = {}
 
     def __init__(self, library: str):
-        lib = ctypes.CDLL(library)
+        try:
+            lib = ctypes.CDLL(library)
+            missing = [f for f in ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
+                       if not hasattr(lib, f)]
+        except OSError as e:
+            raise ProblemError(f"the FMU's binary '{library}' cannot be loaded: {e}") from None
+        if missing:
+            raise ProblemError(f"the FMU's binary '{library}' lacks {', '.join(missing)}")
         self.lib = lib
         self.set_real = lib.fmi2SetReal
         self.set_real.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, _c_double_p]

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from rbrc_cosim.errors import ParameterError, ProblemError
+from rbrc_cosim.io.text import read_text
 from rbrc_cosim.model.parameters import ParameterValues
 from rbrc_cosim.model.plant import excitation_filter
 from rbrc_cosim.model.problem import KanaiTajimi, Problem, WhiteNoise
@@ -43,25 +44,54 @@ def read_record(name: str) -> tuple[np.ndarray, np.ndarray, str]:
 
 
 def parse_record(text: str, label: str) -> tuple[np.ndarray, np.ndarray, str]:
+    """(time, acceleration m/s², provenance) of a CSV record: ``#`` lines are provenance,
+    then an optional header (``time_s,acceleration_g`` gives g, anything else m/s²) and
+    rows of two numbers."""
     lines = text.splitlines()
-    prov = "\n".join(l[1:].strip() for l in lines if l.startswith("#"))
-    rows = [l for l in lines if l and not l.startswith("#")]
-    try:
-        data = np.array([[float(x) for x in r.split(",")] for r in rows[1:]])
-    except ValueError as e:
-        raise ProblemError(f"ground motion '{label}': unreadable line ({e})") from None
-    if data.ndim != 2 or data.shape[1] != 2 or len(data) < 2:
-        raise ProblemError(f"ground motion '{label}': need two columns time, acceleration")
+    prov = "\n".join(line[1:].strip() for line in lines if line.startswith("#"))
+    numbered = [(i + 1, line) for i, line in enumerate(lines)
+                if line.strip() and not line.startswith("#")]
+    if not numbered:
+        raise ProblemError(f"ground motion '{label}': no samples (need rows of time, "
+                           "acceleration)")
+    header = None
+    if not _numeric(numbered[0][1]):
+        header, numbered = numbered[0][1], numbered[1:]
+    rows = []
+    for n, line in numbered:
+        cells = line.split(",")
+        if len(cells) != 2:
+            raise ProblemError(f"ground motion '{label}', line {n}: need two columns time, "
+                               f"acceleration, got {len(cells)}")
+        try:
+            rows.append([float(x) for x in cells])
+        except ValueError:
+            raise ProblemError(f"ground motion '{label}', line {n}: not two numbers: "
+                               f"{line.strip()[:60]!r}") from None
+    if len(rows) < 2:
+        raise ProblemError(f"ground motion '{label}': need at least two samples, got "
+                           f"{len(rows)}")
+    data = np.array(rows)
     t, a = data[:, 0], data[:, 1]
     bad = ~np.isfinite(data).all(1)
     if bad.any():
         raise ProblemError(f"ground motion '{label}': {bad.sum()} non-finite sample(s), first "
-                           f"at line {int(np.argmax(bad)) + 1 + len(lines) - len(rows) + 1}")
+                           f"at line {numbered[int(np.argmax(bad))][0]}")
     if np.any(np.diff(t) <= 0):
-        raise ProblemError(f"ground motion '{label}': times must increase")
-    if "g" == rows[0].split(",")[-1].strip().split("_")[-1]:
+        first = int(np.argmax(np.diff(t) <= 0)) + 1
+        raise ProblemError(f"ground motion '{label}', line {numbered[first][0]}: times must "
+                           "increase")
+    if header is not None and header.split(",")[-1].strip().split("_")[-1] == "g":
         a = a * G
     return t, a, prov
+
+
+def _numeric(line: str) -> bool:
+    try:
+        [float(x) for x in line.split(",")]
+    except ValueError:
+        return False
+    return True
 
 
 def resample(t: np.ndarray, a: np.ndarray, dt: float, n: int, time_scale: float = 1.0):
@@ -88,7 +118,7 @@ def ground_motion(problem: Problem, values: ParameterValues, kind: str, n_steps:
     dt = problem.dt
     if kind in RECORDS or is_file:
         t, a, prov = read_record(kind) if not is_file else parse_record(
-            Path(kind).read_text(), Path(kind).name)
+            read_text(kind, "a ground-motion CSV"), Path(kind).name)
         n = n_steps if n_steps is not None else int(round(t[-1] * time_scale / dt)) + 1
         return GroundMotion(kind, dt, amplitude * resample(t, a, dt, n, time_scale), prov)
     n = n_steps if n_steps is not None else int(round(problem.duration / dt))

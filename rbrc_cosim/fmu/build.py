@@ -145,8 +145,28 @@ def build_fmu(spec: FmuSpec, out_dir: str | Path | None = None, use_cache: bool 
     guid = "{" + str(uuid.UUID(digest[:32])) + "}"
     out_dir = Path(out_dir) if out_dir is not None else cache_dir()
     target = out_dir / f"{spec.model_name}-{digest[:16]}.fmu"
-    if use_cache and target.is_file():
+    if use_cache and intact(target):
         return target
+    try:
+        _build(spec, cc, guid, out_dir, target)
+    except OSError as e:
+        raise BuildError(f"cannot write the FMU cache '{out_dir}': {e.strerror or e} (set "
+                         "RBRC_CACHE_DIR to a writable folder)") from None
+    return target
+
+
+def intact(target: Path) -> bool:
+    """Whether a built FMU is the file its build wrote: its sha256 matches the one
+    recorded beside it (``NAME.fmu.sha256``). A truncated or altered FMU in the cache is
+    rebuilt rather than loaded."""
+    side = target.with_name(target.name + ".sha256")
+    try:
+        return target.is_file() and side.read_text().strip() == sha256(target)
+    except OSError:
+        return False
+
+
+def _build(spec: FmuSpec, cc: str, guid: str, out_dir: Path, target: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="rbrc-fmu-") as tmp:
         tmp = Path(tmp)
@@ -167,7 +187,8 @@ def build_fmu(spec: FmuSpec, out_dir: str | Path | None = None, use_cache: bool 
         }
         with atomic_path(target) as part:
             _deterministic_zip(Path(part), files)
-    return target
+    with atomic_path(target.with_name(target.name + ".sha256")) as part:
+        Path(part).write_text(sha256(target) + "\n")
 
 
 def sha256(path: str | Path) -> str:

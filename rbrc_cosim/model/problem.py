@@ -20,6 +20,7 @@ from typing import Annotated, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from rbrc_cosim.errors import ParameterError, ProblemError
+from rbrc_cosim.io.text import read_text
 from rbrc_cosim.model.kinds import QUANTITY_KINDS, SENSOR_KINDS
 
 Value = Union[float, str]  # a number, or the name of a parameter
@@ -510,7 +511,7 @@ def load_problem(source: str | Path) -> Problem:
         if not path.is_file():
             raise ProblemError(f"'{source}' is neither a built-in problem "
                                f"({', '.join(builtin_names())}) nor a file")
-        text, label = path.read_text(), path.stem
+        text, label = read_text(path, "a problem file (TOML)"), path.stem
     return parse_problem(text, label)
 
 
