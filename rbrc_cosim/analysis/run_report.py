@@ -38,7 +38,28 @@ class RunReport:
         if problem.amd is not None:
             r.loop = loop_stability(problem, controller, structure=structure)
             r.at_limit = command_at_limit(problem, ds)
+        r.diverged = [f"{m}: {r.cause(m.split(':')[0])}" for m in r.diverged]
         return r
+
+    def divergence(self) -> str:
+        """One sentence for the diverged cases, cases with the same message together."""
+        by_text: dict[str, list[str]] = {}
+        for m in self.diverged:
+            case, _, text = m.partition(": ")
+            by_text.setdefault(text, []).append(case)
+        return "; ".join(f"{', '.join(cases)}: {text}" for text, cases in by_text.items())
+
+    def cause(self, case: str) -> str:
+        """Why a case diverged: an unstable closed loop (controlled, spectral radius ≥ 1),
+        or a response too large for any structure (the loop is stable, or there is none)."""
+        if case == "controlled" and self.loop is not None and not self.loop.stable:
+            return (f"the closed loop is unstable (spectral radius "
+                    f"{self.loop.spectral_radius:.6f} with the delay)")
+        why = "no feedback" if case != "controlled" else (
+            f"the loop is stable, spectral radius {self.loop.spectral_radius:.6f}"
+            if self.loop is not None else "")
+        return (f"not an unstable loop ({why}): the excitation is far too strong for the "
+                "structure's model (check the amplitude and the record's units)")
 
     def to_dict(self) -> dict:
         """The ``--json`` contract of ``rbrc simulate`` (without the written files)."""

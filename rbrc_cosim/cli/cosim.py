@@ -56,8 +56,8 @@ def simulate(problem, controller, gains, design_path, excitation, duration, ampl
     r = RunReport.of(prob, ctl, ds, excitation=excitation, structure=structure, seed=seed)
     emit(r.to_dict() | {"out": out, "rrd": rrd}, as_json, run_text(r, out, rrd))
     if r.diverged:
-        raise UserError("; ".join(r.diverged) + f" (the record so far is saved in {out}, "
-                        "marked diverged)")
+        raise UserError(r.divergence() + f" (the record so far is saved in {out}, marked "
+                        "diverged)")
 
 
 @cli.group(cls=Group)

@@ -146,6 +146,16 @@ def wire(problem: Problem, plant: FmuPlant, controller: Controller | None,
     return w
 
 
+def _first_divergence(rec: np.ndarray, start: int, stop: int, n: int,
+                      limit: float) -> int | None:
+    """The first step of rec[start:stop] whose outputs are not finite or whose
+    displacements exceed ``limit``: the loop checks blocks of 256 steps, the record is cut
+    at the step itself."""
+    blk = rec[start:stop]
+    bad = ~np.all(np.isfinite(blk), axis=1) | np.any(np.abs(blk[:, :n]) > limit, axis=1)
+    return start + int(np.argmax(bad)) if bad.any() else None
+
+
 def _quantiser(bits, rng_):
     if bits is None:
         return None
@@ -299,11 +309,11 @@ def _step(problem: Problem, plant: FmuPlant, w: Wiring, controller: Controller |
                     t += h
                     first = False
             if (k & 255) == 255 or k == K - 1:
-                blk = rec[max(0, k - 255):k + 1]
-                if not np.all(np.isfinite(blk)) or np.abs(blk[:, :n]).max() > limit:
-                    raise Diverged(k, f"the response diverged at t = {k * dt:.3f} s "
-                                      f"(|displacement| > {limit:g} m or not finite): the "
-                                      "closed loop is unstable")
+                first = _first_divergence(rec, max(0, k - 255), k + 1, n, limit)
+                if first is not None:
+                    raise Diverged(first, f"the response left every plausible bound at "
+                                          f"t = {first * dt:.3f} s (|displacement| > "
+                                          f"{limit:g} m or not finite)")
         return CaseRun(rec, out_names, cmd, force,
                        {name: filt[:, j] for j, (name, _) in enumerate(filters)}, False, K)
     except Diverged as e:
