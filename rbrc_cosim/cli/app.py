@@ -53,6 +53,14 @@ def debugging(ctx: click.Context) -> bool:
 
 
 class Group(click.Group):
+    def make_context(self, info_name, args, parent=None, **extra):
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except click.UsageError as e:          # the group's own options, e.g. --bogus
+            if type(e).__name__ == "NoArgsIsHelpError":      # `rbrc` alone: the help
+                raise
+            raise UserError(f"{e.format_message()} (see '{info_name} --help')") from None
+
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
@@ -61,6 +69,12 @@ class Group(click.Group):
                 if ctx.invoked_subcommand else None
             inner = click.Context(sub, parent=ctx) if sub is not None else None
             raise UserError(flag_message(e, inner)) from None
+        except click.UsageError as e:        # one line, like every other user error
+            if type(e).__name__ == "NoArgsIsHelpError":
+                raise
+            cmd = ctx.command_path + (f" {ctx.invoked_subcommand}" if ctx.invoked_subcommand
+                                      else "")
+            raise UserError(f"{e.format_message()} (see '{cmd} --help')") from None
         except (click.ClickException, click.exceptions.Exit, click.Abort, SystemExit):
             raise
         except BrokenPipeError:          # `rbrc … | head`: the reader has gone

@@ -94,19 +94,24 @@ class Parameter(_Strict):
                                             <= self.design.upper):
             raise ValueError(f"`nominal` = {self.nominal} lies outside its design range "
                              f"[{self.design.lower}, {self.design.upper}]")
-        pr = self.prior
-        if pr is not None:
-            lo = -math.inf if pr.lower is None else pr.lower
-            hi = math.inf if pr.upper is None else pr.upper
-            for which in ("nominal", "actual"):
-                v = getattr(self, which)
-                if v is not None and not lo <= v <= hi:
-                    raise ValueError(f"`{which}` = {v} lies outside the prior's bounds "
-                                     f"[{pr.lower}, {pr.upper}], where the prior is zero")
-            if pr.kind == "lognormal" and not self.nominal > 0:
-                raise ValueError(f"a lognormal prior needs `nominal` > 0 (its median), got "
-                                 f"{self.nominal}")
         return self
+
+    def check_prior(self, name: str) -> None:
+        """The nominal and actual values inside the prior's support (checked after the
+        values' physical bounds, whose messages say more)."""
+        pr = self.prior
+        if pr is None:
+            return
+        lo = -math.inf if pr.lower is None else pr.lower
+        hi = math.inf if pr.upper is None else pr.upper
+        for which in ("nominal", "actual"):
+            v = getattr(self, which)
+            if v is not None and not lo <= v <= hi:
+                raise ValueError(f"parameters.{name}.{which} = {v} lies outside the prior's "
+                                 f"bounds [{pr.lower}, {pr.upper}], where the prior is zero")
+        if pr.kind == "lognormal" and not self.nominal > 0:
+            raise ValueError(f"parameters.{name}: a lognormal prior needs `nominal` > 0 (its "
+                             f"median), got {self.nominal}")
 
     @field_validator("nominal", "actual")
     @classmethod
@@ -347,6 +352,7 @@ class Problem(_Strict):
             _check_parameter_value(self, name, p.nominal, "nominal")
             if p.actual is not None:
                 _check_parameter_value(self, name, p.actual, "actual")
+            p.check_prior(name)
         sensor_names = [s.name for s in self.sensors]
         if len(set(sensor_names)) != len(sensor_names):
             raise ValueError(f"sensor names must be unique, got {sensor_names}")
