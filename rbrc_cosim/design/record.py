@@ -75,11 +75,12 @@ def design_values(ds: xr.Dataset) -> dict[str, float]:
 
 def recorded_gains(ds: xr.Dataset) -> tuple[str, str, np.ndarray]:
     """(problem, controller, free gains lag-major) from a design record."""
+    if ds.attrs.get("kind") != "design":
+        kind = ds.attrs.get("kind")
+        raise ProblemError("not a design record" + (f" (a {kind} record)" if kind else ""))
     for k in ("gains", "free"):
         if k not in ds:
             raise ProblemError(f"the design record has no variable `{k}`")
-    if ds.attrs.get("kind") != "design":
-        raise ProblemError(f"not a design record (kind = {ds.attrs.get('kind')!r})")
     G = ds["gains"].values
     free = ds["free"].values.astype(bool)
     lags = [p for p in range(G.shape[0]) if free[p].any()]
