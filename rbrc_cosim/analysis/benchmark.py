@@ -225,9 +225,9 @@ def benchmark(problem: Problem, controller: Controller, *, seed: int = 0,
               duration: float | None = None, progress: Progress | None = None
               ) -> BenchmarkResult:
     """The benchmark criteria of ``controller``: co-simulated, stationary, and the paper's."""
-    if duration is not None and not duration > 0:
-        raise ParameterError("duration", f"the stochastic record's duration must be > 0, "
-                             f"got {duration}")
+    if duration is not None and not duration >= problem.dt:
+        raise ParameterError("duration", f"the stochastic record's duration must be at least "
+                             f"one step (Δt = {problem.dt:g} s), got {duration}")
     J = criteria(problem, controller, seed=seed, duration=duration, progress=progress)
     paper = (problem.paper.get("J") or {}).get(controller.name)
     return BenchmarkResult(problem.name, controller, J, stationary_criteria(problem, controller),

@@ -38,6 +38,7 @@ from rbrc_cosim.progress import Progress
 from rbrc_cosim.reliability.conditional import ConditionalModel
 from rbrc_cosim.reliability.first_passage import discrete_first_passage, vanmarcke_pf
 
+MAX_SAMPLE_STEPS = 1e7   # control steps of one ensemble sample (its record is kept in memory)
 SCHEDULER = re.compile(r"^(tcp|tls|inproc|ucx)://[^\s/:]+:\d{1,5}$")
 ThetaSource = Literal["prior", "actual", "draws"]   # where each sample's θ comes from
 
@@ -202,6 +203,10 @@ def validate(problem: Problem, controller: Controller, *, samples: int = 1000,
         raise ParameterError("duration", f"the counted duration must be > 0, got {duration}")
     if not warmup >= 0:
         raise ParameterError("warmup", f"the warm-up must be ≥ 0, got {warmup}")
+    if (warmup + duration) / problem.dt > MAX_SAMPLE_STEPS:
+        raise ParameterError("duration", f"a sample of {warmup:g} s warm-up and {duration:g} s "
+                             f"is {(warmup + duration) / problem.dt:.3g} steps of Δt; at most "
+                             f"{MAX_SAMPLE_STEPS:.0e} per sample are supported")
     layout, gains = controller.layout, controller.gains
     spec = EnsembleSpec(problem, controller, theta, draws, seed, duration, warmup,
                         vanmarcke=poisson_check)

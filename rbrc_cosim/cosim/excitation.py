@@ -21,7 +21,7 @@ from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.io.text import read_text
 from rbrc_cosim.model.parameters import ParameterValues
 from rbrc_cosim.model.plant import excitation_filter
-from rbrc_cosim.model.problem import KanaiTajimi, Problem, WhiteNoise
+from rbrc_cosim.model.problem import MAX_STEPS, KanaiTajimi, Problem, WhiteNoise
 from rbrc_cosim.model.units import G
 from rbrc_cosim.reliability.discrete import hold
 
@@ -120,6 +120,9 @@ def ground_motion(problem: Problem, values: ParameterValues, kind: str, n_steps:
         t, a, prov = read_record(kind) if not is_file else parse_record(
             read_text(kind, "a ground-motion CSV"), Path(kind).name)
         n = n_steps if n_steps is not None else int(round(t[-1] * time_scale / dt)) + 1
+        if n > MAX_STEPS:
+            raise ParameterError("time_scale", f"the record would last {n:.3g} steps of Δt "
+                                 f"at this time scale; at most {MAX_STEPS:.0e} are supported")
         return GroundMotion(kind, dt, amplitude * resample(t, a, dt, n, time_scale), prov)
     n = n_steps if n_steps is not None else int(round(problem.duration / dt))
     w = rng.standard_normal(n) * math.sqrt(2 * math.pi / dt)   # unit spectral intensity
