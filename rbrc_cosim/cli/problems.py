@@ -25,3 +25,34 @@ def example_list():
 def example_show(name):
     """Print a built-in problem file (a start for your own)."""
     click.echo(builtin_text(name), nl=False)
+
+
+@example.group("new", cls=Group)
+def example_new():
+    """Write a new problem file for your own building (to stdout)."""
+
+
+@example_new.command("shear-building")
+@click.option("--storeys", type=click.IntRange(1, 200), required=True)
+@click.option("--frequency", type=float, default=2.0, show_default=True,
+              help="first-mode frequency (Hz)")
+@click.option("--damping", type=float, default=0.02, show_default=True,
+              help="first-mode damping ratio")
+@click.option("--mass-ratio", type=float, default=0.01, show_default=True,
+              help="AMD mass over the building's")
+@click.option("--cov-stiffness", type=float, default=0.05, show_default=True)
+@click.option("--cov-damping", type=float, default=0.20, show_default=True)
+@click.option("--drift-threshold", type=float,
+              help="m (default 0.08 m / N: Example 1's 2 cm at four storeys)")
+@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True,
+              help="seed of the actual structure's draw from the priors")
+def example_new_shear_building(storeys, frequency, damping, mass_ratio, cov_stiffness,
+                               cov_damping, drift_threshold, seed):
+    """A uniform N-storey shear building with an AMD and roof-feedback controllers."""
+    from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
+    from rbrc_cosim.model.problem import parse_problem
+    text = shear_building_toml(ShearBuildingSpec(
+        storeys, frequency, damping, mass_ratio, cov_stiffness, cov_damping,
+        drift_threshold, seed=seed))
+    parse_problem(text, "generated")            # valid by construction; checked all the same
+    click.echo(text)

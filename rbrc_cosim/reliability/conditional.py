@@ -284,7 +284,12 @@ class ConditionalModel:
         logp, d_var, d_rate, log_nu = log_pf_from_moments(m, self.thresholds, self.T, share)
         ev = Evaluation(True, rho, float(logp), np.sqrt(np.maximum(m.var, 0)),
                         np.sqrt(np.maximum(m.var_rate, 0)), log_nu)
-        if not gradient or not np.isfinite(logp):
+        if not gradient:
+            return ev, None
+        if not np.isfinite(logp):        # P underflows to 0: flat, as where P = 1
+            ev.grad_theta = np.zeros(len(self.names)) if Gradient.THETA in gradient else None
+            ev.grad_gains = (np.zeros(self.layout.n_free) if Gradient.GAINS in gradient
+                             else None)
             return ev, None
         Lam = solver.adjoint(moment_weights(cl, d_var, d_rate))
         return ev, Adjoint(Sigma, Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate)

@@ -186,6 +186,8 @@ class RobustModel:
 
         def f(u):
             l, gu, _, _ = self.integrand(u, gains, modes=modes)
+            if gu is None or not np.isfinite(l):    # P underflows to 0: far from the peak
+                return 1e300, np.zeros_like(u)
             return -l, -gu
 
         # bounded to |u_i| ≤ 8: beyond, the prior mass (φ(8) ≈ 5e-15) is nothing, and an
