@@ -113,7 +113,7 @@ def _chunks(n: int, size: int) -> list[list[int]]:
     return [list(range(i, min(i + size, n))) for i in range(0, n, size)]
 
 
-def connect(address: str, seconds: float = 15.0):
+def connect(address: str, seconds: float = 10.0):
     """A Dask client of the scheduler at ``address``, or a ParameterError within about
     ``seconds``: a refused connection, or a listener that is not a Dask scheduler (whose
     handshake would otherwise wait for ever)."""
