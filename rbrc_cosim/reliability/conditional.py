@@ -55,6 +55,7 @@ class Gradient(enum.Flag):
 
 GainMethod = Literal["analytic", "complex"]
 _CHUNK = 256  # rows assembled together by evaluate_many
+_DIRECTIONS = 256  # complex-step closed loops (rows × parameters) assembled together
 
 
 class LogPf(NamedTuple):
@@ -257,14 +258,19 @@ class ConditionalModel:
         rows = [cl.row(r) for r in range(len(thetas))]
         solved = [self._solve(cl_r, gradient, share) for cl_r in rows]
         live = [r for r, (_, adj) in enumerate(solved) if adj is not None]
-        if Gradient.THETA in gradient and live:
-            cl_theta = self._theta_directions(thetas[live], gains)
-        for i, r in enumerate(live):
-            ev, adj = solved[r]
-            if Gradient.GAINS in gradient:
-                ev.grad_gains = _gain_gradient(self.layout, rows[r], adj)
+        # the θ gradient's complex-step loops: rows × N_θ matrices, assembled a block of
+        # rows at a time so that memory stays bounded as N_θ grows
+        block = max(1, _DIRECTIONS // max(1, len(self.names)))
+        for b in range(0, len(live), block):
+            part = live[b:b + block]
             if Gradient.THETA in gradient:
-                ev.grad_theta = adj.along(*_perturbation(adj.Sigma, cl_theta.row(i)))
+                cl_theta = self._theta_directions(thetas[part], gains)
+            for i, r in enumerate(part):
+                ev, adj = solved[r]
+                if Gradient.GAINS in gradient:
+                    ev.grad_gains = _gain_gradient(self.layout, rows[r], adj)
+                if Gradient.THETA in gradient:
+                    ev.grad_theta = adj.along(*_perturbation(adj.Sigma, cl_theta.row(i)))
         return [ev for ev, _ in solved]
 
     def _solve(self, cl: ClosedLoop, gradient: Gradient,
