@@ -1,6 +1,11 @@
 """The CLI invocations whose ``--json`` output is pinned (tests/golden/*.json): recorded
 before the package was reorganised into layers, compared by test_json_contract.py.
 
+Re-recorded once since, when the θ gradient became one reverse pass (2026-12-15): the
+routes agree to 1e-11, the designed gains moved by 1e-7 and what depends on them by at
+most 3e-5, except the MCMC chains, which amplify any change in the last digits of their
+data (the demo's effective sample sizes moved by up to 25 %).
+
 Each case is (name, argv); ``{tmp}`` is replaced by a scratch folder, and a case may use
 the files an earlier case wrote there. Volatile fields (wall-clock seconds, the paths of
 written files) are dropped before comparing.

@@ -153,3 +153,34 @@ def test_zoh_by_frechet_derivative_equals_the_complex_exponential(four_storey):
     a, b = zoh(dbl, 0.01), zoh_complex_step(dbl, 0.01)
     np.testing.assert_allclose(b.Ad, a.Ad, rtol=1e-14)
     np.testing.assert_allclose(b.Ad.imag, a.Ad.imag, rtol=1e-12, atol=1e-50)
+
+
+@pytest.mark.parametrize("case", ["C3", "C1", "hydraulic", "filtered", "accelerations"])
+def test_one_pass_theta_gradient_equals_the_complex_step(four_storey, case):
+    """The θ gradient in one reverse pass (sensitivity.py: the adjoint of the exponential's
+    Fréchet derivative) against the complex step along every θ_j, at three θ, through
+    evaluate and evaluate_many: exact-rate rows, an actuator state, filter states and rows
+    whose rate is the one-step difference (accelerations, the ideal actuator's force)."""
+    from rbrc_cosim.model.problem import Quantity
+    from rbrc_cosim.reliability.conditional import ConditionalModel
+    from rbrc_cosim.reliability.discrete import Layout
+
+    from .test_cosim import filtered_problem, hydraulic_problem
+    acc = four_storey.model_copy(update={"quantities": list(four_storey.quantities) + [
+        Quantity(name="a4", kind="floor-acceleration", storey=4, threshold=30.0)]})
+    p, name = {"C3": (four_storey, "C3"), "C1": (four_storey, "C1"),
+               "hydraulic": (hydraulic_problem(), "C3"), "filtered": (filtered_problem(), "CA"),
+               "accelerations": (acc, "C4")}[case]
+    cond = ConditionalModel(p, Layout.of(p, name))
+    assert cond._affine is not None
+    g = paper_gains(p, name)
+    thetas = cond.nominal_theta() * np.array([[1.03], [0.97], [1.0]])
+    cond.theta_route = "complex"
+    ref = [e.grad_theta for e in cond.evaluate_many(thetas, g, Gradient.BOTH)]
+    cond.theta_route = "adjoint"
+    many = [e.grad_theta for e in cond.evaluate_many(thetas, g, Gradient.BOTH)]
+    one = [cond.evaluate(th, g, Gradient.THETA).grad_theta for th in thetas]
+    for a, b, r in zip(many, one, ref):
+        assert np.max(np.abs(r)) > 0
+        np.testing.assert_allclose(a, r, rtol=0, atol=1e-9 * np.max(np.abs(r)))
+        np.testing.assert_allclose(b, r, rtol=0, atol=1e-9 * np.max(np.abs(r)))

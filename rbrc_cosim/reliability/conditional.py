@@ -40,6 +40,7 @@ from rbrc_cosim.model.plant import Plant, build_plant
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.reliability.discrete import ClosedLoop, Layout, close_loop, zoh, zoh_complex_step
 from rbrc_cosim.reliability.response import LyapunovPair, Moments, moment_weights, moments
+from rbrc_cosim.reliability.sensitivity import theta_gradient
 
 _H = 1e-30  # complex step
 
@@ -54,6 +55,7 @@ class Gradient(enum.Flag):
 
 
 GainMethod = Literal["analytic", "complex"]
+ThetaRoute = Literal["adjoint", "complex"]   # the θ gradient: one reverse pass, or N_θ steps
 _CHUNK = 256  # rows assembled together by evaluate_many
 _DIRECTIONS = 256  # complex-step closed loops (rows × parameters) assembled together
 
@@ -166,6 +168,7 @@ class ConditionalModel:
         self.quantities = [q.name for q in problem.quantities]
         self.T = problem.duration
         self._cache_key = None
+        self.theta_route: ThetaRoute = "adjoint"
         self._affine = _affine_plant(problem, self.fixed, self.names, self.nominal_theta(),
                                      self.sensors)
 
@@ -237,8 +240,7 @@ class ConditionalModel:
                     self.problem, plant, disc, self.layout, gc, self.quantities))))
             ev.grad_gains = g
         if Gradient.THETA in gradient:
-            ev.grad_theta = adj.along(*_perturbation(adj.Sigma,
-                                                     self._theta_directions(theta, gains)))
+            ev.grad_theta = self._theta_gradient(theta, gains, cl, adj)
         return ev
 
     def evaluate_many(self, thetas, gains, gradient: Gradient = Gradient.NONE,
@@ -258,20 +260,39 @@ class ConditionalModel:
         rows = [cl.row(r) for r in range(len(thetas))]
         solved = [self._solve(cl_r, gradient, share) for cl_r in rows]
         live = [r for r, (_, adj) in enumerate(solved) if adj is not None]
+        for r in live:
+            ev, adj = solved[r]
+            if Gradient.GAINS in gradient:
+                ev.grad_gains = _gain_gradient(self.layout, rows[r], adj)
+        if Gradient.THETA not in gradient:
+            return [ev for ev, _ in solved]
+        if self.theta_route == "adjoint" and self._affine is not None:
+            disc = zoh(plant, self.problem.dt)
+            for r in live:
+                ev, adj = solved[r]
+                ev.grad_theta = theta_gradient(
+                    _plant_row(plant, r), _disc_row(disc, r), rows[r], adj, self.layout,
+                    gains, self._affine.jacobian, self._affine.keys)
+            return [ev for ev, _ in solved]
         # the θ gradient's complex-step loops: rows × N_θ matrices, assembled a block of
         # rows at a time so that memory stays bounded as N_θ grows
         block = max(1, _DIRECTIONS // max(1, len(self.names)))
         for b in range(0, len(live), block):
             part = live[b:b + block]
-            if Gradient.THETA in gradient:
-                cl_theta = self._theta_directions(thetas[part], gains)
+            cl_theta = self._theta_directions(thetas[part], gains)
             for i, r in enumerate(part):
                 ev, adj = solved[r]
-                if Gradient.GAINS in gradient:
-                    ev.grad_gains = _gain_gradient(self.layout, rows[r], adj)
-                if Gradient.THETA in gradient:
-                    ev.grad_theta = adj.along(*_perturbation(adj.Sigma, cl_theta.row(i)))
+                ev.grad_theta = adj.along(*_perturbation(adj.Sigma, cl_theta.row(i)))
         return [ev for ev, _ in solved]
+
+    def _theta_gradient(self, theta, gains, cl: ClosedLoop, adj: Adjoint) -> np.ndarray:
+        """d ln P/dθ at one θ: in one reverse pass where the plant is affine in θ
+        (:mod:`sensitivity`), else by the complex step along every θ_j."""
+        if self.theta_route == "adjoint" and self._affine is not None:
+            plant, disc = self._discrete(theta)
+            return theta_gradient(plant, disc, cl, adj, self.layout, gains,
+                                  self._affine.jacobian, self._affine.keys)
+        return adj.along(*_perturbation(adj.Sigma, self._theta_directions(theta, gains)))
 
     def _solve(self, cl: ClosedLoop, gradient: Gradient,
                share) -> tuple[Evaluation, Adjoint | None]:
@@ -332,6 +353,15 @@ class ConditionalModel:
             values[i] = logp
             grads[i] = _directional(Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate, *pert)
         return values, grads
+
+
+def _plant_row(plant: Plant, r: int) -> Plant:
+    return Plant(plant.A[r], plant.B[r], plant.Bc[r], plant.n_dof, plant.n_wf, plant.has_amd,
+                 {k: (P[r], D[r]) for k, (P, D) in plant.rows.items()})
+
+
+def _disc_row(disc, r: int):
+    return type(disc)(disc.Ad[r], disc.Bd[r], disc.Bcd[r], disc.dt)
 
 
 def _perturbation(Sigma, cl_c: ClosedLoop):
@@ -418,4 +448,5 @@ def _affine_plant(problem: Problem, fixed: ParameterValues, names: list[str],
         rows = {key: (out[3 + 2 * m], out[4 + 2 * m]) for m, key in enumerate(keys)}
         return Plant(out[0], out[1], out[2], base.n_dof, base.n_wf, base.has_amd, rows)
 
+    evaluate.jacobian, evaluate.keys = J, keys     # for the one-pass θ gradient
     return evaluate
