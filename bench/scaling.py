@@ -14,7 +14,6 @@ import argparse
 import json
 import math
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -23,21 +22,24 @@ from pathlib import Path
 
 
 def run(args, timeout):
-    """(seconds, peak MB, parsed --json or None) of one rbrc command in a child process."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    """(seconds, peak MB, parsed --json or None) of one rbrc command in a child process,
+    which reports its own peak resident set size when it exits."""
+    code = ("import atexit, resource, sys; atexit.register(lambda: sys.stderr.write("
+            "'\\nMAXRSS %d\\n' % resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)); "
+            f"from rbrc_cosim.cli import main; sys.argv = ['rbrc'] + {args!r}; main()")
     t = time.perf_counter()
-    code = f"import sys; from rbrc_cosim.cli import main; sys.argv = ['rbrc'] + {args!r}; main()"
     try:
         r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            timeout=timeout)
     except subprocess.TimeoutExpired:
         return math.inf, math.nan, None
     seconds = time.perf_counter() - t
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    marks = [line for line in r.stderr.splitlines() if line.startswith("MAXRSS ")]
+    peak = int(marks[-1].split()[1]) / 1024 if marks else math.nan
     if r.returncode != 0:
-        print(r.stderr.strip().splitlines()[-1], file=sys.stderr)
+        print(r.stderr.strip().splitlines()[0], file=sys.stderr)
         return math.inf, peak, None
-    return seconds, (peak if peak > before / 1024 else math.nan), json.loads(r.stdout)
+    return seconds, peak, json.loads(r.stdout)
 
 
 def slope(ns, ts):
