@@ -25,7 +25,7 @@ class RunReport:
     seed: int
     duration: float                   # seconds recorded
     cases: dict                       # case -> quantity -> {"sigma", "peak"}
-    diverged: list[str]               # the divergence messages, one per diverged case
+    diverged: dict[str, str]          # diverged case -> what happened and why
     loop: LoopStability | None = None
     at_limit: float = 0.0
 
@@ -34,18 +34,19 @@ class RunReport:
            structure: Which, seed: int) -> "RunReport":
         r = cls(problem, controller, excitation, structure, seed,
                 ds.sizes["time"] * problem.dt, summary(ds, [q.name for q in problem.quantities]),
-                json.loads(ds.attrs["messages"]))
+                {})
         if problem.amd is not None:
             r.loop = loop_stability(problem, controller, structure=structure)
             r.at_limit = command_at_limit(problem, ds)
-        r.diverged = [f"{m}: {r.cause(m.split(':')[0])}" for m in r.diverged]
+        for m in json.loads(ds.attrs["messages"]):        # "case: message"
+            case, _, text = m.partition(": ")
+            r.diverged[case] = f"{text}: {r.cause(case)}"
         return r
 
     def divergence(self) -> str:
         """One sentence for the diverged cases, cases with the same message together."""
         by_text: dict[str, list[str]] = {}
-        for m in self.diverged:
-            case, _, text = m.partition(": ")
+        for case, text in self.diverged.items():
             by_text.setdefault(text, []).append(case)
         return "; ".join(f"{', '.join(cases)}: {text}" for text, cases in by_text.items())
 

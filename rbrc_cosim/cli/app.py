@@ -30,11 +30,11 @@ class InternalError(click.ClickException):
                    "or RBRC_DEBUG=1 to see the traceback)", err=True)
 
 
-def flag_message(e: ProblemError, ctx: click.Context | None) -> str:
+def flag_message(e: ProblemError, command: click.Command | None) -> str:
     """The error's message, prefixed by the command's flag where it names a parameter the
     command has an option for (``walkers`` → ``--walkers``)."""
-    if isinstance(e, ParameterError) and ctx is not None:
-        for p in ctx.command.params:
+    if isinstance(e, ParameterError) and command is not None:
+        for p in command.params:
             if isinstance(p, click.Option) and p.name == e.parameter:
                 return f"{next(o for o in p.opts if o.startswith('--'))}: {e}"
     return str(e)
@@ -44,6 +44,11 @@ def os_message(e: OSError) -> str:
     """One line for a file the user named that cannot be read or written."""
     what = e.strerror or str(e)
     return f"{what}: '{e.filename}'" if e.filename else what
+
+
+def _asks_for_help(e: click.UsageError) -> bool:
+    """A group called without a command: click shows its help (not an error line)."""
+    return type(e).__name__ == "NoArgsIsHelpError"
 
 
 def debugging(ctx: click.Context) -> bool:
@@ -57,7 +62,7 @@ class Group(click.Group):
         try:
             return super().make_context(info_name, args, parent=parent, **extra)
         except click.UsageError as e:          # the group's own options, e.g. --bogus
-            if type(e).__name__ == "NoArgsIsHelpError":      # `rbrc` alone: the help
+            if _asks_for_help(e):
                 raise
             raise UserError(f"{e.format_message()} (see '{info_name} --help')") from None
 
@@ -67,10 +72,9 @@ class Group(click.Group):
         except ProblemError as e:
             sub = ctx.command.get_command(ctx, ctx.invoked_subcommand) \
                 if ctx.invoked_subcommand else None
-            inner = click.Context(sub, parent=ctx) if sub is not None else None
-            raise UserError(flag_message(e, inner)) from None
+            raise UserError(flag_message(e, sub)) from None
         except click.UsageError as e:        # one line, like every other user error
-            if type(e).__name__ == "NoArgsIsHelpError":
+            if _asks_for_help(e):
                 raise
             cmd = ctx.command_path + (f" {ctx.invoked_subcommand}" if ctx.invoked_subcommand
                                       else "")

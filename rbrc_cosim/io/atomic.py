@@ -26,8 +26,6 @@ def writable_problem(target: str | Path) -> str | None:
         return f"cannot write '{target}': '{parent}' is not a directory"
     if not os.access(parent, os.W_OK | os.X_OK):
         return f"cannot write '{target}': the folder '{parent}' is not writable"
-    if target.exists() and not os.access(target, os.W_OK) and not os.access(parent, os.W_OK):
-        return f"cannot write '{target}': it is read-only"
     return None
 
 

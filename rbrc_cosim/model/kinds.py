@@ -66,9 +66,6 @@ class Columns:
     def __getitem__(self, name: str) -> np.ndarray:
         return self._col[name]
 
-    def __contains__(self, name: str) -> bool:
-        return name in self._col
-
 
 @dataclass(frozen=True)
 class QuantityKind:

@@ -246,17 +246,16 @@ class ConditionalModel:
     def evaluate_many(self, thetas, gains, gradient: Gradient = Gradient.NONE,
                       share: tuple[int, ...] | None = None) -> list[Evaluation]:
         """:meth:`evaluate` (analytic gain gradient) at each row of ``thetas``, the same
-        numbers: the plants, their ZOH and the closed loops (and the complex-step loops
-        of the θ gradient) are assembled for all rows at once, the Lyapunov equations
-        solved row by row: what a finite-difference Hessian's points and a sampler's draws
+        numbers: the plants, their ZOH and the closed loops are assembled for all rows at
+        once, the Lyapunov equations and the θ gradient solved row by row: what a finite-difference Hessian's points and a sampler's draws
         cost less by. Rows are taken in chunks of ``_CHUNK``."""
         thetas = np.asarray(thetas, dtype=float)
         if len(thetas) > _CHUNK:          # bounded memory for many draws
             return [ev for k in range(0, len(thetas), _CHUNK)
                     for ev in self.evaluate_many(thetas[k:k + _CHUNK], gains, gradient, share)]
         plant = self.plant(thetas)
-        cl = close_loop(self.problem, plant, zoh(plant, self.problem.dt), self.layout,
-                        gains, self.quantities)
+        disc = zoh(plant, self.problem.dt)
+        cl = close_loop(self.problem, plant, disc, self.layout, gains, self.quantities)
         rows = [cl.row(r) for r in range(len(thetas))]
         solved = [self._solve(cl_r, gradient, share) for cl_r in rows]
         live = [r for r, (_, adj) in enumerate(solved) if adj is not None]
@@ -266,8 +265,7 @@ class ConditionalModel:
                 ev.grad_gains = _gain_gradient(self.layout, rows[r], adj)
         if Gradient.THETA not in gradient:
             return [ev for ev, _ in solved]
-        if self.theta_route == "adjoint" and self._affine is not None:
-            disc = zoh(plant, self.problem.dt)
+        if self._one_pass:
             for r in live:
                 ev, adj = solved[r]
                 ev.grad_theta = theta_gradient(
@@ -285,10 +283,15 @@ class ConditionalModel:
                 ev.grad_theta = adj.along(*_perturbation(adj.Sigma, cl_theta.row(i)))
         return [ev for ev, _ in solved]
 
+    @property
+    def _one_pass(self) -> bool:
+        """Whether the θ gradient is taken in one reverse pass (the plant affine in θ)."""
+        return self.theta_route == "adjoint" and self._affine is not None
+
     def _theta_gradient(self, theta, gains, cl: ClosedLoop, adj: Adjoint) -> np.ndarray:
         """d ln P/dθ at one θ: in one reverse pass where the plant is affine in θ
         (:mod:`sensitivity`), else by the complex step along every θ_j."""
-        if self.theta_route == "adjoint" and self._affine is not None:
+        if self._one_pass:
             plant, disc = self._discrete(theta)
             return theta_gradient(plant, disc, cl, adj, self.layout, gains,
                                   self._affine.jacobian, self._affine.keys)
