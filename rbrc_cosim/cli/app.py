@@ -11,6 +11,7 @@ import sys
 import click
 
 from rbrc_cosim.errors import ParameterError, ProblemError
+from rbrc_cosim.parallel import computing
 
 INTERRUPTED = 130
 
@@ -68,7 +69,8 @@ class Group(click.Group):
 
     def invoke(self, ctx):
         try:
-            return super().invoke(ctx)
+            with computing():
+                return super().invoke(ctx)
         except ProblemError as e:
             sub = ctx.command.get_command(ctx, ctx.invoked_subcommand) \
                 if ctx.invoked_subcommand else None

@@ -40,6 +40,7 @@ from rbrc_cosim.model.plant import Plant, build_plant
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.reliability.discrete import ClosedLoop, Layout, close_loop, zoh, zoh_complex_step
 from rbrc_cosim.reliability.response import LyapunovPair, Moments, moment_weights, moments
+from rbrc_cosim.parallel import parallel, split_rows
 from rbrc_cosim.reliability.sensitivity import theta_gradient
 
 _H = 1e-30  # complex step
@@ -58,6 +59,9 @@ GainMethod = Literal["analytic", "complex"]
 ThetaRoute = Literal["adjoint", "complex"]   # the θ gradient: one reverse pass, or N_θ steps
 _CHUNK = 256  # rows assembled together by evaluate_many
 _DIRECTIONS = 256  # complex-step closed loops (rows × parameters) assembled together
+_SPLIT_WORK = 4e5  # rows × (plant order)³ above which evaluate_many shares its rows with the
+                   # worker processes (:mod:`parallel`): about 15 ms of work, where the
+                   # transfer costs about 1 ms
 
 
 class LogPf(NamedTuple):
@@ -171,6 +175,7 @@ class ConditionalModel:
         self.theta_route: ThetaRoute = "adjoint"
         self._affine = _affine_plant(problem, self.fixed, self.names, self.nominal_theta(),
                                      self.sensors)
+        self._order = self.plant(self.nominal_theta()).A.shape[-1]
 
     def values_at(self, theta: Theta) -> ParameterValues:
         """Every parameter's value: the known ones nominal, the uncertain ones θ."""
@@ -253,25 +258,32 @@ class ConditionalModel:
         if len(thetas) > _CHUNK:          # bounded memory for many draws
             return [ev for k in range(0, len(thetas), _CHUNK)
                     for ev in self.evaluate_many(thetas[k:k + _CHUNK], gains, gradient, share)]
+        if parallel() > 1 and len(thetas) * self._order**3 >= _SPLIT_WORK:
+            return split_rows(self, "_evaluate_rows", thetas, gains, gradient, share)
+        return self._evaluate_rows(thetas, gains, gradient, share)
+
+    def _evaluate_rows(self, thetas, gains, gradient: Gradient, share) -> list[Evaluation]:
+        """:meth:`evaluate_many` on one chunk of rows, in this process."""
         plant = self.plant(thetas)
         disc = zoh(plant, self.problem.dt)
         cl = close_loop(self.problem, plant, disc, self.layout, gains, self.quantities)
-        rows = [cl.row(r) for r in range(len(thetas))]
-        solved = [self._solve(cl_r, gradient, share) for cl_r in rows]
-        live = [r for r, (_, adj) in enumerate(solved) if adj is not None]
-        for r in live:
-            ev, adj = solved[r]
-            if Gradient.GAINS in gradient:
-                ev.grad_gains = _gain_gradient(self.layout, rows[r], adj)
-        if Gradient.THETA not in gradient:
-            return [ev for ev, _ in solved]
-        if self._one_pass:
-            for r in live:
-                ev, adj = solved[r]
+        one_pass = Gradient.THETA in gradient and self._one_pass
+
+        def row(r: int) -> tuple[Evaluation, Adjoint | None]:
+            cl_r = cl.row(r)
+            ev, adj = self._solve(cl_r, gradient, share)
+            if adj is not None and Gradient.GAINS in gradient:
+                ev.grad_gains = _gain_gradient(self.layout, cl_r, adj)
+            if adj is not None and one_pass:
                 ev.grad_theta = theta_gradient(
-                    _plant_row(plant, r), _disc_row(disc, r), rows[r], adj, self.layout,
+                    _plant_row(plant, r), _disc_row(disc, r), cl_r, adj, self.layout,
                     gains, self._affine.jacobian, self._affine.keys)
+            return ev, adj
+
+        solved = [row(r) for r in range(len(thetas))]
+        if Gradient.THETA not in gradient or one_pass:
             return [ev for ev, _ in solved]
+        live = [r for r, (_, adj) in enumerate(solved) if adj is not None]
         # the θ gradient's complex-step loops: rows × N_θ matrices, assembled a block of
         # rows at a time so that memory stays bounded as N_θ grows
         block = max(1, _DIRECTIONS // max(1, len(self.names)))
@@ -324,38 +336,57 @@ class ConditionalModel:
         Lam = solver.adjoint(moment_weights(cl, d_var, d_rate))
         return ev, Adjoint(Sigma, Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate)
 
-    def _theta_directions(self, theta, gains) -> ClosedLoop:
-        """The closed loop at θ + i h e_j for every parameter j (batched, one per row; for
-        several θ (rows), batched over both)."""
+    def _theta_directions(self, theta, gains, columns=None) -> ClosedLoop:
+        """The closed loop at θ + i h e_j for every parameter j (or those in ``columns``)
+        (batched, one per row; for several θ (rows), batched over both)."""
         theta = np.asarray(theta, dtype=float)
-        tc = theta[..., None, :].astype(complex) + 1j * _H * np.eye(len(self.names))
+        E = np.eye(len(self.names))
+        if columns is not None:
+            E = E[np.asarray(columns, dtype=int)]
+        tc = theta[..., None, :].astype(complex) + 1j * _H * E
         plant = self.plant(tc)
         return close_loop(self.problem, plant, zoh_complex_step(plant, self.problem.dt),
                           self.layout, gains, self.quantities)
 
-
     def share_gradients(self, theta, gains, groups):
         """ln P_S(F|θ) and ∇_θ ln P_S for several groups S of failure modes at one θ, the
         forward Lyapunov solve and the complex-step closed loop shared, one adjoint solve
-        per group. Returns (values (n_groups,), gradients (n_groups, N_θ)), or None where
-        the loop is unstable."""
+        per group; the parameters' directions shared with the worker processes where
+        there are any (:mod:`parallel`). Returns (values (n_groups,), gradients
+        (n_groups, N_θ)), or None where the loop is unstable."""
         cl = self.closed_loop(theta, gains)
         solver, _ = LyapunovPair.if_stable(cl.Phi)
         if solver is None:
             return None
+        m = moments(solver.forward(cl.Q), cl)
+        values = np.array([log_pf_from_moments(m, self.thresholds, self.T, S)[0]
+                           for S in groups])
+        columns = np.arange(len(self.names))
+        if parallel() > 1 and len(columns) * self._order**3 >= _SPLIT_WORK:
+            cols = split_rows(self, "_share_columns", columns, theta, gains, groups)
+        else:
+            cols = self._share_columns(columns, theta, gains, groups)
+        grads = np.array(cols).T if len(cols) else np.zeros((len(groups), 0))
+        return values, grads.reshape(len(groups), len(self.names))
+
+    def _share_columns(self, columns, theta, gains, groups) -> list[np.ndarray]:
+        """d ln P_S/dθ_j of every group S for the parameters j in ``columns``: one array
+        (n_groups,) per parameter."""
+        cl = self.closed_loop(theta, gains)
+        solver, _ = LyapunovPair.if_stable(cl.Phi)
+        grads = np.zeros((len(groups), len(columns)))
+        if solver is None or len(columns) == 0:
+            return list(grads.T)
         Sigma = solver.forward(cl.Q)
         m = moments(Sigma, cl)
-        pert = _perturbation(Sigma, self._theta_directions(theta, gains))
-        values = np.full(len(groups), -np.inf)
-        grads = np.zeros((len(groups), len(self.names)))
+        pert = _perturbation(Sigma, self._theta_directions(theta, gains, columns))
         for i, S in enumerate(groups):
             logp, d_var, d_rate, _ = log_pf_from_moments(m, self.thresholds, self.T, S)
             if not np.isfinite(logp):
                 continue
             Lam = solver.adjoint(moment_weights(cl, d_var, d_rate))
-            values[i] = logp
             grads[i] = _directional(Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate, *pert)
-        return values, grads
+        return list(grads.T)
 
 
 def _plant_row(plant: Plant, r: int) -> Plant:
@@ -439,17 +470,31 @@ def _affine_plant(problem: Problem, fixed: ParameterValues, names: list[str],
         return None
     shapes = [base.A.shape, base.B.shape, base.Bc.shape] + [
         x.shape for k in sorted(base.rows) for x in base.rows[k]]
-    keys = sorted(base.rows)
-    bounds = np.cumsum([0] + [int(np.prod(sh)) for sh in shapes])
-    slices = [(slice(bounds[i], bounds[i + 1]), sh) for i, sh in enumerate(shapes)]
+    return AffinePlant(theta0, f0, J, shapes, sorted(base.rows), base.n_dof, base.n_wf,
+                       base.has_amd)
 
-    def evaluate(theta) -> Plant:
+
+@dataclass
+class AffinePlant:
+    """Eq. (8) as f(θ) = f_0 + J (θ - θ_0) on the plant's flattened matrices (A, B, B_c,
+    then (P, D) of each output row, ``keys`` sorted); a plain object, so a model can be
+    sent to another process."""
+
+    theta0: np.ndarray
+    f0: np.ndarray
+    jacobian: np.ndarray          # for the one-pass θ gradient
+    shapes: list[tuple[int, ...]]
+    keys: list[str]
+    n_dof: int
+    n_wf: int
+    has_amd: bool
+
+    def __call__(self, theta) -> Plant:
         theta = np.asarray(theta)
-        f = f0 + (theta - theta0) @ J.T
+        f = self.f0 + (theta - self.theta0) @ self.jacobian.T
         batch = theta.shape[:-1]
-        out = [f[..., sl].reshape(batch + sh) for sl, sh in slices]
-        rows = {key: (out[3 + 2 * m], out[4 + 2 * m]) for m, key in enumerate(keys)}
-        return Plant(out[0], out[1], out[2], base.n_dof, base.n_wf, base.has_amd, rows)
-
-    evaluate.jacobian, evaluate.keys = J, keys     # for the one-pass θ gradient
-    return evaluate
+        bounds = np.cumsum([0] + [int(np.prod(sh)) for sh in self.shapes])
+        out = [f[..., bounds[i]:bounds[i + 1]].reshape(batch + sh)
+               for i, sh in enumerate(self.shapes)]
+        rows = {key: (out[3 + 2 * m], out[4 + 2 * m]) for m, key in enumerate(self.keys)}
+        return Plant(out[0], out[1], out[2], self.n_dof, self.n_wf, self.has_amd, rows)

@@ -46,6 +46,8 @@ from rbrc_cosim.model.priors import PriorSet
 from rbrc_cosim.reliability.conditional import ConditionalModel, Evaluation, Gradient
 
 U_MAX = 8.0          # the design point search's box in standard coordinates
+SHARED_POINTS = 16   # above this many uncertain parameters, the design gradient's Hessian
+                     # comes from the points of its third derivatives (laplace_gradient)
 MERGE_ERROR = 0.01   # a mode whose mass the expansion about u* would miss by more than this
                      # fraction of the result gets a term of its own (module docstring)
 
@@ -90,6 +92,18 @@ class RobustResult:
                                                    # warm starts for nearby gains
 
 
+class Curvature(NamedTuple):
+    """∇²l at a point u (-L of eq. 28) by central differences of the exact gradient, with
+    M = ∂²l/∂u∂G where asked; ``points``: where H came from differences along the columns
+    of an orthonormal basis V, (V, ∇_u l, ∇_G l) at u, u + hV and u - hV, which the
+    third derivatives of :meth:`RobustModel.laplace_gradient` reuse."""
+
+    H: np.ndarray
+    M: np.ndarray | None
+    asymmetry: float               # |H - Hᵀ| / |H|: the differences' noise
+    points: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
 class Integrand(NamedTuple):
     """l(u) (eq. 27), ∇_u l and ∇_G l where asked (else None), and the evaluation(s)."""
 
@@ -104,11 +118,16 @@ class RobustModel:
     P) for one problem and controller layout."""
 
     def __init__(self, conditional: ConditionalModel, prior: PriorSet, step: float = 1e-3,
-                 by_mode: bool = True):
+                 by_mode: bool = True, curvature_step: float = 1e-2):
         self.cond = conditional
         self.prior = prior
         self.n = len(prior)
-        self.step = step
+        self.step = step                      # first differences of the gradient (∇²l)
+        # second differences (the third derivatives of the design gradient): their
+        # rounding grows as 1/h², so a larger step. At 20 storeys h = 1e-3 put the
+        # gradient of ln det L 60 % off finite differences of ln det L itself; with 1e-2
+        # and 3e-2 the second differences agree within 0.5 %
+        self.curvature_step = curvature_step
         self.by_mode = by_mode
 
     def theta(self, u) -> np.ndarray:
@@ -153,11 +172,11 @@ class RobustModel:
         is higher than the point found, the search is repeated from there."""
         return self._locate(gains, u0, L0, modes)[0]
 
-    def _locate(self, gains, u0, L0, modes) -> tuple[np.ndarray, np.ndarray | None]:
-        """u* and the finite-difference Hessian where the search computed it (else None)."""
+    def _locate(self, gains, u0, L0, modes) -> tuple[np.ndarray, Curvature | None]:
+        """u* and the curvature there where the search computed it (else None)."""
         warm = u0 is not None
         u0 = np.zeros(self.n) if u0 is None else np.clip(np.asarray(u0, float), -U_MAX, U_MAX)
-        u, H = None, None
+        u, c = None, None
         if L0 is not None:
             v = u0.copy()
             for _ in range(12):
@@ -172,17 +191,17 @@ class RobustModel:
                     u = v
                     break
         if u is None:
-            u, H = self._search(u0, gains, modes)
+            u, c = self._search(u0, gains, modes)
         if warm:
             l_u = self.integrand(u, gains, Gradient.NONE, modes)[0]
             zero = np.zeros(self.n)
             if self.integrand(zero, gains, Gradient.NONE, modes)[0] > l_u:
-                u_cold, H_cold = self._search(zero, gains, modes)
+                u_cold, c_cold = self._search(zero, gains, modes)
                 if self.integrand(u_cold, gains, Gradient.NONE, modes)[0] > l_u:
-                    u, H = u_cold, H_cold
-        return u, H
+                    u, c = u_cold, c_cold
+        return u, c
 
-    def _search(self, u0, gains, modes=None) -> tuple[np.ndarray, np.ndarray]:
+    def _search(self, u0, gains, modes=None) -> tuple[np.ndarray, Curvature]:
 
         def f(u):
             l, gu, _, _ = self.integrand(u, gains, modes=modes)
@@ -197,36 +216,62 @@ class RobustModel:
                        bounds=bounds, options={"gtol": 1e-9, "ftol": 1e-15, "maxiter": 300})
         u = res.x
         # one Newton step with the finite-difference Hessian polishes what BFGS left
-        H, _ = self.hessian(u, gains, modes=modes)
+        c = self.curvature(u, gains, modes=modes)
         try:
-            step = np.linalg.solve(-H, -res.jac)
+            step = np.linalg.solve(-c.H, -res.jac)
         except np.linalg.LinAlgError:
             step = np.zeros_like(u)
         if np.all(np.isfinite(step)) and np.linalg.norm(step) < 0.1:
             u = np.clip(u + step, -U_MAX, U_MAX)
-        return u, H
+        return u, c
 
-    def _point(self, u, H=None, *, gains, modes=None) -> DesignPoint:
-        if H is None:
-            H, _ = self.hessian(u, gains, modes=modes)
+    def _point(self, u, c: Curvature | None = None, *, gains, modes=None) -> DesignPoint:
+        if c is None:
+            c = self.curvature(u, gains, modes=modes)
         l, _, _, ev = self.integrand(u, gains, Gradient.NONE, modes)
-        asym = float(np.linalg.norm(H - H.T) / max(np.linalg.norm(H), 1e-300))
-        L = -0.5 * (H + H.T)
-        return DesignPoint(u, self.theta(u), ev.log_pf, l, L, asym, ev.stable, modes)
+        L = -0.5 * (c.H + c.H.T)
+        return DesignPoint(u, self.theta(u), ev.log_pf, l, L, c.asymmetry, ev.stable, modes)
 
     def hessian(self, u, gains, with_gains: bool = False, modes=None):
-        """∇²_u l by central differences of the exact gradient (and ∂²l/∂u∂G if asked)."""
+        """(∇²_u l, ∂²l/∂u∂G or None): :meth:`curvature`'s H and M."""
+        c = self.curvature(u, gains, with_gains, modes)
+        return c.H, c.M
+
+    def curvature(self, u, gains, with_gains: bool = False, modes=None,
+                  basis: np.ndarray | None = None) -> Curvature:
+        """∇²_u l by central differences of the exact gradient along every coordinate
+        (and ∂²l/∂u∂G if asked); or, given an orthonormal ``basis`` V, along its columns
+        with the curvature step, H = (∇²l V) Vᵀ and M = V (∂²l/∂u∂G in V), the points kept
+        for the third derivatives (:meth:`_term_gradient`)."""
+        u = np.asarray(u, dtype=float)
+        if basis is not None:
+            h, k = self.curvature_step, basis.shape[1]
+            pts = np.concatenate([u[None], u + h * basis.T, u - h * basis.T])
+            _, gu, gg, _ = self.integrand_many(pts, gains, Gradient.BOTH, modes)
+            H = basis @ ((gu[1:k + 1] - gu[k + 1:]) / (2 * h))
+            M = basis @ ((gg[1:k + 1] - gg[k + 1:]) / (2 * h))
+            asym = float(np.linalg.norm(H - H.T) / max(np.linalg.norm(H), 1e-300))
+            return Curvature(H, M, asym, (basis, gu, gg))
         h, n = self.step, self.n
         steps = h * np.eye(n)
         kind = Gradient.BOTH if with_gains else Gradient.THETA
         _, gu, gg, _ = self.integrand_many(np.concatenate([u + steps, u - steps]), gains,
                                            kind, modes)
         H = (gu[:n] - gu[n:]) / (2 * h)
-        return H, ((gg[:n] - gg[n:]) / (2 * h) if with_gains else None)
+        asym = float(np.linalg.norm(H - H.T) / max(np.linalg.norm(H), 1e-300))
+        return Curvature(H, (gg[:n] - gg[n:]) / (2 * h) if with_gains else None, asym)
+
+    def _basis(self, L_previous) -> np.ndarray | None:
+        """The eigenvectors of a nearby L, along which the design gradient takes H and the
+        third derivatives from one set of points; None where it takes them apart (few
+        parameters, or no nearby L)."""
+        if L_previous is None or self.n <= SHARED_POINTS:
+            return None
+        return np.linalg.eigh(L_previous)[1]
 
     def _groups(self, gains, start: dict | None, with_gains: bool):
-        """The terms of the expansion, [(modes, u*, H, M)] with H and M (∂²l/∂u∂G, if
-        asked) where already computed, and every maximum found (see the module's
+        """The terms of the expansion, [(modes, u*, curvature)] with the curvature (and M,
+        ∂²l/∂u∂G, if asked) where already computed, and every maximum found (see the module's
         docstring). ``start``: modes → (u, L) of nearby gains."""
         start = start or {}
         found: dict = {}
@@ -235,17 +280,19 @@ class RobustModel:
             u, L = start.get(modes, (u_guess, L_guess))
             if L is None:
                 L = L_guess
-            return self.locate(gains, u, L, modes=modes)
+            return self._locate(gains, u, L, modes)
 
-        u0 = search(None, None, None)
-        H0, M0 = self.hessian(u0, gains, with_gains)
-        L0 = -0.5 * (H0 + H0.T)
+        u0, c0 = search(None, None, None)
+        basis = self._basis(start.get(None, (None, None))[1]) if with_gains else None
+        if c0 is None or with_gains:      # else the search's own
+            c0 = self.curvature(u0, gains, with_gains, basis=basis)
+        L0 = -0.5 * (c0.H + c0.H.T)
         _, _, _, ev = self.integrand(u0, gains, Gradient.NONE)
         definite = bool(np.all(np.linalg.eigvalsh(L0) > 0))
         found[None] = (u0, L0 if definite else None)
         live = [q for q in range(len(ev.log_nu)) if np.isfinite(ev.log_nu[q])]
         if not self.by_mode or not ev.stable or len(live) < 2 or not definite:
-            return [(None, u0, H0, M0)], found
+            return [(None, u0, c0)], found
         l0 = ev.log_pf - 0.5 * u0 @ u0
 
         def bias(lq, d):
@@ -278,19 +325,19 @@ class RobustModel:
             m1 = missed(np.clip(u0 + step, -U_MAX, U_MAX), q, lq)
             if m1 is not None and m1 <= MERGE_ERROR:
                 continue
-            uq = search((q,), u0 + step, L0)
+            uq = search((q,), u0 + step, L0)[0]
             found[(q,)] = (uq, L0)
             mq = missed(uq, q)                                       # at the mode's peak
             if mq is None or mq > MERGE_ERROR:         # unstable there: a term (P = 1)
                 apart[q] = uq
         if not apart:
-            return [(None, u0, H0, M0)], found
+            return [(None, u0, c0)], found
         rest = tuple(q for q in live if q not in apart)
-        groups = [((q,), u, None, None) for q, u in apart.items()]
+        groups = [((q,), u, None) for q, u in apart.items()]
         if rest:
-            ur = search(rest, u0, L0)
+            ur = search(rest, u0, L0)[0]
             found[rest] = (ur, L0)
-            groups.insert(0, (rest, ur, None, None))
+            groups.insert(0, (rest, ur, None))
         return groups, found
 
     def laplace(self, gains, start: dict | None = None) -> RobustResult:
@@ -298,7 +345,7 @@ class RobustModel:
         ``start``: the ``searched`` maxima of a result for nearby gains, to warm-start the
         searches."""
         groups, found = self._groups(gains, start, False)
-        r = _combine([self._point(u, H, gains=gains, modes=m) for m, u, H, _ in groups])
+        r = _combine([self._point(u, c, gains=gains, modes=m) for m, u, c in groups])
         r.searched = found
         return r
 
@@ -313,8 +360,10 @@ class RobustModel:
         gains = np.asarray(gains, dtype=float)
         dps, grads = [], []
         groups, found = self._groups(gains, start, True)
-        for modes, u, H, M in groups:
-            dp, grad = self._term_gradient(gains, u, modes, H, M)
+        start = start or {}
+        for modes, u, c in groups:
+            dp, grad = self._term_gradient(gains, u, modes, c,
+                                           self._basis(start.get(modes, (None, None))[1]))
             dps.append(dp)
             grads.append(grad)
         r = _combine(dps)
@@ -326,23 +375,40 @@ class RobustModel:
             r.grad_gains = w @ np.array(grads)
         return r
 
-    def _term_gradient(self, gains, u, modes, H=None, M=None):
-        if H is None or M is None:
-            H, M = self.hessian(u, gains, with_gains=True, modes=modes)
-        dp = self._point(u, H, gains=gains, modes=modes)
+    def _term_gradient(self, gains, u, modes, c: Curvature | None = None, basis=None):
+        """One term's design point and the gradient of its log (see
+        :meth:`laplace_gradient`).
+
+        The third derivatives are second differences of ∇_u l and ∇_G l along an
+        orthonormal basis V (the curvature step), with tr(L⁻¹ ∂L) taken as
+        Σ_m (VᵀL⁻¹V)_mm v_mᵀ ∂L v_m: exact where V holds L's eigenvectors. With few
+        parameters V is L's own eigenvectors, after H in full (4 N_θ + 1 gradients);
+        above :data:`SHARED_POINTS`, given the eigenvectors of the previous gains' L, H
+        comes from the same points (2 N_θ + 1): L moves little between the optimiser's
+        steps, and at 20 storeys the gradient so taken with the previous evaluation's
+        basis agreed with the exact one within 0.3 %."""
+        if c is None or c.M is None:
+            c = self.curvature(u, gains, with_gains=True, modes=modes, basis=basis)
+        dp = self._point(u, c, gains=gains, modes=modes)
         if not dp.stable:
             return dp, np.zeros_like(gains)
-        lam, V = np.linalg.eigh(dp.L)
+        lam = np.linalg.eigvalsh(dp.L)
         if np.any(lam <= 0):
             warnings.warn("the Hessian at the design point is not positive definite; "
                           "the asymptotic formula does not apply", RuntimeWarning)
-        h, n = self.step, self.n
-        pts = np.concatenate([dp.u[None], dp.u + h * V.T, dp.u - h * V.T])
-        _, gu, gg, _ = self.integrand_many(pts, gains, Gradient.BOTH, modes)
-        # second differences along each eigenvector, weighted by 1/λ_m
-        t_u = -np.sum((gu[1:n + 1] - 2 * gu[0] + gu[n + 1:]) / (h**2 * lam[:, None]), 0)
-        t_g = -np.sum((gg[1:n + 1] - 2 * gg[0] + gg[n + 1:]) / (h**2 * lam[:, None]), 0)
-        du_dg = np.linalg.solve(dp.L, M)
+        h = self.curvature_step
+        if c.points is not None:
+            V, gu, gg = c.points
+        else:
+            V = np.linalg.eigh(dp.L)[1]
+            pts = np.concatenate([dp.u[None], dp.u + h * V.T, dp.u - h * V.T])
+            _, gu, gg, _ = self.integrand_many(pts, gains, Gradient.BOTH, modes)
+        k = V.shape[1]
+        w = np.einsum("im,im->m", V, np.linalg.solve(dp.L, V))[:, None]   # (VᵀL⁻¹V)_mm
+        # second differences along each basis vector, weighted by (VᵀL⁻¹V)_mm
+        t_u = -np.sum(w * (gu[1:k + 1] - 2 * gu[0] + gu[k + 1:]) / h**2, 0)
+        t_g = -np.sum(w * (gg[1:k + 1] - 2 * gg[0] + gg[k + 1:]) / h**2, 0)
+        du_dg = np.linalg.solve(dp.L, c.M)
         return dp, gg[0] - 0.5 * (t_g + t_u @ du_dg)
 
 
