@@ -74,6 +74,7 @@ def computing(workers: int | None = None) -> Iterator[None]:
     global _session
     n = cores() if workers is None else max(1, int(workers))
     previous = _session
+    _load_blas()
     with threadpool_limits(limits=1, user_api="blas"):
         session = _Session(n, tempfile.mkdtemp(prefix="rbrc-work-")) if n > 1 else None
         _session = session
@@ -132,9 +133,19 @@ _limits = None
 _objects: dict[str, object] = {}
 
 
+def _load_blas() -> None:
+    """Load numpy's and scipy's BLAS (two libraries) so that a limit reaches both: the
+    limit applies only to what is loaded when it is set."""
+    import numpy  # noqa: F401
+    import scipy.linalg  # noqa: F401
+
+
 def _start_worker() -> None:
     global _limits
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # the parent handles Ctrl-C
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"                        # read when the libraries load
+    _load_blas()
     _limits = threadpool_limits(limits=1, user_api="blas")
 
 

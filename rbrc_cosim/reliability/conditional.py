@@ -489,12 +489,14 @@ class AffinePlant:
     n_wf: int
     has_amd: bool
 
+    def __post_init__(self):
+        bounds = np.cumsum([0] + [int(np.prod(sh)) for sh in self.shapes]).tolist()
+        self._slices = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+
     def __call__(self, theta) -> Plant:
         theta = np.asarray(theta)
         f = self.f0 + (theta - self.theta0) @ self.jacobian.T
         batch = theta.shape[:-1]
-        bounds = np.cumsum([0] + [int(np.prod(sh)) for sh in self.shapes])
-        out = [f[..., bounds[i]:bounds[i + 1]].reshape(batch + sh)
-               for i, sh in enumerate(self.shapes)]
+        out = [f[..., sl].reshape(batch + sh) for sl, sh in zip(self._slices, self.shapes)]
         rows = {key: (out[3 + 2 * m], out[4 + 2 * m]) for m, key in enumerate(self.keys)}
         return Plant(out[0], out[1], out[2], self.n_dof, self.n_wf, self.has_amd, rows)
