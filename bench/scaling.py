@@ -49,7 +49,9 @@ def run(args, timeout, baseline=False):
         return math.inf, math.nan, None
     seconds = time.perf_counter() - t
     marks = [line for line in r.stderr.splitlines() if line.startswith("MAXRSS ")]
-    # the command's own peak plus its largest worker process's (rbrc_cosim.parallel)
+    # the command's own peak plus its largest child's (the worker processes of
+    # rbrc_cosim.parallel): an upper bound, since a child forked before it execs counts
+    # the parent's pages (the `uname -p` that the records' provenance runs shows ~200 MB)
     peak = sum(int(x) for x in marks[-1].split()[1:]) / 1024 if marks else math.nan
     if r.returncode != 0:
         print(r.stderr.strip().splitlines()[0], file=sys.stderr)

@@ -7,7 +7,7 @@ from click.testing import CliRunner
 from identification import identify, summary
 from identification.data import load_data
 from identification.likelihood import Ambient, MeasuredExcitation, filter_riccati
-from identification.posterior import load_posterior, save_posterior
+from identification.posterior import draws, load_posterior, save_posterior
 from rbrc_cosim.cli import cli
 from rbrc_cosim.cosim.run import simulate
 from rbrc_cosim.design.controller import Controller
@@ -163,3 +163,65 @@ def test_identify_and_redesign_cli(record, tmp_path):
     import json
     d = json.loads(out)
     assert d["draws"] == 20 and 0 < d["pf_robust"] < 1 and len(d["gains"][0]) == 1
+    code, out = cli_run("redesign", "four-storey", "--posterior", str(post), "-c", "C2",
+                        "--method", "asymptotic", "--out", str(tmp_path / "a.nc"), "--json")
+    assert code == 0, out
+    a = json.loads(out)
+    assert a["method"] == "asymptotic" and 0 < a["pf_robust"] < 1 and set(a["design_point"])
+    assert open_dataset(tmp_path / "a.nc").attrs["over"] == "posterior gaussian"
+
+
+def test_asymptotic_redesign_equals_the_draw_average(four_storey, posterior):
+    """§3.2's route: eq. (28) over a Gaussian fitted to the posterior draws (in the prior's
+    standard coordinates), against the average of P(F|θ) over 400 of the draws, at the
+    paper's C3 gains and at the gains the asymptotic redesign chooses: within 5 %."""
+    from rbrc_cosim.design.optimiser import design, robust_model
+    from rbrc_cosim.model.priors import FittedGaussian, PriorSet
+    from rbrc_cosim.reliability.discrete import Layout
+    from rbrc_cosim.reliability.robust import average
+    post, _, _ = posterior
+    names = four_storey.uncertain
+    D = draws(post, names)
+    density = FittedGaussian.fit(PriorSet(four_storey), D)
+    m = robust_model(four_storey, Layout.of(four_storey, "C3"), density=density)
+    d = design(four_storey, "C3", density=density, starts=1)
+    assert d.over == "posterior gaussian" and d.to_dict()["method"] == "asymptotic"
+    for g in (paper_gains(four_storey, "C3"), d.gains):
+        lap = m.laplace(g)
+        avg = average(m.cond, g, draws(post, names, 400))
+        assert lap.pf == pytest.approx(avg.pf, rel=0.05), (g, lap.pf, avg.pf)
+
+
+def test_fitted_gaussian_is_the_prior_for_the_prior_draws(four_storey):
+    """N(0, I) in standard coordinates is the prior itself: the same l(u), its gradient,
+    and P(F|Θ); a Gaussian fitted to prior draws comes out near N(0, I)."""
+    from rbrc_cosim.design.optimiser import robust_model
+    from rbrc_cosim.model.priors import FittedGaussian, PriorSet
+    from rbrc_cosim.reliability.discrete import Layout
+    prior = PriorSet(four_storey)
+    n = len(prior)
+    lay = Layout.of(four_storey, "C3")
+    g = paper_gains(four_storey, "C3")
+    a = robust_model(four_storey, lay)
+    b = robust_model(four_storey, lay, density=FittedGaussian(prior, np.zeros(n), np.eye(n)))
+    u = np.linspace(-0.5, 0.5, n)
+    ia, ib = a.integrand(u, g), b.integrand(u, g)
+    assert ia.l == pytest.approx(ib.l, rel=1e-12)
+    assert np.allclose(ia.grad_u, ib.grad_u, rtol=1e-10, atol=0)
+    assert a.laplace(g).pf == pytest.approx(b.laplace(g).pf, rel=1e-9)
+    fit = FittedGaussian.fit(prior, prior.sample(20000, np.random.default_rng(3)))
+    assert np.abs(fit.mean).max() < 0.05 and np.abs(fit.cov - np.eye(n)).max() < 0.05
+    v = np.random.default_rng(4).normal(size=(3, n))
+    assert np.allclose(fit.to_standard(fit.from_standard(v)), v)
+
+
+def test_fitted_gaussian_bad_draws(four_storey):
+    from rbrc_cosim.errors import ProblemError
+    from rbrc_cosim.model.priors import FittedGaussian, PriorSet
+    prior = PriorSet(four_storey)
+    n = len(prior)
+    with pytest.raises(ProblemError, match="not determined"):
+        FittedGaussian.fit(prior, prior.sample(n, np.random.default_rng(0)))
+    same = np.repeat(prior.sample(1, np.random.default_rng(0)), 50, axis=0)
+    with pytest.raises(ProblemError, match="singular"):
+        FittedGaussian.fit(prior, same)

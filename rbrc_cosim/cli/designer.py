@@ -54,23 +54,36 @@ def design(problem, controller, noise_std, seed, starts, out, as_json):
 @click.argument("problem")
 @click.option("--posterior", "posterior_path", required=True, type=click.Path())
 @click.option("--controller", "-c", required=True)
+@click.option("--method", type=click.Choice(["average", "asymptotic"]), default="average",
+              show_default=True,
+              help="average: P(F|θ) averaged over thinned posterior draws; asymptotic: eq. (28) "
+                   "over a Gaussian fitted to all the draws in the prior's standard "
+                   "coordinates")
 @click.option("--draws", type=click.IntRange(2, 100000), default=200, show_default=True,
-              help="thinned posterior draws to average P(F|θ) over")
+              help="thinned posterior draws to average P(F|θ) over (--method average)")
 @seed_option()
 @click.option("--out", required=True, type=OUTPUT)
 @json_option
-def redesign(problem, posterior_path, controller, draws, seed, out, as_json):
-    """Re-optimise the gains under the posterior: P(F|D) averaged over posterior draws."""
+def redesign(problem, posterior_path, controller, method, draws, seed, out, as_json):
+    """Re-optimise the gains under the posterior: P(F|D) averaged over posterior draws, or
+    by eq. (28) over a Gaussian fitted to them."""
     from identification import load_posterior
     from identification.posterior import draws as posterior_draws
     from rbrc_cosim.design.optimiser import design as run_design
     from rbrc_cosim.design.record import design_dataset
     from rbrc_cosim.io.records import save_dataset
+    from rbrc_cosim.model.priors import FittedGaussian, PriorSet
 
     prob = problem_option(problem)
     prob.controller_config(controller)
-    D = posterior_draws(load_posterior(posterior_path, prob), prob.uncertain, draws)
-    with bar(f"redesign {controller}", " eval", quiet=as_json) as b:
-        d = run_design(prob, controller, draws=D, seed=seed, progress=b.update)
+    post = load_posterior(posterior_path, prob)
+    if method == "asymptotic":
+        density = FittedGaussian.fit(PriorSet(prob), posterior_draws(post, prob.uncertain))
+        with bar(f"redesign {controller}", " eval", quiet=as_json) as b:
+            d = run_design(prob, controller, density=density, seed=seed, progress=b.update)
+    else:
+        D = posterior_draws(post, prob.uncertain, draws)
+        with bar(f"redesign {controller}", " eval", quiet=as_json) as b:
+            d = run_design(prob, controller, draws=D, seed=seed, progress=b.update)
     save_dataset(design_dataset(d), out)
     emit(d.to_dict(), as_json, redesign_text(d, out))

@@ -80,7 +80,14 @@ def design_text(d, out: str | None) -> str:
 
 
 def redesign_text(d, out: str) -> str:
-    """``rbrc redesign`` (a Design from posterior draws)."""
+    """``rbrc redesign`` (a Design from posterior draws, or from a Gaussian fitted to
+    them)."""
+    if d.over == "posterior gaussian":
+        point = d.to_dict()["design_point"]
+        return (table(["gain", "value"], _gain_rows(d)) + f"\n\nP(F|D) = {d.pf:.4g} (eq. 28 "
+                f"over a Gaussian fitted to the posterior), {d.seconds:.1f} s, "
+                f"{len(d.history)} evaluations\ndesign point θ*: "
+                + ", ".join(f"{k} = {v:.4g}" for k, v in point.items()) + "\n" + written(out))
     return (table(["gain", "value"], _gain_rows(d)) + f"\n\nP(F|D) = {d.pf:.4g} (c.o.v. "
             f"{d.robust.cov:.2g}, {d.robust.n} posterior draws), {d.seconds:.1f} s\n"
             + written(out))

@@ -24,7 +24,7 @@ from scipy.optimize import minimize, minimize_scalar
 
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.model.priors import PriorSet
+from rbrc_cosim.model.priors import FittedGaussian, PriorSet
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.progress import Progress
 from rbrc_cosim.reliability.conditional import ConditionalModel
@@ -51,6 +51,8 @@ class Design:
     seconds: float
     history: list[Step] = field(default_factory=list)
     starts: int = 1
+    over: str = "prior"     # what P(F|Θ) integrates over: "prior", "posterior draws" or
+                            # "posterior gaussian" (eq. 28 with a Gaussian fitted to them)
 
     @property
     def gains(self) -> np.ndarray:
@@ -80,9 +82,10 @@ class Design:
                            "seconds": self.seconds}
         dp = self.robust.design_point
         point = dict(zip(self.problem.uncertain, dp.theta.tolist())) if dp is not None else {}
-        return base | {"lags": list(self.layout.lags), "sensors": list(self.layout.sensors),
-                       "pf_robust": self.pf, "design_point": point, "seconds": self.seconds,
-                       "design_parameters": self.design_values}
+        out = base | {"lags": list(self.layout.lags), "sensors": list(self.layout.sensors),
+                      "pf_robust": self.pf, "design_point": point, "seconds": self.seconds,
+                      "design_parameters": self.design_values}
+        return out | ({"method": "asymptotic"} if self.over == "posterior gaussian" else {})
 
 
 def expected_crossings(log_pf: float, grad: np.ndarray) -> tuple[float, np.ndarray]:
@@ -119,15 +122,18 @@ def gain_scale(problem: Problem, model: ConditionalModel) -> float:
     return 0.1 * w1**2
 
 
-def robust_model(problem: Problem, layout: Layout, by_mode: bool = True) -> RobustModel:
+def robust_model(problem: Problem, layout: Layout, by_mode: bool = True,
+                 density: FittedGaussian | None = None) -> RobustModel:
     """P(F|Θ) of a controller layout; ``by_mode=False``: eq. (28) as printed, one expansion
-    of P(F|θ) about one design point."""
-    return RobustModel(ConditionalModel(problem, layout), PriorSet(problem), by_mode=by_mode)
+    of P(F|θ) about one design point; ``density``: a Gaussian fitted to a posterior in
+    place of the prior (the asymptotic redesign)."""
+    return RobustModel(ConditionalModel(problem, layout), density or PriorSet(problem),
+                       by_mode=by_mode)
 
 
 def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
-           draws: np.ndarray | None = None, initial=None, progress: Progress | None = None,
-           **options) -> Design:
+           draws: np.ndarray | None = None, density: FittedGaussian | None = None,
+           initial=None, progress: Progress | None = None, **options) -> Design:
     """Minimise ln P(F|Θ) over the free gains of the configuration ``controller`` and over
     the problem's design parameters (those with a `design` range, e.g. a filter cut-off).
 
@@ -139,7 +145,7 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     names = problem.designed_for(controller)
     if not names:
         return optimise_gains(problem, controller, starts=starts, seed=seed, draws=draws,
-                            initial=initial, progress=progress, **options)
+                              density=density, initial=initial, progress=progress, **options)
     lo = np.array([problem.parameters[n].design.lower for n in names])
     hi = np.array([problem.parameters[n].design.upper for n in names])
     best: dict = {}
@@ -149,8 +155,9 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
         prob = problem.with_values(dict(zip(names, values.tolist())))
         first = not best
         d = optimise_gains(prob, controller, starts=starts if first else 1, seed=seed,
-                         draws=draws, initial=initial if first else best["d"].gains,
-                         progress=progress, **options)
+                           draws=draws, density=density,
+                           initial=initial if first else best["d"].gains,
+                           progress=progress, **options)
         if first or d.robust.log_pf < best["d"].robust.log_pf:
             best["d"], best["values"] = d, values
         return d.robust.log_pf
@@ -250,14 +257,15 @@ class _GainSearch:
 
 def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
                    maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 3,
-                   draws: np.ndarray | None = None, initial=None,
-                   progress: Progress | None = None) -> Design:
+                   draws: np.ndarray | None = None, density: FittedGaussian | None = None,
+                   initial=None, progress: Progress | None = None) -> Design:
     """Minimise ln P(F|Θ) over the free gains of ``controller`` (design parameters fixed
     at their nominal values).
 
-    P(F|Θ) is the asymptotic formula of eq. (28) over the prior, or, given parameter
-    ``draws`` (rows of θ, e.g. thinned posterior draws), the average of P(F|θ) over them
-    (eq. 25 with p(θ|D, Θ) in place of the prior). ``initial`` gains, if given, are one of
+    P(F|Θ) is the asymptotic formula of eq. (28) over the prior (or over ``density``, a
+    Gaussian fitted to a posterior), or, given parameter ``draws`` (rows of θ, e.g. thinned
+    posterior draws), the average of P(F|θ) over them (eq. 25 with p(θ|D, Θ) in place of
+    the prior). ``initial`` gains, if given, are one of
     the starts.
 
     A few BFGS iterations from every start, then the best two (judged afresh) to
@@ -267,17 +275,25 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     """
     t0 = time.perf_counter()
     layout = Layout.of(problem, controller)
-    model = robust_model(problem, layout)
+    model = robust_model(problem, layout, density=density)
     config = Controller(controller, layout, np.zeros(layout.n_free), source="designed")
     if not problem.uncertain:
         raise ProblemError("the problem has no uncertain parameters; robust design needs "
                            "at least one parameter with a `prior`")
+    over = ("posterior draws" if draws is not None else
+            "posterior gaussian" if density is not None else "prior")
     if layout.n_free == 0:
-        r = model.laplace(np.zeros(0))
-        return Design(problem, config, r, time.perf_counter() - t0)
+        r = model.laplace(np.zeros(0)) if draws is None else average(model.cond, np.zeros(0),
+                                                                     draws)
+        return Design(problem, config, r, time.perf_counter() - t0, over=over)
     scale = gain_scale(problem, model.cond)
     rng = np.random.default_rng(seed)
-    theta0 = model.cond.nominal_theta() if draws is None else np.median(draws, axis=0)
+    if draws is not None:
+        theta0 = np.median(draws, axis=0)
+    elif density is not None:                 # the fitted Gaussian's centre
+        theta0 = density.from_standard(np.zeros(len(density)))
+    else:
+        theta0 = model.cond.nominal_theta()
     search = _GainSearch(model, scale, theta0, draws, gtol, progress)
     x0s = [np.zeros(layout.n_free)]
     if initial is not None:       # one of the starts; with starts=1, the only one
@@ -306,4 +322,4 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     if not best.stable:
         raise RuntimeError("the optimiser ended on unstable gains; this is a bug")
     return Design(problem, config.with_gains(best.gains), best.robust,
-                  time.perf_counter() - t0, search.history, len(x0s))
+                  time.perf_counter() - t0, search.history, len(x0s), over)

@@ -61,7 +61,7 @@ def design_dataset(d) -> xr.Dataset:
                 "parameter_2": names, "gain": layout.labels(),
                 "iteration": np.arange(len(hist))},
         attrs=provenance(kind="design", problem=d.problem.name, controller=d.controller.name,
-                         seconds=float(d.seconds), starts=int(d.starts),
+                         seconds=float(d.seconds), starts=int(d.starts), over=d.over,
                          noise_std={s.name: s.noise_std for s in d.problem.sensors}),
     )
 

@@ -130,3 +130,62 @@ class PriorSet:
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return self.from_standard(rng.standard_normal((n, len(self))))
+
+    def grad_standard(self, u: np.ndarray, grad_theta: np.ndarray) -> np.ndarray:
+        """∇_u of a function from its θ-gradient at u (the chain rule through T)."""
+        return grad_theta * self.dtheta_du(u)
+
+
+class FittedGaussian:
+    """A Gaussian N(m, C) in the prior's standard coordinates u, in place of the prior:
+    the redesign from a posterior by eq. (28) (§3.2 of the paper), with m and C the mean
+    and covariance of the posterior draws' u = T⁻¹(θ).
+
+    Its own standard coordinates are v with u = m + R v (C = R Rᵀ, Cholesky), so that
+    p(θ|D) dθ ≈ φ(v) dv and :class:`~rbrc_cosim.reliability.robust.RobustModel` expands
+    in v exactly as it does in u for the prior."""
+
+    def __init__(self, prior: PriorSet, mean: np.ndarray, cov: np.ndarray):
+        self.prior = prior
+        self.names = prior.names
+        self.mean = np.asarray(mean, dtype=float)
+        self.cov = np.asarray(cov, dtype=float)
+        self.R = np.linalg.cholesky(self.cov)
+
+    @classmethod
+    def fit(cls, prior: PriorSet, thetas: np.ndarray) -> "FittedGaussian":
+        """The Gaussian of the draws' standard coordinates (rows of ``thetas``)."""
+        from rbrc_cosim.errors import ProblemError
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        n = len(prior)
+        if len(thetas) < 2 * n + 2:
+            raise ProblemError(f"a Gaussian fitted to {len(thetas)} posterior draws of {n} "
+                               f"parameters is not determined; give at least {2 * n + 2}")
+        u = prior.to_standard(thetas)
+        if not np.all(np.isfinite(u)):
+            raise ProblemError("some posterior draws lie outside the prior's support")
+        cov = np.atleast_2d(np.cov(u, rowvar=False))
+        if not np.all(np.linalg.eigvalsh(cov) > 1e-12 * max(1.0, float(np.trace(cov)))):
+            raise ProblemError("the posterior draws' covariance is singular (a parameter "
+                               "that never moved, or two that move together)")
+        return cls(prior, u.mean(0), cov)
+
+    def __len__(self) -> int:
+        return len(self.prior)
+
+    def to_prior_standard(self, v: np.ndarray) -> np.ndarray:
+        return self.mean + np.asarray(v, dtype=float) @ self.R.T
+
+    def from_standard(self, v: np.ndarray) -> np.ndarray:
+        return self.prior.from_standard(self.to_prior_standard(v))
+
+    def to_standard(self, theta: np.ndarray) -> np.ndarray:
+        u = self.prior.to_standard(theta)
+        return np.linalg.solve(self.R, (u - self.mean).T).T
+
+    def grad_standard(self, v: np.ndarray, grad_theta: np.ndarray) -> np.ndarray:
+        """∇_v from the θ-gradient: Rᵀ (∇_θ ∘ dT/du) (rows: one per point)."""
+        return self.prior.grad_standard(self.to_prior_standard(v), grad_theta) @ self.R
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return self.from_standard(rng.standard_normal((n, len(self))))

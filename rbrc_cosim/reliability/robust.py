@@ -42,7 +42,7 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.special import logsumexp
 
-from rbrc_cosim.model.priors import PriorSet
+from rbrc_cosim.model.priors import FittedGaussian, PriorSet
 from rbrc_cosim.reliability.conditional import ConditionalModel, Evaluation, Gradient
 
 U_MAX = 8.0          # the design point search's box in standard coordinates
@@ -115,9 +115,12 @@ class Integrand(NamedTuple):
 
 class RobustModel:
     """l(u) = ln P(F|θ(u), G) - |u|²/2 (or with a group of failure modes' share in place of
-    P) for one problem and controller layout."""
+    P) for one problem and controller layout. ``prior``: the prior p(θ|Θ) (eq. 25), or a
+    :class:`~rbrc_cosim.model.priors.FittedGaussian` to a posterior, whose own standard
+    coordinates u then are (§3.2: the redesign by eq. 28)."""
 
-    def __init__(self, conditional: ConditionalModel, prior: PriorSet, step: float = 1e-3,
+    def __init__(self, conditional: ConditionalModel, prior: PriorSet | FittedGaussian,
+                 step: float = 1e-3,
                  by_mode: bool = True, curvature_step: float = 1e-2):
         self.cond = conditional
         self.prior = prior
@@ -139,7 +142,8 @@ class RobustModel:
         u = np.asarray(u, dtype=float)
         ev = self.cond.evaluate(self.theta(u), gains, gradient, share=modes)
         l = ev.log_pf - 0.5 * u @ u
-        gu = ev.grad_theta * self.prior.dtheta_du(u) - u if ev.grad_theta is not None else None
+        gu = (self.prior.grad_standard(u, ev.grad_theta) - u if ev.grad_theta is not None
+              else None)
         return Integrand(l, gu, ev.grad_gains, ev)
 
     def integrand_many(self, us, gains, gradient: Gradient = Gradient.THETA,
@@ -150,7 +154,7 @@ class RobustModel:
         us = np.asarray(us, dtype=float)
         evs = self.cond.evaluate_many(self.theta(us), gains, gradient, modes)
         l = np.array([ev.log_pf for ev in evs]) - 0.5 * np.sum(us**2, -1)
-        gu = (np.array([ev.grad_theta for ev in evs]) * self.prior.dtheta_du(us) - us
+        gu = (self.prior.grad_standard(us, np.array([ev.grad_theta for ev in evs])) - us
               if Gradient.THETA in gradient else None)
         gg = np.array([ev.grad_gains for ev in evs]) if Gradient.GAINS in gradient else None
         return Integrand(l, gu, gg, evs)
@@ -314,7 +318,7 @@ class RobustModel:
         apart = {}
         values, grads = self.cond.share_gradients(self.theta(u0), gains, [(q,) for q in live])
         for q, lq, gq in zip(live, values - 0.5 * u0 @ u0,
-                             grads * self.prior.dtheta_du(u0) - u0):
+                             self.prior.grad_standard(u0, grads) - u0):
             if not np.isfinite(lq):
                 continue
             step = np.linalg.solve(L0, gq)
