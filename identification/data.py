@@ -29,6 +29,8 @@ class Data:
     case: str
     checksum: str
     source: str
+    valid: np.ndarray | None = None   # (K, N_o): False where a sample is left out (a gap,
+                                      # a discarded transient); None: every sample counts
 
     @property
     def n(self) -> int:

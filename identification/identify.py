@@ -12,8 +12,12 @@ from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.model.priors import PriorSet
 from rbrc_cosim.model.problem import Problem
 
-from .data import load_data
-from .likelihood import Ambient, MeasuredExcitation
+import hashlib
+from pathlib import Path
+
+from .data import Data, load_data
+from .lab import load_lab
+from .likelihood import Ambient, MeasuredExcitation, Product
 from .posterior import posterior_datasets, summary
 from .sampler import Chains, sample
 
@@ -40,31 +44,60 @@ class Identification:
                 "warnings": self.chains.warnings, "seconds": self.seconds}
 
 
+def read_record(path, problem: Problem, *, likelihood: str = "measured",
+                case: str = "controlled", group: str | None = None, columns=None,
+                transient: float = 0.0) -> Data:
+    """One record: a run record of ours (netCDF with `measurement`), or a lab's own CSV or
+    netCDF file with a column mapping (:mod:`identification.lab`)."""
+    path = Path(path)
+    ours = False
+    if path.suffix.lower() in (".nc", ".nc4", ".netcdf", ".h5") and columns is None:
+        from rbrc_cosim.io.records import open_dataset
+        ds = open_dataset(path, group=group)
+        ours = "measurement" in ds or "kind" in ds.attrs     # one of our records
+    if ours:
+        if transient:
+            raise ProblemError("--transient applies to a lab's own files; a run record "
+                               "starts at rest")
+        return load_data(path, problem, case=case, group=group,
+                         excitation=likelihood == "measured")
+    return load_lab(path, problem, columns=columns, transient=transient)
+
+
 def identify(problem: Problem, run_path, *, likelihood: str = "measured", walkers: int = 32,
              steps: int = 2000, burn: int | None = None, seed: int = 0, checkpoint=None,
-             case: str = "controlled", group: str | None = None,
-             show_progress: bool = False) -> Identification:
+             case: str = "controlled", group: str | None = None, columns=None,
+             transient: float = 0.0, show_progress: bool = False) -> Identification:
     """Sample p(θ|D) for the problem's uncertain parameters from the record at ``run_path``
-    (emcee's progress bar where ``show_progress``)."""
+    (or several records of the one structure, a list: their likelihoods multiply; a lab's
+    own files with the column mapping ``columns``) (emcee's progress bar where
+    ``show_progress``)."""
     t0 = time.perf_counter()
     if likelihood not in LIKELIHOODS:
         raise ParameterError("likelihood", f"the likelihood must be one of "
                              f"{', '.join(LIKELIHOODS)}, got '{likelihood}'")
     if not problem.uncertain:
         raise ProblemError("the problem has no uncertain parameters to identify")
-    data = load_data(run_path, problem, case=case, group=group,
-                     excitation=likelihood == "measured")
+    paths = [run_path] if isinstance(run_path, (str, Path)) else list(run_path)
+    if not paths:
+        raise ProblemError("no record to identify from")
+    datas = [read_record(p, problem, likelihood=likelihood, case=case, group=group,
+                         columns=columns, transient=transient) for p in paths]
     try:
-        lik = LIKELIHOODS[likelihood](problem, data)
+        parts = [LIKELIHOODS[likelihood](problem, d) for d in datas]
     except ValueError as e:
         raise ProblemError(str(e)) from None
+    lik = parts[0] if len(parts) == 1 else Product(parts)
+    checksum = (datas[0].checksum if len(datas) == 1 else
+                hashlib.sha256("".join(d.checksum for d in datas).encode()).hexdigest())
+    source = ";".join(str(p) for p in paths)
     prior = PriorSet(problem)
-    fingerprint = {"record": data.checksum, "likelihood": likelihood, "case": case,
+    fingerprint = {"record": checksum, "likelihood": likelihood, "case": case,
                    "problem": problem.name, "parameters": list(problem.uncertain)}
     chains = sample(lik, prior, walkers=walkers, steps=steps, burn=burn, seed=seed,
                     checkpoint=checkpoint, fingerprint=fingerprint,
                     show_progress=show_progress)
-    post, stats = posterior_datasets(chains, problem, data_checksum=data.checksum, seed=seed,
-                                     likelihood=likelihood, source=str(run_path))
+    post, stats = posterior_datasets(chains, problem, data_checksum=checksum, seed=seed,
+                                     likelihood=likelihood, source=source)
     return Identification(problem.name, likelihood, post, stats, chains,
                           time.perf_counter() - t0)

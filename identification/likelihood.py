@@ -142,9 +142,24 @@ class MeasuredExcitation(_Model):
 
     def __call__(self, thetas: np.ndarray) -> np.ndarray:
         err = self.predict(thetas) - self.data.measurement[None]
-        sse = np.sum(err**2, axis=1)                  # (W, N_o)
-        K = self.data.n
-        return -0.5 * K * np.sum(np.log(sse), axis=1)
+        valid = self.data.valid
+        if valid is None:
+            sse = np.sum(err**2, axis=1)              # (W, N_o)
+            return -0.5 * self.data.n * np.sum(np.log(sse), axis=1)
+        # samples left out (gaps, a transient) do not count: K_i samples in channel i
+        sse = np.sum(np.where(valid[None], err, 0.0) ** 2, axis=1)
+        return -0.5 * np.sum(valid.sum(0) * np.log(sse), axis=1)
+
+
+class Product:
+    """The likelihood of several records of one structure: the sum of their log-likelihoods
+    (independent records)."""
+
+    def __init__(self, parts: list):
+        self.parts = parts
+
+    def __call__(self, thetas: np.ndarray) -> np.ndarray:
+        return sum(p(thetas) for p in self.parts)
 
 
 class Ambient(_Model):
@@ -152,6 +167,9 @@ class Ambient(_Model):
 
     def __init__(self, problem: Problem, data: Data):
         super().__init__(problem, data)
+        if data.valid is not None and not data.valid.all():
+            raise ValueError("the ambient likelihood needs every sample: the record has gaps "
+                             "or a discarded transient (use --likelihood measured)")
         self.R = np.diag([problem.sensor(s).noise_std ** 2 for s in data.sensors])
         if np.any(np.diag(self.R) <= 0):
             raise ValueError("the ambient likelihood needs every sensor's noise_std > 0")

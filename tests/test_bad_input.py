@@ -237,7 +237,7 @@ OPTIONS = [
       "--out", "{out}"], ["FMU"]),
     (["identify", "{tmp}/none.nc", "--problem", "four-storey", "--out", "{out}"],
      ["no such file"]),
-    (["identify", "{text}", "--problem", "four-storey", "--out", "{out}"], ["not a readable"]),
+    (["identify", "{text}", "--problem", "four-storey", "--out", "{out}"], ["not a run record", "column mapping"]),
     (["identify", "{design}", "--problem", "four-storey", "--out", "{out}"], ["lacks"]),
     (["identify", "{run}", "--problem", "amd-benchmark", "--out", "{out}"], ["four-storey"]),
     (["identify", "{run}", "--problem", "four-storey", "--case", "wild", "--out", "{out}"],

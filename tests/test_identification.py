@@ -225,3 +225,109 @@ def test_fitted_gaussian_bad_draws(four_storey):
     same = np.repeat(prior.sample(1, np.random.default_rng(0)), 50, axis=0)
     with pytest.raises(ProblemError, match="singular"):
         FittedGaussian.fit(prior, same)
+
+
+def _lab_file(record, folder, gap=(7.0, 7.5)):
+    """The co-simulated record as a lab would write it: its own column names, the roof
+    displacement in mm, the table's acceleration in g, a comma-separated file at 200 Hz
+    (the 100 Hz record interpolated by a polyphase filter: band-limited, as a faster
+    logger would have seen it) with a gap cut out of the displacement."""
+    from scipy.signal import resample_poly
+    ds = open_dataset(record).sel(case="controlled")
+    t = np.arange(2 * ds.sizes["time"]) * 0.005
+    ag = resample_poly(ds["ground_acceleration"].values, 2, 1) / 9.80665
+    u = resample_poly(ds["command"].values, 2, 1)
+    cols = {"t_s": t, "table_acc_g": ag, "valve": u}
+    for i, s in enumerate(ds["sensor"].values.tolist()):
+        cols[f"ch{i}_{s}"] = resample_poly(ds["measurement"].values[:, i], 2, 1) * 1e3
+    first = f"ch0_{ds['sensor'].values.tolist()[0]}"
+    cols[first][(t >= gap[0]) & (t < gap[1])] = np.nan
+    lines = [",".join(cols)] + [",".join("" if not np.isfinite(v) else repr(float(v))
+                                         for v in row) for row in zip(*cols.values())]
+    path = folder / "lab.csv"
+    path.write_text("\n".join(lines) + "\n")
+    mapping = ['time = "t_s"', "[columns]",
+               'ground_acceleration = { column = "table_acc_g", unit = "g" }',
+               'command = "valve"']
+    mapping += [f'{s} = {{ column = "ch{i}_{s}", unit = "mm" }}'
+                for i, s in enumerate(ds["sensor"].values.tolist())]
+    (folder / "lab.columns.toml").write_text("\n".join(mapping) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def quake_record(four_storey, tmp_path_factory):
+    """20 s of El Centro (scaled by 0.3) on the actual structure with C3: a band-limited
+    excitation, as a lab's would be (white noise sampled at 100 Hz reaches the Nyquist
+    frequency, where no resampling can keep it: its round trip through 200 Hz loses 12 %
+    of its RMS to the anti-aliasing filter)."""
+    ds = simulate(four_storey, Controller.of(four_storey, "C3", paper_gains(four_storey, "C3")),
+                  "elcentro", amplitude=0.3, duration=20.0, seed=0)
+    return save_dataset(ds, tmp_path_factory.mktemp("quake") / "run.nc")
+
+
+def test_lab_file_gives_the_record_s_posterior(four_storey, quake_record, tmp_path):
+    """A lab's CSV (renamed columns, mm and g, 200 Hz for the 100 Hz problem, a 0.5 s gap)
+    read through its column mapping: the same posterior as the record itself, each
+    parameter's mean within half its posterior sd, and the sds within 25 %."""
+    from identification.lab import load_lab
+    path = _lab_file(quake_record, tmp_path)
+    data = load_lab(path, four_storey)
+    gap = ~data.valid[:, 0]
+    assert 50 <= gap.sum() <= 80 and data.valid[:, 1:].all()     # 0.5 s, the filter's reach
+    settings = dict(walkers=32, steps=600, burn=150, seed=0)
+    lab = summary(identify(four_storey, path, **settings).posterior)
+    orig = summary(identify(four_storey, quake_record, **settings).posterior)
+    for k in orig:
+        assert abs(lab[k]["mean"] - orig[k]["mean"]) < orig[k]["sd"] / 2, (k, lab[k], orig[k])
+        assert lab[k]["sd"] == pytest.approx(orig[k]["sd"], rel=0.25), (k, lab[k], orig[k])
+
+
+@pytest.mark.parametrize("edit,words", [
+    (lambda m: m.replace('"t_s"', '"time_s"'), ["no column", "time_s"]),
+    (lambda m: m.replace('unit = "mm"', 'unit = "furlong"'), ["unit", "furlong", "mm"]),
+    (lambda m: m + 'x_9 = "t_s"\n', ["x_9", "neither"]),
+    (lambda m: m.replace('command = "valve"\n', ""), ["maps no column", "command"]),
+    (lambda m: m.replace('command = "valve"', 'command = { column = "valve", scale = 0 }'),
+     ["scale", "non-zero"]),
+    (lambda m: m + "[[", ["not valid TOML"]),
+])
+def test_bad_column_mappings(record, tmp_path, edit, words):
+    path = _lab_file(record, tmp_path)
+    m = tmp_path / "lab.columns.toml"
+    m.write_text(edit(m.read_text()))
+    code, out = cli_run("identify", str(path), "--problem", "four-storey", "--steps", "20",
+                        "--walkers", "16", "--out", str(tmp_path / "p.nc"))
+    assert code == 2, out
+    assert "Traceback" not in out
+    for w in words:
+        assert w in out, out
+
+
+def test_lab_inputs_with_a_gap_and_ambient_with_gaps_are_refused(record, tmp_path):
+    path = _lab_file(record, tmp_path)
+    code, out = cli_run("identify", str(path), "--problem", "four-storey", "--likelihood",
+                        "ambient", "--steps", "20", "--walkers", "16",
+                        "--out", str(tmp_path / "p.nc"))
+    assert code == 2 and "gaps" in out, out
+    text = path.read_text().splitlines()
+    cells = text[5].split(",")
+    cells[1] = ""
+    text[5] = ",".join(cells)
+    path.write_text("\n".join(text) + "\n")
+    code, out = cli_run("identify", str(path), "--problem", "four-storey", "--steps", "20",
+                        "--walkers", "16", "--out", str(tmp_path / "p.nc"))
+    assert code == 2 and "ground_acceleration" in out and "complete" in out, out
+
+
+def test_two_records_multiply(four_storey, record, tmp_path):
+    """Two copies of one record: the likelihood is the sum of the two (the same data twice
+    is twice as informative)."""
+    from identification.identify import read_record
+    from identification.likelihood import MeasuredExcitation, Product
+    from rbrc_cosim.model.priors import PriorSet
+    d = read_record(record, four_storey)
+    one = MeasuredExcitation(four_storey, d)
+    both = Product([one, MeasuredExcitation(four_storey, d)])
+    th = PriorSet(four_storey).sample(3, np.random.default_rng(0))
+    assert np.allclose(both(th), 2 * one(th))

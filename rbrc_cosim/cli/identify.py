@@ -1,4 +1,4 @@
-"""``rbrc identify``: Bayesian updating of θ from a run record (emcee)."""
+"""``rbrc identify``: Bayesian updating of θ from run records or a lab's own files (emcee)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from rbrc_cosim.cli.options import OUTPUT, json_option, problem_option, seed_opt
 
 
 @cli.command()
-@click.argument("run", type=click.Path())
+@click.argument("runs", nargs=-1, required=True, type=click.Path())
 @click.option("--problem", "problem_name", required=True, help="built-in name or TOML file")
 @click.option("--likelihood", type=click.Choice(["measured", "ambient"]), default="measured",
               show_default=True)
@@ -21,19 +21,27 @@ from rbrc_cosim.cli.options import OUTPUT, json_option, problem_option, seed_opt
 @click.option("--burn", type=click.IntRange(0, None),
               help="burn-in steps, fewer than --steps (default: a quarter)")
 @click.option("--case", default="controlled", show_default=True, help="which case of the record")
+@click.option("--columns", type=click.Path(),
+              help="column mapping (TOML) of a lab's own CSV or netCDF files (default: "
+                   "NAME.columns.toml beside each)")
+@click.option("--transient", type=click.FloatRange(0, 1e6), default=0.0, show_default=True,
+              help="seconds at the start of a lab's record left out of the likelihood (a "
+                   "record that does not start at rest)")
 @seed_option()
 @click.option("--checkpoint", type=OUTPUT,
               help="HDF5 file to save the chain to and resume from")
 @click.option("--out", required=True, type=OUTPUT, help="posterior (netCDF)")
 @json_option
-def identify(run, problem_name, likelihood, walkers, steps, burn, case, seed, checkpoint, out,
-             as_json):
-    """Bayesian updating of θ from a run record (emcee)."""
+def identify(runs, problem_name, likelihood, walkers, steps, burn, case, columns, transient,
+             seed, checkpoint, out, as_json):
+    """Bayesian updating of θ from run records or a lab's own files (emcee); several
+    records of one structure multiply their likelihoods."""
     from identification import identify as run_identify
     from identification import save_posterior
     prob = problem_option(problem_name)
-    r = run_identify(prob, run, likelihood=likelihood, walkers=walkers, steps=steps, burn=burn,
-                     seed=seed, checkpoint=checkpoint, case=case,
+    r = run_identify(prob, list(runs) if len(runs) > 1 else runs[0], likelihood=likelihood,
+                     walkers=walkers, steps=steps, burn=burn, seed=seed,
+                     checkpoint=checkpoint, case=case, columns=columns, transient=transient,
                      show_progress=not as_json and sys.stderr.isatty())
     save_posterior(out, r.posterior, r.sample_stats)
     for w in r.chains.warnings:

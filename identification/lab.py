@@ -1,0 +1,219 @@
+"""A laboratory's own record: a CSV or netCDF file with a time column and one column per
+channel, mapped onto the problem's excitation, command and sensors by a small TOML file.
+
+    # run.columns.toml (beside run.csv, or given with --columns)
+    time = "t"                                   # seconds (or: { column = "t_ms", unit = "ms" })
+    [columns]
+    ground_acceleration = { column = "table_acc", unit = "g" }
+    command = { column = "valve_V", scale = 0.8 }          # command units per volt
+    x_4 = { column = "roof_disp", unit = "mm" }
+
+Each channel is multiplied by its unit's factor to SI (m, m/s², s) and then by ``scale``
+(a sensor's or an amplifier's gain). A file sampled at another rate than the problem's Δt
+is resampled by scipy's polyphase filter (``resample_poly``: a Kaiser-windowed FIR
+anti-aliasing filter, the ratio of the rates made a fraction of small integers). Gaps
+(empty or NaN samples) in a sensor's channel are kept as gaps: the samples that the gap
+touches (after resampling, those within the filter's half-length of it) are left out of
+the measured-excitation likelihood. The excitation and the command must be complete:
+the likelihood replays them. A record that does not start at rest is handled by
+``transient`` seconds left out of the likelihood at its start (the model's prediction
+starts at rest, and the difference decays with the structure's damping).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.io.text import read_text
+from rbrc_cosim.model.problem import Problem
+
+from .data import Data
+
+UNITS = {"": 1.0, "m": 1.0, "mm": 1e-3, "cm": 1e-2, "m/s": 1.0, "mm/s": 1e-3,
+         "m/s2": 1.0, "m/s^2": 1.0, "m/s²": 1.0, "mm/s2": 1e-3, "mm/s^2": 1e-3,
+         "g": 9.80665, "s": 1.0, "ms": 1e-3, "N": 1.0, "kN": 1e3, "V": 1.0}
+INPUTS = ("ground_acceleration", "command")
+FILTER_HALF_LENGTH = 10      # resample_poly's default: 10 output periods each side
+
+
+def columns_file(data_path: Path) -> Path:
+    """Where the column mapping of ``data_path`` is looked for: NAME.columns.toml."""
+    return data_path.with_name(data_path.stem + ".columns.toml")
+
+
+def read_mapping(path: Path, problem: Problem, label: str = "columns") -> dict:
+    """{'time': (column, factor), channel: (column, factor)}, checked against the problem."""
+    try:
+        spec = tomllib.loads(read_text(path, label))
+    except tomllib.TOMLDecodeError as e:
+        raise ProblemError(f"'{path}': not valid TOML ({e})") from None
+    unknown = set(spec) - {"time", "columns"}
+    if unknown:
+        raise ProblemError(f"'{path}': unknown key(s) {sorted(unknown)}; allowed: time, "
+                           "[columns]")
+
+    def entry(name, v):
+        if isinstance(v, str):
+            v = {"column": v}
+        if not isinstance(v, dict) or not isinstance(v.get("column"), str):
+            raise ProblemError(f"'{path}': `{name}` must be a column name or a table "
+                               f"{{ column = \"...\", unit = \"...\", scale = ... }}, got {v!r}")
+        extra = set(v) - {"column", "unit", "scale"}
+        if extra:
+            raise ProblemError(f"'{path}': `{name}` has unknown key(s) {sorted(extra)}")
+        unit = v.get("unit", "")
+        if unit not in UNITS:
+            raise ProblemError(f"'{path}': `{name}` has unit '{unit}'; allowed: "
+                               + ", ".join(repr(u) for u in UNITS if u))
+        scale = v.get("scale", 1.0)
+        if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not (
+                math.isfinite(scale) and scale != 0):
+            raise ProblemError(f"'{path}': `{name}`'s scale must be a finite non-zero number, "
+                               f"got {scale!r}")
+        return v["column"], UNITS[unit] * float(scale)
+
+    out = {"time": entry("time", spec.get("time", "time"))}
+    cols = spec.get("columns", {})
+    if not isinstance(cols, dict):
+        raise ProblemError(f"'{path}': [columns] must be a table")
+    channels = set(INPUTS) | {s.name for s in problem.sensors}
+    for name, v in cols.items():
+        if name not in channels:
+            raise ProblemError(f"'{path}': [columns] names '{name}', which is neither the "
+                               f"excitation, the command nor a sensor of problem "
+                               f"'{problem.name}' ({', '.join(sorted(channels))})")
+        out[name] = entry(name, v)
+    return out
+
+
+def _table(path: Path) -> dict[str, np.ndarray]:
+    """The file's columns as float arrays (empty cells NaN)."""
+    if path.suffix.lower() in (".nc", ".nc4", ".netcdf", ".h5"):
+        from rbrc_cosim.io.records import open_dataset
+        ds = open_dataset(path)
+        out = {k: np.asarray(ds[k].values, dtype=float).ravel() for k in ds.data_vars
+               if ds[k].ndim == 1}
+        for k in ds.coords:
+            if ds[k].ndim == 1:
+                out[str(k)] = np.asarray(ds[k].values, dtype=float)
+        return out
+    text = read_text(path, "data file")
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    if len(lines) < 2:
+        raise ProblemError(f"'{path}': a header line and at least one row of numbers are "
+                           "needed")
+    sep = "," if "," in lines[0] else None
+    header = [h.strip() for h in lines[0].split(sep)]
+    try:
+        [float(h) for h in header]
+        raise ProblemError(f"'{path}': the first line must name the columns, got numbers "
+                           f"({lines[0][:60]})")
+    except ValueError:
+        pass
+    rows = []
+    for i, ln in enumerate(lines[1:], start=2):
+        cells = [c.strip() for c in ln.split(sep)]
+        if len(cells) != len(header):
+            raise ProblemError(f"'{path}', line {i}: {len(cells)} values for {len(header)} "
+                               "columns")
+        try:
+            rows.append([float(c) if c not in ("", "nan", "NaN", "NA") else np.nan
+                         for c in cells])
+        except ValueError:
+            raise ProblemError(f"'{path}', line {i}: not a number in '{ln[:60]}'") from None
+    table = np.array(rows, dtype=float)
+    return {h: table[:, j] for j, h in enumerate(header)}
+
+
+def _rate_ratio(dt_file: float, dt: float, path: Path) -> Fraction:
+    r = Fraction(dt_file / dt).limit_denominator(1000)
+    if abs(float(r) - dt_file / dt) > 1e-6 * dt_file / dt or r.numerator > 1000:
+        raise ProblemError(f"'{path}': sampled every {dt_file:g} s; the problem's Δt = "
+                           f"{dt:g} s is not a ratio of small integers of it")
+    return r
+
+
+def _fill(x: np.ndarray) -> np.ndarray:
+    """NaN samples linearly interpolated (for the filter only; they stay gaps)."""
+    bad = ~np.isfinite(x)
+    if not bad.any():
+        return x
+    k = np.arange(len(x))
+    return np.interp(k, k[~bad], x[~bad])
+
+
+def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
+             min_samples: int = 200) -> Data:
+    """Read a lab file (module docstring) into identification :class:`Data` at the
+    problem's Δt, with the sensors' gaps and the transient marked in ``valid``."""
+    from scipy.signal import resample_poly
+
+    path = Path(path)
+    mpath = Path(columns) if columns is not None else columns_file(path)
+    if not mpath.exists():
+        raise ProblemError(f"'{path}' is not a run record and has no column mapping "
+                           f"('{mpath}' not found; give one with --columns)")
+    mapping = read_mapping(mpath, problem)
+    table = _table(path)
+    missing = [f"{ch} = '{col}'" for ch, (col, _) in mapping.items() if col not in table]
+    if missing:
+        raise ProblemError(f"'{path}' has no column(s) {', '.join(missing)} (it has: "
+                           f"{', '.join(table)})")
+    need = [s.name for s in problem.sensors]
+    absent = [ch for ch in list(INPUTS) + need if ch not in mapping]
+    if absent:
+        raise ProblemError(f"'{mpath}' maps no column to {absent}: the measured-excitation "
+                           "likelihood needs the excitation, the command and every sensor")
+    tcol, tf = mapping["time"]
+    t = table[tcol] * tf
+    if len(t) < 3 or not np.all(np.isfinite(t)):
+        raise ProblemError(f"'{path}': the time column '{tcol}' must be complete")
+    steps = np.diff(t)
+    dt_file = float(np.median(steps))
+    if not dt_file > 0 or np.max(np.abs(steps - dt_file)) > 1e-3 * dt_file:
+        raise ProblemError(f"'{path}': the time column '{tcol}' must rise in equal steps "
+                           f"(steps from {steps.min():g} to {steps.max():g} s)")
+    ratio = _rate_ratio(dt_file, problem.dt, path)         # = up / down
+    up, down = ratio.numerator, ratio.denominator
+
+    def channel(name):
+        col, f = mapping[name]
+        x = table[col] * f
+        bad = ~np.isfinite(x)
+        if name in INPUTS and bad.any():
+            first = float(t[np.argmax(bad)])
+            raise ProblemError(f"'{path}': `{name}` (column '{col}') has {int(bad.sum())} "
+                               f"empty or NaN sample(s), the first at t = {first:g} s; the "
+                               "likelihood replays the inputs, so they must be complete")
+        y = resample_poly(_fill(x), up, down) if (up, down) != (1, 1) else x.copy()
+        gap = np.zeros(len(y), bool)
+        if bad.any():           # output samples within the filter's reach of a gap
+            reach = FILTER_HALF_LENGTH * max(1, down) * dt_file if (up, down) != (1, 1) else 0
+            tk = t[0] + problem.dt * np.arange(len(y))
+            for tb in t[bad]:
+                gap |= np.abs(tk - tb) <= reach + 0.5 * problem.dt
+        return y, gap
+
+    ag, _ = channel("ground_acceleration")
+    u, _ = channel("command")
+    z, gaps = zip(*(channel(s) for s in need))
+    K = min(len(ag), len(u), *(len(x) for x in z))
+    z = np.stack([x[:K] for x in z], 1)
+    valid = ~np.stack([g[:K] for g in gaps], 1)
+    if transient < 0 or not math.isfinite(transient):
+        raise ProblemError(f"the transient must be ≥ 0 s, got {transient!r}")
+    valid[: int(round(transient / problem.dt))] = False
+    if valid.sum(0).min() < min_samples:
+        raise ProblemError(f"'{path}' leaves {int(valid.sum(0).min())} usable samples in a "
+                           f"sensor's channel; identification needs at least {min_samples}")
+    digest = hashlib.sha256(path.read_bytes() + mpath.read_bytes()
+                            + repr(transient).encode()).hexdigest()
+    return Data(ag[:K], u[:K], np.where(valid, z, 0.0), need, problem.dt, "lab", digest,
+                str(path), valid)
