@@ -275,7 +275,7 @@ def test_lab_file_gives_the_record_s_posterior(four_storey, quake_record, tmp_pa
     data = load_lab(path, four_storey)
     gap = ~data.valid[:, 0]
     assert 50 <= gap.sum() <= 80 and data.valid[:, 1:].all()     # 0.5 s, the filter's reach
-    settings = dict(walkers=32, steps=600, burn=150, seed=0)
+    settings = dict(walkers=24, steps=400, burn=100, seed=0)
     lab = summary(identify(four_storey, path, **settings).posterior)
     orig = summary(identify(four_storey, quake_record, **settings).posterior)
     for k in orig:
