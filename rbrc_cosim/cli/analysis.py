@@ -67,3 +67,47 @@ def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
     with bar("benchmark", " run", total=6, quiet=as_json) as b:
         r = run_benchmark(prob, ctl, seed=seed, duration=duration, progress=b.update)
     emit(r.to_dict(), as_json, benchmark_text(r, SEGMENTS))
+
+
+@cli.command()
+@click.argument("problem")
+@gain_options
+@click.option("--replications", type=click.IntRange(2, 100_000), default=100,
+              show_default=True, help="prior draws, each co-simulated and identified")
+@click.option("--likelihood", type=click.Choice(["measured", "ambient"]), default="measured",
+              show_default=True)
+@click.option("--duration", type=click.FloatRange(0, 1e5, min_open=True),
+              help="seconds of each replication's record (default: the problem's)")
+@click.option("--walkers", type=click.IntRange(2, 10_000), default=32, show_default=True)
+@click.option("--steps", type=click.IntRange(10, 10**7), default=2000, show_default=True)
+@click.option("--burn", type=click.IntRange(0, None),
+              help="burn-in steps, fewer than --steps (default: a quarter)")
+@seed_option()
+@click.option("--workers", type=click.IntRange(0, 256), default=2, show_default=True,
+              help="processes of a Dask LocalCluster; 0 runs serially in this process")
+@click.option("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+@click.option("--out", required=True, type=OUTPUT)
+@click.option("--png", type=OUTPUT, help="the rank histograms (PNG)")
+@json_option
+def calibrate(problem, controller, gains, design_path, replications, likelihood, duration,
+              walkers, steps, burn, seed, workers, scheduler, out, png, as_json):
+    """Simulation-based calibration of the identification: ranks of prior draws among the
+    posteriors of their own records (Talts et al. 2018)."""
+    from rbrc_cosim.analysis.calibration import calibrate as run_calibrate
+    from rbrc_cosim.analysis.calibration import rank_histograms, report
+    from rbrc_cosim.cli.format import calibration_text
+    from rbrc_cosim.io.records import save_dataset
+
+    prob, ctl = controller_options(problem_option(problem), controller, gains, design_path)
+    if burn is not None and burn >= steps:
+        raise click.UsageError(f"--burn ({burn}) must be fewer than --steps ({steps})")
+    with bar("calibration", " replication", total=replications, quiet=as_json) as b:
+        ds = run_calibrate(prob, ctl, replications=replications, duration=duration,
+                           likelihood=likelihood, walkers=walkers, steps=steps, burn=burn,
+                           seed=seed, workers=workers, scheduler=scheduler,
+                           progress=b.update)
+    save_dataset(ds, out)
+    if png:
+        rank_histograms(ds, png)
+    r = report(ds)
+    emit(r | {"out": out, "png": png}, as_json, calibration_text(r, out, png))

@@ -196,3 +196,14 @@ def benchmark_text(r, segments: int) -> str:
             + f"\n\ns.e.: J1–J5's sampling error (jackknife over {segments} stretches of the "
             "record); J6–J10 are deterministic.\nstationary: J1–J5 from the design model's "
             "stationary covariance (eq. 20), without the evaluation model's extra dynamics.")
+
+
+def calibration_text(r: dict, out: str, png: str | None) -> str:
+    """``rbrc calibrate`` (its report)."""
+    rows = [[n, v["chi2"], v["p_value"], v["coverage50"], v["coverage95"]]
+            for n, v in r["parameters"].items()]
+    return (table(["parameter", "χ² of ranks", "p-value", "in 50 % interval",
+                   "in 95 % interval"], rows)
+            + f"\n\n{r['replications']} replications, ranks among {r['rank_draws']} thinned "
+              f"draws on {r['bins']} bins (calibrated: p not small, coverages 0.50 and 0.95)"
+            + f"\n{written(out, png)}")

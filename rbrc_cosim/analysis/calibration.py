@@ -1,0 +1,208 @@
+"""Simulation-based calibration of the identification (Talts, Betancourt, Simpson, Vehtari &
+Gelman 2018, "Validating Bayesian inference algorithms with simulation-based calibration").
+
+Each replication r draws θ_r from the prior p(θ|Θ), co-simulates a record of the structure
+with θ_r as its actual parameters (FMUs, white-noise shaking, sensor noise, the given
+controller), identifies p(θ|D_r), and takes the rank of θ_r among L thinned posterior
+draws: the number of draws below it, 0 … L. Where the posterior is calibrated, each
+parameter's ranks are uniform on 0 … L over the replications (the data-averaged posterior
+is the prior). A posterior too narrow puts too many ranks at both ends (a U); one biased
+puts them to one side. Per parameter:
+
+- a χ² test of uniformity on B equal bins of the ranks (B - 1 degrees of freedom), with
+  its p-value;
+- the coverage of the central 50 % and 95 % posterior intervals (fractions of the
+  replications whose θ_r lies inside), which a calibrated posterior gives as 0.50, 0.95.
+
+Replications run on Dask like ``rbrc validate``: replication r uses the random streams
+seeded by (seed, r) alone, so the result is the same for any number of workers.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from scipy import stats
+
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.errors import ParameterError
+from rbrc_cosim.io.records import provenance, save_dataset
+from rbrc_cosim.model.priors import PriorSet
+from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.progress import Progress
+
+RANK_DRAWS = 99          # L: thinned posterior draws per replication (ranks 0 … 99)
+
+
+@dataclass(frozen=True)
+class CalibrationSpec:
+    """Everything a worker needs for its replications (picklable)."""
+
+    problem: Problem
+    controller: Controller
+    seed: int
+    duration: float
+    likelihood: str
+    walkers: int
+    steps: int
+    burn: int | None
+    draws: int = RANK_DRAWS
+
+
+def with_actual(problem: Problem, theta: np.ndarray) -> Problem:
+    """The problem whose actual structure has the uncertain parameters θ (the priors, and
+    so the design model, unchanged)."""
+    params = dict(problem.parameters)
+    for name, v in zip(problem.uncertain, theta):
+        params[name] = params[name].model_copy(update={"actual": float(v)})
+    return problem.model_copy(update={"parameters": params})
+
+
+def ranks_of(theta: np.ndarray, draws: np.ndarray) -> np.ndarray:
+    """The number of draws (rows) below θ, per parameter."""
+    return np.sum(draws < theta[None, :], axis=0)
+
+
+def replicate(spec: CalibrationSpec, r: int) -> dict:
+    """One replication: θ_r from the prior, its record, its posterior, its ranks."""
+    from identification import identify
+    from identification.posterior import draws as posterior_draws
+    from rbrc_cosim.cosim.run import simulate
+
+    rng = np.random.default_rng([spec.seed, r])
+    theta = PriorSet(spec.problem).sample(1, rng)[0]
+    actual = with_actual(spec.problem, theta)
+    run_seed, id_seed = (int(x) for x in rng.integers(0, 2**31 - 1, 2))
+    ds = simulate(actual, spec.controller, "white", duration=spec.duration, seed=run_seed,
+                  cases=("controlled",))
+    with tempfile.TemporaryDirectory(prefix="rbrc-sbc-") as tmp:
+        path = save_dataset(ds, Path(tmp) / "run.nc")
+        ident = identify(spec.problem, path, likelihood=spec.likelihood,
+                         walkers=spec.walkers, steps=spec.steps, burn=spec.burn,
+                         seed=id_seed)
+    names = spec.problem.uncertain
+    every = posterior_draws(ident.posterior, names)
+    thinned = posterior_draws(ident.posterior, names, spec.draws)
+    q = np.quantile(every, [0.025, 0.25, 0.75, 0.975], axis=0)
+    return {"replication": r, "theta": theta, "rank": ranks_of(theta, thinned),
+            "in50": (q[1] <= theta) & (theta <= q[2]), "in95": (q[0] <= theta) & (theta <= q[3]),
+            "mean": every.mean(0), "sd": every.std(0, ddof=1),
+            "warnings": list(ident.chains.warnings)}
+
+
+def run_replications(spec: CalibrationSpec, indices: list[int]) -> list[dict]:
+    return [replicate(spec, r) for r in indices]
+
+
+def uniformity(ranks: np.ndarray, draws: int, bins: int) -> tuple[np.ndarray, np.ndarray]:
+    """χ² statistic and p-value of ranks (replications × parameters) being uniform on
+    0 … draws, on ``bins`` equal bins."""
+    edges = np.linspace(0, draws + 1, bins + 1)
+    chi2, p = [], []
+    for j in range(ranks.shape[1]):
+        counts, _ = np.histogram(ranks[:, j], bins=edges)
+        expected = len(ranks) * np.diff(edges) / (draws + 1)
+        c = float(np.sum((counts - expected) ** 2 / expected))
+        chi2.append(c)
+        p.append(float(stats.chi2.sf(c, bins - 1)))
+    return np.array(chi2), np.array(p)
+
+
+def calibrate(problem: Problem, controller: Controller, *, replications: int = 100,
+              duration: float | None = None, likelihood: str = "measured",
+              walkers: int = 32, steps: int = 2000, burn: int | None = None, seed: int = 0,
+              workers: int = 0, scheduler: str | None = None, bins: int | None = None,
+              progress: Progress | None = None) -> xr.Dataset:
+    """Simulation-based calibration (module docstring) as a dataset: ranks, θ_r, coverage
+    per replication and parameter; χ², p-value and coverages per parameter."""
+    from rbrc_cosim.analysis.validation import Executor
+    if replications < 2:
+        raise ParameterError("replications", f"calibration needs at least 2 replications, "
+                             f"got {replications}")
+    if not problem.uncertain:
+        raise ParameterError("problem", "the problem has no uncertain parameters to "
+                             "calibrate the posterior of")
+    duration = problem.duration if duration is None else float(duration)
+    if not duration > 0:
+        raise ParameterError("duration", f"the record's duration must be > 0, got {duration}")
+    spec = CalibrationSpec(problem, controller, seed, duration, likelihood, walkers, steps,
+                           burn)
+    with Executor(workers, scheduler) as ex:
+        parts = ex.map(run_replications, [(spec, [r]) for r in range(replications)],
+                       progress)
+    rows = sorted((x for part in parts for x in part), key=lambda x: x["replication"])
+    ranks = np.array([x["rank"] for x in rows])
+    bins = bins or int(min(20, max(2, replications // 5)))
+    chi2, p = uniformity(ranks, spec.draws, bins)
+    names = problem.uncertain
+    pp = ("replication", "parameter")
+    ds = xr.Dataset(
+        {"rank": (pp, ranks, {"long_name": f"rank of θ_r among {spec.draws} thinned "
+                                            "posterior draws"}),
+         "theta": (pp, np.array([x["theta"] for x in rows]),
+                   {"long_name": "θ_r drawn from the prior (the record's actual structure)"}),
+         "posterior_mean": (pp, np.array([x["mean"] for x in rows])),
+         "posterior_sd": (pp, np.array([x["sd"] for x in rows])),
+         "in50": (pp, np.array([x["in50"] for x in rows]).astype(np.int8),
+                  {"long_name": "1 where θ_r lies in the central 50 % posterior interval"}),
+         "in95": (pp, np.array([x["in95"] for x in rows]).astype(np.int8),
+                  {"long_name": "1 where θ_r lies in the central 95 % posterior interval"}),
+         "chi2": (("parameter",), chi2, {"long_name": f"χ² of the ranks on {bins} bins",
+                                         "degrees_of_freedom": bins - 1}),
+         "p_value": (("parameter",), p, {"long_name": "χ² test of uniform ranks"}),
+         "coverage50": (("parameter",), np.array([x["in50"] for x in rows]).mean(0)),
+         "coverage95": (("parameter",), np.array([x["in95"] for x in rows]).mean(0))},
+        coords={"replication": np.arange(replications), "parameter": names},
+        attrs=provenance(kind="calibration", problem=problem.name,
+                         controller=controller.name, seed=int(seed), duration=duration,
+                         likelihood=likelihood, walkers=int(walkers), steps=int(steps),
+                         burn=-1 if burn is None else int(burn), rank_draws=spec.draws,
+                         bins=bins,
+                         warnings=sorted({w for x in rows for w in x["warnings"]})))
+    return ds
+
+
+def report(ds: xr.Dataset) -> dict:
+    """The ``--json`` contract of ``rbrc calibrate``."""
+    return {"problem": ds.attrs["problem"], "replications": int(ds.sizes["replication"]),
+            "rank_draws": int(ds.attrs["rank_draws"]), "bins": int(ds.attrs["bins"]),
+            "parameters": {str(n): {"chi2": float(ds["chi2"].sel(parameter=n)),
+                                    "p_value": float(ds["p_value"].sel(parameter=n)),
+                                    "coverage50": float(ds["coverage50"].sel(parameter=n)),
+                                    "coverage95": float(ds["coverage95"].sel(parameter=n))}
+                           for n in ds["parameter"].values}}
+
+
+def rank_histograms(ds: xr.Dataset, path) -> None:
+    """The ranks' histograms, one panel per parameter, with the uniform band (PNG)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rbrc_cosim.io.atomic import atomic_path
+    names = [str(n) for n in ds["parameter"].values]
+    bins, L, R = int(ds.attrs["bins"]), int(ds.attrs["rank_draws"]), ds.sizes["replication"]
+    cols = min(4, len(names))
+    rows = -(-len(names) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.4 * rows), squeeze=False)
+    edges = np.linspace(0, L + 1, bins + 1)
+    expected = R / bins
+    lo, hi = stats.binom.ppf([0.005, 0.995], R, 1 / bins)
+    for ax, n in zip(axes.flat, names):
+        ax.axhspan(lo, hi, color="0.85")
+        ax.axhline(expected, color="0.5", lw=0.8)
+        ax.hist(ds["rank"].sel(parameter=n).values, bins=edges, color="C0")
+        ax.set_title(f"{n}  p = {float(ds['p_value'].sel(parameter=n)):.2f}", fontsize=9)
+        ax.set_xlim(0, L + 1)
+    for ax in list(axes.flat)[len(names):]:
+        ax.axis("off")
+    fig.suptitle(f"SBC ranks, {R} replications ({ds.attrs['problem']}); grey: 99 % band "
+                 "of a uniform bin", fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
