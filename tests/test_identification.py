@@ -331,3 +331,24 @@ def test_two_records_multiply(four_storey, record, tmp_path):
     both = Product([one, MeasuredExcitation(four_storey, d)])
     th = PriorSet(four_storey).sample(3, np.random.default_rng(0))
     assert np.allclose(both(th), 2 * one(th))
+
+
+def test_lab_netcdf_reads_as_the_csv(four_storey, record, tmp_path):
+    """The same lab data as a netCDF file (one variable per channel along its time
+    coordinate) gives the same identification data as the CSV."""
+    from identification.lab import _table, load_lab
+    csv = _lab_file(record, tmp_path)
+    table = _table(csv)
+    ds = xr.Dataset({k: (("t_s",), v) for k, v in table.items() if k != "t_s"},
+                    coords={"t_s": table["t_s"]})
+    nc = tmp_path / "lab.nc"
+    ds.to_netcdf(nc, engine="h5netcdf")
+    (tmp_path / "lab.columns.toml").rename(tmp_path / "map.toml")
+    a = load_lab(csv, four_storey, columns=tmp_path / "map.toml")
+    b = load_lab(nc, four_storey, columns=tmp_path / "map.toml")
+    assert np.array_equal(a.valid, b.valid)
+    assert np.allclose(a.measurement, b.measurement, rtol=0, atol=1e-15)
+    assert np.allclose(a.ground_acceleration, b.ground_acceleration, rtol=0, atol=1e-15)
+    code, out = cli_run("identify", str(nc), "--problem", "four-storey", "--steps", "20",
+                        "--walkers", "16", "--out", str(tmp_path / "p.nc"))
+    assert code == 2 and "column mapping" in out, out      # no map beside it
