@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import xarray as xr
@@ -11,9 +13,6 @@ import xarray as xr
 from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.model.priors import PriorSet
 from rbrc_cosim.model.problem import Problem
-
-import hashlib
-from pathlib import Path
 
 from .data import Data, load_data
 from .lab import load_lab

@@ -111,12 +111,9 @@ def _table(path: Path) -> dict[str, np.ndarray]:
                            "needed")
     sep = "," if "," in lines[0] else None
     header = [h.strip() for h in lines[0].split(sep)]
-    try:
-        [float(h) for h in header]
+    if all(_is_number(h) for h in header):
         raise ProblemError(f"'{path}': the first line must name the columns, got numbers "
                            f"({lines[0][:60]})")
-    except ValueError:
-        pass
     rows = []
     for i, ln in enumerate(lines[1:], start=2):
         cells = [c.strip() for c in ln.split(sep)]
@@ -130,6 +127,14 @@ def _table(path: Path) -> dict[str, np.ndarray]:
             raise ProblemError(f"'{path}', line {i}: not a number in '{ln[:60]}'") from None
     table = np.array(rows, dtype=float)
     return {h: table[:, j] for j, h in enumerate(header)}
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _rate_ratio(dt_file: float, dt: float, path: Path) -> Fraction:
@@ -182,6 +187,9 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
                            f"(steps from {steps.min():g} to {steps.max():g} s)")
     ratio = _rate_ratio(dt_file, problem.dt, path)         # = up / down
     up, down = ratio.numerator, ratio.denominator
+    resampled = (up, down) != (1, 1)
+    # a gap reaches the output samples within the filter's half-length of it
+    reach = FILTER_HALF_LENGTH * down * dt_file if resampled else 0.0
 
     def channel(name):
         col, f = mapping[name]
@@ -192,13 +200,15 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
             raise ProblemError(f"'{path}': `{name}` (column '{col}') has {int(bad.sum())} "
                                f"empty or NaN sample(s), the first at t = {first:g} s; the "
                                "likelihood replays the inputs, so they must be complete")
-        y = resample_poly(_fill(x), up, down) if (up, down) != (1, 1) else x.copy()
+        y = resample_poly(_fill(x), up, down) if resampled else x.copy()
         gap = np.zeros(len(y), bool)
-        if bad.any():           # output samples within the filter's reach of a gap
-            reach = FILTER_HALF_LENGTH * max(1, down) * dt_file if (up, down) != (1, 1) else 0
+        if bad.any():           # output samples whose nearest gap sample is within reach
             tk = t[0] + problem.dt * np.arange(len(y))
-            for tb in t[bad]:
-                gap |= np.abs(tk - tb) <= reach + 0.5 * problem.dt
+            tb = t[bad]
+            i = np.clip(np.searchsorted(tb, tk), 1, len(tb)) - 1
+            nearest = np.minimum(np.abs(tk - tb[i]), np.abs(tk - tb[np.minimum(i + 1,
+                                                                              len(tb) - 1)]))
+            gap = nearest <= reach + 0.5 * problem.dt
         return y, gap
 
     ag, _ = channel("ground_acceleration")

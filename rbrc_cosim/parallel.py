@@ -24,6 +24,7 @@ that calls the library inside ``computing()`` needs the usual ``if __name__ ==
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import pickle
 import shutil
@@ -36,7 +37,6 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Iterator
 
-import multiprocessing
 from threadpoolctl import threadpool_limits
 
 

@@ -136,6 +136,8 @@ def calibrate(problem: Problem, controller: Controller, *, replications: int = 1
                        progress)
     rows = sorted((x for part in parts for x in part), key=lambda x: x["replication"])
     ranks = np.array([x["rank"] for x in rows])
+    in50 = np.array([x["in50"] for x in rows])
+    in95 = np.array([x["in95"] for x in rows])
     bins = bins or int(min(20, max(2, replications // 5)))
     chi2, p = uniformity(ranks, spec.draws, bins)
     names = problem.uncertain
@@ -147,15 +149,15 @@ def calibrate(problem: Problem, controller: Controller, *, replications: int = 1
                    {"long_name": "θ_r drawn from the prior (the record's actual structure)"}),
          "posterior_mean": (pp, np.array([x["mean"] for x in rows])),
          "posterior_sd": (pp, np.array([x["sd"] for x in rows])),
-         "in50": (pp, np.array([x["in50"] for x in rows]).astype(np.int8),
+         "in50": (pp, in50.astype(np.int8),
                   {"long_name": "1 where θ_r lies in the central 50 % posterior interval"}),
-         "in95": (pp, np.array([x["in95"] for x in rows]).astype(np.int8),
+         "in95": (pp, in95.astype(np.int8),
                   {"long_name": "1 where θ_r lies in the central 95 % posterior interval"}),
          "chi2": (("parameter",), chi2, {"long_name": f"χ² of the ranks on {bins} bins",
                                          "degrees_of_freedom": bins - 1}),
          "p_value": (("parameter",), p, {"long_name": "χ² test of uniform ranks"}),
-         "coverage50": (("parameter",), np.array([x["in50"] for x in rows]).mean(0)),
-         "coverage95": (("parameter",), np.array([x["in95"] for x in rows]).mean(0))},
+         "coverage50": (("parameter",), in50.mean(0)),
+         "coverage95": (("parameter",), in95.mean(0))},
         coords={"replication": np.arange(replications), "parameter": names},
         attrs=provenance(kind="calibration", problem=problem.name,
                          controller=controller.name, seed=int(seed), duration=duration,

@@ -77,13 +77,9 @@ def redesign(problem, posterior_path, controller, method, draws, seed, out, as_j
     prob = problem_option(problem)
     prob.controller_config(controller)
     post = load_posterior(posterior_path, prob)
-    if method == "asymptotic":
-        density = FittedGaussian.fit(PriorSet(prob), posterior_draws(post, prob.uncertain))
-        with bar(f"redesign {controller}", " eval", quiet=as_json) as b:
-            d = run_design(prob, controller, density=density, seed=seed, progress=b.update)
-    else:
-        D = posterior_draws(post, prob.uncertain, draws)
-        with bar(f"redesign {controller}", " eval", quiet=as_json) as b:
-            d = run_design(prob, controller, draws=D, seed=seed, progress=b.update)
+    over = ({"density": FittedGaussian.fit(PriorSet(prob), posterior_draws(post, prob.uncertain))}
+            if method == "asymptotic" else {"draws": posterior_draws(post, prob.uncertain, draws)})
+    with bar(f"redesign {controller}", " eval", quiet=as_json) as b:
+        d = run_design(prob, controller, seed=seed, progress=b.update, **over)
     save_dataset(design_dataset(d), out)
     emit(d.to_dict(), as_json, redesign_text(d, out))

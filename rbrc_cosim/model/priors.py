@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
+from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.problem import Prior, Problem
 
 
@@ -155,7 +156,6 @@ class FittedGaussian:
     @classmethod
     def fit(cls, prior: PriorSet, thetas: np.ndarray) -> "FittedGaussian":
         """The Gaussian of the draws' standard coordinates (rows of ``thetas``)."""
-        from rbrc_cosim.errors import ProblemError
         thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
         n = len(prior)
         if len(thetas) < 2 * n + 2:

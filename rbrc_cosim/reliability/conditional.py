@@ -38,9 +38,9 @@ from rbrc_cosim.model.parameters import (
 )
 from rbrc_cosim.model.plant import Plant, build_plant
 from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.parallel import parallel, split_rows
 from rbrc_cosim.reliability.discrete import ClosedLoop, Layout, close_loop, zoh, zoh_complex_step
 from rbrc_cosim.reliability.response import LyapunovPair, Moments, moment_weights, moments
-from rbrc_cosim.parallel import parallel, split_rows
 from rbrc_cosim.reliability.sensitivity import theta_gradient
 
 _H = 1e-30  # complex step
@@ -258,7 +258,7 @@ class ConditionalModel:
         if len(thetas) > _CHUNK:          # bounded memory for many draws
             return [ev for k in range(0, len(thetas), _CHUNK)
                     for ev in self.evaluate_many(thetas[k:k + _CHUNK], gains, gradient, share)]
-        if parallel() > 1 and len(thetas) * self._order**3 >= _SPLIT_WORK:
+        if self._worth_splitting(len(thetas)):
             return split_rows(self, "_evaluate_rows", thetas, gains, gradient, share)
         return self._evaluate_rows(thetas, gains, gradient, share)
 
@@ -294,6 +294,10 @@ class ConditionalModel:
                 ev, adj = solved[r]
                 ev.grad_theta = adj.along(*_perturbation(adj.Sigma, cl_theta.row(i)))
         return [ev for ev, _ in solved]
+
+    def _worth_splitting(self, rows: int) -> bool:
+        """Whether ``rows`` closed loops are worth sharing with the worker processes."""
+        return parallel() > 1 and rows * self._order**3 >= _SPLIT_WORK
 
     @property
     def _one_pass(self) -> bool:
@@ -354,31 +358,37 @@ class ConditionalModel:
         per group; the parameters' directions shared with the worker processes where
         there are any (:mod:`parallel`). Returns (values (n_groups,), gradients
         (n_groups, N_θ)), or None where the loop is unstable."""
+        solved = self._stationary(theta, gains)
+        if solved is None:
+            return None
+        m = solved[3]
+        values = np.array([log_pf_from_moments(m, self.thresholds, self.T, S)[0]
+                           for S in groups])
+        columns = np.arange(len(self.names))
+        if self._worth_splitting(len(columns)):
+            cols = split_rows(self, "_share_columns", columns, theta, gains, groups)
+        else:
+            cols = self._share_columns(columns, theta, gains, groups, solved)
+        grads = np.array(cols).T if len(cols) else np.zeros((len(groups), 0))
+        return values, grads.reshape(len(groups), len(self.names))
+
+    def _stationary(self, theta, gains):
+        """(closed loop, Lyapunov pair, Σ_u, moments) at one θ, or None where unstable."""
         cl = self.closed_loop(theta, gains)
         solver, _ = LyapunovPair.if_stable(cl.Phi)
         if solver is None:
             return None
-        m = moments(solver.forward(cl.Q), cl)
-        values = np.array([log_pf_from_moments(m, self.thresholds, self.T, S)[0]
-                           for S in groups])
-        columns = np.arange(len(self.names))
-        if parallel() > 1 and len(columns) * self._order**3 >= _SPLIT_WORK:
-            cols = split_rows(self, "_share_columns", columns, theta, gains, groups)
-        else:
-            cols = self._share_columns(columns, theta, gains, groups)
-        grads = np.array(cols).T if len(cols) else np.zeros((len(groups), 0))
-        return values, grads.reshape(len(groups), len(self.names))
-
-    def _share_columns(self, columns, theta, gains, groups) -> list[np.ndarray]:
-        """d ln P_S/dθ_j of every group S for the parameters j in ``columns``: one array
-        (n_groups,) per parameter."""
-        cl = self.closed_loop(theta, gains)
-        solver, _ = LyapunovPair.if_stable(cl.Phi)
-        grads = np.zeros((len(groups), len(columns)))
-        if solver is None or len(columns) == 0:
-            return list(grads.T)
         Sigma = solver.forward(cl.Q)
-        m = moments(Sigma, cl)
+        return cl, solver, Sigma, moments(Sigma, cl)
+
+    def _share_columns(self, columns, theta, gains, groups, solved=None) -> list[np.ndarray]:
+        """d ln P_S/dθ_j of every group S for the parameters j in ``columns``: one array
+        (n_groups,) per parameter. ``solved``: :meth:`_stationary` at θ, if at hand."""
+        solved = solved or self._stationary(theta, gains)
+        grads = np.zeros((len(groups), len(columns)))
+        if solved is None or len(columns) == 0:
+            return list(grads.T)
+        cl, solver, Sigma, m = solved
         pert = _perturbation(Sigma, self._theta_directions(theta, gains, columns))
         for i, S in enumerate(groups):
             logp, d_var, d_rate, _ = log_pf_from_moments(m, self.thresholds, self.T, S)

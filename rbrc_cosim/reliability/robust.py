@@ -254,16 +254,14 @@ class RobustModel:
             _, gu, gg, _ = self.integrand_many(pts, gains, Gradient.BOTH, modes)
             H = basis @ ((gu[1:k + 1] - gu[k + 1:]) / (2 * h))
             M = basis @ ((gg[1:k + 1] - gg[k + 1:]) / (2 * h))
-            asym = float(np.linalg.norm(H - H.T) / max(np.linalg.norm(H), 1e-300))
-            return Curvature(H, M, asym, (basis, gu, gg))
+            return Curvature(H, M, _asymmetry(H), (basis, gu, gg))
         h, n = self.step, self.n
         steps = h * np.eye(n)
         kind = Gradient.BOTH if with_gains else Gradient.THETA
         _, gu, gg, _ = self.integrand_many(np.concatenate([u + steps, u - steps]), gains,
                                            kind, modes)
         H = (gu[:n] - gu[n:]) / (2 * h)
-        asym = float(np.linalg.norm(H - H.T) / max(np.linalg.norm(H), 1e-300))
-        return Curvature(H, (gg[:n] - gg[n:]) / (2 * h) if with_gains else None, asym)
+        return Curvature(H, (gg[:n] - gg[n:]) / (2 * h) if with_gains else None, _asymmetry(H))
 
     def _basis(self, L_previous) -> np.ndarray | None:
         """The eigenvectors of a nearby L, along which the design gradient takes H and the
@@ -414,6 +412,11 @@ class RobustModel:
         t_g = -np.sum(w * (gg[1:k + 1] - 2 * gg[0] + gg[k + 1:]) / h**2, 0)
         du_dg = np.linalg.solve(dp.L, c.M)
         return dp, gg[0] - 0.5 * (t_g + t_u @ du_dg)
+
+
+def _asymmetry(H: np.ndarray) -> float:
+    """|H - Hᵀ| / |H|: the finite-difference Hessian's noise."""
+    return float(np.linalg.norm(H - H.T) / max(np.linalg.norm(H), 1e-300))
 
 
 def _term_log_value(dp: DesignPoint) -> float | None:
