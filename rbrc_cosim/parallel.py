@@ -15,7 +15,8 @@ the rows, the first part in this process and the others in worker processes (sta
 first use, with ``spawn``), and joins the results in order. Each row's numbers are
 computed by the same code in every process, so they do not depend on the number of
 workers. The object is pickled once to a file in a temporary folder, which the workers
-read once; the folder goes when the block ends.
+read once; the folder is made at the first such file and goes when the block ends
+(a process killed outright leaves it in the system's temporary folder).
 
 ``RBRC_WORKERS=n`` sets the number of processes (1: this one only). A script of one's own
 that calls the library inside ``computing()`` needs the usual ``if __name__ ==
@@ -58,7 +59,7 @@ def cores() -> int:
 @dataclass
 class _Session:
     workers: int
-    folder: str
+    folder: str | None = None       # made when the first object is pickled
     pool: ProcessPoolExecutor | None = None
     files: weakref.WeakKeyDictionary = field(default_factory=weakref.WeakKeyDictionary)
     broken: bool = False
@@ -76,7 +77,7 @@ def computing(workers: int | None = None) -> Iterator[None]:
     previous = _session
     _load_blas()
     with threadpool_limits(limits=1, user_api="blas"):
-        session = _Session(n, tempfile.mkdtemp(prefix="rbrc-work-")) if n > 1 else None
+        session = _Session(n) if n > 1 else None
         _session = session
         try:
             yield
@@ -85,7 +86,8 @@ def computing(workers: int | None = None) -> Iterator[None]:
             if session is not None:
                 if session.pool is not None:
                     session.pool.shutdown(wait=True, cancel_futures=True)
-                shutil.rmtree(session.folder, ignore_errors=True)
+                if session.folder is not None:
+                    shutil.rmtree(session.folder, ignore_errors=True)
 
 
 def parallel() -> int:
@@ -109,6 +111,8 @@ def split_rows(obj, method: str, rows, *args) -> list:
                                          initializer=_start_worker)
         path = s.files.get(obj)
         if path is None:
+            if s.folder is None:
+                s.folder = tempfile.mkdtemp(prefix="rbrc-work-")
             path = os.path.join(s.folder, f"{len(os.listdir(s.folder))}.pickle")
             with open(path, "wb") as f:
                 pickle.dump(obj, f, protocol=pickle.HIGHEST_PROTOCOL)
