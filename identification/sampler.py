@@ -1,8 +1,12 @@
 """Posterior sampling with emcee, in the standard normal coordinates of the prior.
 
 p(u|D) ∝ p(D|θ(u)) φ(u): the walkers move in u, where the prior is N(0, I) whatever its
-kind; draws are mapped back to θ. The ensemble starts in a small ball around the maximum a
-posteriori point found by an optimiser, scaled by the curvature there.
+kind; draws are mapped back to θ. The ensemble starts from the Laplace approximation of the
+posterior, N(u*, H⁻¹) with u* the maximum a posteriori point (L-BFGS-B on central-difference
+gradients, each gradient one batched call of the likelihood) and H the finite-difference
+Hessian of -ln p(u|D) there: the walkers start spread as the posterior is, in all its
+correlations, so the burn-in only has to remove the Gaussian approximation's error.
+The moves are differential evolution's (:func:`moves`).
 """
 
 from __future__ import annotations
@@ -19,6 +23,15 @@ from scipy.optimize import minimize
 
 from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.model.priors import PriorSet
+
+
+def moves() -> list:
+    """Differential-evolution moves only. emcee's DESnookerMove (which we used at 20 %)
+    samples a narrower distribution than its target: alone, 0.81 of the sd of an 8-D
+    Gaussian, 0.97 mixed at 20 %; on Example 1's posteriors 0.88 of the Laplace sd, which
+    made the stiffness posteriors fail simulation-based calibration
+    (``tests/test_sampler_calibration.py``, docs/findings/identification.md)."""
+    return [(emcee.moves.DEMove(), 1.0)]
 
 
 @dataclass
@@ -54,23 +67,62 @@ class LogPosterior:
         return np.where(np.isfinite(out), out, -np.inf)
 
 
+U_BOX = 7.0   # the MAP search stays within |u_i| ≤ 7 (prior density e^-24.5 there): beyond
+              # |u| ≈ 8.3 a truncated normal's θ = T(u) is infinite in double precision
+
+
+def _gradient(logpost: LogPosterior, u: np.ndarray, h: float) -> tuple[float, np.ndarray]:
+    """-ln p(u|D) and its central-difference gradient, from one batched call."""
+    dim = len(u)
+    E = h * np.eye(dim)
+    f = -logpost(np.vstack([u, u + E, u - E]))
+    return float(f[0]), (f[1:dim + 1] - f[dim + 1:]) / (2 * h)
+
+
+def hessian(logpost: LogPosterior, u: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """The Hessian of -ln p(u|D) at u by central differences with a step per coordinate
+    (the 2N + 4·N(N-1)/2 + 1 points in one batched call)."""
+    dim = len(u)
+    E = np.diag(steps)
+    i, j = np.triu_indices(dim, 1)
+    pts = [u[None], u + E, u - E,
+           u + E[i] + E[j], u + E[i] - E[j], u - E[i] + E[j], u - E[i] - E[j]]
+    f = -logpost(np.vstack(pts))
+    f0, fp, fm = f[0], f[1:dim + 1], f[dim + 1:2 * dim + 1]
+    m = len(i)
+    pp, pm, mp, mm = (f[2 * dim + 1 + k * m:2 * dim + 1 + (k + 1) * m] for k in range(4))
+    H = np.diag((fp - 2 * f0 + fm) / steps**2)
+    H[i, j] = H[j, i] = (pp - pm - mp + mm) / (4 * steps[i] * steps[j])
+    return H
+
+
 def find_map(logpost: LogPosterior, dim: int) -> tuple[np.ndarray, np.ndarray]:
-    """The MAP point in u (Nelder–Mead polished by BFGS) and a scale per coordinate from
-    the finite-difference curvature there."""
-    f = lambda u: -float(logpost(u[None])[0])  # noqa: E731
-    res = minimize(f, np.zeros(dim), method="Nelder-Mead",
-                   options={"maxiter": 4000, "xatol": 1e-6, "fatol": 1e-6, "adaptive": True})
-    res = minimize(f, res.x, method="BFGS", options={"gtol": 1e-4})
+    """The MAP point u* (L-BFGS-B from the prior mean in the box |u_i| ≤ U_BOX, on batched
+    central-difference gradients; Nelder–Mead first where that fails) and the Cholesky factor R of the Laplace
+    approximation's covariance H⁻¹ = R Rᵀ at u* (a diagonal 0.1 where H is not positive
+    definite along a coordinate: a start that the burn-in has to spread)."""
+    fun = lambda u: _gradient(logpost, u, 1e-6)  # noqa: E731
+    box = [(-U_BOX, U_BOX)] * dim
+    opts = {"gtol": 1e-3, "ftol": 1e-13, "maxiter": 2000}
+    res = minimize(fun, np.zeros(dim), jac=True, method="L-BFGS-B", bounds=box, options=opts)
+    if not (np.isfinite(res.fun) and np.all(np.isfinite(res.jac))):
+        f = lambda u: -float(logpost(u[None])[0])  # noqa: E731
+        res = minimize(f, np.zeros(dim), method="Nelder-Mead", bounds=box,
+                       options={"maxiter": 4000, "xatol": 1e-6, "fatol": 1e-6,
+                                "adaptive": True})
+        res = minimize(fun, res.x, jac=True, method="L-BFGS-B", bounds=box, options=opts)
+    if not np.isfinite(res.fun):
+        raise ProblemError("the posterior is zero everywhere the maximum a posteriori "
+                           "search looked: the record and the problem's priors disagree")
     u = res.x
-    h = 1e-4
-    scale = np.empty(dim)
-    f0 = f(u)
-    for i in range(dim):
-        e = np.zeros(dim)
-        e[i] = h
-        c = (f(u + e) - 2 * f0 + f(u - e)) / h**2
-        scale[i] = 1.0 / np.sqrt(c) if c > 0 else 0.1
-    return u, np.minimum(scale, 1.0)
+    diag = np.diag(hessian(logpost, u, np.full(dim, 1e-4)))
+    sd = np.where(diag > 0, 1.0 / np.sqrt(np.abs(diag)), 0.1)
+    H = hessian(logpost, u, 0.1 * np.minimum(sd, 1.0))
+    try:
+        R = np.linalg.cholesky(np.linalg.inv(H))
+    except np.linalg.LinAlgError:
+        R = np.diag(0.1 * np.minimum(sd, 1.0))
+    return u, R
 
 
 def _fingerprint(fingerprint: dict | None, seed: int) -> str:
@@ -128,13 +180,12 @@ def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
                 done = 0
             if done:
                 _check_fingerprint(backend, checkpoint, fingerprint, seed)
-    moves = [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
     sampler = emcee.EnsembleSampler(walkers, dim, logpost, vectorize=True, backend=backend,
-                                    moves=moves)
+                                    moves=moves())
     if done == 0:
         rng = np.random.default_rng(seed)
-        u_map, scale = find_map(logpost, dim)
-        p0 = u_map + 0.1 * scale * rng.standard_normal((walkers, dim))
+        u_map, R = find_map(logpost, dim)
+        p0 = u_map + rng.standard_normal((walkers, dim)) @ R.T
         if backend is not None:
             backend.reset(walkers, dim)
             with backend.open("a") as f:
