@@ -2,6 +2,7 @@
 import json
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -372,7 +373,33 @@ def test_structure_given_as_matrices_runs_as_a_linear_state_space_fmu(four_store
 def test_record_names_every_fmu_it_ran_including_sensor_filters():
     p = filtered_problem()
     ds = simulate(p, Controller.of(p, "CA", paper_gains(p, "CA")), "white", duration=1.0)
-    assert set(json.loads(ds.attrs["fmu_sha256"])) == {
-        "ShearBuilding_N4", "ShearBuildingAMD_N4", "HydraulicActuator", "LinearStateSpace_2x1x1"}
+    names = {"ShearBuilding_N4", "ShearBuildingAMD_N4", "HydraulicActuator",
+             "LinearStateSpace_2x1x1"}
+    assert set(json.loads(ds.attrs["fmu_sha256"])) == names
+    paths = json.loads(ds.attrs["fmu_path"])
+    assert set(paths) == names and all(Path(v).is_file() for v in paths.values())
     z = ds["measurement"].sel(case="controlled", sensor="a_4").values
     assert np.all(np.isfinite(z)) and np.std(z) > 0
+
+
+def test_a_run_leaves_no_extracted_fmus_behind(tmp_path):
+    """The FMUs a run extracts are removed when the process ends; the record names each
+    FMU file (a user's too) by path and sha256."""
+    import os
+    import subprocess
+    import sys
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    own = tmp_path / "structure.fmu"
+    from rbrc_cosim.fmu.build import build_fmu
+    from rbrc_cosim.fmu.specs import shear_building_spec
+    own.write_bytes(build_fmu(shear_building_spec(4, True)).read_bytes())
+    env = dict(os.environ, TMPDIR=str(tmp))
+    out = tmp_path / "run.nc"
+    r = subprocess.run([sys.executable, "-m", "rbrc_cosim.cli", "simulate", "four-storey",
+                        "-c", "C3", "-e", "white", "--duration", "1", "--structure-fmu",
+                        str(own), "--out", str(out)], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert list(tmp.iterdir()) == []
+    attrs = open_dataset(out).attrs
+    assert json.loads(attrs["fmu_path"])["ShearBuildingAMD_N4"] == str(own.resolve())

@@ -113,3 +113,48 @@ def test_thousand_instantiate_run_free_cycles_bounded_memory():
     # every instance starts fresh: the same parameters give the same numbers
     assert all(results[i] == results[i % 7] for i in range(1000))
     assert len(set(results[:7])) == 7
+
+
+def test_model_description_has_units_feedthrough_and_a_default_experiment():
+    md = fmpy.read_model_description(str(build_fmu(shear_building_spec(4, True))))
+    units = {v.name: v.unit for v in md.modelVariables}
+    assert units["x_1"] == "m" and units["k_1"] == "N/m" and units["fc"] == "N"
+    assert {u.name for u in md.unitDefinitions} >= {"m", "m/s", "m/s2", "N", "kg"}
+    deps = {u.variable.name: [d.name for d in u.dependencies] for u in md.outputs}
+    assert deps["x_4"] == [] and deps["stroke"] == [] and deps["a_3"] == []
+    assert deps["a_4"] == ["fc"] and deps["amd_a"] == ["fc"]    # the force acts at once
+    assert float(md.defaultExperiment.stepSize) == 0.01
+    lss = fmpy.read_model_description(str(build_fmu(linear_state_space_spec(2, 1, 1))))
+    assert all(u.dependencies is None or u.dependencies for u in lss.outputs)  # D: all
+
+
+def test_instance_name_is_copied_not_borrowed():
+    """fmpy passes the instance name as a temporary: the FMU's later log messages must
+    carry the name given, not whatever reused that memory."""
+    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+    from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+    from fmpy import calloc, free
+
+    spec = shear_building_spec(4, True)
+    u = unpack(build_fmu(spec), spec)
+    names = []
+
+    def logger(env, instance, status, category, message):
+        names.append(instance.decode() if instance else None)
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    s = FMU2Slave(guid=u.guid, unzipDirectory=u.unzipdir, modelIdentifier=u.identifier,
+                  instanceName="storey-instance-0123456789")
+    s.instantiate(callbacks=cb, loggingOn=True)
+    junk = [("x" * 26).encode() for _ in range(2000)]          # reuse the freed memory
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.setReal([u.vr["m_1"]], [-1.0])                           # invalid: logs an error
+    with pytest.raises(Exception):
+        s.exitInitializationMode()
+    del junk
+    s.freeInstance()
+    assert names and set(names) == {"storey-instance-0123456789"}, names

@@ -8,7 +8,10 @@ instance object is never reused.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
+import shutil
+import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +38,17 @@ class Unpacked:
 
 
 _UNPACKED: dict[tuple[str, str], Unpacked] = {}
+_ROOT: list[str] = []        # this process's folder of extracted FMUs, removed at exit
+
+
+def _extract_root() -> str:
+    """One temporary folder per process for every FMU it extracts, removed when the
+    process ends (fmpy's own extraction leaves a folder per FMU behind)."""
+    if not _ROOT:
+        root = tempfile.mkdtemp(prefix="rbrc-fmus-")
+        _ROOT.append(root)
+        atexit.register(shutil.rmtree, root, True)
+    return _ROOT[0]
 
 
 def unpack(path: str | Path, spec: FmuSpec) -> Unpacked:
@@ -73,7 +87,8 @@ def unpack(path: str | Path, spec: FmuSpec) -> Unpacked:
             + (f"wrong causality or type: {wrong[:8]}" if wrong else ""))
     ident = md.coSimulation.modelIdentifier
     try:
-        unzipdir = fmpy.extract(str(path))
+        unzipdir = tempfile.mkdtemp(prefix=f"{path.stem[:40]}-", dir=_extract_root())
+        fmpy.extract(str(path), unzipdir=unzipdir)
     except (zipfile.BadZipFile, EOFError, OSError) as e:
         raise ProblemError(f"FMU '{path}' cannot be extracted: {e}") from None
     lib = Path(unzipdir) / "binaries" / "linux64" / f"{ident}.so"

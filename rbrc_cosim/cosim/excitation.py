@@ -4,8 +4,9 @@
   (eq. 10 with Σ_w = (2π/Δt)S₀).
 - ``kanai-tajimi``: the filter of eq. (30) driven by that white noise, discretised exactly
   (ZOH), ω_g, ζ_g and S₀ from the problem (eq. 31 where asked).
-- ``elcentro``, ``hachinohe``: the recorded NS components shipped with the package,
-  resampled to Δt by linear interpolation, with amplitude and time scaling.
+- ``elcentro``, ``hachinohe``: the recorded NS components shipped with the package (or a
+  user's CSV), with amplitude and time scaling, held over each Δt at their mean over it
+  (:func:`resample`).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ class GroundMotion:
     dt: float
     values: np.ndarray      # m/s², one value per control step, held over Δt
     provenance: str = ""
+    resampling: str = ""    # how a record was brought to Δt
 
 
 def read_record(name: str) -> tuple[np.ndarray, np.ndarray, str]:
@@ -95,10 +97,38 @@ def _numeric(line: str) -> bool:
 
 
 def resample(t: np.ndarray, a: np.ndarray, dt: float, n: int, time_scale: float = 1.0):
-    """Linear interpolation onto k·Δt, k < n; the record's time axis is multiplied by
-    ``time_scale`` (a scale model's records are compressed in time); zero beyond its end."""
-    tk = np.arange(n) * dt
-    return np.interp(tk, t * time_scale, a, left=0.0, right=0.0)
+    """The value held over each control step [kΔt, (k+1)Δt), k < n: the mean over that step
+    of the record's linear interpolant (zero before its first and after its last sample),
+    the record's time axis multiplied by ``time_scale`` (a scale model's records are
+    compressed in time).
+
+    Held values equal to the step's mean give each step the record's own velocity
+    increment, with no lag: point samples at kΔt, held, lag the record by Δt/2 (6 %
+    pointwise at Example 1's roof), and where the record's step does not divide Δt they
+    alias (the samples between are skipped). The mean is exact for the interpolant: the
+    difference of its integral F at the step's ends, F piecewise quadratic between the
+    record's samples.
+    """
+    ts = np.asarray(t, dtype=float) * time_scale
+    a = np.asarray(a, dtype=float)
+    h = np.diff(ts)
+    knots = np.concatenate([[0.0], np.cumsum(0.5 * h * (a[1:] + a[:-1]))])  # F at ts
+
+    def integral(x):
+        i = np.clip(np.searchsorted(ts, x, side="right") - 1, 0, len(ts) - 2)
+        s = np.clip(x, ts[0], ts[-1]) - ts[i]
+        slope = (a[i + 1] - a[i]) / h[i]
+        return knots[i] + a[i] * s + 0.5 * slope * s**2
+
+    edges = integral(np.arange(n + 1) * dt)
+    return np.diff(edges) / dt
+
+
+def resampling_note(t: np.ndarray, dt: float, time_scale: float) -> str:
+    """What :func:`resample` did, for the run record."""
+    step = float(np.median(np.diff(t))) * time_scale
+    return (f"record step {step:.6g} s (time scale {time_scale:g}) to Δt = {dt:g} s: the "
+            "value held over each Δt is the mean over it of the record's linear interpolant")
 
 
 def ground_motion(problem: Problem, values: ParameterValues, kind: str, n_steps: int | None,
@@ -123,7 +153,8 @@ def ground_motion(problem: Problem, values: ParameterValues, kind: str, n_steps:
         if n > MAX_STEPS:
             raise ParameterError("time_scale", f"the record would last {n:.3g} steps of Δt "
                                  f"at this time scale; at most {MAX_STEPS:.0e} are supported")
-        return GroundMotion(kind, dt, amplitude * resample(t, a, dt, n, time_scale), prov)
+        return GroundMotion(kind, dt, amplitude * resample(t, a, dt, n, time_scale), prov,
+                            resampling_note(t, dt, time_scale))
     n = n_steps if n_steps is not None else int(round(problem.duration / dt))
     w = rng.standard_normal(n) * math.sqrt(2 * math.pi / dt)   # unit spectral intensity
     if kind == "white":

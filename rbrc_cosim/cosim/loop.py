@@ -224,7 +224,6 @@ def _step(problem: Problem, plant: FmuPlant, w: Wiring, controller: Controller |
     s_vals = s_in.values
     a_vals = a_in.values if A is not None else None
     do_s = S.f.do_step
-    t = 0.0
     try:
         for k in range(K):
             S.get(y_port, base + k * row_bytes)
@@ -257,10 +256,12 @@ def _step(problem: Problem, plant: FmuPlant, w: Wiring, controller: Controller |
             s_vals[0] = ag[k]
             now = row                        # structure outputs at the substep's start
             first = True
-            for h_seg, lag in segments:
+            t_seg = k * dt                   # times as k·Δt + i·h, never accumulated: a
+            for h_seg, lag in segments:      # fixed-step FMU sees exactly its steps
                 u_now = applied[d_whole + lag]
                 h = h_seg / n_sub
-                for _ in range(n_sub):
+                for i_sub in range(n_sub):
+                    t = t_seg + i_sub * h
                     if A is not None:
                         a_vals[0] = u_now
                         if plant.hydraulic:
@@ -306,8 +307,8 @@ def _step(problem: Problem, plant: FmuPlant, w: Wiring, controller: Controller |
                         if feeds:
                             y_start[:] = y_end
                         now = end
-                    t += h
                     first = False
+                t_seg += h_seg
             if (k & 255) == 255 or k == K - 1:
                 first = _first_divergence(rec, max(0, k - 255), k + 1, n, limit)
                 if first is not None:

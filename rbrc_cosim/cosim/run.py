@@ -50,10 +50,11 @@ def simulate(problem: Problem, controller: Controller, excitation: str, *,
     K = len(gm.values)
     noise = {s.name: s.noise_std * rng_noise.standard_normal(K) for s in problem.sensors}
     runs: dict[str, tuple[CaseRun, FmuPlant]] = {}
-    shas: dict[str, str] = {}
+    shas: dict[str, dict[str, str]] = {"sha256": {}, "path": {}}
     for c in cases:
         plant = plant_for(problem, values, c, fmus)
-        shas.update(plant.sha256)
+        shas["sha256"].update(plant.sha256)
+        shas["path"].update(plant.paths)
         fed_back = controller if c == "controlled" and controller.layout.n_free else None
         runs[c] = (run_case(problem, plant, fed_back, gm.values, noise, sensors=sensors), plant)
         if progress is not None:
@@ -138,9 +139,11 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
                          gains=[float(x) for x in controller.gains], theta=values,
                          structure=structure,
                          seed=int(seed), excitation=gm.name, dt=problem.dt,
-                         fmu_sha256=shas, diverged=int(diverged.any()),
+                         fmu_sha256=shas["sha256"], fmu_path=shas["path"],
+                         diverged=int(diverged.any()),
                          noise_std={s.name: s.noise_std for s in problem.sensors},
-                         messages=messages, excitation_provenance=gm.provenance),
+                         messages=messages, excitation_provenance=gm.provenance,
+                         excitation_resampling=gm.resampling),
     )
     return ds
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -42,7 +43,8 @@ class FmuPlant:
     n_storeys: int
     has_amd: bool
     m_amd: float = float("nan")
-    sha256: dict = field(default_factory=dict)
+    sha256: dict = field(default_factory=dict)   # model name -> sha256 of its FMU file
+    paths: dict = field(default_factory=dict)    # model name -> the FMU file's path
     structure_spec: FmuSpec | None = None
     # the FMU's variable names behind the logical inputs (ag, fc) and outputs (x_1, ...)
     inputs: tuple[str, ...] = ()
@@ -150,12 +152,14 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
     plant = FmuPlant(str(spath), params, None, {}, False, n, with_amd, structure_spec=sspec,
                   inputs=fmu_in, outputs=fmu_out, output_names=names)
     plant.sha256[sspec.model_name] = sha256(spath)
+    plant.paths[sspec.model_name] = str(Path(spath).resolve())
     plant.filters = {s.name: float(resolve(s.cutoff, values)) for s in problem.sensors
                      if s.cutoff is not None}
     if plant.filters or any(evaluation_stages(problem, s) for s in problem.sensors):
         fspec = linear_state_space_spec(2, 1, 1)
         plant.filter_fmu = str(build_fmu(fspec))
         plant.sha256[fspec.model_name] = sha256(plant.filter_fmu)
+        plant.paths[fspec.model_name] = str(Path(plant.filter_fmu).resolve())
     if not with_amd:
         return plant
     plant.m_amd = amd_mass(problem, values)
@@ -173,6 +177,7 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
     unpack(apath, aspec)
     plant.actuator, plant.actuator_params = str(apath), params
     plant.sha256[aspec.model_name] = sha256(apath)
+    plant.paths[aspec.model_name] = str(Path(apath).resolve())
     return plant
 
 

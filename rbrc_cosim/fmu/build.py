@@ -23,6 +23,7 @@ from rbrc_cosim.io.atomic import atomic_path
 
 CFLAGS = ["-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden"]
 CORE = "lti_fmu.c"
+HEADERS = ("fmi2_unsupported.h",)
 PLATFORM = "linux64"
 
 
@@ -74,7 +75,7 @@ def content_hash(spec: FmuSpec, cc: str) -> str:
     h = hashlib.sha256()
     for part in (spec.key(), " ".join(CFLAGS), _compiler_version(cc)):
         h.update(part.encode())
-    for name in (CORE, spec.source):
+    for name in spec.files + HEADERS:
         h.update((sources_dir() / name).read_bytes())
     for hdr in sorted(fmi_headers().glob("fmi2*.h")):
         h.update(hdr.read_bytes())
@@ -90,7 +91,16 @@ def config_header(spec: FmuSpec, guid: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _unit(v) -> str:
+    return f" unit={quoteattr(v.unit)}" if v.unit else ""
+
+
 def model_description(spec: FmuSpec, guid: str) -> str:
+    """modelDescription.xml: the variables in value-reference order with their units, each
+    output's direct feedthrough (``dependencies``: the inputs it depends on at the same
+    instant, so that masters sorting by them see no false algebraic loops), and a
+    DefaultExperiment of 10 s at the spec's step."""
+    units = sorted({v.unit for v in spec.parameters + spec.inputs + spec.outputs if v.unit})
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<fmiModelDescription fmiVersion="2.0" modelName={quoteattr(spec.model_name)} '
            f'guid="{guid}" description={quoteattr(spec.description)} '
@@ -100,28 +110,43 @@ def model_description(spec: FmuSpec, guid: str) -> str:
            'canInterpolateInputs="false" canBeInstantiatedOnlyOncePerProcess="false" '
            'canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="false" '
            'canSerializeFMUstate="false" providesDirectionalDerivative="false">',
-           "    <SourceFiles>",
-           f'      <File name="{CORE}"/>', f'      <File name="{spec.source}"/>',
-           "    </SourceFiles>", "  </CoSimulation>", "  <ModelVariables>"]
+           "    <SourceFiles>", *(f'      <File name="{f}"/>' for f in spec.files),
+           "    </SourceFiles>", "  </CoSimulation>"]
+    if units:
+        out += ["  <UnitDefinitions>"] + [f"    <Unit name={quoteattr(u)}/>" for u in units]
+        out += ["  </UnitDefinitions>"]
+    out += [f'  <DefaultExperiment startTime="0.0" stopTime="10.0" stepSize="{spec.step!r}"/>',
+            "  <ModelVariables>"]
     vr = 0
     for v in spec.parameters:
         out.append(f'    <ScalarVariable name={quoteattr(v.name)} valueReference="{vr}" '
                    f'description={quoteattr(v.description)} causality="parameter" '
-                   f'variability="tunable"><Real start="{v.start!r}"/></ScalarVariable>')
+                   f'variability="{v.variability}"><Real start="{v.start!r}"{_unit(v)}/>'
+                   '</ScalarVariable>')
         vr += 1
+    first_input = vr
     for v in spec.inputs:
         out.append(f'    <ScalarVariable name={quoteattr(v.name)} valueReference="{vr}" '
                    f'description={quoteattr(v.description)} causality="input" '
-                   f'variability="continuous"><Real start="0.0"/></ScalarVariable>')
+                   f'variability="continuous"><Real start="0.0"{_unit(v)}/></ScalarVariable>')
         vr += 1
     first_output = vr
     for v in spec.outputs:
         out.append(f'    <ScalarVariable name={quoteattr(v.name)} valueReference="{vr}" '
                    f'description={quoteattr(v.description)} causality="output" '
-                   f'variability="continuous" initial="calculated"><Real/></ScalarVariable>')
+                   f'variability="continuous" initial="calculated"><Real{_unit(v)}/>'
+                   '</ScalarVariable>')
         vr += 1
+    index = {v.name: first_input + i + 1 for i, v in enumerate(spec.inputs)}
+
+    def unknown(i, v):
+        if v.depends is None:
+            return f'      <Unknown index="{first_output + i + 1}"/>'
+        deps = " ".join(str(index[n]) for n in v.depends)
+        return f'      <Unknown index="{first_output + i + 1}" dependencies="{deps}"/>'
+
     out += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
-    out += [f'      <Unknown index="{first_output + i + 1}"/>' for i in range(len(spec.outputs))]
+    out += [unknown(i, v) for i, v in enumerate(spec.outputs)]
     out += ["    </Outputs>", "    <InitialUnknowns>"]
     out += [f'      <Unknown index="{first_output + i + 1}"/>' for i in range(len(spec.outputs))]
     out += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""]
@@ -170,21 +195,19 @@ def _build(spec: FmuSpec, cc: str, guid: str, out_dir: Path, target: Path) -> No
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="rbrc-fmu-") as tmp:
         tmp = Path(tmp)
-        for name in (CORE, spec.source):
+        for name in spec.files + HEADERS:
             shutil.copyfile(sources_dir() / name, tmp / name)
         (tmp / "config.h").write_text(config_header(spec, guid))
         lib = f"{spec.model_name}.so"
-        cmd = [cc, *CFLAGS, "-I.", f"-I{fmi_headers()}", CORE, spec.source, "-o", lib, "-lm"]
+        cmd = [cc, *CFLAGS, "-I.", f"-I{fmi_headers()}", *spec.files, "-o", lib, "-lm"]
         r = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
         if r.returncode != 0:
             raise BuildError(f"compiling {spec.model_name} failed:\n{r.stderr}")
-        files = {
-            "modelDescription.xml": model_description(spec, guid).encode(),
-            f"binaries/{PLATFORM}/{lib}": (tmp / lib).read_bytes(),
-            f"sources/{CORE}": (tmp / CORE).read_bytes(),
-            f"sources/{spec.source}": (tmp / spec.source).read_bytes(),
-            "sources/config.h": (tmp / "config.h").read_bytes(),
-        }
+        files = {"modelDescription.xml": model_description(spec, guid).encode(),
+                 f"binaries/{PLATFORM}/{lib}": (tmp / lib).read_bytes(),
+                 "sources/config.h": (tmp / "config.h").read_bytes()}
+        for name in spec.files + HEADERS:
+            files[f"sources/{name}"] = (tmp / name).read_bytes()
         with atomic_path(target) as part:
             _deterministic_zip(Path(part), files)
     with atomic_path(target.with_name(target.name + ".sha256")) as part:

@@ -12,6 +12,9 @@ class Variable:
     unit: str = ""
     description: str = ""
     start: float = 0.0
+    depends: tuple[str, ...] | None = None   # an output's direct feedthrough: the inputs it
+                                             # depends on at the same instant (None: all)
+    variability: str = "tunable"             # a parameter's: tunable or fixed
 
 
 @dataclass(frozen=True)
@@ -25,6 +28,13 @@ class FmuSpec:
     inputs: tuple[Variable, ...] = ()
     outputs: tuple[Variable, ...] = ()
     extra: dict = field(default_factory=dict, compare=False, hash=False)
+    step: float = 0.01       # the DefaultExperiment's step size (s)
+    core: str = "lti_fmu.c"  # the FMI 2.0 implementation the model file plugs into
+
+    @property
+    def files(self) -> tuple[str, ...]:
+        """The C files compiled into the FMU (the core, then the model file if any)."""
+        return (self.core,) + ((self.source,) if self.source else ())
 
     @property
     def vr(self) -> dict[str, int]:
@@ -33,8 +43,8 @@ class FmuSpec:
 
     def key(self) -> str:
         """Everything of the spec that ends up in the build."""
-        return repr((self.model_name, self.source, self.description, self.nx, self.defines,
-                     self.parameters, self.inputs, self.outputs))
+        return repr((self.model_name, self.core, self.source, self.description, self.nx,
+                     self.defines, self.parameters, self.inputs, self.outputs, self.step))
 
 
 MAX_STOREYS = 500   # the ShearBuilding FMU's state is 2(N + 1) long
@@ -50,22 +60,24 @@ def shear_building_spec(n_storeys: int, with_amd: bool = True) -> FmuSpec:
               + [Variable(f"c_{i}", "N.s/m", f"damping of storey {i}", 1.0)
                  for i in range(1, n + 1)])
     inputs = [Variable("ag", "m/s2", "ground acceleration")]
-    outputs = ([Variable(f"x_{i}", "m", f"displacement of floor {i} relative to the ground")
-                for i in range(1, n + 1)]
-               + [Variable(f"v_{i}", "m/s", f"velocity of floor {i} relative to the ground")
-                  for i in range(1, n + 1)]
-               + [Variable(f"a_{i}", "m/s2", f"absolute acceleration of floor {i}")
+    outputs = ([Variable(f"x_{i}", "m", f"displacement of floor {i} relative to the ground",
+                         depends=()) for i in range(1, n + 1)]
+               + [Variable(f"v_{i}", "m/s", f"velocity of floor {i} relative to the ground",
+                           depends=()) for i in range(1, n + 1)]
+               + [Variable(f"a_{i}", "m/s2", f"absolute acceleration of floor {i}",
+                           depends=("fc",) if with_amd and i == n else ())
                   for i in range(1, n + 1)])
     if with_amd:
         params += [Variable("m_amd", "kg", "AMD mass", 0.04),
                    Variable("k_amd", "N/m", "AMD stiffness", 6.4),
                    Variable("c_amd", "N.s/m", "AMD damping", 0.08)]
         inputs += [Variable("fc", "N", "control force (+x on the AMD, -x on the roof)")]
-        outputs += [Variable("amd_x", "m", "AMD displacement relative to the ground"),
-                    Variable("amd_v", "m/s", "AMD velocity relative to the ground"),
-                    Variable("amd_a", "m/s2", "AMD absolute acceleration"),
-                    Variable("stroke", "m", "AMD displacement relative to the roof"),
-                    Variable("stroke_velocity", "m/s", "AMD velocity relative to the roof")]
+        outputs += [Variable("amd_x", "m", "AMD displacement relative to the ground", depends=()),
+                    Variable("amd_v", "m/s", "AMD velocity relative to the ground", depends=()),
+                    Variable("amd_a", "m/s2", "AMD absolute acceleration", depends=("fc",)),
+                    Variable("stroke", "m", "AMD displacement relative to the roof", depends=()),
+                    Variable("stroke_velocity", "m/s", "AMD velocity relative to the roof",
+                             depends=())]
     nd = n + int(with_amd)
     name = f"ShearBuilding{'AMD' if with_amd else ''}_N{n}"
     what = "with an active mass driver on the roof" if with_amd else "without an AMD"
@@ -83,7 +95,7 @@ def hydraulic_actuator_spec() -> FmuSpec:
          Variable("V", "m3", "characteristic fluid volume", 1e-4),
          Variable("A", "m2", "cross-sectional area", 1e-3)),
         (Variable("u", "", "command"), Variable("xdot_a", "m/s", "actuator velocity")),
-        (Variable("fc", "N", "actuator force"),))
+        (Variable("fc", "N", "actuator force", depends=()),))
 
 
 def linear_state_space_spec(nx: int, nu: int, ny: int) -> FmuSpec:
