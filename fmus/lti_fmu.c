@@ -24,6 +24,7 @@
 
 #include "fmi2Functions.h"
 #include "config.h"
+#include "fmi2_common.h"
 
 int model_matrices(const double *p, double *A, double *B, double *C, double *D);
 void model_defaults(double *p);
@@ -184,18 +185,11 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2St
                                           fmi2Boolean visible, fmi2Boolean logging) {
     (void)location; (void)visible;
     if (type != fmi2CoSimulation) return NULL;
-    if (guid && strcmp(guid, MODEL_GUID) != 0) {
-        if (cb && cb->logger)
-            cb->logger(cb->componentEnvironment, name, fmi2Error, "error",
-                       "GUID %s does not match this binary", guid);
-        return NULL;
-    }
+    if (!guid_matches(name, guid, cb)) return NULL;
     Model *m = (Model *)calloc(1, sizeof(Model));
     if (!m) return NULL;
-    const char *given = name ? name : "";
-    m->name = (char *)malloc(strlen(given) + 1);
+    m->name = copy_name(name);
     if (!m->name) { free(m); return NULL; }
-    strcpy(m->name, given);
     if (cb) m->cb = *cb;
     m->logging = logging;
     model_defaults(m->p);

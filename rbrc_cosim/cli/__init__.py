@@ -1,9 +1,9 @@
 """The ``rbrc`` command line: one module per command group (:mod:`.problems`,
-:mod:`.designer`, :mod:`.cosim`, :mod:`.identify`, :mod:`.analysis`, :mod:`.demo`), the
+:mod:`.designer`, :mod:`.cosim`, :mod:`.export`, :mod:`.identify`, :mod:`.analysis`, :mod:`.demo`), the
 options they share (:mod:`.options`) and the formatting of their results
 (:mod:`.format`). User errors print one message and exit with code 2."""
 
-from rbrc_cosim.cli import analysis, cosim, demo, designer, identify, problems  # noqa: F401
+from rbrc_cosim.cli import analysis, cosim, demo, designer, export, identify, problems  # noqa: F401
 from rbrc_cosim.cli.app import cli
 
 

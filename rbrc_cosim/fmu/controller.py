@@ -1,0 +1,71 @@
+"""The designed controller as an FMI 2.0 co-simulation FMU (``rbrc export controller``):
+u[k] = Σ_p G_p z[k-p] (eq. 12) at the sampling period Δt, the A/D and D/A quantisers and
+the saturation of the problem's ``[cosim]`` table, all of them parameters (start values
+the design's), built from ``fmus/controller_fmu.c`` by the same reproducible build as the
+plant FMUs, with its sources inside.
+
+Inputs: the controller's sensor readings, named as the problem names its sensors (the
+sensor noise is the plant's, not the controller's). Output: the command ``u``, which
+depends directly on the inputs (G_0). Parameters: ``G[p,j]`` (lag p = 0 … N_p, sensor j
+from 1, lag-major as the design's gains), ``dt`` (fixed), ``measurement_bits``,
+``measurement_range``, ``command_bits``, ``command_range`` (0 bits: no quantiser) and
+``command_limit`` (0: none).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.fmu.build import build_fmu
+from rbrc_cosim.fmu.specs import FmuSpec, Variable
+from rbrc_cosim.io.atomic import atomic_path
+from rbrc_cosim.model.kinds import SENSOR_KINDS
+from rbrc_cosim.model.problem import Problem
+
+
+def controller_spec(problem: Problem, controller: Controller) -> FmuSpec:
+    """The controller FMU's variables and build settings for ``controller``'s gains."""
+    G = controller.G                                    # (N_p + 1, N_o)
+    sensors = list(controller.sensors)
+    if not sensors:
+        raise ValueError(f"controller '{controller.name}' feeds back no sensor: there is "
+                         "nothing to export (the passive configuration has no controller)")
+    opts = problem.cosim
+    gains = [Variable(f"G[{p},{j + 1}]", "", f"gain of lag {p} on sensor {s} (eq. 12)",
+                      float(G[p, j])) for p in range(G.shape[0]) for j, s in enumerate(sensors)]
+    options = [("measurement_bits", "", "A/D converter bits (0: no quantiser)",
+                opts.measurement_bits or 0),
+               ("measurement_range", "", "A/D range ± (sensor units)",
+                opts.measurement_range or 0.0),
+               ("command_bits", "", "D/A converter bits (0: no quantiser)",
+                opts.command_bits or 0),
+               ("command_range", "", "D/A range ±", opts.command_range or 0.0),
+               ("command_limit", "", "saturation |u| ≤ limit (0: none)",
+                opts.command_limit or 0.0)]
+    params = gains + [Variable("dt", "s", "sampling period Δt", float(problem.dt),
+                               variability="fixed")]
+    params += [Variable(n, u, d, float(v)) for n, u, d, v in options]
+    inputs = [Variable(s, SENSOR_KINDS[problem.sensor(s).kind].unit, f"reading of sensor {s}")
+              for s in sensors]
+    outputs = [Variable("u", "", "command u[k] = Σ_p G_p z[k-p], held over each Δt",
+                        depends=tuple(sensors))]
+    ident = "Controller_" + re.sub(r"[^A-Za-z0-9_]", "_", f"{problem.name}_{controller.name}")
+    init = lambda xs: "{" + ", ".join(repr(float(x)) for x in xs) + "}"  # noqa: E731
+    defines = (("NZ", len(sensors)), ("NLAG", G.shape[0]),
+               ("GAIN_DEFAULTS", init(G.ravel())), ("DT_DEFAULT", repr(float(problem.dt))),
+               ("OPTION_DEFAULTS", init(v for *_, v in options)))
+    return FmuSpec(ident[:60], "", f"output-feedback controller {controller.name} of "
+                   f"problem {problem.name} (Yuen & Beck 2003, eq. 12)", 0, defines,
+                   tuple(params), tuple(inputs), tuple(outputs), step=float(problem.dt),
+                   core="controller_fmu.c")
+
+
+def export_controller(problem: Problem, controller: Controller, out: str | Path) -> Path:
+    """Build the controller FMU and write it to ``out`` (atomically)."""
+    built = build_fmu(controller_spec(problem, controller))
+    with atomic_path(out) as tmp:
+        shutil.copyfile(built, tmp)
+    return Path(out)
