@@ -53,7 +53,7 @@ static const double gain_defaults[NG] = GAIN_DEFAULTS;
 static const double option_defaults[5] = OPTION_DEFAULTS;
 
 static void logmsg(Controller *c, fmi2Status st, const char *fmt, double x) {
-    if (c->cb.logger) c->cb.logger(c->cb.componentEnvironment, c->name, st, "error", fmt, x);
+    log_formatted(&c->cb, c->name, st, "error", fmt, x);
 }
 
 static double quantise(double x, double bits, double range) {

@@ -55,7 +55,7 @@ typedef struct {
 } Model;
 
 static void logmsg(Model *m, fmi2Status st, const char *fmt, const char *arg) {
-    if (m && m->cb.logger) m->cb.logger(m->cb.componentEnvironment, m->name, st, "error", fmt, arg);
+    if (m) log_formatted(&m->cb, m->name, st, "error", fmt, arg);
 }
 
 /* ---- small dense linear algebra --------------------------------------------------- */

@@ -403,3 +403,94 @@ def test_a_run_leaves_no_extracted_fmus_behind(tmp_path):
     assert list(tmp.iterdir()) == []
     attrs = open_dataset(out).attrs
     assert json.loads(attrs["fmu_path"])["ShearBuildingAMD_N4"] == str(own.resolve())
+
+
+def faulty_structure_fmu(tmp_path, monkeypatch, edit, name="faulty"):
+    """The 4-storey structure FMU built from our sources with ``edit`` applied to the
+    core (a user's FMU that misbehaves)."""
+    import shutil
+
+    import rbrc_cosim.fmu.build as build
+    from rbrc_cosim.fmu.specs import shear_building_spec
+    src = tmp_path / f"src-{name}"
+    shutil.copytree(build.sources_dir(), src)
+    core = src / "lti_fmu.c"
+    core.write_text(edit(core.read_text()))
+    with monkeypatch.context() as m:
+        m.setattr(build, "sources_dir", lambda: src)
+        build.content_hash.cache_clear()
+        path = build.build_fmu(shear_building_spec(4, True), tmp_path / name, use_cache=False)
+    build.content_hash.cache_clear()
+    return path
+
+
+def step_returns(status, do_step=True):
+    """Make fmi2DoStep log a message and return ``status`` from t = 0.5 s on."""
+    def edit(text):
+        head = "FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet) {\n    (void)noSet;\n    Model *m = (Model *)c;\n"
+        assert head in text
+        fault = (f'    if (t >= 0.5 - 1e-9) {{ logmsg(m, {status}, "solver trouble at %s", "storey 2"); '
+                 f'{"" if do_step else f"return {status}; "}}}\n')
+        text = text.replace(head, head + fault)
+        if do_step:
+            text = text.replace("    m->time = t + h;\n    return fmi2OK;\n}",
+                                f"    m->time = t + h;\n    return t >= 0.5 - 1e-9 ? {status} : fmi2OK;\n}}")
+        return text
+    return edit
+
+
+def simulate_with(fmu, tmp_path, *extra):
+    return CliRunner().invoke(cli, ["simulate", "four-storey", "-c", "C3", "-e", "white",
+                                    "--duration", "1", "--structure-fmu", str(fmu),
+                                    "--out", str(tmp_path / "r.nc"), *extra])
+
+
+@pytest.mark.parametrize("status", ["fmi2Discard", "fmi2Error", "fmi2Fatal"])
+def test_an_fmu_that_fails_a_step_ends_the_run_with_its_log(tmp_path, monkeypatch, status):
+    fmu = faulty_structure_fmu(tmp_path, monkeypatch, step_returns(status, do_step=False))
+    r = simulate_with(fmu, tmp_path)
+    assert r.exit_code == 2 and "Traceback" not in r.output, r.output
+    for words in (str(fmu), "fmi2DoStep", status, "t = 0.5", "solver trouble at storey 2"):
+        assert words in r.output, (words, r.output)
+
+
+def test_an_fmu_warning_is_logged_and_the_run_goes_on(tmp_path, monkeypatch):
+    fmu = faulty_structure_fmu(tmp_path, monkeypatch, step_returns("fmi2Warning"))
+    r = simulate_with(fmu, tmp_path, "--json")
+    assert r.exit_code == 0, r.output
+    assert "fmi2Warning" in r.stderr and "solver trouble at storey 2" in r.stderr
+    lines = [x for x in r.stderr.splitlines() if x.startswith("warning: FMU")]
+    assert 1 <= len(lines) <= 5 * 3          # at most 5 per instance (3 cases), of 50 steps
+    assert np.isfinite(open_dataset(tmp_path / "r.nc")["drift_1"].values).all()
+
+
+def test_missing_function_wrong_platform_and_fixed_step_fmus(tmp_path, monkeypatch):
+    import zipfile
+    fmu = faulty_structure_fmu(tmp_path, monkeypatch, lambda t: t.replace(
+        "FMI2_Export fmi2Status fmi2DoStep(", "fmi2Status fmi2DoStepNotExported("), "nostep")
+    r = simulate_with(fmu, tmp_path)
+    assert r.exit_code == 2 and "lacks the FMI 2.0 function(s) fmi2DoStep" in r.output, r.output
+
+    good = faulty_structure_fmu(tmp_path, monkeypatch, lambda t: t, "good")
+    windows = tmp_path / "windows.fmu"
+    with zipfile.ZipFile(good) as a, zipfile.ZipFile(windows, "w") as b:
+        for info in a.infolist():
+            b.writestr(info.filename.replace("linux64", "win64"), a.read(info))
+    r = simulate_with(windows, tmp_path)
+    assert r.exit_code == 2 and "no binary for this platform" in r.output \
+        and "it has win64" in r.output, r.output
+
+    fixed = tmp_path / "fixed.fmu"
+    with zipfile.ZipFile(good) as a, zipfile.ZipFile(fixed, "w") as b:
+        for info in a.infolist():
+            data = a.read(info)
+            if info.filename == "modelDescription.xml":
+                data = data.replace(b'canHandleVariableCommunicationStepSize="true"',
+                                    b'canHandleVariableCommunicationStepSize="false"')
+            b.writestr(info, data)
+    p = tmp_path / "delayed.toml"
+    p.write_text(builtin_text("four-storey") + "\n[cosim]\ndelay = 0.5\n")
+    r = CliRunner().invoke(cli, ["simulate", str(p), "-c", "C3", "-e", "white", "--duration",
+                                 "1", "--structure-fmu", str(fixed), "--out",
+                                 str(tmp_path / "r.nc")])
+    assert r.exit_code == 2 and "canHandleVariableCommunicationStepSize" in r.output, r.output

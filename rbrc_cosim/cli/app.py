@@ -5,6 +5,7 @@ command's own flag."""
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 
@@ -58,6 +59,21 @@ def debugging(ctx: click.Context) -> bool:
         "", "0")
 
 
+class _ToStderr(logging.Handler):
+    """The package's warnings (an FMU's fmi2Warning, ...) as ``warning: …`` lines on the
+    command's stderr."""
+
+    def emit(self, record):
+        click.echo(f"warning: {record.getMessage()}", err=True)
+
+
+def _show_warnings() -> None:
+    log = logging.getLogger("rbrc_cosim")
+    if not any(isinstance(h, _ToStderr) for h in log.handlers):
+        log.addHandler(_ToStderr(logging.WARNING))
+        log.propagate = False
+
+
 class Group(click.Group):
     def make_context(self, info_name, args, parent=None, **extra):
         try:
@@ -68,6 +84,7 @@ class Group(click.Group):
             raise UserError(f"{e.format_message()} (see '{info_name} --help')") from None
 
     def invoke(self, ctx):
+        _show_warnings()
         try:
             with computing():
                 return super().invoke(ctx)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import logging
 import shutil
 import tempfile
 import zipfile
@@ -35,6 +36,7 @@ class Unpacked:
     identifier: str
     library: str
     vr: dict[str, int]
+    variable_step: bool = True     # canHandleVariableCommunicationStepSize
 
 
 _UNPACKED: dict[tuple[str, str], Unpacked] = {}
@@ -93,12 +95,54 @@ def unpack(path: str | Path, spec: FmuSpec) -> Unpacked:
         raise ProblemError(f"FMU '{path}' cannot be extracted: {e}") from None
     lib = Path(unzipdir) / "binaries" / "linux64" / f"{ident}.so"
     if not lib.is_file():
-        raise ProblemError(f"FMU '{path}' has no linux64 binary ({lib.name})")
+        folder = Path(unzipdir) / "binaries"
+        has = sorted(d.name for d in folder.iterdir() if d.is_dir()) if folder.is_dir() else []
+        raise ProblemError(f"FMU '{path}' has no binary for this platform (linux64: "
+                           f"binaries/linux64/{lib.name}); it has "
+                           f"{', '.join(has) if has else 'no binaries at all'}")
     u = Unpacked(path, spec, unzipdir, md.guid, ident, str(lib),
                  {v.name: have[v.name].valueReference for v in
-                  spec.parameters + spec.inputs + spec.outputs})
+                  spec.parameters + spec.inputs + spec.outputs},
+                 bool(md.coSimulation.canHandleVariableCommunicationStepSize))
     _UNPACKED[key] = u
     return u
+
+
+REQUIRED = ("fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2Instantiate", "fmi2FreeInstance",
+            "fmi2SetupExperiment", "fmi2EnterInitializationMode",
+            "fmi2ExitInitializationMode", "fmi2Terminate", "fmi2SetReal", "fmi2GetReal",
+            "fmi2DoStep")   # what a co-simulation run calls
+STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+WARNINGS_SHOWN = 5            # per instance; the rest are counted
+_log = logging.getLogger("rbrc_cosim.fmu")
+
+
+class FmuError(ProblemError):
+    """An FMU failed a call (fmi2Discard, fmi2Error, fmi2Fatal): which FMU, which call, at
+    which time, and the last lines of its log."""
+
+
+class FmuLog:
+    """The messages an FMU instance logs through the fmi2CallbackLogger (the last 20)."""
+
+    def __init__(self):
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        self.lines: list[str] = []
+        self.callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(self._record)   # kept alive with the instance
+        self.callbacks.logger = self._logger
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+
+    def _record(self, env, instance, status, category, message):
+        text = (message or b"").decode("utf-8", "replace").strip()
+        label = STATUS[status] if 0 <= status < len(STATUS) else f"status {status}"
+        self.lines = (self.lines + [f"[{label}] {text}"])[-20:]
+
+    def tail(self, n: int = 3) -> str:
+        return " | ".join(self.lines[-n:]) if self.lines else "(it logged nothing)"
 
 
 class _Functions:
@@ -109,12 +153,13 @@ class _Functions:
     def __init__(self, library: str):
         try:
             lib = ctypes.CDLL(library)
-            missing = [f for f in ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
-                       if not hasattr(lib, f)]
+            missing = [f for f in REQUIRED if not hasattr(lib, f)]
         except OSError as e:
-            raise ProblemError(f"the FMU's binary '{library}' cannot be loaded: {e}") from None
+            raise ProblemError(f"the FMU's binary '{library}' cannot be loaded (built for "
+                               f"another platform or architecture?): {e}") from None
         if missing:
-            raise ProblemError(f"the FMU's binary '{library}' lacks {', '.join(missing)}")
+            raise ProblemError(f"the FMU's binary '{library}' lacks the FMI 2.0 function(s) "
+                               f"{', '.join(missing)}")
         self.lib = lib
         self.set_real = lib.fmi2SetReal
         self.set_real.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, _c_double_p]
@@ -151,34 +196,81 @@ class Slave:
                  start_time: float = 0.0):
         from fmpy.fmi2 import FMU2Slave
         self.unpacked = unpacked
+        self.name = name
+        self.f = _Functions.of(unpacked.library)   # every function it needs is there
+        self.log = FmuLog()
+        self.warnings = 0
+        self._alive = False
         self._fmpy = FMU2Slave(guid=unpacked.guid, unzipDirectory=unpacked.unzipdir,
                                modelIdentifier=unpacked.identifier, instanceName=name)
-        self._fmpy.instantiate()
-        self._fmpy.setupExperiment(startTime=start_time)
-        self._fmpy.enterInitializationMode()
-        if parameters:
-            names = list(parameters)
-            self._fmpy.setReal([unpacked.vr[n] for n in names],
-                               [float(parameters[n]) for n in names])
-        self._fmpy.exitInitializationMode()
-        self.component = self._fmpy.component
-        self.f = _Functions.of(unpacked.library)
+        try:
+            self._fmpy.instantiate(callbacks=self.log.callbacks, loggingOn=True)
+        except Exception:
+            raise self.error("fmi2Instantiate", None) from None
         self._alive = True
+        try:
+            self._fmpy.setupExperiment(startTime=start_time)
+            self._fmpy.enterInitializationMode()
+            if parameters:
+                names = list(parameters)
+                self._fmpy.setReal([unpacked.vr[n] for n in names],
+                                   [float(parameters[n]) for n in names])
+            self._fmpy.exitInitializationMode()
+        except Exception as e:
+            call = getattr(e, "function", "its initialisation")
+            status = getattr(e, "status", None)
+            self.free()
+            raise self.error(call, status) from None
+        self.component = self._fmpy.component
+
+    def error(self, call: str, status: int | None, t: float | None = None) -> FmuError:
+        what = STATUS[status] if status is not None and 0 <= status < len(STATUS) else "failure"
+        when = f" at t = {t:.6g} s" if t is not None else ""
+        return FmuError(f"FMU '{self.unpacked.path}' ({self.unpacked.identifier}, instance "
+                        f"'{self.name}'): {call} returned {what}{when}; its log: "
+                        f"{self.log.tail()}")
+
+    def status(self, st: int, call: str, t: float | None = None) -> None:
+        """Act on a call's status: fmi2Warning is logged and the run goes on; anything
+        else but fmi2OK ends the run with :class:`FmuError`."""
+        if st == 1:
+            self.warnings += 1
+            if self.warnings <= WARNINGS_SHOWN:
+                when = f" at t = {t:.6g} s" if t is not None else ""
+                _log.warning("FMU %s (instance '%s'): %s returned fmi2Warning%s: %s%s",
+                             self.unpacked.identifier, self.name, call, when,
+                             self.log.tail(1), " (further warnings not shown)"
+                             if self.warnings == WARNINGS_SHOWN else "")
+            return
+        if st:
+            raise self.error(call, st, t)
 
     def port(self, names: list[str]) -> Port:
         return Port(self, names)
 
     def set(self, port: Port) -> None:
-        if self.f.set_real(self.component, port.vr_addr, port.n, port.addr):
-            raise RuntimeError(f"fmi2SetReal failed in {self.unpacked.identifier}")
+        st = self.f.set_real(self.component, port.vr_addr, port.n, port.addr)
+        if st:
+            self.status(st, "fmi2SetReal")
 
     def get(self, port: Port, addr: int | None = None) -> None:
-        if self.f.get_real(self.component, port.vr_addr, port.n,
-                           port.addr if addr is None else addr):
-            raise RuntimeError(f"fmi2GetReal failed in {self.unpacked.identifier}")
+        st = self.f.get_real(self.component, port.vr_addr, port.n,
+                             port.addr if addr is None else addr)
+        if st:
+            self.status(st, "fmi2GetReal")
+
+    def step(self, t: float, h: float) -> None:
+        """fmi2DoStep from t over h (outside the hot loop, which calls it directly and
+        passes a non-zero status to :meth:`status`)."""
+        st = self.f.do_step(self.component, t, h, 1)
+        if st:
+            self.status(st, "fmi2DoStep", t)
 
     def free(self) -> None:
         if self._alive:
-            self._fmpy.terminate()
-            self._fmpy.freeInstance()
             self._alive = False
+            try:
+                self._fmpy.terminate()
+            except Exception:     # an FMU that failed may refuse to terminate: free it anyway
+                pass
+            self._fmpy.freeInstance()

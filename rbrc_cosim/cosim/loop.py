@@ -34,6 +34,7 @@ import numpy as np
 from rbrc_cosim.cosim.binding import Port, Slave, unpack
 from rbrc_cosim.cosim.wiring import FmuPlant, default_substeps
 from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.fmu.specs import hydraulic_actuator_spec, linear_state_space_spec
 from rbrc_cosim.model.kinds import sensor_source
 from rbrc_cosim.model.problem import Problem
@@ -208,6 +209,13 @@ def _step(problem: Problem, plant: FmuPlant, w: Wiring, controller: Controller |
     d_whole = int(math.floor(opts.delay + 1e-12))
     frac = opts.delay - d_whole
     segments = ([(frac * dt, 1), ((1.0 - frac) * dt, 0)] if frac > 1e-12 else [(dt, 0)])
+    if len(segments) > 1:
+        fixed = [s.unpacked.path for s in w.slaves if not s.unpacked.variable_step]
+        if fixed:
+            raise ProblemError(f"a computational delay of {opts.delay:g} Δt steps the FMUs "
+                               f"by {frac:g} Δt and {1 - frac:g} Δt in turn, but "
+                               f"'{fixed[0]}' declares canHandleVariableCommunicationStepSize"
+                               "=\"false\": use a whole number of Δt as the delay")
     if read:
         G = controller.G
         n_p = G.shape[0] - 1
@@ -274,17 +282,18 @@ def _step(problem: Problem, plant: FmuPlant, w: Wiring, controller: Controller |
                         if plant.hydraulic:
                             # actuator first; the structure gets the step's mean force
                             # (trapezoid: second-order coupling instead of first-order)
-                            if A.f.do_step(A.component, t, h, 1):
-                                raise RuntimeError("fmi2DoStep failed in the actuator FMU")
+                            if st := A.f.do_step(A.component, t, h, 1):
+                                A.status(st, "fmi2DoStep", t)
                             A.get(a_out)
                             s_vals[1] = 0.5 * (f0 + a_out.values[0])
                         else:
                             s_vals[1] = f0
                     S.set(s_in)
-                    if do_s(S.component, t, h, 1):
-                        raise RuntimeError("fmi2DoStep failed in the structure FMU")
-                    if A is not None and not plant.hydraulic and A.f.do_step(A.component, t, h, 1):
-                        raise RuntimeError("fmi2DoStep failed in the actuator FMU")
+                    if st := do_s(S.component, t, h, 1):
+                        S.status(st, "fmi2DoStep", t)
+                    if A is not None and not plant.hydraulic and (
+                            st := A.f.do_step(A.component, t, h, 1)):
+                        A.status(st, "fmi2DoStep", t)
                     if read_ends:
                         end = ends[0] if now is not ends[0] else ends[1]
                         if plant.hydraulic:
@@ -299,8 +308,8 @@ def _step(problem: Problem, plant: FmuPlant, w: Wiring, controller: Controller |
                                                 if st.source >= 0 else
                                                 0.5 * (y_start[st.previous] + y_end[st.previous]))
                             st.slave.set(st.inp)
-                            if st.slave.f.do_step(st.slave.component, t, h, 1):
-                                raise RuntimeError("fmi2DoStep failed in a sensor filter FMU")
+                            if code := st.slave.f.do_step(st.slave.component, t, h, 1):
+                                st.slave.status(code, "fmi2DoStep", t)
                             if j in feeds:
                                 st.slave.get(st.out)
                                 y_end[j] = st.out.values[0]
