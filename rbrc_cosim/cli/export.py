@@ -25,8 +25,8 @@ def export_controller(problem, controller, gains, design_path, out, as_json):
     """The controller u[k] = Σ G_p z[k-p] (eq. 12) as an FMI 2.0 co-simulation FMU: inputs
     the sensor readings, output the command, sampled at Δt; gains, quantisers and
     saturation as parameters; C sources inside."""
-    from rbrc_cosim.fmu.controller import controller_spec
-    from rbrc_cosim.fmu.controller import export_controller as build
+    from rbrc_cosim.cosim.controller_fmu import controller_spec
+    from rbrc_cosim.cosim.controller_fmu import export_controller as build
 
     prob, ctl = controller_options(problem_option(problem), controller, gains, design_path)
     try:
