@@ -103,35 +103,8 @@ static void defaults(Controller *c) {
     c->t0 = c->time = 0.0;
 }
 
-FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
-
-FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
-                                           const fmi2String cats[]) {
-    (void)c; (void)on; (void)n; (void)cats;
-    return fmi2OK;
-}
-
-FMI2_Export fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
-                                          fmi2String location, const fmi2CallbackFunctions *cb,
-                                          fmi2Boolean visible, fmi2Boolean logging) {
-    (void)location; (void)visible; (void)logging;
-    if (type != fmi2CoSimulation) return NULL;
-    if (!guid_matches(name, guid, cb)) return NULL;
-    Controller *c = (Controller *)calloc(1, sizeof(Controller));
-    if (!c) return NULL;
-    c->name = copy_name(name);
-    if (!c->name) { free(c); return NULL; }
-    if (cb) c->cb = *cb;
-    defaults(c);
-    return c;
-}
-
-FMI2_Export void fmi2FreeInstance(fmi2Component c) {
-    if (!c) return;
-    free(((Controller *)c)->name);
-    free(c);
-}
+#define INSTANCE Controller
+#include "fmi2_instance.h"
 
 FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol,
                                            fmi2Real t0, fmi2Boolean stopDef, fmi2Real t1) {

@@ -23,7 +23,7 @@ from rbrc_cosim.io.atomic import atomic_path
 
 CFLAGS = ["-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden"]
 CORE = "lti_fmu.c"
-HEADERS = ("fmi2_common.h", "fmi2_unsupported.h")
+HEADERS = ("fmi2_common.h", "fmi2_instance.h", "fmi2_unsupported.h")
 PLATFORM = "linux64"
 
 

@@ -112,3 +112,42 @@ def linear_state_space_spec(nx: int, nu: int, ny: int) -> FmuSpec:
                    f"linear state space, {nx} states, {nu} inputs, {ny} outputs", nx, (),
                    tuple(params), tuple(Variable(f"u_{i}") for i in range(1, nu + 1)),
                    tuple(Variable(f"y_{i}") for i in range(1, ny + 1)))
+
+
+BOUC_WEN = (("m", "kg", "mass of floor {i}", 1.0),
+            ("k", "N/m", "initial stiffness of storey {i}", 1000.0),
+            ("c", "N.s/m", "viscous damping of storey {i}", 1.0),
+            ("alpha", "", "post-yield stiffness ratio of storey {i}", 0.1),
+            ("dy", "m", "yield drift of storey {i}", 0.01),
+            ("A", "", "Bouc-Wen A of storey {i}", 1.0),
+            ("beta", "", "Bouc-Wen beta of storey {i}", 0.5),
+            ("gamma", "", "Bouc-Wen gamma of storey {i}", 0.5),
+            ("n", "", "Bouc-Wen exponent n of storey {i} (>= 1)", 1.0))
+
+
+def bouc_wen_building_spec(n_storeys: int) -> FmuSpec:
+    """An N-storey Bouc–Wen shear building with an AMD (``fmus/bouc_wen_building.c``): the
+    ShearBuildingAMD FMU's variables, each storey's hysteresis parameters, the integrator's
+    rtol and atol, and per storey the restoring force, z and the dissipated hysteretic
+    energy."""
+    n = int(n_storeys)
+    if not 1 <= n <= MAX_STOREYS:
+        raise ValueError(f"n_storeys must be 1 to {MAX_STOREYS}, got {n_storeys}")
+    linear = shear_building_spec(n, True)
+    params = [Variable(f"{name}_{i}", unit, what.format(i=i), start)
+              for name, unit, what, start in BOUC_WEN for i in range(1, n + 1)]
+    params += [v for v in linear.parameters if v.name in ("m_amd", "k_amd", "c_amd")]
+    params += [Variable("rtol", "", "relative tolerance of the Runge-Kutta pair", 1e-9),
+               Variable("atol", "", "absolute tolerance, in units of each state's scale "
+                        "(dy, dy/0.01 s, k dy²)", 1e-12)]
+    outputs = list(linear.outputs)
+    outputs += [Variable(f"f_{i}", "N", f"restoring force of storey {i} (without the "
+                         "viscous part)", depends=()) for i in range(1, n + 1)]
+    outputs += [Variable(f"zeta_{i}", "", f"Bouc-Wen z of storey {i}", depends=())
+                for i in range(1, n + 1)]
+    outputs += [Variable(f"energy_{i}", "J", f"hysteretic energy dissipated in storey {i}",
+                         depends=()) for i in range(1, n + 1)]
+    return FmuSpec(f"BoucWenBuildingAMD_N{n}", "", f"{n}-storey Bouc-Wen shear building "
+                   "with an active mass driver on the roof", 4 * n + 2,
+                   (("N_STOREYS", n),), tuple(params), linear.inputs, tuple(outputs),
+                   core="bouc_wen_building.c")

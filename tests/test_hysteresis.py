@@ -1,0 +1,123 @@
+"""The Bouc–Wen shear building FMU (fmus/bouc_wen_building.c) against independent routes:
+the linear FMU far below yield, scipy's Radau on the same equations past yield, and the
+area of a closed force–drift loop against the dissipated energy it reports."""
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from rbrc_cosim.cosim.binding import Slave, unpack
+from rbrc_cosim.cosim.excitation import read_record, resample
+from rbrc_cosim.fmu.build import build_fmu
+from rbrc_cosim.fmu.specs import bouc_wen_building_spec, shear_building_spec
+
+K = [1253.0, 1177.0, 1304.0, 1344.0]          # Example 1's actual structure, per unit mass
+C = [2.50, 2.16, 1.68, 2.22]
+AMD = {"m_amd": 0.04, "k_amd": 0.04 * 160.0, "c_amd": 0.04 * 2.0}
+
+
+def hysteretic_params(n, dy, alpha=0.1, k=K, c=C, **extra):
+    p = {}
+    for i in range(n):
+        p |= {f"m_{i + 1}": 1.0, f"k_{i + 1}": k[i], f"c_{i + 1}": c[i],
+              f"alpha_{i + 1}": alpha, f"dy_{i + 1}": dy, f"A_{i + 1}": 1.0,
+              f"beta_{i + 1}": 0.5, f"gamma_{i + 1}": 0.5, f"n_{i + 1}": 1.0}
+    return p | AMD | extra
+
+
+def run(spec, params, ag, fc=None, dt=0.01, outputs=None):
+    """Step the FMU over ag (held over each dt) and return its outputs at every k·dt."""
+    outputs = outputs or [v.name for v in spec.outputs]
+    s = Slave(unpack(build_fmu(spec), spec), "t", params)
+    try:
+        inp, out = s.port(["ag", "fc"]), s.port(outputs)
+        rows = np.empty((len(ag), len(outputs)))
+        for k in range(len(ag)):
+            inp.values[:] = (ag[k], 0.0 if fc is None else fc[k])
+            s.set(inp)
+            s.get(out)
+            rows[k] = out.values
+            s.step(k * dt, dt)
+        return {name: rows[:, j] for j, name in enumerate(outputs)}
+    finally:
+        s.free()
+
+
+def drifts(r, n):
+    x = np.stack([r[f"x_{i}"] for i in range(1, n + 1)], 1)
+    return np.diff(np.hstack([np.zeros((len(x), 1)), x]), axis=1)
+
+
+def test_far_below_yield_it_is_the_linear_building():
+    rng = np.random.default_rng(0)
+    ag = 0.3 * rng.standard_normal(1000)
+    fc = 0.01 * rng.standard_normal(1000)
+    lin = run(shear_building_spec(4, True),
+              {f"m_{i}": 1.0 for i in range(1, 5)} | {f"k_{i}": K[i - 1] for i in range(1, 5)}
+              | {f"c_{i}": C[i - 1] for i in range(1, 5)} | AMD, ag, fc)
+    d_lin = drifts(lin, 4)
+    dy = 1e4 * np.abs(d_lin).max()                     # drifts below 1e-4 of the yield drift
+    bw = run(bouc_wen_building_spec(4), hysteretic_params(4, dy), ag, fc)
+    d_bw = drifts(bw, 4)
+    err = np.sqrt(np.mean((d_bw - d_lin) ** 2, 0)) / np.sqrt(np.mean(d_lin**2, 0))
+    assert np.all(err <= 1e-3), err
+    assert np.allclose(bw["stroke"], lin["stroke"], rtol=0, atol=1e-3 * np.abs(lin["stroke"]).max())
+
+
+def bouc_wen_rhs(n, p, ag):
+    """The same equations as the FMU, in numpy (states x, v of N floors and the AMD, z)."""
+    k, c = np.array(K[:n]), np.array(C[:n])
+    a, dy = p["alpha"], p["dy"]
+    ka, ca, ma = AMD["k_amd"], AMD["c_amd"], AMD["m_amd"]
+
+    def f(t, s):
+        x, v, z = s[:n + 1], s[n + 1:2 * n + 2], s[2 * n + 2:]
+        d = np.diff(np.concatenate([[0.0], x[:n]]))
+        dd = np.diff(np.concatenate([[0.0], v[:n]]))
+        shear = a * k * d + (1 - a) * k * dy * z + c * dd
+        amd = ka * (x[n] - x[n - 1]) + ca * (v[n] - v[n - 1])
+        force = -shear + np.concatenate([shear[1:], [0.0]])
+        force[-1] += amd
+        acc = np.concatenate([force, [-amd]]) / np.concatenate([np.ones(n), [ma]]) - ag
+        dz = (dd - 0.5 * np.abs(dd) * z - 0.5 * dd * np.abs(z)) / dy
+        return np.concatenate([v, acc, dz])
+    return f
+
+
+def test_past_yield_under_el_centro_it_matches_radau():
+    """Unscaled El Centro, yield drift 5 mm (the first storey to a ductility of 5): peak
+    drifts of the first 5 s within 1e-4 of Radau at rtol 1e-10 (interval by interval, the
+    input held)."""
+    n, dy, dt, steps = 4, 0.005, 0.01, 500
+    t, a, _ = read_record("elcentro")
+    ag = resample(t, a, dt, steps)
+    bw = run(bouc_wen_building_spec(n), hysteretic_params(n, dy), ag)
+    d_fmu = drifts(bw, n)
+    s = np.zeros(3 * n + 2)
+    ref = np.empty((steps, n))
+    for k in range(steps):
+        x = s[:n]
+        ref[k] = np.diff(np.concatenate([[0.0], x]))
+        sol = solve_ivp(bouc_wen_rhs(n, {"alpha": 0.1, "dy": dy}, ag[k]), (0.0, dt), s,
+                        method="Radau", rtol=1e-10, atol=1e-13)
+        s = sol.y[:, -1]
+    peak_ref, peak_fmu = np.abs(ref).max(0), np.abs(d_fmu).max(0)
+    assert peak_ref[0] > 4 * dy and peak_ref[1] > 2 * dy     # past yield
+    assert np.all(np.abs(peak_fmu - peak_ref) <= 1e-4 * peak_ref), (peak_fmu, peak_ref)
+
+
+def test_closed_loop_area_is_the_dissipated_energy():
+    """One storey under a slow sinusoidal ground motion, well past yield: over one period
+    of the steady cycle the area of the f–drift loop equals the increase of the dissipated
+    energy the FMU reports."""
+    dt, T = 0.001, 2.0                                 # 1 ms steps, a 0.5 Hz cycle
+    t = np.arange(int(4 * T / dt)) * dt
+    ag = 3.0 * np.sin(2 * np.pi * t / T)
+    p = hysteretic_params(1, 0.002, k=[400.0], c=[0.05])
+    r = run(bouc_wen_building_spec(1), p, ag, dt=dt,
+            outputs=["x_1", "f_1", "energy_1", "zeta_1"])
+    i0, i1 = int(2 * T / dt), int(3 * T / dt)         # the third cycle
+    d, f = r["x_1"][i0:i1 + 1], r["f_1"][i0:i1 + 1]
+    assert np.abs(d).max() > 5 * 0.002                  # well past yield
+    area = np.trapezoid(f, d)
+    gained = r["energy_1"][i1] - r["energy_1"][i0]
+    assert area > 0 and gained == pytest.approx(area, rel=2e-3)
