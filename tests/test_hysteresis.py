@@ -121,3 +121,47 @@ def test_closed_loop_area_is_the_dissipated_energy():
     area = np.trapezoid(f, d)
     gained = r["energy_1"][i1] - r["energy_1"][i0]
     assert area > 0 and gained == pytest.approx(area, rel=2e-3)
+
+
+def test_hysteretic_problem_records_ductility_residual_drift_and_energy():
+    from rbrc_cosim.cosim.run import simulate
+    from rbrc_cosim.design.controller import Controller
+    from rbrc_cosim.model.problem import load_problem
+    p = load_problem("four-storey-hysteretic")
+    assert "ASSUMED" in p.structure.hysteresis.source
+    ds = simulate(p, Controller.of(p, "C3"), "elcentro", structure="actual", duration=8.0)
+    assert json_names(ds) == {"BoucWenBuildingAMD_N4", "LinearStateSpace_1x1x1"}
+    for c in ds["case"].values:
+        drift = np.stack([ds[f"drift_{i}"].sel(case=c).values for i in range(1, 5)], 1)
+        np.testing.assert_allclose(ds["ductility"].sel(case=c).values,
+                                   np.abs(drift).max(0) / 0.01, rtol=1e-12)
+        np.testing.assert_allclose(ds["residual_drift"].sel(case=c).values, drift[-1],
+                                   rtol=1e-12)
+        e = ds["hysteretic_energy"].sel(case=c).values
+        assert np.all(np.diff(e[:, 0]) > -1e-9)            # dissipation never goes back
+    assert float(ds["ductility"].sel(case="uncontrolled", storey=1)) > 2   # it yields
+
+
+def json_names(ds):
+    import json
+    return set(json.loads(ds.attrs["fmu_sha256"]))
+
+
+@pytest.mark.parametrize("table,words", [
+    ("yield_drift = 0.01\nalpha = 2.0\n", ["hysteresis.alpha", "between 0 and 1"]),
+    ("yield_drift = [0.01, 0.02]\n", ["hysteresis.yield_drift", "2 entries"]),
+    ("yield_drift = 0.0\n", ["yield_drift", "> 0"]),
+    ("yield_drift = \"dy_missing\"\n", ["dy_missing", "does not define"]),
+])
+def test_bad_hysteresis_tables(tmp_path, table, words):
+    from click.testing import CliRunner
+
+    from rbrc_cosim.cli import cli
+    from rbrc_cosim.model.problem import builtin_text
+    text = builtin_text("four-storey")
+    i = text.index("\n", text.index("damping_per_mass = ")) + 1
+    path = tmp_path / "bad.toml"
+    path.write_text(text[:i] + "[structure.hysteresis]\n" + table + text[i:])
+    r = CliRunner().invoke(cli, ["simulate", str(path), "-c", "C3", "-e", "white",
+                                 "--duration", "1", "--out", str(tmp_path / "r.nc")])
+    assert r.exit_code == 2 and all(w in r.output for w in words), r.output

@@ -1,5 +1,6 @@
 """What ``rbrc simulate`` reports of a run record: σ and peak of every performance
-quantity per case, and, with an AMD, the stability of the evaluation model's linear loop
+quantity per case, the yielding storeys' ductility demand, residual drift and
+dissipated energy (a hysteretic building), and, with an AMD, the stability of the evaluation model's linear loop
 with its delay and the share of steps with the command at its limit."""
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ class RunReport:
     diverged: dict[str, str]          # diverged case -> what happened and why
     loop: LoopStability | None = None
     at_limit: float = 0.0
+    hysteresis: dict | None = None    # case -> ductility, residual drift, energy per storey
 
     @classmethod
     def of(cls, problem: Problem, controller: Controller, ds: xr.Dataset, *, excitation: str,
@@ -38,6 +40,10 @@ class RunReport:
         if problem.amd is not None:
             r.loop = loop_stability(problem, controller, structure=structure)
             r.at_limit = command_at_limit(problem, ds)
+        if "ductility" in ds:
+            r.hysteresis = {c: {k: ds[k].sel(case=c).values.tolist() for k in
+                                ("ductility", "residual_drift", "dissipated_energy")}
+                            for c in ds["case"].values.tolist()}
         for m in json.loads(ds.attrs["messages"]):        # "case: message"
             case, _, text = m.partition(": ")
             r.diverged[case] = f"{text}: {r.cause(case)}"
@@ -68,6 +74,8 @@ class RunReport:
                "gains": self.controller.gains.tolist(), "excitation": self.excitation,
                "structure": self.structure, "seed": self.seed, "cases": self.cases,
                "diverged": bool(self.diverged)}
+        if self.hysteresis is not None:
+            out["hysteresis"] = self.hysteresis
         if self.loop is not None:
             out.update({"spectral_radius": self.loop.spectral_radius, "stable": self.loop.stable,
                         "command_at_limit": self.at_limit})

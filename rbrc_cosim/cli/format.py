@@ -117,9 +117,16 @@ def run_text(r, out: str, rrd: str | None) -> str:
         rows.append(row)
     head = ["quantity"] + [f"{h} {c}" for c in r.cases for h in ("σ", "peak")]
     loop = f"\n{loop_line(r.loop, r.at_limit)}" if r.loop is not None else ""
+    yielding = ""
+    if r.hysteresis:
+        hrows = [[f"storey {i + 1}"] + [r.hysteresis[c][k][i] for c in r.hysteresis
+                                         for k in ("ductility", "residual_drift")]
+                 for i in range(len(next(iter(r.hysteresis.values()))["ductility"]))]
+        yielding = "\n\n" + table(["Bouc–Wen"] + [f"{h} {c}" for c in r.hysteresis for h in
+                                                 ("ductility", "residual drift")], hrows)
     return (f"{r.problem.name} / {r.controller.name} ({r.controller.describes} gains), "
             f"{r.excitation}, {r.structure} structure, {r.duration:g} s{loop}\n\n"
-            + table(head, rows) + "\n\n" + written(out, rrd))
+            + table(head, rows) + yielding + "\n\n" + written(out, rrd))
 
 
 # -- identification -----------------------------------------------------------------------

@@ -89,6 +89,11 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
     qty = {q.name: np.full((nc, K), np.nan) for q in problem.quantities}
     diverged = np.zeros(nc, dtype=np.int8)
     messages = []
+    hysteretic = any(plant.yield_drift for _, plant in runs.values())
+    if hysteretic:
+        restoring = np.full((nc, K, n), np.nan)
+        energy = np.full((nc, K, n), np.nan)
+        dy = np.array(next(plant.yield_drift for _, plant in runs.values()))
     for ci, c in enumerate(cases):
         r, plant = runs[c]
         m = r.steps_done
@@ -96,6 +101,9 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
         for i in range(n):
             disp[ci, :m, i] = col[f"x_{i + 1}"]
             acc[ci, :m, i] = col[f"a_{i + 1}"]
+            if hysteretic:
+                restoring[ci, :m, i] = col[f"f_{i + 1}"]
+                energy[ci, :m, i] = col[f"energy_{i + 1}"]
         for j, s in enumerate(sensors):
             out = sensor_source(problem.sensor(s), n)
             staged = bool(sensor_stages(problem, problem.sensor(s), plant.filters))
@@ -131,10 +139,14 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
         data[q.name] = (("case", "time"), qty[q.name],
                         {"long_name": QUANTITY_KINDS[q.kind].describe(q),
                          "units": QUANTITY_KINDS[q.kind].unit, "threshold": q.threshold})
+    coords = {"case": cases, "time": ("time", time, {"units": "s"}),
+              "floor": np.arange(1, n + 1), "sensor": sensors}
+    if hysteretic:
+        data.update(hysteresis_records(disp, restoring, energy, dy))
+        coords["storey"] = np.arange(1, n + 1)
     ds = xr.Dataset(
         data,
-        coords={"case": cases, "time": ("time", time, {"units": "s"}),
-                "floor": np.arange(1, n + 1), "sensor": sensors},
+        coords=coords,
         attrs=provenance(kind="run", problem=problem.name, controller=controller.name,
                          gains=[float(x) for x in controller.gains], theta=values,
                          structure=structure,
@@ -146,6 +158,33 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
                          excitation_resampling=gm.resampling),
     )
     return ds
+
+
+def hysteresis_records(disp: np.ndarray, restoring: np.ndarray, energy: np.ndarray,
+                       dy: np.ndarray) -> dict:
+    """What a yielding building's record adds, per case and storey: the restoring force and
+    the dissipated hysteretic energy over time, the ductility demand (peak |drift| / δ_y),
+    the residual drift (at the record's end) and the energy dissipated in all."""
+    drift = np.diff(np.concatenate([np.zeros_like(disp[..., :1]), disp], axis=-1), axis=-1)
+    done = np.maximum(np.sum(np.isfinite(disp[:, :, 0]), axis=1) - 1, 0)  # last step run
+
+    def last(x):
+        return x[np.arange(len(x)), done]
+
+    cts, cs = ("case", "time", "storey"), ("case", "storey")
+    return {
+        "restoring_force": (cts, restoring, {"long_name": "storey restoring force (without "
+                                             "the viscous part)", "units": "N"}),
+        "hysteretic_energy": (cts, energy, {"long_name": "hysteretic energy dissipated in "
+                                            "the storey", "units": "J"}),
+        "ductility": (cs, np.nanmax(np.abs(drift), axis=1) / dy,
+                      {"long_name": "ductility demand: peak |drift| / yield drift"}),
+        "residual_drift": (cs, last(drift), {"long_name": "drift at the record's end",
+                                             "units": "m"}),
+        "dissipated_energy": (cs, last(energy), {"long_name": "hysteretic energy dissipated "
+                                                 "over the record", "units": "J"}),
+        "yield_drift": (("storey",), dy, {"long_name": "yield drift δ_y", "units": "m"}),
+    }
 
 
 def summary(ds: xr.Dataset, quantities: list[str]) -> dict:

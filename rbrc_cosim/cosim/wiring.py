@@ -18,13 +18,15 @@ from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.fmu.build import build_fmu, sha256
 from rbrc_cosim.fmu.specs import (
     FmuSpec,
+    bouc_wen_building_spec,
     hydraulic_actuator_spec,
     linear_state_space_spec,
     shear_building_spec,
 )
 from rbrc_cosim.model.parameters import ParameterValues, resolve
 from rbrc_cosim.model.plant import amd_mass, structure_mck
-from rbrc_cosim.model.problem import HydraulicActuator, Problem, ShearBuilding
+from rbrc_cosim.model.problem import (HydraulicActuator, Problem, ShearBuilding,
+                                      check_hysteresis)
 from rbrc_cosim.model.stages import evaluation_stages, sensor_stages
 
 CASES = ("uncontrolled", "passive", "controlled")
@@ -52,6 +54,7 @@ class FmuPlant:
     output_names: tuple[str, ...] = ()
     filters: dict = field(default_factory=dict)   # sensor name -> its filter's ω0 (rad/s)
     filter_fmu: str | None = None                  # the LinearStateSpace FMU they run on
+    yield_drift: tuple[float, ...] = ()            # δ_y per storey of Bouc–Wen storeys
 
 
 def structure_state_space(M, C, K, Tc, n_floors: int):
@@ -127,13 +130,46 @@ def structure_parameters(problem: Problem, values: ParameterValues, with_amd: bo
     return p
 
 
+def hysteresis_parameters(problem: Problem, values: ParameterValues) -> dict:
+    """The Bouc–Wen FMU's per-storey parameters from ``[structure.hysteresis]``."""
+    st = problem.structure
+    names = {"yield_drift": "dy", "alpha": "alpha", "A": "A", "beta": "beta",
+             "gamma": "gamma", "n": "n"}
+    p = {}
+    for key, short in names.items():
+        for i, v in enumerate(st.hysteresis.per_storey(key, st.storeys)):
+            x = float(resolve(v, values))
+            try:
+                check_hysteresis(f"structure.hysteresis.{key}[{i}]", key, x)
+            except ValueError as e:
+                raise ProblemError(f"{e} (parameter '{v}')" if isinstance(v, str)
+                                   else str(e)) from None
+            p[f"{short}_{i + 1}"] = x
+    for i in range(1, st.storeys + 1):
+        if not p[f"beta_{i}"] + p[f"gamma_{i}"] > 0:
+            raise ProblemError(f"structure.hysteresis: storey {i} needs beta + gamma > 0 (a "
+                               "bounded loop)")
+    return p
+
+
 def plant_for(problem: Problem, values: ParameterValues, case: str,
               fmus: dict | None = None) -> FmuPlant:
     """The FMUs (built or taken from the cache, or given in ``fmus``) for one case."""
     fmus = fmus or {}
     n = problem.structure.storeys
     with_amd = case != "uncontrolled" and problem.amd is not None
-    if isinstance(problem.structure, ShearBuilding):
+    yield_drift = ()
+    if isinstance(problem.structure, ShearBuilding) and problem.structure.hysteresis:
+        sspec = bouc_wen_building_spec(n)
+        params = structure_parameters(problem, values, with_amd)
+        params |= hysteresis_parameters(problem, values)
+        if not with_amd:
+            # no AMD: a free mass, joined to nothing (k = c = 0), leaves the building alone
+            params |= {"m_amd": 1.0, "k_amd": 0.0, "c_amd": 0.0}
+        yield_drift = tuple(params[f"dy_{i}"] for i in range(1, n + 1))
+        names = tuple(v.name for v in sspec.outputs)
+        fmu_in, fmu_out = ("ag", "fc"), names
+    elif isinstance(problem.structure, ShearBuilding):
         sspec = shear_building_spec(n, with_amd)
         params = structure_parameters(problem, values, with_amd)
         names = tuple(v.name for v in sspec.outputs)
@@ -150,7 +186,8 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
     spath = fmus.get("structure" if with_amd else "structure_uncontrolled") or build_fmu(sspec)
     unpack(spath, sspec)
     plant = FmuPlant(str(spath), params, None, {}, False, n, with_amd, structure_spec=sspec,
-                  inputs=fmu_in, outputs=fmu_out, output_names=names)
+                     inputs=fmu_in, outputs=fmu_out, output_names=names,
+                     yield_drift=yield_drift)
     plant.sha256[sspec.model_name] = sha256(spath)
     plant.paths[sspec.model_name] = str(Path(spath).resolve())
     plant.filters = {s.name: float(resolve(s.cutoff, values)) for s in problem.sensors

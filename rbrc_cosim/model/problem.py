@@ -121,6 +121,28 @@ class Parameter(_Strict):
         return v
 
 
+HYSTERESIS_FIELDS = ("yield_drift", "alpha", "A", "beta", "gamma", "n")
+
+
+class Hysteresis(_Strict):
+    """Bouc–Wen storeys in the co-simulation (the BoucWenBuildingAMD FMU): restoring force
+    α k δ + (1 - α) k δ_y z, dz/dt = (A δ̇ - β|δ̇||z|^(n-1) z - γ δ̇|z|^n) / δ_y. The design
+    model keeps the linear storeys of initial stiffness k. Each field is one value for
+    every storey or a list of one per storey; a value may name a parameter."""
+
+    yield_drift: Union[Value, list[Value]] = Field(description="δ_y (m), per storey")
+    alpha: Union[Value, list[Value]] = Field(0.1, description="post-yield stiffness ratio")
+    A: Union[Value, list[Value]] = 1.0
+    beta: Union[Value, list[Value]] = 0.5
+    gamma: Union[Value, list[Value]] = 0.5
+    n: Union[Value, list[Value]] = Field(1.0, description="exponent, ≥ 1")
+    source: str = Field("", description="where the values come from (or ASSUMED)")
+
+    def per_storey(self, field: str, storeys: int) -> list[Value]:
+        v = getattr(self, field)
+        return list(v) if isinstance(v, list) else [v] * storeys
+
+
 class ShearBuilding(_Strict):
     """N storeys, storey i between floor i-1 and floor i (eq. 1 with shear-building M, C, K)."""
 
@@ -128,6 +150,7 @@ class ShearBuilding(_Strict):
     floor_mass: list[float] = Field(min_length=1)
     stiffness_per_mass: list[Value]
     damping_per_mass: list[Value]
+    hysteresis: Hysteresis | None = None
 
     @field_validator("floor_mass")
     @classmethod
@@ -140,11 +163,32 @@ class ShearBuilding(_Strict):
         for k in ("stiffness_per_mass", "damping_per_mass"):
             if len(getattr(self, k)) != n:
                 raise ValueError(f"`{k}` has {len(getattr(self, k))} entries, `floor_mass` {n}")
+        h = self.hysteresis
+        for k in HYSTERESIS_FIELDS if h is not None else ():
+            v = getattr(h, k)
+            if isinstance(v, list) and len(v) != n:
+                raise ValueError(f"`hysteresis.{k}` has {len(v)} entries, `floor_mass` {n} "
+                                 "(give one value for every storey, or one per storey)")
+            for i, x in enumerate(h.per_storey(k, n)):
+                check_hysteresis(f"structure.hysteresis.{k}[{i}]", k, x)
         return self
 
     @property
     def storeys(self) -> int:
         return len(self.floor_mass)
+
+
+def check_hysteresis(path: str, field: str, v) -> None:
+    """A Bouc–Wen value's bounds (a number; a parameter's value is checked where it is
+    resolved)."""
+    if isinstance(v, str):
+        return
+    ok = {"yield_drift": v > 0, "alpha": 0 <= v <= 1, "A": v > 0, "beta": True,
+          "gamma": True, "n": v >= 1}[field] and math.isfinite(v)
+    allowed = {"yield_drift": "> 0 (m)", "alpha": "between 0 and 1", "A": "> 0",
+               "beta": "finite", "gamma": "finite", "n": "≥ 1"}[field]
+    if not ok:
+        raise ValueError(f"`{path}` = {v}: must be {allowed}")
 
 
 class Matrices(_Strict):
@@ -466,6 +510,9 @@ def _values(problem: Problem):
         for k in ("stiffness_per_mass", "damping_per_mass"):
             for i, v in enumerate(getattr(st, k)):
                 yield f"structure.{k}[{i}]", v
+        for k in HYSTERESIS_FIELDS if st.hysteresis is not None else ():
+            for i, v in enumerate(st.hysteresis.per_storey(k, st.storeys)):
+                yield f"structure.hysteresis.{k}[{i}]", v
     for i, sen in enumerate(problem.sensors):
         if sen.cutoff is not None:
             yield f"sensors[{i}].cutoff", sen.cutoff
@@ -491,15 +538,27 @@ def _check_parameter_value(problem: Problem, name: str, value: float, which: str
 
 # -- loading --------------------------------------------------------------------------
 
+# Built-in variants: a shipped problem with one table added after a line of it.
+VARIANTS = {"four-storey-hysteretic": ("four-storey", "damping_per_mass = ", "hysteresis.toml")}
+
+
 def builtin_names() -> list[str]:
     files = resources.files("rbrc_cosim.examples")
-    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+    return sorted([p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml")
+                   and p.name[:-5] + ".toml" not in {v[2] for v in VARIANTS.values()}]
+                  + list(VARIANTS))
 
 
 def builtin_text(name: str) -> str:
     if name not in builtin_names():
         raise ProblemError(f"no built-in problem '{name}'; built-in: {', '.join(builtin_names())}")
-    return resources.files("rbrc_cosim.examples").joinpath(f"{name}.toml").read_text()
+    files = resources.files("rbrc_cosim.examples")
+    if name in VARIANTS:
+        base, after, table = VARIANTS[name]
+        text = files.joinpath(f"{base}.toml").read_text()
+        i = text.index("\n", text.index(after)) + 1
+        return text[:i] + files.joinpath(table).read_text() + text[i:]
+    return files.joinpath(f"{name}.toml").read_text()
 
 
 def load_problem(source: str | Path) -> Problem:
