@@ -111,3 +111,61 @@ def calibrate(problem, controller, gains, design_path, replications, likelihood,
         rank_histograms(ds, png)
     r = report(ds)
     emit(r | {"out": out, "png": png}, as_json, calibration_text(r, out, png))
+
+
+@cli.command()
+@click.argument("problem")
+@click.option("--controller", "-c", help="a controller configuration of the problem")
+@click.option("--gains", help="free gains, comma-separated, lag-major")
+@click.option("--design", "design_paths", multiple=True,
+              help="a design record (repeat for several designs: one curve each)")
+@click.option("--intensity", default="0.05:1.5:15", show_default=True,
+              help="PGAs in g: start:stop:count or a comma-separated list")
+@click.option("--records", default="elcentro,hachinohe", show_default=True,
+              help="recorded ground motions, scaled to each PGA (comma-separated)")
+@click.option("--samples", type=click.IntRange(1, 100_000), default=10, show_default=True,
+              help="θ draws per PGA and record")
+@click.option("--theta", default="prior", show_default=True,
+              help="θ of the draws: prior, or a posterior file (.nc)")
+@click.option("--duration", type=float, help="seconds of each record (default: all of it)")
+@seed_option()
+@click.option("--workers", type=click.IntRange(0, 256), default=2, show_default=True,
+              help="processes of a Dask LocalCluster; 0 runs serially in this process")
+@click.option("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+@click.option("--out", required=True, type=OUTPUT)
+@click.option("--png", type=OUTPUT, help="the fragility curves (PNG)")
+@json_option
+def fragility(problem, controller, gains, design_paths, intensity, records, samples, theta,
+              duration, seed, workers, scheduler, out, png, as_json):
+    """Fragility curves by co-simulation: P(a quantity fails | PGA) for the uncontrolled,
+    passive and controlled structure, over θ draws and scaled records; lognormal fits."""
+    from pathlib import Path
+
+    from rbrc_cosim.analysis.fragility import fragility as run_fragility
+    from rbrc_cosim.analysis.fragility import parse_intensities, plot, report
+    from rbrc_cosim.cli.format import fragility_text
+    from rbrc_cosim.io.records import save_dataset
+
+    prob = problem_option(problem)
+    a = parse_intensities(intensity)
+    designs, labels = [], []
+    for path in design_paths or [None]:
+        p, ctl = controller_options(prob, controller, None if path else gains, path)
+        designs.append(ctl)
+        labels.append(f"{ctl.name} ({Path(path).stem})" if path else ctl.name)
+    draws = None
+    if theta != "prior":
+        from identification import load_posterior
+        from identification.posterior import draws as posterior_draws
+        draws = posterior_draws(load_posterior(theta, prob), prob.uncertain)
+    recs = [r.strip() for r in records.split(",") if r.strip()]
+    total = len(a) * len(recs) * samples
+    with bar("fragility", " run", total=total, quiet=as_json) as b:
+        ds = run_fragility(prob, designs, labels, intensities=a, records=recs,
+                           samples=samples, draws=draws, duration=duration, seed=seed,
+                           workers=workers, scheduler=scheduler, progress=b.update)
+    save_dataset(ds, out)
+    if png:
+        plot(ds, png)
+    r = report(ds)
+    emit(r | {"out": out, "png": png}, as_json, fragility_text(r, out, png))

@@ -214,3 +214,19 @@ def calibration_text(r: dict, out: str, png: str | None) -> str:
             + f"\n\n{r['replications']} replications, ranks among {r['rank_draws']} thinned "
               f"draws on {r['bins']} bins (calibrated: p not small, coverages 0.50 and 0.95)"
             + f"\n{written(out, png)}")
+
+
+def fragility_text(r: dict, out: str, png: str | None) -> str:
+    """``rbrc fragility``: P(any quantity fails) per PGA and curve, and the lognormal fits."""
+    curves = list(r["curves"])
+    rows = [[a] + [r["curves"][c]["p_failure"][i] for c in curves]
+            for i, a in enumerate(r["intensity"])]
+    fits = [[c, v["median"], v["beta"], v["se_ln_median"], v["se_ln_beta"]]
+            for c, v in r["curves"].items()]
+    why = "".join(f"\n{c}: no fit, {v['no_fit']}" for c, v in r["curves"].items()
+                  if v["no_fit"])
+    return (f"{r['problem']}: {', '.join(r['records'])} scaled to each PGA, {r['samples']} "
+            "θ draws each\n\n" + table(["PGA (g)"] + curves, rows) + "\n\n"
+            + table(["curve", "median (g)", "β", "s.e. ln median", "s.e. ln β"], fits)
+            + why + "\n\nlognormal P(F|a) = Φ(ln(a/median)/β), maximum likelihood on the "
+            "runs' failures\n" + written(out, png))
