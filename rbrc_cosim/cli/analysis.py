@@ -6,8 +6,8 @@ import click
 
 from rbrc_cosim.cli.app import bar, cli
 from rbrc_cosim.cli.format import benchmark_text, emit, validation_text
-from rbrc_cosim.cli.options import (OUTPUT, controller_options, gain_options, json_option,
-                                    problem_option, seed_option)
+from rbrc_cosim.cli.options import (OUTPUT, controller_options, dask_options, gain_options,
+                                    json_option, problem_option, seed_option)
 
 
 @cli.command()
@@ -20,9 +20,7 @@ from rbrc_cosim.cli.options import (OUTPUT, controller_options, gain_options, js
 @click.option("--theta", default="prior", show_default=True,
               help="θ of each sample: prior, actual, or a posterior file (.nc)")
 @seed_option()
-@click.option("--workers", type=click.IntRange(0, 256), default=2, show_default=True,
-              help="processes of a Dask LocalCluster; 0 runs serially in this process")
-@click.option("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+@dask_options
 @click.option("--lyapunov-samples", type=click.IntRange(0, 10**7), default=0,
               help="also the sampling estimator of P(F|Θ) from this many prior draws")
 @click.option("--out", required=True, type=OUTPUT)
@@ -83,9 +81,7 @@ def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
 @click.option("--burn", type=click.IntRange(0, None),
               help="burn-in steps, fewer than --steps (default: a quarter)")
 @seed_option()
-@click.option("--workers", type=click.IntRange(0, 256), default=2, show_default=True,
-              help="processes of a Dask LocalCluster; 0 runs serially in this process")
-@click.option("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+@dask_options
 @click.option("--out", required=True, type=OUTPUT)
 @click.option("--png", type=OUTPUT, help="the rank histograms (PNG)")
 @json_option
@@ -129,9 +125,7 @@ def calibrate(problem, controller, gains, design_path, replications, likelihood,
               help="θ of the draws: prior, or a posterior file (.nc)")
 @click.option("--duration", type=float, help="seconds of each record (default: all of it)")
 @seed_option()
-@click.option("--workers", type=click.IntRange(0, 256), default=2, show_default=True,
-              help="processes of a Dask LocalCluster; 0 runs serially in this process")
-@click.option("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+@dask_options
 @click.option("--out", required=True, type=OUTPUT)
 @click.option("--png", type=OUTPUT, help="the fragility curves (PNG)")
 @json_option

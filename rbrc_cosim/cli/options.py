@@ -44,6 +44,15 @@ def controller_options(problem: Problem, name: str | None, gains: str | None,
     return c.applied_to(problem), c
 
 
+def dask_options(f):
+    """--workers, --scheduler: where a command's independent runs go (Dask)."""
+    f = click.option("--scheduler",
+                     help="address of an existing Dask scheduler (tcp://host:port)")(f)
+    return click.option("--workers", type=click.IntRange(0, 256), default=2,
+                        show_default=True, help="processes of a Dask LocalCluster; 0 runs "
+                        "serially in this process")(f)
+
+
 def gain_options(f):
     """--controller, --gains, --design: the controller a command works with."""
     for opt in reversed([
