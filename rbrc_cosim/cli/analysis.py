@@ -23,16 +23,36 @@ from rbrc_cosim.cli.options import (OUTPUT, controller_options, dask_options, ga
 @dask_options
 @click.option("--lyapunov-samples", type=click.IntRange(0, 10**7), default=0,
               help="also the sampling estimator of P(F|Θ) from this many prior draws")
+@click.option("--method", type=click.Choice(["montecarlo", "subset"]), default="montecarlo",
+              show_default=True, help="direct Monte Carlo, or subset simulation (small P(F))")
+@click.option("--level-probability", type=float, default=0.1, show_default=True,
+              help="subset simulation: p₀, the conditional probability of each level")
+@click.option("--per-level", type=click.IntRange(4, 10**7), default=500, show_default=True,
+              help="subset simulation: samples per level")
 @click.option("--out", required=True, type=OUTPUT)
 @json_option
 def validate(problem, controller, gains, design_path, samples, duration, warmup, theta, seed,
-             workers, scheduler, lyapunov_samples, out, as_json):
-    """Monte Carlo co-simulation ensembles against the designer's P(F) (Rice, eq. 28)."""
+             workers, scheduler, lyapunov_samples, method, level_probability, per_level, out,
+             as_json):
+    """Monte Carlo co-simulation ensembles (or subset simulation) against the designer's
+    P(F) (Rice, eq. 28)."""
     from rbrc_cosim.analysis.validation import ValidationReport
     from rbrc_cosim.analysis.validation import validate as run_validate
     from rbrc_cosim.io.records import save_dataset
 
     prob, ctl = controller_options(problem_option(problem), controller, gains, design_path)
+    if method == "subset":
+        from rbrc_cosim.analysis.subset_validation import subset_report, validate_subset
+        from rbrc_cosim.cli.format import subset_text
+        with bar("subset simulation", " level", quiet=as_json) as b:
+            ds = validate_subset(prob, ctl, per_level=per_level,
+                                 level_probability=level_probability, theta=theta,
+                                 duration=duration, warmup=warmup, seed=seed, workers=workers,
+                                 scheduler=scheduler, progress=b.update)
+        save_dataset(ds, out)
+        r = subset_report(ds)
+        emit(r | {"out": out}, as_json, subset_text(r, out))
+        return
     draws, mode = None, theta
     if theta not in ("prior", "actual"):
         from identification import load_posterior

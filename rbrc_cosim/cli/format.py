@@ -230,3 +230,15 @@ def fragility_text(r: dict, out: str, png: str | None) -> str:
             + table(["curve", "median (g)", "β", "s.e. ln median", "s.e. ln β"], fits)
             + why + "\n\nlognormal P(F|a) = Φ(ln(a/median)/β), maximum likelihood on the "
             "runs' failures\n" + written(out, png))
+
+
+def subset_text(r: dict, out: str) -> str:
+    """``rbrc validate --method subset``."""
+    rows = [[j, b, (r["acceptance"][j - 1] if 0 < j <= len(r["acceptance"]) else "-")]
+            for j, b in enumerate(r["thresholds"])]
+    return (f"{r['problem']} / {r['controller']}, θ {r['theta']}: subset simulation, "
+            f"{r['per_level']} samples per level, {r['evaluations']} co-simulations, "
+            f"{r['dimension']} standard normal inputs\n\n"
+            + table(["level", "threshold of Y", "acceptance"], rows) + "\n\n"
+            + f"P(F) = {r['pf']:.4g} (c.o.v. {r['cov']:.2f}); the designer's {r['designer_pf']:.4g}\n"
+            + written(out))

@@ -156,19 +156,28 @@ def ground_motion(problem: Problem, values: ParameterValues, kind: str, n_steps:
         return GroundMotion(kind, dt, amplitude * resample(t, a, dt, n, time_scale), prov,
                             resampling_note(t, dt, time_scale))
     n = n_steps if n_steps is not None else int(round(problem.duration / dt))
-    w = rng.standard_normal(n) * math.sqrt(2 * math.pi / dt)   # unit spectral intensity
+    return GroundMotion(kind, dt, amplitude * shaped(problem, values, kind,
+                                                     rng.standard_normal(n)))
+
+
+def shaped(problem: Problem, values: ParameterValues, kind: str, e: np.ndarray) -> np.ndarray:
+    """The stochastic excitation ``kind`` (white or kanai-tajimi) driven by the standard
+    normal sequence e (one value per Δt): w = e·√(2π/Δt) is white noise of unit spectral
+    intensity, held over each Δt, through the problem's excitation filter."""
+    dt = problem.dt
+    w = np.asarray(e, dtype=float) * math.sqrt(2 * math.pi / dt)
     if kind == "white":
         _, _, _, Dwf = excitation_filter(_as_white(problem), values)
-        return GroundMotion(kind, dt, amplitude * float(Dwf[0, 0]) * w)
+        return float(Dwf[0, 0]) * w
     Awf, Bwf, Cwf, _ = excitation_filter(_as_kanai_tajimi(problem), values)
     Ad, (Bd,) = hold(Awf, (Bwf,), dt)
     Bd = Bd[:, 0]
     x = np.zeros(Awf.shape[0])
-    out = np.empty(n)
-    for k in range(n):
+    out = np.empty(len(w))
+    for k in range(len(w)):
         out[k] = Cwf[0] @ x
         x = Ad @ x + Bd * w[k]
-    return GroundMotion(kind, dt, amplitude * out)
+    return out
 
 
 def _as_white(problem: Problem) -> Problem:
