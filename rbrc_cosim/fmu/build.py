@@ -228,11 +228,13 @@ def _sha256(path: str, size: int, mtime_ns: int) -> str:
 def build_all(n_storeys: tuple[int, ...] = (4,), out_dir=None) -> list[Path]:
     """Every FMU the built-in problems use."""
     from rbrc_cosim.fmu.specs import (
+        bouc_wen_building_spec,
         hydraulic_actuator_spec,
         linear_state_space_spec,
         shear_building_spec,
     )
     specs = [hydraulic_actuator_spec(), linear_state_space_spec(1, 1, 1)]
     for n in n_storeys:
-        specs += [shear_building_spec(n, True), shear_building_spec(n, False)]
+        specs += [shear_building_spec(n, True), shear_building_spec(n, False),
+                  bouc_wen_building_spec(n)]
     return [build_fmu(s, out_dir) for s in specs]
