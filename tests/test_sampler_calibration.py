@@ -3,7 +3,7 @@
 prior's standard coordinates is Gaussian and known in closed form.
 
 - The sd of the draws equals the exact posterior sd (emcee's DESnookerMove, which we used
-  to mix in, gives 0.8–0.9 of it: these tests fail with it).
+  to mix in, gives 0.8–0.9 of it: the first test fails with it).
 - A small simulation-based calibration with the real sampler passes, and the same with
   the likelihood tempered so that the posterior is 25 % too narrow fails.
 """
