@@ -46,12 +46,12 @@ def test_fragility_command_same_for_any_number_of_workers(tmp_path):
             "--json"]
     runs = {}
     for w in (0, 1):
-        out, png = tmp_path / f"f{w}.nc", tmp_path / f"f{w}.png"
+        out, png, rrd = (tmp_path / f"f{w}.{x}" for x in ("nc", "png", "rrd"))
         r = CliRunner().invoke(cli, args + ["--workers", str(w), "--out", str(out),
-                                            "--png", str(png)])
+                                            "--png", str(png), "--rrd", str(rrd)])
         assert r.exit_code == 0, r.output
         runs[w] = (json.loads(r.stdout), open_dataset(out))
-        assert png.read_bytes()[:4] == b"\x89PNG"
+        assert png.read_bytes()[:4] == b"\x89PNG" and rrd.stat().st_size > 0
     d, ds = runs[0]
     assert set(d["curves"]) == {"uncontrolled", "passive", "C3"}
     assert d["intensity"] == [0.2, 0.45] and d["samples"] == 2
@@ -59,6 +59,17 @@ def test_fragility_command_same_for_any_number_of_workers(tmp_path):
     ratio = ds["peak_ratio"].sel(curve="uncontrolled", quantity="drift_1").values
     assert np.all(ratio[1] > ratio[0])           # a stronger shaking, a larger drift
     assert np.isnan(ds["peak_ratio"].sel(curve="uncontrolled", quantity="stroke")).all()
+    import rerun as rr                            # the recording holds the fractions
+    reader = rr.chunk.RrdReader(str(tmp_path / "f0.rrd"))
+    assert reader.blueprints()
+    got = {}
+    for chunk in reader.stream():
+        batch = chunk.to_record_batch()
+        if "Scalars:scalars" in batch.schema.names:
+            got[str(chunk.entity_path)] = np.concatenate(
+                [np.asarray(v).ravel() for v in batch.column("Scalars:scalars").to_pylist()])
+    np.testing.assert_allclose(got["/fragility/C3/runs"],
+                               ds["p_failure"].sel(curve="C3").values)
 
 
 @pytest.mark.parametrize("text", ["1.0", "0:1:3", "a:b:c", "0.1,-0.2"])

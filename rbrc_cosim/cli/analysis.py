@@ -148,9 +148,10 @@ def calibrate(problem, controller, gains, design_path, replications, likelihood,
 @dask_options
 @click.option("--out", required=True, type=OUTPUT)
 @click.option("--png", type=OUTPUT, help="the fragility curves (PNG)")
+@click.option("--rrd", type=OUTPUT, help="the fragility curves as a rerun recording")
 @json_option
 def fragility(problem, controller, gains, design_paths, intensity, records, samples, theta,
-              duration, seed, workers, scheduler, out, png, as_json):
+              duration, seed, workers, scheduler, out, png, rrd, as_json):
     """Fragility curves by co-simulation: P(a quantity fails | PGA) for the uncontrolled,
     passive and controlled structure, over θ draws and scaled records; lognormal fits."""
     from pathlib import Path
@@ -181,5 +182,8 @@ def fragility(problem, controller, gains, design_paths, intensity, records, samp
     save_dataset(ds, out)
     if png:
         plot(ds, png)
+    if rrd:
+        from rbrc_cosim.io.view import write_fragility_rrd
+        write_fragility_rrd(rrd, ds)
     r = report(ds)
-    emit(r | {"out": out, "png": png}, as_json, fragility_text(r, out, png))
+    emit(r | {"out": out, "png": png, "rrd": rrd}, as_json, fragility_text(r, out, png, rrd))

@@ -216,7 +216,7 @@ def calibration_text(r: dict, out: str, png: str | None) -> str:
             + f"\n{written(out, png)}")
 
 
-def fragility_text(r: dict, out: str, png: str | None) -> str:
+def fragility_text(r: dict, out: str, png: str | None, rrd: str | None = None) -> str:
     """``rbrc fragility``: P(any quantity fails) per PGA and curve, and the lognormal fits."""
     curves = list(r["curves"])
     rows = [[a] + [r["curves"][c]["p_failure"][i] for c in curves]
@@ -229,7 +229,7 @@ def fragility_text(r: dict, out: str, png: str | None) -> str:
             "θ draws each\n\n" + table(["PGA (g)"] + curves, rows) + "\n\n"
             + table(["curve", "median (g)", "β", "s.e. ln median", "s.e. ln β"], fits)
             + why + "\n\nlognormal P(F|a) = Φ(ln(a/median)/β), maximum likelihood on the "
-            "runs' failures\n" + written(out, png))
+            "runs' failures\n" + written(out, png, rrd))
 
 
 def subset_text(r: dict, out: str) -> str:

@@ -87,3 +87,32 @@ def open_viewer(path: str | Path) -> int:
     if not path.is_file():
         raise ProblemError(f"no such recording: '{path}'")
     return subprocess.call([viewer_executable(), str(path)])
+
+
+def write_fragility_rrd(path: str | Path, ds: xr.Dataset) -> Path:
+    """Fragility curves (a ``rbrc fragility`` dataset) as a recording: one view, the
+    fitted curve and the fraction of runs that failed of each curve over the PGA, which
+    is the timeline (``pga_mg``: PGA in thousandths of g)."""
+    import rerun as rr
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream("rbrc-cosim", recording_id=f"rbrc-fragility-{ds.attrs['problem']}")
+    views = [("P(any quantity fails) against PGA", "/fragility", ["$origin/**"])]
+    palette = [[160, 160, 160], [80, 140, 220], [220, 60, 40], [60, 170, 90], [150, 80, 200]]
+    with atomic_path(path) as tmp:
+        rec.save(tmp, default_blueprint=_blueprint(views))
+        for k, c in enumerate(ds["curve"].values.tolist()):
+            col = palette[k % len(palette)]
+            for kind, axis, values in (("fitted", "pga", ds["fitted"].sel(curve=c).values),
+                                       ("runs", "intensity",
+                                        ds["p_failure"].sel(curve=c).values)):
+                ok = np.isfinite(values)
+                if not ok.any():
+                    continue
+                p = f"/fragility/{c}/{kind}"
+                rec.log(p, rr.SeriesLines(names=f"{c} {kind}", colors=col), static=True)
+                mg = np.round(ds[axis].values[ok] * 1000).astype(np.int64)
+                rec.send_columns(p, indexes=[rr.TimeColumn("pga_mg", sequence=mg)],
+                                 columns=rr.Scalars.columns(scalars=values[ok]))
+        rec.disconnect()
+    return path
