@@ -46,6 +46,14 @@ class CosimRatio:
     def cond(self) -> ConditionalModel:
         return ConditionalModel(self.problem, self.controller.layout)
 
+    @cached_property
+    def prior(self) -> PriorSet:
+        return PriorSet(self.problem)
+
+    @cached_property
+    def actual(self) -> np.ndarray:
+        return uncertain_vector(self.problem, parameter_values(self.problem, "actual"))
+
     @property
     def n_theta(self) -> int:
         return len(self.problem.uncertain) if self.theta == "prior" else 0
@@ -63,8 +71,7 @@ class CosimRatio:
         p = self.problem
         n_warm, n = self.steps
         nt = self.n_theta
-        theta = (PriorSet(p).from_standard(u[None, :nt])[0] if nt else
-                 uncertain_vector(p, parameter_values(p, "actual")))
+        theta = self.prior.from_standard(u[None, :nt])[0] if nt else self.actual
         values = self.cond.values_at(theta)
         kind = "kanai-tajimi" if isinstance(p.excitation, KanaiTajimi) else "white"
         ag = shaped(p, values, kind, u[nt:nt + n])
