@@ -1,6 +1,8 @@
 """Co-simulation speed: µs per control step of the Example 1 closed loop (structure FMU,
 actuator FMU and the controller C3) against a plain numpy loop of the exact discrete
-closed-loop model, in the same run; and a 300 s run at 1 kHz.
+closed-loop model, in the same run; the same plant written as a `[plant]` system of FMUs
+(docs/examples/four-storey-system.toml.plant) stepped by the general master; and a 300 s
+run at 1 kHz.
 
 Targets: ≤ 10 µs per step, ≤ 3× the numpy loop, 300 s at 1 kHz in under 5 s.
 """
@@ -9,12 +11,17 @@ import time
 
 import numpy as np
 
+from pathlib import Path
+
 from rbrc_cosim import load_problem
 from rbrc_cosim.cosim.loop import run_case
+from rbrc_cosim.cosim.master import run_system
+from rbrc_cosim.cosim.system_plan import plan_system
 from rbrc_cosim.cosim.wiring import plant_for
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.plant import build_plant
+from rbrc_cosim.model.problem import builtin_text, parse_problem
 from rbrc_cosim.reliability.discrete import Layout, zoh
 
 
@@ -52,7 +59,20 @@ def timed(problem, steps, rng):
     t = time.perf_counter()
     numpy_loop(problem, theta, layout, gains, ag, noise)
     t_np = time.perf_counter() - t
-    return t_fmu, t_np
+    return t_fmu, t_np, timed_system(problem, ctl, ag, noise)
+
+
+SYSTEM = Path(__file__).resolve().parent.parent / "docs/examples/four-storey-system.toml.plant"
+
+
+def timed_system(problem, ctl, ag, noise):
+    """The general master on the same plant as a system of the same FMUs."""
+    p = parse_problem(builtin_text("four-storey") + SYSTEM.read_text(), "system")
+    p = p.model_copy(update={"dt": problem.dt})
+    plan = plan_system(p, parameter_values(p, "actual"), p.dt)
+    t = time.perf_counter()
+    run_system(p, plan, ctl, ag, noise)
+    return time.perf_counter() - t
 
 
 def main():
@@ -62,12 +82,15 @@ def main():
     steps = 50_000
     best = min((timed(problem, steps, rng) for _ in range(3)), key=lambda x: x[0])
     us_fmu, us_np = best[0] / steps * 1e6, best[1] / steps * 1e6
+    us_sys = min(b[2] for b in (best,)) / steps * 1e6
     print(f"Example 1, controller C3, {steps} steps (best of 3):")
     print(f"  co-simulation (2 FMUs + controller): {us_fmu:6.2f} µs/step   (target ≤ 10)")
+    print(f"  the same as a [plant] system:        {us_sys:6.2f} µs/step   (general master, "
+          f"{us_sys / us_fmu:.2f}× the built-in loop)")
     print(f"  numpy exact discrete loop:           {us_np:6.2f} µs/step")
     print(f"  ratio:                               {us_fmu / us_np:6.2f}×        (target ≤ 3×)")
     fast = problem.model_copy(update={"dt": 0.001})
-    t_fmu, _ = timed(fast, 300_000, rng)
+    t_fmu, _, _ = timed(fast, 300_000, rng)
     print(f"  300 s at 1 kHz (300 000 steps):      {t_fmu:6.2f} s        (target < 5 s)")
 
 

@@ -30,6 +30,7 @@ class RunReport:
     loop: LoopStability | None = None
     at_limit: float = 0.0
     hysteresis: dict | None = None    # case -> ductility, residual drift, energy per storey
+    notes: tuple[str, ...] = ()       # what the run left out, and why
 
     @classmethod
     def of(cls, problem: Problem, controller: Controller, ds: xr.Dataset, *, excitation: str,
@@ -44,6 +45,7 @@ class RunReport:
             r.hysteresis = {c: {k: ds[k].sel(case=c).values.tolist() for k in
                                 ("ductility", "residual_drift", "dissipated_energy")}
                             for c in ds["case"].values.tolist()}
+        r.notes = tuple(json.loads(ds.attrs.get("notes", "[]")))
         for m in json.loads(ds.attrs["messages"]):        # "case: message"
             case, _, text = m.partition(": ")
             r.diverged[case] = f"{text}: {r.cause(case)}"
@@ -74,6 +76,8 @@ class RunReport:
                "gains": self.controller.gains.tolist(), "excitation": self.excitation,
                "structure": self.structure, "seed": self.seed, "cases": self.cases,
                "diverged": bool(self.diverged)}
+        if self.notes:
+            out["notes"] = list(self.notes)
         if self.hysteresis is not None:
             out["hysteresis"] = self.hysteresis
         if self.loop is not None:

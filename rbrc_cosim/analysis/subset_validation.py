@@ -18,9 +18,7 @@ import numpy as np
 import xarray as xr
 
 from rbrc_cosim.cosim.excitation import shaped
-from rbrc_cosim.cosim.loop import run_case
-from rbrc_cosim.cosim.run import performance_quantities
-from rbrc_cosim.cosim.wiring import plant_for
+from rbrc_cosim.cosim.run import performance_quantities, run_plant
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.io.records import provenance
@@ -77,9 +75,9 @@ class CosimRatio:
         ag = shaped(p, values, kind, u[nt:nt + n])
         noise = {s.name: s.noise_std * u[nt + n * (j + 1):nt + n * (j + 2)]
                  for j, s in enumerate(p.sensors)}
-        plant = plant_for(p, values, "controlled")
-        run = run_case(p, plant, self.controller if self.controller.layout.n_free else None,
-                       ag, noise)
+        run, plant = run_plant(p, values, "controlled",
+                               self.controller if self.controller.layout.n_free else None,
+                               ag, noise)
         if run.diverged:
             return float("inf")
         q = performance_quantities(p, run, plant)

@@ -24,9 +24,7 @@ import numpy as np
 import xarray as xr
 
 from rbrc_cosim.cosim.excitation import ground_motion
-from rbrc_cosim.cosim.loop import run_case
-from rbrc_cosim.cosim.run import performance_quantities
-from rbrc_cosim.cosim.wiring import plant_for
+from rbrc_cosim.cosim.run import performance_quantities, run_plant
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.design.optimiser import robust_model
 from rbrc_cosim.errors import ParameterError
@@ -79,9 +77,8 @@ def run_sample(spec: EnsembleSpec, index: int, cond: ConditionalModel | None = N
     gm = ground_motion(problem, full, "white", n_steps, rng)
     noise = {s.name: s.noise_std * rng.standard_normal(n_steps) for s in problem.sensors}
     gains = controller.gains
-    plant = plant_for(problem, full, "controlled")
-    run = run_case(problem, plant, controller if controller.layout.n_free else None,
-                   gm.values, noise)
+    run, plant = run_plant(problem, full, "controlled",
+                           controller if controller.layout.n_free else None, gm.values, noise)
     q = performance_quantities(problem, run, plant)
     first = np.full(len(problem.quantities), np.nan)
     for j, qq in enumerate(problem.quantities):

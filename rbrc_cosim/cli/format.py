@@ -124,8 +124,9 @@ def run_text(r, out: str, rrd: str | None) -> str:
                  for i in range(len(next(iter(r.hysteresis.values()))["ductility"]))]
         yielding = "\n\n" + table(["Bouc–Wen"] + [f"{h} {c}" for c in r.hysteresis for h in
                                                  ("ductility", "residual drift")], hrows)
+    notes = "".join(f"\nnote: {n}" for n in r.notes)
     return (f"{r.problem.name} / {r.controller.name} ({r.controller.describes} gains), "
-            f"{r.excitation}, {r.structure} structure, {r.duration:g} s{loop}\n\n"
+            f"{r.excitation}, {r.structure} structure, {r.duration:g} s{loop}{notes}\n\n"
             + table(head, rows) + yielding + "\n\n" + written(out, rrd))
 
 

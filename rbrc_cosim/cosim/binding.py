@@ -14,7 +14,7 @@ import logging
 import shutil
 import tempfile
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +37,10 @@ class Unpacked:
     library: str
     vr: dict[str, int]
     variable_step: bool = True     # canHandleVariableCommunicationStepSize
+    variables: dict = field(default_factory=dict)   # name -> fmpy's ModelVariable
+    dependencies: dict = field(default_factory=dict)  # output name -> its inputs' names
+    #                                                   (None: every input, FMI's default)
+    default_step: float | None = None                 # the DefaultExperiment's stepSize
 
 
 _UNPACKED: dict[tuple[str, str], Unpacked] = {}
@@ -53,11 +57,12 @@ def _extract_root() -> str:
     return _ROOT[0]
 
 
-def unpack(path: str | Path, spec: FmuSpec) -> Unpacked:
-    """Read and extract ``path``; check that it has the spec's variables."""
+def unpack(path: str | Path, spec: FmuSpec | None = None) -> Unpacked:
+    """Read and extract ``path``; check that it has the spec's variables (any FMU 2.0
+    co-simulation FMU without a spec: a component of a system)."""
     import fmpy
     path = Path(path)
-    key = (str(path.resolve()), spec.model_name)
+    key = (str(path.resolve()), spec.model_name if spec else "")
     if key in _UNPACKED:
         return _UNPACKED[key]
     if not path.is_file():
@@ -73,8 +78,8 @@ def unpack(path: str | Path, spec: FmuSpec) -> Unpacked:
                            f"{md.fmiVersion}{'' if md.coSimulation else ' without co-simulation'}")
     have = {v.name: v for v in md.modelVariables}
     missing, wrong = [], []
-    for group, causality in ((spec.parameters, "parameter"), (spec.inputs, "input"),
-                             (spec.outputs, "output")):
+    for group, causality in (((spec.parameters, "parameter"), (spec.inputs, "input"),
+                              (spec.outputs, "output")) if spec else ()):
         for v in group:
             if v.name not in have:
                 missing.append(v.name)
@@ -100,10 +105,15 @@ def unpack(path: str | Path, spec: FmuSpec) -> Unpacked:
         raise ProblemError(f"FMU '{path}' has no binary for this platform (linux64: "
                            f"binaries/linux64/{lib.name}); it has "
                            f"{', '.join(has) if has else 'no binaries at all'}")
+    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
+    deps = {o.variable.name: (None if o.dependencies is None else
+                              tuple(d.name for d in o.dependencies if d.name in inputs))
+            for o in md.outputs}
+    step = md.defaultExperiment.stepSize if md.defaultExperiment else None
     u = Unpacked(path, spec, unzipdir, md.guid, ident, str(lib),
-                 {v.name: have[v.name].valueReference for v in
-                  spec.parameters + spec.inputs + spec.outputs},
-                 bool(md.coSimulation.canHandleVariableCommunicationStepSize))
+                 {v.name: v.valueReference for v in md.modelVariables},
+                 bool(md.coSimulation.canHandleVariableCommunicationStepSize), have, deps,
+                 float(step) if step else None)
     _UNPACKED[key] = u
     return u
 

@@ -26,12 +26,12 @@ stages); :func:`run_case` steps them.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from rbrc_cosim.cosim.binding import Port, Slave, unpack
+from rbrc_cosim.cosim.control_law import delay_segments, quantiser
 from rbrc_cosim.cosim.wiring import FmuPlant, default_substeps
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.errors import ProblemError
@@ -157,13 +157,6 @@ def _first_divergence(rec: np.ndarray, start: int, stop: int, n: int,
     return start + int(np.argmax(bad)) if bad.any() else None
 
 
-def _quantiser(bits, rng_):
-    if bits is None:
-        return None
-    lsb = 2.0 * rng_ / 2**bits
-    return lambda x: min(max(round(x / lsb) * lsb, -rng_), rng_)
-
-
 def run_case(problem: Problem, plant: FmuPlant, controller: Controller | None,
              ag: np.ndarray, noise: dict[str, np.ndarray], substeps: int | None = None,
              sensors: set[str] | None = None) -> CaseRun:
@@ -206,9 +199,8 @@ def _step(problem: Problem, plant: FmuPlant, w: Wiring, controller: Controller |
     # the structure's outputs at every communication point: the actuator needs its
     # velocity, the filters their input
     read_ends = bool(stages) or plant.hydraulic
-    d_whole = int(math.floor(opts.delay + 1e-12))
+    d_whole, segments = delay_segments(opts.delay, dt)
     frac = opts.delay - d_whole
-    segments = ([(frac * dt, 1), ((1.0 - frac) * dt, 0)] if frac > 1e-12 else [(dt, 0)])
     if len(segments) > 1:
         fixed = [s.unpacked.path for s in w.slaves if not s.unpacked.variable_step]
         if fixed:
@@ -220,11 +212,11 @@ def _step(problem: Problem, plant: FmuPlant, w: Wiring, controller: Controller |
         G = controller.G
         n_p = G.shape[0] - 1
         z_noise = np.stack([noise[s] for s in controller.sensors], 1)
-        zq = _quantiser(opts.measurement_bits, opts.measurement_range)
+        zq = quantiser(opts.measurement_bits, opts.measurement_range)
     else:
         G, n_p = np.zeros((1, 0)), 0
     n_o = len(read)
-    uq = _quantiser(opts.command_bits, opts.command_range)
+    uq = quantiser(opts.command_bits, opts.command_range)
     ulim = opts.command_limit
     hist = [[0.0] * n_o for _ in range(n_p + 1)]
     applied = [0.0] * (d_whole + 2)     # commands waiting out the delay

@@ -14,6 +14,8 @@ import xarray as xr
 
 from rbrc_cosim.cosim.excitation import ground_motion
 from rbrc_cosim.cosim.loop import CaseRun, run_case
+from rbrc_cosim.cosim.master import SystemRun, run_system
+from rbrc_cosim.cosim.system_plan import SystemPlan, plan_system
 from rbrc_cosim.cosim.wiring import CASES, FmuPlant, plant_for
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.errors import ParameterError
@@ -49,22 +51,47 @@ def simulate(problem: Problem, controller: Controller, excitation: str, *,
     gm = ground_motion(problem, values, excitation, n_steps, rng_ex, amplitude, time_scale)
     K = len(gm.values)
     noise = {s.name: s.noise_std * rng_noise.standard_normal(K) for s in problem.sensors}
-    runs: dict[str, tuple[CaseRun, FmuPlant]] = {}
+    runs: dict[str, tuple[CaseRun | SystemRun, FmuPlant | SystemPlan]] = {}
     shas: dict[str, dict[str, str]] = {"sha256": {}, "path": {}}
+    skipped = []
     for c in cases:
-        plant = plant_for(problem, values, c, fmus)
-        shas["sha256"].update(plant.sha256)
-        shas["path"].update(plant.paths)
+        if problem.plant is not None and c == "uncontrolled":
+            skipped.append("the uncontrolled case is not run: a [plant] system has no "
+                           "variant without the AMD")
+            if progress is not None:
+                progress(1)
+            continue
         fed_back = controller if c == "controlled" and controller.layout.n_free else None
-        runs[c] = (run_case(problem, plant, fed_back, gm.values, noise, sensors=sensors), plant)
+        runs[c] = run_plant(problem, values, c, fed_back, gm.values, noise, fmus, sensors)
+        shas["sha256"].update(runs[c][1].sha256)
+        shas["path"].update(runs[c][1].paths)
         if progress is not None:
             progress(1)
-    return run_dataset(problem, controller, values, structure, seed, gm, noise, runs, shas)
+    return run_dataset(problem, controller, values, structure, seed, gm, noise, runs, shas,
+                       skipped)
 
 
-def performance_quantities(problem: Problem, r: CaseRun, plant: FmuPlant) -> dict[str, np.ndarray]:
+def run_plant(problem: Problem, values: ParameterValues, case: str,
+              controller: Controller | None, ag: np.ndarray, noise: dict,
+              fmus: dict | None = None, sensors: set[str] | None = None):
+    """One case's co-simulation, (run, plant): the problem's ``[plant]`` system by the
+    general master, or the plant built from its structure, AMD and actuator sections."""
+    if problem.plant is not None:
+        if case == "uncontrolled":
+            raise ParameterError("cases", "a [plant] system has no variant without the AMD: "
+                                 "run the passive and controlled cases")
+        plan = plan_system(problem, values, problem.dt)
+        return run_system(problem, plan, controller, ag, noise), plan
+    plant = plant_for(problem, values, case, fmus)
+    return run_case(problem, plant, controller, ag, noise, sensors=sensors), plant
+
+
+def performance_quantities(problem: Problem, r: CaseRun | SystemRun,
+                           plant: FmuPlant | SystemPlan) -> dict[str, np.ndarray]:
     """The true performance quantities q (eq. 21, without m) of one case's run; those the
     case has no AMD for are left out."""
+    if isinstance(r, SystemRun):
+        return r.quantities
     cols = Columns(r.outputs, r.output_names, r.force, plant.m_amd)
     return {q.name: QUANTITY_KINDS[q.kind].extract(cols, q) for q in problem.quantities
             if plant.has_amd or not QUANTITY_KINDS[q.kind].needs_amd}
@@ -72,7 +99,7 @@ def performance_quantities(problem: Problem, r: CaseRun, plant: FmuPlant) -> dic
 
 def run_dataset(problem: Problem, controller: Controller, values: ParameterValues,
                 structure: Which, seed: int, gm, noise: dict, runs: dict,
-                shas: dict) -> xr.Dataset:
+                shas: dict, skipped: list[str] = ()) -> xr.Dataset:
     """The run record: per case and control step the excitation, command, force, the
     measured outputs z and the true responses and performance quantities."""
     K = len(gm.values)
@@ -89,7 +116,7 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
     qty = {q.name: np.full((nc, K), np.nan) for q in problem.quantities}
     diverged = np.zeros(nc, dtype=np.int8)
     messages = []
-    hysteretic = any(plant.yield_drift for _, plant in runs.values())
+    hysteretic = any(getattr(plant, "yield_drift", ()) for _, plant in runs.values())
     if hysteretic:
         restoring = np.full((nc, K, n), np.nan)
         energy = np.full((nc, K, n), np.nan)
@@ -97,6 +124,14 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
     for ci, c in enumerate(cases):
         r, plant = runs[c]
         m = r.steps_done
+        if isinstance(r, SystemRun):
+            _system_columns(problem, r, plant, noise, ci, (disp, acc, meas, cmd, force))
+            for name, series in r.quantities.items():
+                qty[name][ci, :m] = series
+            diverged[ci] = int(r.diverged)
+            if r.diverged:
+                messages.append(f"{c}: {r.message}")
+            continue
         col = {name: r.outputs[:, i] for i, name in enumerate(r.output_names)}
         for i in range(n):
             disp[ci, :m, i] = col[f"x_{i + 1}"]
@@ -154,10 +189,29 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
                          fmu_sha256=shas["sha256"], fmu_path=shas["path"],
                          diverged=int(diverged.any()),
                          noise_std={s.name: s.noise_std for s in problem.sensors},
-                         messages=messages, excitation_provenance=gm.provenance,
+                         messages=messages, notes=list(skipped),
+                         excitation_provenance=gm.provenance,
                          excitation_resampling=gm.resampling),
     )
     return ds
+
+
+def _system_columns(problem: Problem, r: SystemRun, plan: SystemPlan, noise: dict, ci: int,
+                    arrays) -> None:
+    """A system run's floors, measurements, command and force into the record's arrays."""
+    disp, acc, meas, cmd, force = arrays
+    m = r.steps_done
+    floors = plan.system.floors
+    for i, e in enumerate(floors.displacement[:disp.shape[2]]):
+        disp[ci, :m, i] = r.values[e]
+    for i, e in enumerate(floors.acceleration[:acc.shape[2]]):
+        acc[ci, :m, i] = r.values[e]
+    for j, s in enumerate(problem.sensors):     # what the loop measured where it did
+        seen = r.sensor_values.get(s.name, r.values[plan.system.sensors[s.name]])
+        meas[ci, :m, j] = seen + noise[s.name][:m]
+    cmd[ci, :m] = r.command
+    if plan.system.control_force:
+        force[ci, :m] = r.values[plan.system.control_force]
 
 
 def hysteresis_records(disp: np.ndarray, restoring: np.ndarray, energy: np.ndarray,

@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.io.text import read_text
 from rbrc_cosim.model.kinds import QUANTITY_KINDS, SENSOR_KINDS
+from rbrc_cosim.model.system import PlantSystem
 
 Value = Union[float, str]  # a number, or the name of a parameter
 
@@ -359,8 +360,10 @@ class Problem(_Strict):
     controllers: dict[str, ControllerConfig] = {}
     cosim: Cosim = Cosim()
     benchmark: Benchmark | None = None
+    plant: PlantSystem | None = None   # the evaluation plant as a system of FMUs
     paper: dict = {}
     name: str = ""
+    folder: str = ""    # the problem file's folder: what a [plant]'s file paths are relative to
 
     @field_validator("dt", "duration")
     @classmethod
@@ -435,7 +438,26 @@ class Problem(_Strict):
                                  f"{len(c.sensors) * len(c.lags)}")
         if self.controllers and self.amd is None:
             raise ValueError("controllers need an [amd] to act through")
+        if self.plant is not None:
+            self._check_plant(params, sensor_names, names)
         return self
+
+    def _check_plant(self, params: set, sensor_names: list, quantity_names: list) -> None:
+        pl = self.plant
+        for where, ref in pl.references():
+            if ref not in params:
+                raise ValueError(f"`{where}` refers to parameter '{ref}', which [parameters] "
+                                 f"does not define (defined: {sorted(params)})")
+        for group, have, given in (("sensors", sensor_names, pl.sensors),
+                                   ("quantities", quantity_names, pl.quantities)):
+            extra = sorted(set(given) - set(have))
+            if extra:
+                raise ValueError(f"`plant.{group}` names {extra}, which the problem's "
+                                 f"[[{group}]] do not define (defined: {have})")
+            missing = [k for k in have if k not in given]
+            if missing:
+                raise ValueError(f"`plant.{group}` must say which variable gives each of the "
+                                 f"problem's {group}; missing: {missing}")
 
     # -- convenience -------------------------------------------------------------------
     @property
@@ -577,15 +599,18 @@ def load_problem(source: str | Path) -> Problem:
             raise ProblemError(f"'{source}' is neither a built-in problem "
                                f"({', '.join(builtin_names())}) nor a file")
         text, label = read_text(path, "a problem file (TOML)"), path.stem
+        return parse_problem(text, label, str(path.resolve().parent))
     return parse_problem(text, label)
 
 
-def parse_problem(text: str, label: str = "problem") -> Problem:
+def parse_problem(text: str, label: str = "problem", folder: str = "") -> Problem:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ProblemError(f"{label}: not valid TOML: {e}") from None
     data.setdefault("name", label)
+    if folder:
+        data["folder"] = folder
     try:
         return Problem.model_validate(data)
     except ValidationError as e:

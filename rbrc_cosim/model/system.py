@@ -1,0 +1,149 @@
+"""The evaluation plant as a system of FMUs: the ``[plant]`` section of a problem file.
+
+Without it, the co-simulation builds its plant from ``[structure]``, ``[amd]`` and
+``[actuator]`` (our own FMUs, :mod:`rbrc_cosim.cosim.wiring`). With it, the plant is what
+the section describes, and the design model still comes from those sections: the point of
+a system is to put the controller designed on a simple model against the model a user
+actually has (a frame exported from a modelling tool, a nonlinear actuator, a vendor's
+sensor model).
+
+A system is components (each an FMU file, relative to the problem file, or one of our
+built-in FMUs as ``builtin:MODEL``), their parameter values (numbers, or references to
+``[parameters]`` with an optional scale, so a sampled or identified θ reaches the FMU
+without a rebuild), connections between their variables, and what the loop needs of it:
+the ground-acceleration input, the command input, each sensor's reading and each
+performance quantity (q = scale · (variable − minus)). ``ssp = "plant.ssp"`` reads the
+components, connections and parameter values from an SSP 1.0 file instead
+(:mod:`rbrc_cosim.cosim.ssp`); the section's own ``components`` then set or override
+parameter values of the SSP's components.
+
+Variables are written ``component.variable``; the variable is everything after the first
+dot (``actuator.A[1,1]``).
+"""
+
+from __future__ import annotations
+
+from typing import Union
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+BUILTIN = "builtin:"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+def split_endpoint(text: str, where: str) -> tuple[str, str]:
+    """``"component.variable"`` → (component, variable); the message names ``where``."""
+    if not isinstance(text, str) or "." not in text.strip(".") or text.startswith("."):
+        raise ValueError(f"{where}: write a variable as \"component.variable\", got {text!r}")
+    c, v = text.split(".", 1)
+    return c, v
+
+
+class Reference(_Strict):
+    """A parameter value taken from ``[parameters]``, times a scale (a stiffness per unit
+    mass times the floor's mass, say)."""
+
+    parameter: str
+    scale: float = Field(1.0, allow_inf_nan=False)
+
+
+ParameterSetting = Union[float, str, Reference]   # a number, a parameter's name, or scaled
+
+
+class Component(_Strict):
+    fmu: str | None = Field(None, description="the FMU file (relative to the problem file) "
+                            "or builtin:MODEL; omitted for a component of the `ssp` file")
+    parameters: dict[str, ParameterSetting] = {}
+
+
+class Connection(_Strict):
+    start: str = Field(alias="from")
+    end: str = Field(alias="to")
+
+    @model_validator(mode="after")
+    def _endpoints(self):
+        split_endpoint(self.start, "connection `from`")
+        split_endpoint(self.end, "connection `to`")
+        return self
+
+
+class QuantityVariable(_Strict):
+    """q = scale · (variable − minus)."""
+
+    variable: str
+    minus: str | None = None
+    scale: float = Field(1.0, allow_inf_nan=False)
+
+    def endpoints(self) -> list[str]:
+        return [self.variable] + ([self.minus] if self.minus else [])
+
+
+class Floors(_Strict):
+    """Which variables the run record shows as floor displacements and accelerations
+    (floor 1 upwards; optional)."""
+
+    displacement: list[str] = []
+    acceleration: list[str] = []
+
+
+class PlantSystem(_Strict):
+    ssp: str | None = Field(None, description="an SSP 1.0 file (.ssp archive or .ssd) that "
+                            "holds the components, connections and parameter values")
+    components: dict[str, Component] = {}
+    connections: list[Connection] = []
+    ground_acceleration: list[str] = Field(min_length=1)
+    command: list[str] = Field(min_length=1)
+    control_force: str | None = None
+    sensors: dict[str, str] = {}
+    quantities: dict[str, Union[str, QuantityVariable]] = {}
+    floors: Floors = Floors()
+    substeps: int = Field(1, ge=1, le=10_000, description="communication steps per Δt")
+
+    @field_validator("ground_acceleration", "command", mode="before")
+    @classmethod
+    def _listed(cls, v):
+        return [v] if isinstance(v, str) else v
+
+    @model_validator(mode="after")
+    def _shape(self):
+        if self.ssp is None and not self.components:
+            raise ValueError("a [plant] needs `components` or an `ssp` file")
+        for name, c in self.components.items():
+            if self.ssp is None and c.fmu is None:
+                raise ValueError(f"component '{name}': give its `fmu` (a file or builtin:MODEL)")
+        for where, text in self.endpoints():
+            split_endpoint(text, where)
+        return self
+
+    def quantity(self, name: str) -> QuantityVariable:
+        q = self.quantities[name]
+        return QuantityVariable(variable=q) if isinstance(q, str) else q
+
+    def endpoints(self) -> list[tuple[str, str]]:
+        """(where, "component.variable") of everything the section names but the
+        connections."""
+        out = [("plant.ground_acceleration", e) for e in self.ground_acceleration]
+        out += [("plant.command", e) for e in self.command]
+        if self.control_force:
+            out.append(("plant.control_force", self.control_force))
+        out += [(f"plant.sensors.{k}", v) for k, v in self.sensors.items()]
+        for k in self.quantities:
+            out += [(f"plant.quantities.{k}", e) for e in self.quantity(k).endpoints()]
+        out += [(f"plant.floors.displacement[{i}]", e)
+                for i, e in enumerate(self.floors.displacement)]
+        out += [(f"plant.floors.acceleration[{i}]", e)
+                for i, e in enumerate(self.floors.acceleration)]
+        return out
+
+    def references(self) -> list[tuple[str, str]]:
+        """(where, parameter name) of every reference to ``[parameters]``."""
+        out = []
+        for cname, c in self.components.items():
+            for k, v in c.parameters.items():
+                ref = v.parameter if isinstance(v, Reference) else v if isinstance(v, str) else None
+                if ref is not None:
+                    out.append((f"plant.components.{cname}.parameters.{k}", ref))
+        return out
