@@ -79,3 +79,44 @@ def test_bad_intensities(text, tmp_path):
     r = CliRunner().invoke(cli, ["fragility", "four-storey", "-c", "C3", "--intensity", text,
                                  "--out", str(tmp_path / "f.nc")])
     assert r.exit_code == 2 and "--intensity" in r.output, r.output
+
+
+def test_artificial_motion_has_the_kanai_tajimi_variance_under_its_envelope(four_storey):
+    """Over many samples, the variance at time t of the enveloped Kanai–Tajimi motion is
+    e(t)² times the stationary variance of the firm-soil filter, πS₀ω_g(1 + 4ζ_g²)/(2ζ_g)
+    (S₀ = 1), a closed form computed independently of our discretisation."""
+    from rbrc_cosim.cosim.excitation import KT_FIRM_SOIL, enveloped_kanai_tajimi, shinozuka_sato
+    from rbrc_cosim.model.parameters import parameter_values
+    values = parameter_values(four_storey)
+    rng = np.random.default_rng(1)
+    n = 1200
+    x = np.array([enveloped_kanai_tajimi(four_storey, values, n, rng).values
+                  for _ in range(600)])
+    t = np.arange(n) * four_storey.dt
+    wg, zg = KT_FIRM_SOIL
+    var_kt = np.pi * wg * (1 + 4 * zg**2) / (2 * zg)
+    window = (t > 2.0) & (t < 6.0)                # near the envelope's peak (2.8 s)
+    got = x[:, window].var(axis=0).mean()
+    want = (shinozuka_sato(t[window]) ** 2).mean() * var_kt
+    assert got == pytest.approx(want, rel=0.08)
+    assert shinozuka_sato(np.array([np.log(2) / 0.25]))[0] == pytest.approx(1.0)
+
+
+def test_fragility_with_artificial_motions_scales_each_to_the_pga(tmp_path):
+    """--stochastic 2 --records none: two artificial motions, named, their peaks recorded;
+    the same seed gives the same motions and the same peaks."""
+    args = ["fragility", "four-storey", "-c", "C3", "--intensity", "0.1,0.3", "--records",
+            "none", "--stochastic", "2", "--samples", "1", "--duration", "4", "--seed", "5",
+            "--workers", "0", "--json"]
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"s{k}.nc"
+        r = CliRunner().invoke(cli, args + ["--out", str(out)])
+        assert r.exit_code == 0, r.output
+        outs.append(open_dataset(out))
+    ds = outs[0]
+    assert list(ds["record"].values) == ["stochastic-1", "stochastic-2"]
+    assert "Shinozuka–Sato" in json.loads(ds.attrs["motions"])["stochastic-2"]
+    np.testing.assert_array_equal(ds["peak_ratio"].values, outs[1]["peak_ratio"].values)
+    ratio = ds["peak_ratio"].sel(curve="uncontrolled", quantity="drift_1").values
+    np.testing.assert_allclose(ratio[1] / ratio[0], 3.0, rtol=1e-9)   # linear: ∝ PGA

@@ -1,6 +1,9 @@
 """Fragility curves by co-simulation (``rbrc fragility``): for each ground-motion intensity
 (PGA in g), the probability that each performance quantity crosses its threshold, over θ
-drawn from the prior (or a posterior) and recorded ground motions scaled to that PGA.
+drawn from the prior (or a posterior) and ground motions scaled to that PGA: recorded ones,
+and with ``stochastic`` N artificial ones (Kanai–Tajimi samples under a Shinozuka–Sato
+envelope, :func:`~rbrc_cosim.cosim.excitation.enveloped_kanai_tajimi`, each seeded by
+(seed, m) alone and lasting T or ``duration``).
 
 Cell (intensity i, record r, draw j) co-simulates the structure with θ_j as its actual
 parameters under record r scaled so that its peak held value is a_i·g: the uncontrolled
@@ -63,6 +66,7 @@ class FragilitySpec:
     draws: np.ndarray              # θ (draw, parameter)
     duration: float | None
     seed: int
+    motions: tuple = ()            # per record: its artificial sample (GroundMotion) or None
 
     @property
     def curves(self) -> tuple[str, ...]:
@@ -84,7 +88,9 @@ def run_cell(spec: FragilitySpec, i: int, r: int, j: int) -> np.ndarray:
     seed = _cell_seed(spec.seed, i, r, j)
     for k, ctl in enumerate(spec.designs):
         cases = (*BASE_CURVES, "controlled") if k == 0 else ("controlled",)
-        ds = simulate(ctl.applied_to(problem), ctl, spec.records[r], structure="actual",
+        motion = spec.motions[r] if spec.motions and spec.motions[r] is not None \
+            else spec.records[r]
+        ds = simulate(ctl.applied_to(problem), ctl, motion, structure="actual",
                       amplitude=amplitude, duration=spec.duration, seed=seed, cases=cases)
         for case in cases:
             row = spec.curves.index(case) if case != "controlled" else len(BASE_CURVES) + k
@@ -160,12 +166,13 @@ def curve_and_band(fit: dict, a: np.ndarray, level: float = 0.95):
 
 def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
               intensities: np.ndarray, records: list[str], samples: int = 20,
+              stochastic: int = 0,
               draws: np.ndarray | None = None, duration: float | None = None, seed: int = 0,
               workers: int = 0, scheduler: str | None = None,
               progress: Progress | None = None) -> xr.Dataset:
     """Fragility curves (module docstring) as a dataset."""
     from rbrc_cosim.analysis.validation import Executor
-    from rbrc_cosim.cosim.excitation import EXCITATIONS, ground_motion
+    from rbrc_cosim.cosim.excitation import EXCITATIONS, enveloped_kanai_tajimi, ground_motion
     from rbrc_cosim.model.parameters import parameter_values
     from rbrc_cosim.model.priors import PriorSet
     if problem.amd is None:
@@ -180,6 +187,11 @@ def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
                                  f"{', '.join(recorded)}, or a CSV file")
     if samples < 1:
         raise ParameterError("samples", f"need at least one θ draw, got {samples}")
+    if not 0 <= stochastic <= 10_000:
+        raise ParameterError("stochastic", f"the number of artificial motions must be 0 to "
+                             f"10 000, got {stochastic}")
+    if not records and not stochastic:
+        raise ParameterError("records", "give at least one record or --stochastic N")
     rng = np.random.default_rng([seed, 0xF4A6])
     if draws is None:
         draws = (PriorSet(problem).sample(samples, rng) if problem.uncertain
@@ -187,10 +199,19 @@ def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
     else:
         draws = np.asarray(draws)[np.linspace(0, len(draws) - 1, samples).round().astype(int)]
     values = parameter_values(problem, "actual")
-    pga = tuple(float(np.abs(ground_motion(problem, values, rec, None, rng).values).max())
-                for rec in records)
+    motions = [None] * len(records)
+    T = problem.duration if duration is None else duration
+    for m in range(stochastic):      # artificial motion m is seeded by (seed, m) alone
+        motions.append(enveloped_kanai_tajimi(
+            problem, values, int(round(T / problem.dt)),
+            np.random.default_rng([seed, 0x5701, m]), f"stochastic-{m + 1}"))
+    records = list(records) + [g.name for g in motions[len(records):]]
+    pga = tuple(float(np.abs((g.values if g is not None else
+                              ground_motion(problem, values, rec, None, rng).values)).max())
+                for rec, g in zip(records, motions))
     spec = FragilitySpec(problem, tuple(designs), tuple(labels), tuple(records), pga,
-                         np.asarray(intensities, float), draws, duration, seed)
+                         np.asarray(intensities, float), draws, duration, seed,
+                         tuple(motions))
     cells = [(i, r, j) for i in range(len(intensities)) for r in range(len(records))
              for j in range(samples)]
     with Executor(workers, scheduler) as ex:
@@ -217,6 +238,8 @@ def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
          "p_failure": (("curve", "intensity"), any_failed.mean(axis=(2, 3)),
                        {"long_name": "fraction of runs where any quantity failed"}),
          "theta": (("draw", "parameter"), draws),
+         "record_pga": (("record",), np.array(pga), {"long_name": "the record's peak held "
+                                                     "value before scaling", "units": "m/s2"}),
          "median": (("curve",), [np.nan if f["median"] is None else f["median"]
                                  for f in fits], {"long_name": "lognormal median a_m", "units": "g"}),
          "beta": (("curve",), [np.nan if f["beta"] is None else f["beta"] for f in fits],
@@ -230,6 +253,7 @@ def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
                 "parameter": list(problem.uncertain), "pga": ("pga", grid, {"units": "g"})},
         attrs=provenance(kind="fragility", problem=problem.name, seed=int(seed),
                          designs=list(labels), records=list(records),
+                         motions={g.name: g.provenance for g in motions if g is not None},
                          duration=-1.0 if duration is None else float(duration),
                          fits=dict(zip(spec.curves, fits))))
     return ds

@@ -138,7 +138,10 @@ def calibrate(problem, controller, gains, design_path, replications, likelihood,
 @click.option("--intensity", default="0.05:1.5:15", show_default=True,
               help="PGAs in g: start:stop:count or a comma-separated list")
 @click.option("--records", default="elcentro,hachinohe", show_default=True,
-              help="recorded ground motions, scaled to each PGA (comma-separated)")
+              help="recorded ground motions, scaled to each PGA (comma-separated; "
+              "'none' for none)")
+@click.option("--stochastic", type=click.IntRange(0, 10_000), default=0, show_default=True,
+              help="also N artificial motions: Kanai–Tajimi under a Shinozuka–Sato envelope")
 @click.option("--samples", type=click.IntRange(1, 100_000), default=10, show_default=True,
               help="θ draws per PGA and record")
 @click.option("--theta", default="prior", show_default=True,
@@ -150,8 +153,8 @@ def calibrate(problem, controller, gains, design_path, replications, likelihood,
 @click.option("--png", type=OUTPUT, help="the fragility curves (PNG)")
 @click.option("--rrd", type=OUTPUT, help="the fragility curves as a rerun recording")
 @json_option
-def fragility(problem, controller, gains, design_paths, intensity, records, samples, theta,
-              duration, seed, workers, scheduler, out, png, rrd, as_json):
+def fragility(problem, controller, gains, design_paths, intensity, records, stochastic,
+              samples, theta, duration, seed, workers, scheduler, out, png, rrd, as_json):
     """Fragility curves by co-simulation: P(a quantity fails | PGA) for the uncontrolled,
     passive and controlled structure, over θ draws and scaled records; lognormal fits."""
     from pathlib import Path
@@ -173,11 +176,11 @@ def fragility(problem, controller, gains, design_paths, intensity, records, samp
         from identification import load_posterior
         from identification.posterior import draws as posterior_draws
         draws = posterior_draws(load_posterior(theta, prob), prob.uncertain)
-    recs = [r.strip() for r in records.split(",") if r.strip()]
-    total = len(a) * len(recs) * samples
+    recs = [r.strip() for r in records.split(",") if r.strip() and r.strip() != "none"]
+    total = len(a) * (len(recs) + stochastic) * samples
     with bar("fragility", " run", total=total, quiet=as_json) as b:
         ds = run_fragility(prob, designs, labels, intensities=a, records=recs,
-                           samples=samples, draws=draws, duration=duration, seed=seed,
+                           stochastic=stochastic, samples=samples, draws=draws, duration=duration, seed=seed,
                            workers=workers, scheduler=scheduler, progress=b.update)
     save_dataset(ds, out)
     if png:

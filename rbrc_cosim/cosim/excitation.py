@@ -7,6 +7,8 @@
 - ``elcentro``, ``hachinohe``: the recorded NS components shipped with the package (or a
   user's CSV), with amplitude and time scaling, held over each Δt at their mean over it
   (:func:`resample`).
+- :func:`enveloped_kanai_tajimi`: an artificial earthquake for fragility studies, a
+  Kanai–Tajimi sample under the Shinozuka–Sato envelope.
 """
 
 from __future__ import annotations
@@ -193,3 +195,41 @@ def _as_kanai_tajimi(problem: Problem) -> Problem:
     raise ParameterError("excitation", "the kanai-tajimi excitation needs a Kanai–Tajimi "
                          "excitation model in the problem ([excitation] kind = "
                          "\"kanai-tajimi\")")
+
+
+# An artificial earthquake (fragility --stochastic). ASSUMED values, stated: the usual
+# firm-soil Kanai–Tajimi filter (ω_g = 15.6 rad/s, ζ_g = 0.6, Kanai 1957 / Tajimi 1960 as
+# quoted in Clough & Penzien) unless the problem's own excitation is Kanai–Tajimi, and a
+# Shinozuka–Sato envelope e(t) ∝ exp(−b₁t) − exp(−b₂t) with b₁ = 0.25 s⁻¹, b₂ = 0.5 s⁻¹
+# (peak at 2.8 s; down to 10 % of it at 14.5 s). The sample's scale does not matter: a
+# fragility study scales every motion to its PGA.
+KT_FIRM_SOIL = (15.6, 0.6)
+ENVELOPE_RATES = (0.25, 0.5)
+
+
+def shinozuka_sato(t: np.ndarray, b1: float = ENVELOPE_RATES[0],
+                   b2: float = ENVELOPE_RATES[1]) -> np.ndarray:
+    """The envelope exp(−b₁t) − exp(−b₂t), scaled to a peak of 1."""
+    e = np.exp(-b1 * t) - np.exp(-b2 * t)
+    t_peak = math.log(b2 / b1) / (b2 - b1)
+    return e / (math.exp(-b1 * t_peak) - math.exp(-b2 * t_peak))
+
+
+def enveloped_kanai_tajimi(problem: Problem, values: ParameterValues, n_steps: int,
+                           rng: np.random.Generator, name: str = "stochastic") -> GroundMotion:
+    """A Kanai–Tajimi sample (the problem's filter if its excitation is Kanai–Tajimi, the
+    firm-soil one otherwise) times the Shinozuka–Sato envelope, held over each Δt."""
+    if isinstance(problem.excitation, KanaiTajimi):
+        kt = problem
+        how = "the problem's Kanai–Tajimi filter"
+    else:
+        wg, zg = KT_FIRM_SOIL
+        kt = problem.model_copy(update={"excitation": KanaiTajimi(
+            kind="kanai-tajimi", S0=1.0, omega_g=wg, zeta_g=zg)})
+        how = f"the firm-soil Kanai–Tajimi filter (ω_g = {wg} rad/s, ζ_g = {zg}; ASSUMED)"
+    a = shaped(kt, values, "kanai-tajimi", rng.standard_normal(n_steps))
+    t = np.arange(n_steps) * problem.dt
+    b1, b2 = ENVELOPE_RATES
+    return GroundMotion(name, problem.dt, a * shinozuka_sato(t),
+                        f"artificial: {how} under the Shinozuka–Sato envelope "
+                        f"exp(-{b1}t) - exp(-{b2}t) (ASSUMED rates)")

@@ -19,7 +19,10 @@ One control step k (t_k = kΔt), as in the built-in loop (:mod:`rbrc_cosim.cosim
       the outputs of the components before it in this step as the **mean of their values
       at t and t + h** (the best constant over the step of a smoothly varying signal: a
       second-order coupling) and from the others as their values at t, then steps from t
-      to t + h, and its outputs at t + h are read.
+      to t + h, and its outputs at t + h are read — for a component whose outputs depend
+      directly on those inputs and feed others, with the inputs set to their values at
+      t + h first (the roof's acceleration at the step's end feels the actuator's force
+      there, not the step's mean).
 
 With a static-gain actuator (its output depends on the command alone) and one
 communication step the coupling is exact, and the system's run equals the exact ZOH of
@@ -121,7 +124,7 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
     opts = problem.cosim
     dt = problem.dt
     K = len(ag)
-    n_sub = plan.system.substeps
+    n_sub = plan.substeps
     d_whole, segments = delay_segments(opts.delay, dt)
     if len(segments) > 1:
         fixed = [c.unpacked.path for c in plan.components if not c.unpacked.variable_step]
@@ -132,7 +135,7 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
                                "whole number of Δt as the delay")
     law = ControlLaw(opts, controller)
     fed = list(controller.sensors) if law.n_o else []
-    sensor_at = [(units[c].buf, o) for c, o in (plan.read[plan.system.sensors[s]]
+    sensor_at = [(units[c].buf, o) for c, o in (plan.read[plan.sensors[s]]
                                                 for s in fed)]
     z_noise = (np.stack([noise[s] for s in fed], 1) if fed else np.zeros((K, 0))).tolist()
     measured = [[0.0] * len(fed) for _ in range(K)]
@@ -142,7 +145,7 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
                 for r, u in zip(records, units) if u.n_out]
     applied = [0.0] * (d_whole + 2)
     names = list(plan.read)
-    floors = [plan.read[e] for e in plan.system.floors.displacement]
+    floors = [plan.read[e] for e in plan.floors]
     limit = opts.divergence_limit
     position = {i: p for p, i in enumerate(plan.step_order)}
     # per unit in stepping order, the links from units stepped before it in this step
@@ -162,8 +165,13 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
     evaluating = [units[i] for i in plan.eval_order if id(units[i]) in feeding]
     recorded_late = {id(units[i]) for i in plan.eval_order if id(units[i]) not in feeding}
     rows = {id(u): (r.ctypes.data, r.strides[0]) for r, u in zip(records, units)}
+    # an instant component that feeds others and gets inputs from components stepped
+    # before it: its outputs at t + h are read with those inputs at t + h (the roof's
+    # acceleration at the step's end feels the force there, not the step's mean)
+    instant = {id(units[i]) for i in plan.eval_order}
     stepping = [st + (id(st[0]) in {id(e) for e in evaluating} and not st[10],
-                      rows[id(st[0])] if id(st[0]) in recorded_late else None)
+                      rows[id(st[0])] if id(st[0]) in recorded_late else None,
+                      bool(st[10]) and id(st[0]) in instant and id(st[0]) in feeding)
                 for st in stepping]
     memmove = ctypes.memmove
     p = 0                               # buffers at t: buf[p]; at t + h: buf[1 - p]
@@ -209,7 +217,7 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
                         memmove(addr + k * stride, bufs[p], nbytes)
                 # b: Gauss–Seidel steps
                 for (unit, set_real, do_step, comp, vr, n_in, iv, iv_addr, ground, command,
-                     before, after, evaluated, late) in stepping:
+                     before, after, evaluated, late, reeval) in stepping:
                     if not evaluated:
                         for j in ground:
                             iv[j] = g
@@ -228,6 +236,11 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
                                 unit.slave.status(st, "fmi2GetReal")
                     if st := do_step(comp, t, h, 1):
                         unit.slave.status(st, "fmi2DoStep", t)
+                    if reeval:
+                        for j, src, o, f, off in before:
+                            iv[j] = f * src.buf[q][o] + off
+                        if st := set_real(comp, vr, n_in, iv_addr):
+                            unit.slave.status(st, "fmi2SetReal")
                     unit.read(q)
                 p = q
                 first = False
@@ -243,14 +256,14 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
                 first_bad = lo + int(np.argmax(bad))
                 done = first_bad + 1
                 message = (f"the response left every plausible bound at t = "
-                           f"{first_bad * dt:.3f} s (|floor displacement| > {limit:g} m "
-                           "or a value not finite)")
+                           f"{first_bad * dt:.3f} s (|displacement| > {limit:g} m or not "
+                           "finite)")
                 break
     values = {n: records[c][:done, o] for n, (c, o) in zip(names, (plan.read[n] for n in names))}
     meas = np.array(measured[:done]).reshape(done, len(fed))
     sensors = {s: meas[:, j] for j, s in enumerate(fed)}
     run = SystemRun(values, sensors, np.array(cmd[:done]), bool(message), done, message)
-    run.quantities = {name: plan.system.quantity(name).scale * (
-        values[q.variable] - (values[q.minus] if q.minus else 0.0))
-        for name in plan.system.quantities for q in [plan.system.quantity(name)]}
+    run.quantities = {name: q.scale * (values[q.variable]
+                                       - (values[q.minus] if q.minus else 0.0))
+                      for name, q in plan.quantities.items()}
     return run

@@ -8,11 +8,12 @@ passive case the AMD with all gains zero, the controlled case the given gains.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import xarray as xr
 
-from rbrc_cosim.cosim.excitation import ground_motion
+from rbrc_cosim.cosim.excitation import GroundMotion, ground_motion
 from rbrc_cosim.cosim.loop import CaseRun, run_case
 from rbrc_cosim.cosim.master import SystemRun, run_system
 from rbrc_cosim.cosim.system_plan import SystemPlan, plan_system
@@ -27,7 +28,7 @@ from rbrc_cosim.model.stages import sensor_stages
 from rbrc_cosim.progress import Progress
 
 
-def simulate(problem: Problem, controller: Controller, excitation: str, *,
+def simulate(problem: Problem, controller: Controller, excitation: str | GroundMotion, *,
              duration: float | None = None, structure: Which = "actual", seed: int = 0,
              amplitude: float = 1.0, time_scale: float = 1.0, fmus: dict | None = None,
              cases: tuple[str, ...] = CASES, sensors: set[str] | None = None,
@@ -48,7 +49,11 @@ def simulate(problem: Problem, controller: Controller, excitation: str, *,
     ss = np.random.SeedSequence(seed)
     rng_ex, rng_noise = (np.random.default_rng(s) for s in ss.spawn(2))
     n_steps = None if duration is None else int(round(duration / problem.dt))
-    gm = ground_motion(problem, values, excitation, n_steps, rng_ex, amplitude, time_scale)
+    if isinstance(excitation, GroundMotion):       # a sample made elsewhere (fragility)
+        gm = replace(excitation, values=amplitude * excitation.values[:n_steps])
+    else:
+        gm = ground_motion(problem, values, excitation, n_steps, rng_ex, amplitude,
+                           time_scale)
     K = len(gm.values)
     noise = {s.name: s.noise_std * rng_noise.standard_normal(K) for s in problem.sensors}
     runs: dict[str, tuple[CaseRun | SystemRun, FmuPlant | SystemPlan]] = {}
@@ -201,17 +206,16 @@ def _system_columns(problem: Problem, r: SystemRun, plan: SystemPlan, noise: dic
     """A system run's floors, measurements, command and force into the record's arrays."""
     disp, acc, meas, cmd, force = arrays
     m = r.steps_done
-    floors = plan.system.floors
-    for i, e in enumerate(floors.displacement[:disp.shape[2]]):
+    for i, e in enumerate(plan.floors[:disp.shape[2]]):
         disp[ci, :m, i] = r.values[e]
-    for i, e in enumerate(floors.acceleration[:acc.shape[2]]):
+    for i, e in enumerate(plan.floor_accelerations[:acc.shape[2]]):
         acc[ci, :m, i] = r.values[e]
     for j, s in enumerate(problem.sensors):     # what the loop measured where it did
-        seen = r.sensor_values.get(s.name, r.values[plan.system.sensors[s.name]])
+        seen = r.sensor_values.get(s.name, r.values[plan.sensors[s.name]])
         meas[ci, :m, j] = seen + noise[s.name][:m]
     cmd[ci, :m] = r.command
-    if plan.system.control_force:
-        force[ci, :m] = r.values[plan.system.control_force]
+    if plan.control_force:
+        force[ci, :m] = r.values[plan.control_force]
 
 
 def hysteresis_records(disp: np.ndarray, restoring: np.ndarray, energy: np.ndarray,

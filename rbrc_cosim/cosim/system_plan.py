@@ -35,7 +35,7 @@ from rbrc_cosim.fmu.specs import (
 )
 from rbrc_cosim.model.parameters import ParameterValues
 from rbrc_cosim.model.problem import Problem
-from rbrc_cosim.model.system import BUILTIN, PlantSystem, Reference, split_endpoint
+from rbrc_cosim.model.system import BUILTIN, QuantityVariable, Reference, split_endpoint
 
 _BUILTINS = (
     (r"ShearBuildingAMD_N(\d+)", lambda n: shear_building_spec(int(n), True)),
@@ -89,7 +89,12 @@ class SystemPlan:
     step_order: list[int]
     eval_order: list[int]          # components whose outputs feel their inputs at once
     read: dict[str, tuple[int, int]]   # "component.variable" -> (component, output index)
-    system: PlantSystem
+    substeps: int                  # communication steps per Δt
+    sensors: dict[str, str]        # sensor name -> "component.variable" it reads
+    floors: list[str] = field(default_factory=list)   # floor displacements (divergence)
+    quantities: dict[str, QuantityVariable] = field(default_factory=dict)
+    control_force: str | None = None
+    floor_accelerations: list[str] = field(default_factory=list)
     sha256: dict[str, str] = field(default_factory=dict)
     paths: dict[str, str] = field(default_factory=dict)
     source: str = ""               # the [plant] or the SSP file it came from
@@ -286,7 +291,20 @@ def plan_system(problem: Problem, values: ParameterValues, dt: float) -> SystemP
         ci = index[c]
         links.append(Link(ci, comps[ci].inputs.index(v), s, o, factor, offset))
 
-    loop = _algebraic_loop(comps, [(a, b) for a, b, _, _ in conns])
+    return finish_plan(comps, links, [(a, b) for a, b, _, _ in conns], read, source,
+                       substeps=system.substeps, sensors=dict(system.sensors),
+                       floors=list(system.floors.displacement),
+                       quantities={k: system.quantity(k) for k in system.quantities},
+                       control_force=system.control_force,
+                       floor_accelerations=list(system.floors.acceleration),
+                       sha256=plan_sha, paths=plan_paths)
+
+
+def finish_plan(comps: list[PlannedComponent], links: list[Link], conns: list[tuple],
+                read: dict, source: str, **fields) -> SystemPlan:
+    """Refuse algebraic loops, order the components (module docstring), and make the
+    plan."""
+    loop = _algebraic_loop(comps, conns)
     if loop:
         raise ProblemError(f"{source}: an algebraic loop (outputs that depend directly on "
                            "inputs they feed, per the model descriptions' dependencies): "
@@ -301,5 +319,4 @@ def plan_system(problem: Problem, values: ParameterValues, dt: float) -> SystemP
     ft = {(lk.source, lk.component) for lk in links
           if lk.source >= 0 and instant(comps[lk.component])}
     eval_order = [i for i in _order(len(comps), ft) if instant(comps[i])]
-    return SystemPlan(comps, links, step_order, eval_order, read, system, plan_sha,
-                      plan_paths, source)
+    return SystemPlan(comps, links, step_order, eval_order, read, source=source, **fields)
