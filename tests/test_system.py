@@ -332,3 +332,37 @@ def test_cli_runs_a_system_and_reports_errors_in_one_line(tmp_path):
                                  "elcentro", "--out", str(tmp_path / "bad.nc")])
     assert r.exit_code == 2
     assert "Traceback" not in r.output and "did you mean fc" in r.output
+
+
+def test_bare_ssd_beside_its_fmus(four_storey, c3, tmp_path):
+    """The same SSP unpacked: a SystemStructure.ssd with resources/ beside it."""
+    path = ssp_archive(tmp_path, four_storey)
+    with zipfile.ZipFile(path) as z:
+        z.extractall(tmp_path / "unpacked")
+    sysp = system_problem(tmp_path, SSP_PLANT.replace('ssp = "plant.ssp"',
+                                                      'ssp = "unpacked/SystemStructure.ssd"'))
+    ref = simulate(four_storey, c3, "elcentro", cases=("controlled",), seed=1, duration=5)
+    got = simulate(sysp, c3, "elcentro", cases=("controlled",), seed=1, duration=5)
+    np.testing.assert_allclose(got["drift_1"].values, ref["drift_1"].values, rtol=0,
+                               atol=1e-15)
+
+
+def test_a_variable_of_another_type_is_refused(four_storey, tmp_path):
+    """A user's FMU whose fc is an Integer: the connection that feeds it says so."""
+    plant = plant_for(four_storey, parameter_values(four_storey, "actual"), "controlled")
+    src, dst = plant.structure, tmp_path / "frame.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.namelist():
+            data = zin.read(item)
+            if item == "modelDescription.xml":
+                text = data.decode()
+                i = text.index('name="fc"')
+                j = text.index("<Real", i)
+                k = text.index("/>", j)
+                data = (text[:j] + "<Integer" + text[j + 5:k].replace('unit="N"', "")
+                        + "/>" + text[k + 2:]).encode()
+            zout.writestr(item, data)
+    sysp = system_problem(tmp_path, EXAMPLE.replace('fmu = "builtin:ShearBuildingAMD_N4"',
+                                                    'fmu = "frame.fmu"'))
+    with pytest.raises(ProblemError, match=r"'building\.fc' is of type Integer"):
+        plan_system(sysp, parameter_values(sysp, "actual"), sysp.dt)
