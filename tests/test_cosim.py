@@ -494,3 +494,16 @@ def test_missing_function_wrong_platform_and_fixed_step_fmus(tmp_path, monkeypat
                                  "1", "--structure-fmu", str(fixed), "--out",
                                  str(tmp_path / "r.nc")])
     assert r.exit_code == 2 and "canHandleVariableCommunicationStepSize" in r.output, r.output
+
+
+def test_a_longer_run_extends_a_shorter_one(four_storey):
+    """The same seed with another duration: the first seconds are the same, noise and
+    excitation and response (each sensor's noise is its own stream in time)."""
+    ctl = Controller.of(four_storey, "C3")
+    short = simulate(four_storey, ctl, "white", duration=3.0, seed=7, cases=("controlled",))
+    long = simulate(four_storey, ctl, "white", duration=6.0, seed=7, cases=("controlled",))
+    K = short.sizes["time"]
+    for v in ("ground_acceleration", "measurement", "drift_1", "command"):
+        np.testing.assert_array_equal(short[v].values, long[v].isel(time=slice(0, K)).values)
+    assert not np.array_equal(short["measurement"].values[..., 0],
+                              short["measurement"].values[..., 1])

@@ -46,8 +46,8 @@ def simulate(problem: Problem, controller: Controller, excitation: str | GroundM
     if duration is not None and duration / problem.dt > MAX_STEPS:
         raise ParameterError("duration", f"{duration:g} s is {duration / problem.dt:.3g} "
                              f"steps of Δt; at most {MAX_STEPS:.0e} are supported")
-    ss = np.random.SeedSequence(seed)
-    rng_ex, rng_noise = (np.random.default_rng(s) for s in ss.spawn(2))
+    ss_ex, ss_noise = np.random.SeedSequence(seed).spawn(2)
+    rng_ex = np.random.default_rng(ss_ex)
     n_steps = None if duration is None else int(round(duration / problem.dt))
     if isinstance(excitation, GroundMotion):       # a sample made elsewhere (fragility)
         gm = replace(excitation, values=amplitude * excitation.values[:n_steps])
@@ -55,7 +55,10 @@ def simulate(problem: Problem, controller: Controller, excitation: str | GroundM
         gm = ground_motion(problem, values, excitation, n_steps, rng_ex, amplitude,
                            time_scale)
     K = len(gm.values)
-    noise = {s.name: s.noise_std * rng_noise.standard_normal(K) for s in problem.sensors}
+    # one stream per sensor, each a sequence in time: a longer run extends a shorter one
+    streams = ss_noise.spawn(len(problem.sensors))
+    noise = {s.name: s.noise_std * np.random.default_rng(c).standard_normal(K)
+             for s, c in zip(problem.sensors, streams)}
     runs: dict[str, tuple[CaseRun | SystemRun, FmuPlant | SystemPlan]] = {}
     shas: dict[str, dict[str, str]] = {"sha256": {}, "path": {}}
     skipped = []
