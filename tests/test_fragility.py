@@ -98,7 +98,7 @@ def test_artificial_motion_has_the_kanai_tajimi_variance_under_its_envelope(four
     window = (t > 2.0) & (t < 6.0)                # near the envelope's peak (2.8 s)
     got = x[:, window].var(axis=0).mean()
     want = (shinozuka_sato(t[window]) ** 2).mean() * var_kt
-    assert got == pytest.approx(want, rel=0.08)
+    assert got == pytest.approx(want, rel=0.05)       # measured: 0.993 of it
     assert shinozuka_sato(np.array([np.log(2) / 0.25]))[0] == pytest.approx(1.0)
 
 
