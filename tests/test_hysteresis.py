@@ -3,8 +3,10 @@ the linear FMU far below yield, scipy's Radau on the same equations past yield, 
 area of a closed force–drift loop against the dissipated energy it reports."""
 import numpy as np
 import pytest
+from click.testing import CliRunner
 from scipy.integrate import solve_ivp
 
+from rbrc_cosim.cli import cli
 from rbrc_cosim.cosim.binding import Slave, unpack
 from rbrc_cosim.cosim.excitation import read_record, resample
 from rbrc_cosim.fmu.build import build_fmu
@@ -165,3 +167,18 @@ def test_bad_hysteresis_tables(tmp_path, table, words):
     r = CliRunner().invoke(cli, ["simulate", str(path), "-c", "C3", "-e", "white",
                                  "--duration", "1", "--out", str(tmp_path / "r.nc")])
     assert r.exit_code == 2 and all(w in r.output for w in words), r.output
+
+
+def test_a_design_of_the_base_problem_applies_to_its_hysteretic_variant(tmp_path):
+    """four-storey-hysteretic has four-storey's design model: a four-storey design record
+    is read for it (and a record of another problem is still refused)."""
+    from rbrc_cosim import load_problem
+    from rbrc_cosim.design.record import read_controller
+    from rbrc_cosim.errors import ProblemError
+    out = tmp_path / "c2.nc"
+    r = CliRunner().invoke(cli, ["design", "four-storey", "-c", "C2", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    ctl = read_controller(out, load_problem("four-storey-hysteretic"))
+    assert ctl.name == "C2" and ctl.gains.size == 1
+    with pytest.raises(ProblemError, match="is for problem 'four-storey'"):
+        read_controller(out, load_problem("amd-benchmark"))

@@ -12,7 +12,7 @@ import xarray as xr
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.io.records import open_dataset, provenance
-from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.problem import VARIANTS, Problem
 from rbrc_cosim.reliability.discrete import Layout
 
 
@@ -96,7 +96,10 @@ def read_controller(path: str | Path, problem: Problem, name: str | None = None)
     if name is not None and cname != name:
         raise ProblemError(f"the design record '{path}' holds controller '{cname}', not "
                            f"'{name}'")
-    if pname != problem.name:
+    # a built-in variant (four-storey-hysteretic) has its base's design model: the
+    # base's designs apply to it
+    base = VARIANTS[problem.name][0] if problem.name in VARIANTS else None
+    if pname not in (problem.name, base):
         raise ProblemError(f"the design record '{path}' is for problem '{pname}', not "
                            f"'{problem.name}'")
     return Controller(cname, Layout.of(problem, cname), gains, design_values(ds), "record",
