@@ -54,16 +54,12 @@ def test_system_of_our_fmus_equals_the_built_in_loop(four_storey, c3, tmp_path):
               "drift_3", "stroke", "fcn"):
         scale = np.abs(ref[v].values).max() or 1.0
         assert np.abs(got[v].values - ref[v].values).max() <= 1e-12 * scale, v
-    # the roof's absolute acceleration feels the AMD's force: the system records it with
-    # the force of the step it starts (the right limit, as the design model's output
-    # equation q = P v + D u), the built-in loop with the force before: they differ by
-    # exactly −Δf_c / M_4 (M_4 = 1 kg)
+    # both record the roof's absolute acceleration with the step's force applied (the
+    # right limit, as the design model's q = P v + D u; the hand-written loop recorded it
+    # before the command, −Δf_c / M_4 away)
     a_sys = got["floor_acceleration"].sel(case="controlled").values
     a_ref = ref["floor_acceleration"].sel(case="controlled").values
-    dfc = np.diff(np.r_[0.0, ref["control_force"].sel(case="controlled").values])
-    assert np.abs(a_sys[:, :3] - a_ref[:, :3]).max() < 1e-12
-    assert np.abs((a_sys[:, 3] - a_ref[:, 3]) + dfc).max() < 1e-12
-    assert np.abs(dfc).max() > 0.1                      # the test can tell them apart
+    assert np.abs(a_sys - a_ref).max() < 1e-12
     assert set(json.loads(got.attrs["fmu_sha256"])) == {"ShearBuildingAMD_N4",
                                                         "LinearStateSpace_1x1x1"}
 
