@@ -69,12 +69,23 @@ def _parse(data: bytes, label: str, schema: str):
     return root
 
 
+_READ: dict[tuple[str, float], SspSystem] = {}
+
+
 def read_ssp(path: Path) -> SspSystem:
-    """The plant system an ``.ssp`` or ``.ssd`` file describes (module docstring)."""
-    from rbrc_cosim.cosim.binding import _extract_root
+    """The plant system an ``.ssp`` or ``.ssd`` file describes (module docstring), read
+    and extracted once per process and file version (a validation reads it per sample)."""
     path = Path(path)
     if not path.is_file():
         raise ProblemError(f"plant.ssp: SSP file '{path}' not found")
+    key = (str(path.resolve()), path.stat().st_mtime)
+    if key not in _READ:
+        _READ[key] = _read_ssp(path)
+    return _READ[key]
+
+
+def _read_ssp(path: Path) -> SspSystem:
+    from rbrc_cosim.cosim.binding import _extract_root
     if zipfile.is_zipfile(path):
         folder = Path(tempfile.mkdtemp(prefix=f"{path.stem[:40]}-ssp-", dir=_extract_root()))
         try:
