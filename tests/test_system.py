@@ -19,7 +19,8 @@ from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.problem import builtin_text, load_problem, parse_problem
-from rbrc_cosim.reliability.discrete import Layout
+from rbrc_cosim.model.plant import build_plant
+from rbrc_cosim.reliability.discrete import Layout, zoh
 
 from .conftest import paper_gains
 from .test_cosim import HYDRAULIC, numpy_closed_loop, rel_rms
@@ -110,6 +111,41 @@ def hydraulic_base():
     text = builtin_text("four-storey")
     start, end = text.index("[actuator]"), text.index("[excitation]")
     return text[:start] + HYDRAULIC + "\n" + text[end:]
+
+
+def test_roof_acceleration_is_the_right_limit_of_the_exact_zoh(tmp_path):
+    """The recorded roof acceleration at row k is the absolute acceleration at t_k with the
+    step's force applied (the right limit). Independent route: the design model's
+    continuous equation of motion, ẍ = (A v + B ag + B_c f_c)[roof] + ag, at the exact ZOH's
+    state v[k] with ag[k] and the command u[k] (ideal actuator, no delay)."""
+    sysp = system_problem(tmp_path)
+    theta = parameter_values(sysp, "actual")
+    layout, gains = Layout.of(sysp, "C3"), paper_gains(sysp, "C3")
+    K = 2000
+    ag = white(K, seed=8)
+    noise = {s.name: np.zeros(K) for s in sysp.sensors}
+    run = run_system(sysp, plan_system(sysp, theta, sysp.dt), Controller("C3", layout, gains),
+                     ag, noise)
+    plant = build_plant(sysp, theta)
+    d = zoh(plant, sysp.dt)
+    s0 = math.sqrt(sysp.excitation.S0)
+    L0 = np.vstack([plant.rows[s][0] for s in layout.sensors])
+    G = layout.gain_matrices(gains)[:, 0, :]
+    v, hist, acc, cmd = np.zeros(plant.n), [np.zeros(1)] * G.shape[0], [], []
+    roof = plant.n_wf + plant.n_dof + 3          # states: filter, displacements, velocities
+    for k in range(K):
+        hist = [L0 @ v] + hist[:-1]
+        u = float(sum(G[p] @ hist[p] for p in range(G.shape[0])))
+        xdd = plant.A[roof] @ v + plant.B[roof, 0] / s0 * ag[k] + plant.Bc[roof, 0] * u
+        acc.append(xdd + ag[k])
+        cmd.append(u)
+        v = d.Ad @ v + d.Bd[:, 0] / s0 * ag[k] + d.Bcd[:, 0] * u
+    acc = np.array(acc)
+    assert np.abs(run.command - cmd).max() < 1e-9 * np.abs(cmd).max()
+    assert np.abs(run.values["building.a_4"] - acc).max() < 1e-9 * np.abs(acc).max()
+    # the left limit (before the step's command) is measurably different: the check can fail
+    left = acc - plant.Bc[roof, 0] * np.array(cmd)
+    assert np.abs(run.values["building.a_4"] - left).max() > 1e-3 * np.abs(acc).max()
 
 
 def test_hydraulic_system_converges_to_the_exact_zoh(tmp_path):

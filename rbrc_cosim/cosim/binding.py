@@ -255,6 +255,13 @@ class Slave:
         if st:
             raise self.error(call, st, t)
 
+    def warned(self, count: int, call: str, t: float) -> None:
+        """Log the fmi2Warning returns the master's C loop counted (and went on past)."""
+        self.warnings += count
+        more = f" ({count - 1} more, not shown)" if count > 1 else ""
+        _log.warning("FMU %s (instance '%s'): %s returned fmi2Warning at t = %.6g s: %s%s",
+                     self.unpacked.identifier, self.name, call, t, self.log.tail(1), more)
+
     def port(self, names: list[str]) -> Port:
         return Port(self, names)
 

@@ -2,22 +2,34 @@
 steps a system of FMUs (:mod:`rbrc_cosim.cosim.master`): A/D quantisation of the noisy
 readings, the controller u[k] = Σ_p G_p z[k−p] (eq. 12), saturation, D/A quantisation, and
 the computational delay (whole control steps d and a fraction δ of Δt).
+
+The numbers are gathered here; the master's C loop (``master_kernel.c``,
+``control_law``) applies them at every control step: quantise each reading, push it into
+the history, sum G_p z[k−p] lag by lag, clip to ±limit, quantise the command.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+
+import numpy as np
 
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.model.problem import Cosim
 
 
-def quantiser(bits, rng_):
-    """Round to the converter's steps of 2·range / 2^bits and clip to ±range (None: none)."""
-    if bits is None:
-        return None
-    lsb = 2.0 * rng_ / 2**bits
-    return lambda x: min(max(round(x / lsb) * lsb, -rng_), rng_)
+@dataclass(frozen=True)
+class Converter:
+    """An A/D or D/A converter: rounds to steps of 2·range / 2^bits (half to even) and
+    clips to ±range."""
+
+    lsb: float
+    range: float
+
+    @classmethod
+    def of(cls, bits: int | None, span: float) -> "Converter | None":
+        return None if bits is None else cls(2.0 * span / 2**bits, span)
 
 
 class ControlLaw:
@@ -25,28 +37,11 @@ class ControlLaw:
 
     def __init__(self, opts: Cosim, controller: Controller | None):
         fed = controller is not None and controller.G.size
-        self.G = controller.G.tolist() if fed else [[]]
-        self.n_o = len(self.G[0])
-        self.hist = [[0.0] * self.n_o for _ in self.G]
-        self.zq = quantiser(opts.measurement_bits, opts.measurement_range) if fed else None
-        self.uq = quantiser(opts.command_bits, opts.command_range)
+        self.G = np.array(controller.G if fed else np.zeros((1, 0)), dtype=float)
+        self.n_o = self.G.shape[1]
+        self.zq = Converter.of(opts.measurement_bits, opts.measurement_range) if fed else None
+        self.uq = Converter.of(opts.command_bits, opts.command_range)
         self.limit = opts.command_limit
-
-    def __call__(self, z: list[float]) -> float:
-        u = 0.0
-        if self.n_o:
-            if self.zq is not None:
-                z = [self.zq(x) for x in z]
-            self.hist.pop()
-            self.hist.insert(0, z)
-            for gp, zp in zip(self.G, self.hist):
-                for g, x in zip(gp, zp):
-                    u += g * x
-        if self.limit is not None:
-            u = min(max(u, -self.limit), self.limit)
-        if self.uq is not None:
-            u = self.uq(u)
-        return u
 
 
 def delay_segments(delay: float, dt: float) -> tuple[int, list[tuple[float, int]]]:

@@ -24,6 +24,15 @@ One control step k (t_k = kΔt), as in the built-in loop (:mod:`rbrc_cosim.cosim
       t + h first (the roof's acceleration at the step's end feels the actuator's force
       there, not the step's mean).
 
+Python plans and instantiates; the steps above run in C (``master_kernel.c``, compiled
+on first use like our FMUs, :mod:`rbrc_cosim.cosim.kernel`), which calls the FMUs'
+fmi2SetReal / fmi2GetReal / fmi2DoStep through their function pointers: about 1 µs per
+control step for Example 1 instead of 15 µs in Python (``bench/cosim_speed.py``). It
+performs the same floating-point operations in the same order as the Python loop it
+replaced (checked bit for bit on the hydraulic cycle before that loop was removed).
+fmi2Warning is counted and logged after the run; any worse status ends the run with the
+FMU's log.
+
 With a static-gain actuator (its output depends on the command alone) and one
 communication step the coupling is exact, and the system's run equals the exact ZOH of
 the closed loop; the tests check it to 1e-9 and check the coupling's second order.
@@ -38,6 +47,7 @@ import numpy as np
 
 from rbrc_cosim.cosim.binding import Port, Slave
 from rbrc_cosim.cosim.control_law import ControlLaw, delay_segments
+from rbrc_cosim.cosim.kernel import CALLS, Link, Run, Unit, master_run
 from rbrc_cosim.cosim.system_plan import SystemPlan
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.errors import ProblemError
@@ -59,29 +69,23 @@ class SystemRun:
 
 
 class _Unit:
-    """One component's instance, its ports, and two buffers of its outputs (at t and at
-    t + h, by parity), ctypes arrays at fixed addresses: the hot loop passes addresses
-    to fmi2GetReal / fmi2SetReal and indexes Python floats."""
+    """One component's instance and its ports, with the C loop's view of it: input values
+    and two buffers of its outputs (at t and at t + h, by parity) at fixed addresses."""
 
     def __init__(self, slave: Slave, inputs: list[str], outputs: list[str]):
         self.slave = slave
         self.inp: Port = slave.port(inputs)
         self.out: Port = slave.port(outputs)
-        n_i, n_o = max(len(inputs), 1), max(len(outputs), 1)
-        self.iv = (ctypes.c_double * n_i)()
-        self.iv_addr = ctypes.addressof(self.iv)
-        self.buf = ((ctypes.c_double * n_o)(), (ctypes.c_double * n_o)())
-        self.addr = tuple(ctypes.addressof(b) for b in self.buf)
+        self.iv = np.zeros(max(len(inputs), 1))
+        self.buf = np.zeros((2, max(len(outputs), 1)))
         self.n_out = len(outputs)
         self.ground: list[int] = []          # inputs fed the ground acceleration
         self.command: list[int] = []         # inputs fed the command
         self.links: list[tuple] = []         # (input, source unit, output, factor, offset)
 
     def read(self, parity: int) -> None:
-        s = self.slave
-        if self.n_out and (st := s.f.get_real(s.component, self.out.vr_addr, self.n_out,
-                                              self.addr[parity])):
-            s.status(st, "fmi2GetReal")
+        if self.n_out:
+            self.slave.get(self.out, self.buf[parity].ctypes.data)
 
 
 def _instantiate(plan: SystemPlan) -> list[_Unit]:
@@ -103,7 +107,7 @@ def _instantiate(plan: SystemPlan) -> list[_Unit]:
         elif lk.source == -2:
             u.command.append(lk.input)
         else:
-            u.links.append((lk.input, units[lk.source], lk.output, lk.factor, lk.offset))
+            u.links.append((lk.input, lk.source, lk.output, lk.factor, lk.offset))
     return units
 
 
@@ -118,13 +122,20 @@ def run_system(problem: Problem, plan: SystemPlan, controller: Controller | None
             u.slave.free()
 
 
+def _address(fn) -> int:
+    return ctypes.cast(fn, ctypes.c_void_p).value
+
+
+def _i32(values) -> np.ndarray:
+    return np.ascontiguousarray(values, dtype=np.int32).reshape(-1)
+
+
 def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
          controller: Controller | None, ag: np.ndarray, noise: dict) -> SystemRun:
-    """The hot loop (module docstring): no allocation and no FMU wrapper inside a step."""
+    """Fill the C loop's structures (:mod:`rbrc_cosim.cosim.kernel`) and run it once."""
     opts = problem.cosim
     dt = problem.dt
     K = len(ag)
-    n_sub = plan.substeps
     d_whole, segments = delay_segments(opts.delay, dt)
     if len(segments) > 1:
         fixed = [c.unpacked.path for c in plan.components if not c.unpacked.variable_step]
@@ -135,134 +146,92 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
                                "whole number of Δt as the delay")
     law = ControlLaw(opts, controller)
     fed = list(controller.sensors) if law.n_o else []
-    sensor_at = [(units[c].buf, o) for c, o in (plan.read[plan.sensors[s]]
-                                                for s in fed)]
-    z_noise = (np.stack([noise[s] for s in fed], 1) if fed else np.zeros((K, 0))).tolist()
-    measured = [[0.0] * len(fed) for _ in range(K)]
-    cmd = [0.0] * K
+    keep = []                                   # every array the C loop points into
+
+    def addr(a: np.ndarray) -> int:
+        keep.append(a)
+        return a.ctypes.data
+
     records = [np.full((K, max(u.n_out, 1)), np.nan) for u in units]
-    rec_rows = [(r.ctypes.data, r.strides[0], u.addr, 8 * u.n_out)
-                for r, u in zip(records, units) if u.n_out]
-    applied = [0.0] * (d_whole + 2)
-    names = list(plan.read)
-    floors = [plan.read[e] for e in plan.floors]
-    limit = opts.divergence_limit
     position = {i: p for p, i in enumerate(plan.step_order)}
-    # per unit in stepping order, the links from units stepped before it in this step
-    # (mean of their two values) and from the others (their value at t)
-    stepping = []
-    for i in plan.step_order:
-        u = units[i]
-        before = [lk for lk in u.links if position[units.index(lk[1])] < position[i]]
-        after = [lk for lk in u.links if lk not in before]
-        s = u.slave
-        stepping.append((u, s.f.set_real, s.f.do_step, s.component, u.inp.vr_addr,
-                         u.inp.n, u.iv, u.iv_addr, u.ground, u.command, before, after))
     # the components whose outputs feel their inputs at once: those feeding another
     # component are evaluated at t before the steps (a); those only recorded are read
     # after their step's inputs are set, at the first communication step of each Δt
-    feeding = {id(lk[1]) for u in units for lk in u.links}
-    evaluating = [units[i] for i in plan.eval_order if id(units[i]) in feeding]
-    recorded_late = {id(units[i]) for i in plan.eval_order if id(units[i]) not in feeding}
-    rows = {id(u): (r.ctypes.data, r.strides[0]) for r, u in zip(records, units)}
-    # an instant component that feeds others and gets inputs from components stepped
-    # before it: its outputs at t + h are read with those inputs at t + h (the roof's
-    # acceleration at the step's end feels the force there, not the step's mean)
-    instant = {id(units[i]) for i in plan.eval_order}
-    stepping = [st + (id(st[0]) in {id(e) for e in evaluating} and not st[10],
-                      rows[id(st[0])] if id(st[0]) in recorded_late else None,
-                      bool(st[10]) and id(st[0]) in instant and id(st[0]) in feeding)
-                for st in stepping]
-    memmove = ctypes.memmove
-    p = 0                               # buffers at t: buf[p]; at t + h: buf[1 - p]
-    message, done = "", K
-    for k in range(K):
-        # 1-2: measure (left limit) and command
-        if fed:
-            z = measured[k]
-            zn = z_noise[k]
-            for j, (buf, o) in enumerate(sensor_at):
-                z[j] = buf[p][o]
-            u_k = law([a + b for a, b in zip(z, zn)])
-        else:
-            u_k = law(())
-        cmd[k] = u_k
-        applied.pop()
-        applied.insert(0, u_k)
-        g = float(ag[k])
-        t_seg = k * dt
-        first = True
-        for h_seg, lag in segments:
-            u_now = applied[d_whole + lag]
-            h = h_seg / n_sub
-            for i_sub in range(n_sub):
-                t = t_seg + i_sub * h
-                q = 1 - p
-                # a: the outputs at t that feel the inputs at t
-                for unit in evaluating:
-                    iv = unit.iv
-                    for j in unit.ground:
-                        iv[j] = g
-                    for j in unit.command:
-                        iv[j] = u_now
-                    for j, src, o, f, off in unit.links:
-                        iv[j] = f * src.buf[p][o] + off
-                    s = unit.slave
-                    if st := s.f.set_real(s.component, unit.inp.vr_addr, unit.inp.n,
-                                          unit.iv_addr):
-                        s.status(st, "fmi2SetReal")
-                    unit.read(p)
-                if first:
-                    for addr, stride, bufs, nbytes in rec_rows:
-                        memmove(addr + k * stride, bufs[p], nbytes)
-                # b: Gauss–Seidel steps
-                for (unit, set_real, do_step, comp, vr, n_in, iv, iv_addr, ground, command,
-                     before, after, evaluated, late, reeval) in stepping:
-                    if not evaluated:
-                        for j in ground:
-                            iv[j] = g
-                        for j in command:
-                            iv[j] = u_now
-                        for j, src, o, f, off in before:
-                            b = src.buf
-                            iv[j] = f * 0.5 * (b[p][o] + b[q][o]) + off
-                        for j, src, o, f, off in after:
-                            iv[j] = f * src.buf[p][o] + off
-                        if n_in and (st := set_real(comp, vr, n_in, iv_addr)):
-                            unit.slave.status(st, "fmi2SetReal")
-                        if first and late is not None:
-                            if st := unit.slave.f.get_real(comp, unit.out.vr_addr,
-                                                           unit.n_out, late[0] + k * late[1]):
-                                unit.slave.status(st, "fmi2GetReal")
-                    if st := do_step(comp, t, h, 1):
-                        unit.slave.status(st, "fmi2DoStep", t)
-                    if reeval:
-                        for j, src, o, f, off in before:
-                            iv[j] = f * src.buf[q][o] + off
-                        if st := set_real(comp, vr, n_in, iv_addr):
-                            unit.slave.status(st, "fmi2SetReal")
-                    unit.read(q)
-                p = q
-                first = False
-            t_seg += h_seg
-        if (k & 255) == 255 or k == K - 1:
-            lo = max(0, k - 255)
-            bad = np.zeros(k + 1 - lo, dtype=bool)
-            for r in records:
-                bad |= ~np.all(np.isfinite(r[lo:k + 1]), axis=1)
-            for c, o in floors:
-                bad |= np.abs(records[c][lo:k + 1, o]) > limit
-            if bad.any():
-                first_bad = lo + int(np.argmax(bad))
-                done = first_bad + 1
-                message = (f"the response left every plausible bound at t = "
-                           f"{first_bad * dt:.3f} s (|displacement| > {limit:g} m or not "
-                           "finite)")
-                break
+    feeding = {lk[1] for u in units for lk in u.links}
+    instant = set(plan.eval_order)
+    evaluating = [i for i in plan.eval_order if i in feeding]
+    c_units = (Unit * len(units))()
+    for i, (u, cu) in enumerate(zip(units, c_units)):
+        f = u.slave.f
+        links = (Link * max(len(u.links), 1))()
+        before = False
+        for lk, (j, src, o, fac, off) in zip(links, u.links):
+            lk.input, lk.source, lk.output = j, src, o
+            lk.before = position[src] < position[i]
+            before |= bool(lk.before)
+            lk.factor, lk.offset = fac, off
+        keep.append(links)
+        cu.component = u.slave.component
+        cu.set_real, cu.get_real, cu.do_step = (_address(f.set_real), _address(f.get_real),
+                                                _address(f.do_step))
+        cu.in_vr, cu.out_vr = u.inp.vr_addr, u.out.vr_addr
+        cu.iv = addr(u.iv)
+        cu.buf[0], cu.buf[1] = addr(u.buf[0]), addr(u.buf[1])
+        cu.ground, cu.n_ground = addr(_i32(u.ground)), len(u.ground)
+        cu.command, cu.n_command = addr(_i32(u.command)), len(u.command)
+        cu.links, cu.n_links = ctypes.addressof(links), len(u.links)
+        cu.record = addr(records[i]) if u.n_out else None
+        cu.n_in, cu.n_out = u.inp.n, u.n_out
+        cu.inputs_set = i in evaluating and not before
+        cu.late = i in instant and i not in feeding
+        # an instant component that feeds others and gets inputs from components stepped
+        # before it: its outputs at t + h are read with those inputs at t + h (the roof's
+        # acceleration at the step's end feels the force there, not the step's mean)
+        cu.reeval = before and i in instant and i in feeding
+    r = Run()
+    r.units = ctypes.addressof(c_units)
+    r.eval_order, r.n_eval = addr(_i32(evaluating)), len(evaluating)
+    r.step_order, r.n_step = addr(_i32(plan.step_order)), len(plan.step_order)
+    G = np.ascontiguousarray(law.G if law.n_o else np.zeros((1, 1)))
+    r.G, r.n_lags, r.n_o = addr(G), len(G), law.n_o
+    r.hist, r.z = addr(np.zeros(G.size)), addr(np.zeros(max(law.n_o, 1)))
+    at = [plan.read[plan.sensors[s]] for s in fed]
+    r.sensor_unit, r.sensor_out = addr(_i32([c for c, _ in at])), addr(_i32([o for _, o in at]))
+    fl = [plan.read[e] for e in plan.floors]
+    r.floor_unit, r.floor_out = addr(_i32([c for c, _ in fl])), addr(_i32([o for _, o in fl]))
+    r.n_floors = len(fl)
+    r.ag = addr(np.ascontiguousarray(ag, dtype=float))
+    r.noise = addr(np.ascontiguousarray(np.stack([noise[s] for s in fed], 1) if fed
+                                        else np.zeros((K, 1)), dtype=float))
+    measured = np.zeros((K, max(len(fed), 1)))
+    cmd = np.zeros(K)
+    r.measured, r.cmd, r.K, r.dt = addr(measured), addr(cmd), K, dt
+    r.n_segments = len(segments)
+    for j, (h_seg, lag) in enumerate(segments):
+        r.seg_h[j], r.seg_lag[j] = h_seg, lag
+    r.d_whole, r.substeps, r.n_units = d_whole, plan.substeps, len(units)
+    if law.zq is not None:
+        r.zq_on, r.zq_lsb, r.zq_range = True, law.zq.lsb, law.zq.range
+    if law.uq is not None:
+        r.uq_on, r.uq_lsb, r.uq_range = True, law.uq.lsb, law.uq.range
+    r.limit_on = law.limit is not None
+    r.limit = law.limit or 0.0
+    r.divergence_limit = opts.divergence_limit
+    master_run()(ctypes.byref(r))
+    for u, cu in zip(units, c_units):
+        if cu.warnings:
+            u.slave.warned(cu.warnings, CALLS[cu.warn_call], cu.warn_t)
+    if r.err_status:
+        units[r.err_unit].slave.status(r.err_status, CALLS[r.err_call], r.err_t)
+    done = int(r.done)
+    message = ""
+    if r.diverged_at >= 0:
+        message = (f"the response left every plausible bound at t = {r.diverged_at * dt:.3f} "
+                   f"s (|displacement| > {opts.divergence_limit:g} m or not finite)")
+    names = list(plan.read)
     values = {n: records[c][:done, o] for n, (c, o) in zip(names, (plan.read[n] for n in names))}
-    meas = np.array(measured[:done]).reshape(done, len(fed))
-    sensors = {s: meas[:, j] for j, s in enumerate(fed)}
-    run = SystemRun(values, sensors, np.array(cmd[:done]), bool(message), done, message)
+    sensors = {s: measured[:done, j] for j, s in enumerate(fed)}
+    run = SystemRun(values, sensors, cmd[:done].copy(), bool(message), done, message)
     run.quantities = {name: q.scale * (values[q.variable]
                                        - (values[q.minus] if q.minus else 0.0))
                       for name, q in plan.quantities.items()}

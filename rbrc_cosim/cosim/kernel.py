@@ -1,0 +1,93 @@
+"""The general master's hot loop in C (``master_kernel.c``, shipped in the package):
+compiled with gcc on first use like our FMUs, cached by the hash of its source, its
+flags and the compiler's version, and loaded with ctypes. :mod:`rbrc_cosim.cosim.master`
+fills its structures and calls it once per run.
+
+The structures below mirror the C ones field by field.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import subprocess
+import tempfile
+from importlib import resources
+from pathlib import Path
+
+from rbrc_cosim.fmu.build import BuildError, _compiler_version, cache_dir, compiler
+from rbrc_cosim.io.atomic import atomic_path
+
+SOURCE = "master_kernel.c"
+# no fused multiply-add: every product is rounded as Python rounds it
+CFLAGS = ["-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden",
+          "-ffp-contract=off"]
+CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
+
+_p = ctypes.c_void_p
+_i32 = ctypes.c_int32
+_i64 = ctypes.c_int64
+_f64 = ctypes.c_double
+
+
+class Link(ctypes.Structure):
+    _fields_ = [("input", _i32), ("source", _i32), ("output", _i32), ("before", _i32),
+                ("factor", _f64), ("offset", _f64)]
+
+
+class Unit(ctypes.Structure):
+    _fields_ = [("component", _p), ("set_real", _p), ("get_real", _p), ("do_step", _p),
+                ("in_vr", _p), ("out_vr", _p), ("iv", _p), ("buf", _p * 2),
+                ("ground", _p), ("command", _p), ("links", _p), ("record", _p),
+                ("n_in", _i32), ("n_out", _i32), ("n_ground", _i32), ("n_command", _i32),
+                ("n_links", _i32), ("inputs_set", _i32), ("late", _i32), ("reeval", _i32),
+                ("warnings", _i32), ("warn_call", _i32), ("warn_t", _f64)]
+
+
+class Run(ctypes.Structure):
+    _fields_ = [("units", _p), ("eval_order", _p), ("step_order", _p), ("G", _p),
+                ("hist", _p), ("z", _p), ("sensor_unit", _p), ("sensor_out", _p),
+                ("floor_unit", _p), ("floor_out", _p), ("ag", _p), ("noise", _p),
+                ("measured", _p), ("cmd", _p), ("K", _i64), ("dt", _f64),
+                ("seg_h", _f64 * 2), ("seg_lag", _i32 * 2), ("n_segments", _i32),
+                ("d_whole", _i32), ("substeps", _i32), ("n_units", _i32), ("n_eval", _i32),
+                ("n_step", _i32), ("n_o", _i32), ("n_lags", _i32), ("n_floors", _i32),
+                ("zq_on", _i32), ("uq_on", _i32), ("limit_on", _i32), ("zq_lsb", _f64),
+                ("zq_range", _f64), ("uq_lsb", _f64), ("uq_range", _f64), ("limit", _f64),
+                ("divergence_limit", _f64), ("done", _i64), ("diverged_at", _i64),
+                ("err_status", _i32), ("err_unit", _i32), ("err_call", _i32),
+                ("err_t", _f64)]
+
+
+def _source() -> bytes:
+    return resources.files("rbrc_cosim.cosim").joinpath(SOURCE).read_bytes()
+
+
+@functools.lru_cache(maxsize=1)
+def master_run():
+    """The compiled ``rbrc_master_run(run_t *)`` (built into the FMU cache on first use)."""
+    cc = compiler()
+    src = _source()
+    h = hashlib.sha256(src)
+    for part in (" ".join(CFLAGS), _compiler_version(cc)):
+        h.update(part.encode())
+    target = cache_dir().parent / "kernels" / f"master_kernel-{h.hexdigest()[:16]}.so"
+    if not target.is_file():
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(prefix="rbrc-kernel-") as tmp:
+                (Path(tmp) / SOURCE).write_bytes(src)
+                r = subprocess.run([cc, *CFLAGS, SOURCE, "-o", "kernel.so", "-lm"], cwd=tmp,
+                                   capture_output=True, text=True)
+                if r.returncode != 0:
+                    raise BuildError(f"compiling the master's loop failed:\n{r.stderr}")
+                with atomic_path(target) as part:
+                    Path(part).write_bytes((Path(tmp) / "kernel.so").read_bytes())
+        except OSError as e:
+            raise BuildError(f"cannot write the cache '{target.parent}': {e.strerror or e} "
+                             "(set RBRC_CACHE_DIR to a writable folder)") from None
+    fn = ctypes.CDLL(str(target)).rbrc_master_run
+    fn.argtypes = [ctypes.POINTER(Run)]
+    fn.restype = ctypes.c_int
+    return fn
