@@ -358,6 +358,7 @@ def test_cli_runs_a_system_and_reports_errors_in_one_line(tmp_path):
                                  str(tmp_path / "run.nc")])
     assert r.exit_code == 0, r.output
     assert "note: the uncontrolled case is not run" in r.output
+    assert "linear model in the loop (not the [plant] system's FMUs)" in r.output
     system_problem(tmp_path, EXAMPLE.replace('to = "building.fc"', 'to = "building.fcc"'),
                    name="bad.toml")
     r = CliRunner().invoke(cli, ["simulate", str(tmp_path / "bad.toml"), "-c", "C3", "-e",

@@ -95,12 +95,15 @@ def redesign_text(d, out: str) -> str:
 
 # -- co-simulation ------------------------------------------------------------------------
 
-def loop_line(loop, at_limit: float) -> str:
-    """The verdict on the evaluation model's loop, and what a bounded unstable run means."""
+def loop_line(loop, at_limit: float, plant_system: bool = False) -> str:
+    """The verdict on the evaluation model's loop, and what a bounded unstable run means.
+    With a ``[plant]`` system the linear loop is the problem's model, not the user's FMUs."""
     verdict = ("stable" if loop.stable else
                f"UNSTABLE, growing at {loop.frequency:.1f} Hz (a run that stays bounded is "
                "the command limit holding it in a limit cycle)")
-    return (f"the linear loop with the delay of {loop.delay:g} Δt: spectral radius "
+    which = ("the problem's linear model in the loop (not the [plant] system's FMUs)"
+             if plant_system else "the linear loop")
+    return (f"{which} with the delay of {loop.delay:g} Δt: spectral radius "
             f"{loop.spectral_radius:.6f}, {verdict}; the command at its limit "
             f"{100 * at_limit:.1f} % of the time")
 
@@ -116,7 +119,8 @@ def run_text(r, out: str, rrd: str | None) -> str:
                     v["peak"] if v["peak"] is not None else "-"]
         rows.append(row)
     head = ["quantity"] + [f"{h} {c}" for c in r.cases for h in ("σ", "peak")]
-    loop = f"\n{loop_line(r.loop, r.at_limit)}" if r.loop is not None else ""
+    loop = (f"\n{loop_line(r.loop, r.at_limit, r.problem.plant is not None)}"
+            if r.loop is not None else "")
     yielding = ""
     if r.hysteresis:
         hrows = [[f"storey {i + 1}"] + [r.hysteresis[c][k][i] for c in r.hysteresis
