@@ -146,8 +146,15 @@ class Executor:
                                          f"tcp://HOST:PORT, got '{scheduler}'")
                 self.client = connect(scheduler)
             else:
-                self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                            processes=True, dashboard_address=None)
+                import dask
+                # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536, which also fixes
+                # glibc's mmap threshold at 128 KiB: every larger numpy array is then a fresh
+                # mapping, faulted in page by page. An SBC worker spent as long in the
+                # kernel as in our code (2026-12-17). glibc's own dynamic thresholds instead.
+                with dask.config.set({"distributed.nanny.pre-spawn-environ."
+                                      "MALLOC_TRIM_THRESHOLD_": None}):
+                    self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                                processes=True, dashboard_address=None)
                 self.client = Client(self.cluster)
 
     def map(self, fn, args_list: list[tuple], progress=None) -> list:
