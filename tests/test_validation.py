@@ -36,6 +36,9 @@ def test_two_worker_cluster_equals_serial(four_storey, serial):
 def test_a_killed_worker_does_not_change_the_result(four_storey, serial):
     with Executor(workers=2) as ex:
         pids = ex.client.run(os.getpid)
+        # glibc's dynamic mmap threshold, not Dask's MALLOC_TRIM_THRESHOLD_ (see Executor)
+        if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
+            assert set(ex.client.run(os.environ.get, "MALLOC_TRIM_THRESHOLD_").values()) == {None}
         victim = sorted(pids.values())[0]
         state = {"killed": False}
 
