@@ -1,5 +1,6 @@
 """Identification speed: likelihood evaluations per second vectorised over 32 walkers and
-one at a time (and by stepping the recursion, the obvious baseline), in the same run; then
+one at a time, with the systems stepped in C (state_space.c) and, the baseline, by the
+Markov parameters and an FFT (and by stepping the recursion in numpy), in the same run; then
 the wall time of `rbrc identify` on the demo's data with 32 walkers × 2000 steps, and of
 `rbrc demo --quick` and `rbrc demo`.
 
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+import identification.likelihood as likelihood
 from identification.data import load_data
 from identification.likelihood import Ambient, MeasuredExcitation
 from rbrc_cosim import load_problem
@@ -48,10 +50,17 @@ def main():
         one = rate(lambda th: [lik(t[None]) for t in th], thetas, 2)
         print(f"  {name:9s} vectorised over 32 walkers: {vec:8.0f}/s   one at a time: "
               f"{one:8.0f}/s   ratio {vec / one:4.1f}×")
+        stepper, likelihood.lti_response = likelihood.lti_response, likelihood.lti_response_fft
+        try:
+            fft = rate(lik, thetas, 5)
+        finally:
+            likelihood.lti_response = stepper
+        print(f"  {'':9s} baseline, the FFT route vectorised: {fft:8.0f}/s   (stepping in C "
+              f"{vec / fft:4.1f}× faster)")
         if name == "measured":
             rec = rate(lambda th: [lik.predict_by_recursion(t[None]) for t in th], thetas[:8], 1)
             print(f"  {'':9s} baseline, stepping eq. (10) one θ at a time: {rec:8.0f}/s   "
-                  f"(vectorised FFT route {vec / rec:4.0f}× faster)")
+                  f"(vectorised C route {vec / rec:4.0f}× faster)")
 
     def wall(cmd):
         t = time.perf_counter()

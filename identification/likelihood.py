@@ -12,8 +12,13 @@
 
 from __future__ import annotations
 
+import ctypes
+import functools
+
 import numpy as np
 from scipy import fft as sp_fft
+
+from rbrc_cosim.fmu.kernels import compiled_library
 
 from rbrc_cosim.model.problem import Problem, WhiteNoise
 from rbrc_cosim.reliability.conditional import ConditionalModel
@@ -22,18 +27,51 @@ from rbrc_cosim.reliability.discrete import Layout, zoh
 from .data import Data
 
 
-def lti_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, inputs: np.ndarray,
-                 chunk: int = 1) -> np.ndarray:
+CFLAGS = ("-std=c99", "-O3", "-shared", "-fPIC", "-fvisibility=hidden", "-ffp-contract=off")
+
+
+@functools.lru_cache(maxsize=1)
+def _stepper():
+    lib = compiled_library("identification", "state_space.c", CFLAGS,
+                           "the likelihood's state-space filter")
+    fn = lib.rbrc_lti_response
+    f64 = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+    fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_long,
+                   f64, f64, f64, f64, f64]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+def lti_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, inputs: np.ndarray) -> np.ndarray:
     """y[k] = C x[k] of x[k+1] = A x[k] + B u[k], x[0] = 0, for a batch of systems.
 
     A (W, n, n), B (W, n, N_i), C (W, N_o, n), inputs (N_i, K); returns (W, K, N_o). The
-    Markov parameters C A^m B come from repeated squaring (⌈log₂K⌉ batched products), the
-    convolution with the inputs from an FFT: O(K log K) per channel, no loop over time.
+    systems are stepped in C (``state_space.c``): O(K n (n + N_i + N_o)) per system, about
+    ten times faster than :func:`lti_response_fft` at Example 1's sizes, which checks it.
+    A non-finite state (an unstable system) makes the rest of its rows NaN.
+    """
+    W, n, ni = B.shape
+    no, K = C.shape[-2], inputs.shape[1]
+    y = np.empty((W, K, no))
+    def T(M):
+        return np.ascontiguousarray(np.swapaxes(M, -1, -2), dtype=np.float64)
+    if _stepper()(W, n, ni, no, K, T(A), T(B), T(C), T(inputs), y) == 2:
+        raise MemoryError("the state-space filter could not allocate its state")
+    return y
+
+
+def lti_response_fft(A: np.ndarray, B: np.ndarray, C: np.ndarray, inputs: np.ndarray,
+                     chunk: int = 1) -> np.ndarray:
+    """:func:`lti_response` by another route, for the tests and the benchmark.
+
+    The Markov parameters C A^m B come from repeated squaring (⌈log₂K⌉ batched products),
+    the convolution with the inputs from an FFT: O(K log K) per channel, no loop over time.
     The batch is processed ``chunk`` systems at a time: larger blocks leave the cache.
     """
     if A.shape[0] > chunk:
-        return np.concatenate([lti_response(A[i:i + chunk], B[i:i + chunk], C[i:i + chunk],
-                                            inputs, chunk) for i in range(0, A.shape[0], chunk)])
+        return np.concatenate([lti_response_fft(A[i:i + chunk], B[i:i + chunk],
+                                                C[i:i + chunk], inputs, chunk)
+                               for i in range(0, A.shape[0], chunk)])
     W, n, ni = B.shape
     K = inputs.shape[1]
     H = B.copy()                                  # [A^0 B, ..., A^(m-1) B] along the last axis
@@ -194,6 +232,6 @@ class Ambient(_Model):
         Bf = np.concatenate([gains, d.Bcd], axis=-1)
         zhat = lti_response(Af, Bf, L0, np.vstack([z.T, u[None]]))
         e = z[None] - zhat                                   # (W, K, No)
-        q = np.einsum("wko,wop,wkp->w", e, Sinv, e)
+        q = np.sum((e @ Sinv) * e, axis=(1, 2))             # Σ_k e[k]ᵀ S⁻¹ e[k]
         ll = -0.5 * (q + K * logdet + K * No * np.log(2 * np.pi))
         return np.where(np.isfinite(out), ll, -np.inf)

@@ -6,7 +6,8 @@ from click.testing import CliRunner
 
 from identification import identify, summary
 from identification.data import load_data
-from identification.likelihood import Ambient, MeasuredExcitation, filter_riccati
+from identification.likelihood import (Ambient, MeasuredExcitation, filter_riccati,
+                                       lti_response, lti_response_fft)
 from identification.posterior import draws, load_posterior, save_posterior
 from rbrc_cosim.cli import cli
 from rbrc_cosim.cosim.run import simulate
@@ -58,7 +59,7 @@ def test_stiffnesses_recovered_from_measured_excitation(four_storey, posterior):
     assert 0.15 < chains.acceptance_fraction.mean() < 0.7
 
 
-def test_prediction_by_fft_equals_recursion(four_storey, record):
+def test_prediction_in_c_equals_the_numpy_recursion(four_storey, record):
     data = load_data(record, four_storey)
     lik = MeasuredExcitation(four_storey, data)
     th = np.array([[four_storey.parameters[n].actual for n in four_storey.uncertain]] * 2)
@@ -67,6 +68,25 @@ def test_prediction_by_fft_equals_recursion(four_storey, record):
     assert np.abs(a - b).max() < 1e-10 * np.abs(b).max()
     # at the actual θ the residual is the sensors' noise (0.1 mm)
     np.testing.assert_allclose((a[0] - data.measurement).std(0), 1e-4, rtol=0.05)
+
+
+def test_state_space_stepping_in_c_equals_the_fft_convolution():
+    """The C stepper against Markov parameters and an FFT (another route), for a batch of
+    random stable systems of Example 1's sizes; an unstable system's rows turn NaN where
+    its state overflows, and the other systems are untouched."""
+    rng = np.random.default_rng(7)
+    W, n, ni, no, K = 5, 10, 5, 4, 1500
+    A = rng.normal(size=(W, n, n))
+    A *= 0.97 / np.abs(np.linalg.eigvals(A)).max(-1)[:, None, None]
+    B, C = rng.normal(size=(W, n, ni)), rng.normal(size=(W, no, n))
+    u = rng.normal(size=(ni, K))
+    a, b = lti_response(A, B, C, u), lti_response_fft(A, B, C, u)
+    assert np.all(a[:, 0] == 0)                     # x[0] = 0
+    assert np.abs(a - b).max() < 1e-12 * np.abs(b).max()
+    A[2] *= 3.0                                     # spectral radius 2.9: overflows
+    c = lti_response(A, B, C, u)
+    assert np.isnan(c[2, -1]).all() and np.isfinite(c[2, :10]).all()
+    np.testing.assert_array_equal(np.delete(c, 2, 0), np.delete(a, 2, 0))
 
 
 def test_doubling_riccati_against_scipy(four_storey, record):

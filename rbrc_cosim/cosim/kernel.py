@@ -10,19 +10,13 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
-import subprocess
-import tempfile
-from importlib import resources
-from pathlib import Path
 
-from rbrc_cosim.fmu.build import BuildError, _compiler_version, cache_dir, compiler
-from rbrc_cosim.io.atomic import atomic_path
+from rbrc_cosim.fmu.kernels import compiled_library
 
 SOURCE = "master_kernel.c"
 # no fused multiply-add: every product is rounded as Python rounds it
-CFLAGS = ["-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden",
-          "-ffp-contract=off"]
+CFLAGS = ("-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden",
+          "-ffp-contract=off")
 CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
 
 _p = ctypes.c_void_p
@@ -60,34 +54,11 @@ class Run(ctypes.Structure):
                 ("err_t", _f64)]
 
 
-def _source() -> bytes:
-    return resources.files("rbrc_cosim.cosim").joinpath(SOURCE).read_bytes()
-
-
 @functools.lru_cache(maxsize=1)
 def master_run():
-    """The compiled ``rbrc_master_run(run_t *)`` (built into the FMU cache on first use)."""
-    cc = compiler()
-    src = _source()
-    h = hashlib.sha256(src)
-    for part in (" ".join(CFLAGS), _compiler_version(cc)):
-        h.update(part.encode())
-    target = cache_dir().parent / "kernels" / f"master_kernel-{h.hexdigest()[:16]}.so"
-    if not target.is_file():
-        try:
-            target.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(prefix="rbrc-kernel-") as tmp:
-                (Path(tmp) / SOURCE).write_bytes(src)
-                r = subprocess.run([cc, *CFLAGS, SOURCE, "-o", "kernel.so", "-lm"], cwd=tmp,
-                                   capture_output=True, text=True)
-                if r.returncode != 0:
-                    raise BuildError(f"compiling the master's loop failed:\n{r.stderr}")
-                with atomic_path(target) as part:
-                    Path(part).write_bytes((Path(tmp) / "kernel.so").read_bytes())
-        except OSError as e:
-            raise BuildError(f"cannot write the cache '{target.parent}': {e.strerror or e} "
-                             "(set RBRC_CACHE_DIR to a writable folder)") from None
-    fn = ctypes.CDLL(str(target)).rbrc_master_run
+    """The compiled ``rbrc_master_run(run_t *)`` (built into the cache on first use)."""
+    fn = compiled_library("rbrc_cosim.cosim", SOURCE, CFLAGS,
+                          "the master's loop").rbrc_master_run
     fn.argtypes = [ctypes.POINTER(Run)]
     fn.restype = ctypes.c_int
     return fn

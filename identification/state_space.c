@@ -1,0 +1,85 @@
+/* The response of a batch of discrete linear systems from rest, by stepping them:
+ *
+ *     y_w[k] = C_w x_w[k],   x_w[k+1] = A_w x_w[k] + B_w u[k],   x_w[0] = 0,
+ *
+ * for w = 0 … W-1 (emcee's walkers) and k = 0 … K-1. This is eq. (10) of Yuen & Beck
+ * (2003) driven by the measured excitation and command (the measured-excitation
+ * likelihood), or the steady-state Kalman filter driven by the readings and the command
+ * (the ambient likelihood's innovations). identification/likelihood.py loads it with
+ * ctypes; its numpy route (Markov parameters and an FFT convolution) is the check.
+ *
+ * Row-major arrays: Aᵀ (W, n, n), Bᵀ (W, ni, n), Cᵀ (W, n, no), u (K, ni), y (W, K, no).
+ * Returns 0, or 1 if a state became non-finite (the walker's y is then NaN from there:
+ * an unstable system, which the caller refuses anyway).
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define EXPORT __attribute__((visibility("default")))
+
+EXPORT int rbrc_lti_response(int W, int n, int ni, int no, long K,
+                             const double *At, const double *Bt, const double *Ct,
+                             const double *u, double *y)
+{
+    /* At, Bt, Ct are the transposes (W, n, n), (W, ni, n), (W, n, no): the products are
+       formed column by column (axpy), which the compiler vectorises without reordering
+       any sum: element i still accumulates its terms in the order j = 0, 1, … */
+    double *x = calloc((size_t)n, sizeof(double));
+    double *xn = calloc((size_t)n, sizeof(double));
+    int bad = 0;
+    if (x == NULL || xn == NULL) {
+        free(x);
+        free(xn);
+        return 2;
+    }
+    for (int w = 0; w < W; w++) {
+        const double *Aw = At + (size_t)w * n * n;
+        const double *Bw = Bt + (size_t)w * ni * n;
+        const double *Cw = Ct + (size_t)w * n * no;
+        double *yw = y + (size_t)w * K * no;
+        memset(x, 0, (size_t)n * sizeof(double));
+        for (long k = 0; k < K; k++) {
+            const double *uk = u + (size_t)k * ni;
+            double *yk = yw + (size_t)k * no;
+            for (int o = 0; o < no; o++)
+                yk[o] = 0.0;
+            for (int j = 0; j < n; j++) {
+                const double *c = Cw + (size_t)j * no;
+                const double xj = x[j];
+                for (int o = 0; o < no; o++)
+                    yk[o] += c[o] * xj;
+            }
+            for (int i = 0; i < n; i++)
+                xn[i] = 0.0;
+            for (int j = 0; j < n; j++) {
+                const double *a = Aw + (size_t)j * n;
+                const double xj = x[j];
+                for (int i = 0; i < n; i++)
+                    xn[i] += a[i] * xj;
+            }
+            for (int j = 0; j < ni; j++) {
+                const double *b = Bw + (size_t)j * n;
+                const double uj = uk[j];
+                for (int i = 0; i < n; i++)
+                    xn[i] += b[i] * uj;
+            }
+            double *t = x;
+            x = xn;
+            xn = t;
+            int finite = 1;
+            for (int i = 0; i < n; i++)
+                finite &= isfinite(x[i]) != 0;
+            if (!finite) {
+                bad = 1;
+                for (long m = k + 1; m < K; m++)
+                    for (int o = 0; o < no; o++)
+                        yw[(size_t)m * no + o] = NAN;
+                break;
+            }
+        }
+    }
+    free(x);
+    free(xn);
+    return bad;
+}
