@@ -5,6 +5,8 @@ the wall time of `rbrc identify` on the demo's data with 32 walkers × 2000 step
 `rbrc demo --quick` and `rbrc demo`.
 
 Targets: identification < 60 s; demo --quick < 60 s; demo < 5 min.
+
+    python bench/identify_speed.py [--rates-only]   (--rates-only: the likelihood rates)
 """
 
 import subprocess
@@ -61,6 +63,9 @@ def main():
             rec = rate(lambda th: [lik.predict_by_recursion(t[None]) for t in th], thetas[:8], 1)
             print(f"  {'':9s} baseline, stepping eq. (10) one θ at a time: {rec:8.0f}/s   "
                   f"(vectorised C route {vec / rec:4.0f}× faster)")
+
+    if "--rates-only" in sys.argv[1:]:
+        return
 
     def wall(cmd):
         t = time.perf_counter()

@@ -19,7 +19,6 @@ import numpy as np
 from scipy import fft as sp_fft
 
 from rbrc_cosim.fmu.kernels import compiled_library
-
 from rbrc_cosim.model.problem import Problem, WhiteNoise
 from rbrc_cosim.reliability.conditional import ConditionalModel
 from rbrc_cosim.reliability.discrete import Layout, zoh
@@ -46,13 +45,15 @@ def lti_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, inputs: np.ndarray
     """y[k] = C x[k] of x[k+1] = A x[k] + B u[k], x[0] = 0, for a batch of systems.
 
     A (W, n, n), B (W, n, N_i), C (W, N_o, n), inputs (N_i, K); returns (W, K, N_o). The
-    systems are stepped in C (``state_space.c``): O(K n (n + N_i + N_o)) per system, about
-    ten times faster than :func:`lti_response_fft` at Example 1's sizes, which checks it.
-    A non-finite state (an unstable system) makes the rest of its rows NaN.
+    systems are stepped in C (``state_space.c``): O(K n (n + N_i + N_o)) per system, 3–6
+    times faster than :func:`lti_response_fft` (the tests' second route) at Example 1's
+    sizes. A non-finite state (an unstable system) makes the rest of its rows NaN, which
+    the sampler's log-posterior turns into -inf.
     """
     W, n, ni = B.shape
     no, K = C.shape[-2], inputs.shape[1]
     y = np.empty((W, K, no))
+
     def T(M):
         return np.ascontiguousarray(np.swapaxes(M, -1, -2), dtype=np.float64)
     if _stepper()(W, n, ni, no, K, T(A), T(B), T(C), T(inputs), y) == 2:
