@@ -18,6 +18,18 @@
 
 #define EXPORT __attribute__((visibility("default")))
 
+/* out[0 … len) += Σ_j Mt[j][0 … len) v[j], j = 0 … cols-1 in order: a matrix whose
+   transpose Mt (cols, len) is given, times v, added column by column (axpy) */
+static void add_product(double *out, const double *Mt, const double *v, int cols, int len)
+{
+    for (int j = 0; j < cols; j++) {
+        const double *m = Mt + (size_t)j * len;
+        const double vj = v[j];
+        for (int i = 0; i < len; i++)
+            out[i] += m[i] * vj;
+    }
+}
+
 EXPORT int rbrc_lti_response(int W, int n, int ni, int no, long K,
                              const double *At, const double *Bt, const double *Ct,
                              const double *u, double *y)
@@ -42,28 +54,11 @@ EXPORT int rbrc_lti_response(int W, int n, int ni, int no, long K,
         for (long k = 0; k < K; k++) {
             const double *uk = u + (size_t)k * ni;
             double *yk = yw + (size_t)k * no;
-            for (int o = 0; o < no; o++)
-                yk[o] = 0.0;
-            for (int j = 0; j < n; j++) {
-                const double *c = Cw + (size_t)j * no;
-                const double xj = x[j];
-                for (int o = 0; o < no; o++)
-                    yk[o] += c[o] * xj;
-            }
-            for (int i = 0; i < n; i++)
-                xn[i] = 0.0;
-            for (int j = 0; j < n; j++) {
-                const double *a = Aw + (size_t)j * n;
-                const double xj = x[j];
-                for (int i = 0; i < n; i++)
-                    xn[i] += a[i] * xj;
-            }
-            for (int j = 0; j < ni; j++) {
-                const double *b = Bw + (size_t)j * n;
-                const double uj = uk[j];
-                for (int i = 0; i < n; i++)
-                    xn[i] += b[i] * uj;
-            }
+            memset(yk, 0, (size_t)no * sizeof(double));
+            add_product(yk, Cw, x, n, no);
+            memset(xn, 0, (size_t)n * sizeof(double));
+            add_product(xn, Aw, x, n, n);
+            add_product(xn, Bw, uk, ni, n);
             double *t = x;
             x = xn;
             xn = t;
