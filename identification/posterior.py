@@ -25,6 +25,7 @@ def posterior_datasets(chains: Chains, problem: Problem, *, data_checksum: str, 
                        prior=prior_spec, burn_in=int(chains.burn), steps=int(chains.steps),
                        tau=dict(zip(chains.names, chains.tau.tolist())),
                        map=dict(zip(chains.names, chains.map_theta.tolist())),
+                       map_log_posterior=chains.map_log_posterior,
                        warnings=chains.warnings)
     post = xr.Dataset({n: (("chain", "draw"), chains.theta[..., i],
                            {"long_name": f"posterior draws of {n}"})

@@ -46,6 +46,7 @@ class Chains:
     burn: int
     steps: int
     map_theta: np.ndarray
+    map_log_posterior: float      # ln p(u*|D) + const at the MAP point (standard coordinates)
     names: list[str]
     warnings: list[str]
 
@@ -219,6 +220,7 @@ def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
         notes.append(f"the chain ({steps - burn} steps after burn-in) is shorter than 50 τ "
                      f"(τ up to {np.max(tau):.0f} steps): run longer for reliable estimates")
     theta = prior.from_standard(chain[burn:])    # (draw, walker, dim)
+    lp_map = float(logpost(np.asarray(u_map)[None])[0])
     return Chains(np.transpose(theta, (1, 0, 2)), lp[burn:].T, accepted[burn:].T.astype(np.int8),
                   sampler.acceptance_fraction, np.asarray(tau), burn, steps,
-                  prior.from_standard(u_map), prior.names, notes)
+                  prior.from_standard(np.asarray(u_map)[None])[0], lp_map, prior.names, notes)

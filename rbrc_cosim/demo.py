@@ -60,7 +60,10 @@ class DemoResult:
 
 
 def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: int = 0,
-             quiet: bool = False) -> DemoResult:
+             quiet: bool = False, sampler_seed: int | None = None) -> DemoResult:
+    """The whole loop; ``seed`` seeds every step, ``sampler_seed`` (default ``seed``) the
+    MCMC chain alone (the same record and prior design, another chain: how the tests
+    measure the Monte Carlo spread of what the chain gives)."""
     t0 = time.perf_counter()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -81,7 +84,8 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
 
     _say(f"[3/5] identifying θ: {cfg['walkers']} walkers × {cfg['steps']} steps …", quiet)
     ident = identify(problem, nc, group="run", walkers=cfg["walkers"], steps=cfg["steps"],
-                     burn=cfg["burn"], seed=seed, show_progress=not quiet and sys.stderr.isatty())
+                     burn=cfg["burn"], seed=seed if sampler_seed is None else sampler_seed,
+                     show_progress=not quiet and sys.stderr.isatty())
     post, stats, chains = ident.posterior, ident.sample_stats, ident.chains
     save_dataset(post, nc, group="posterior", mode="a")
     save_dataset(stats, nc, group="sample_stats", mode="a")

@@ -1,17 +1,56 @@
-"""The CLI invocations whose ``--json`` output is pinned (tests/golden/*.json): recorded
-before the package was reorganised into layers, compared by test_json_contract.py.
+"""The CLI invocations whose ``--json`` output is pinned (tests/golden/*.json), and how an
+output is compared with its golden.
 
-Re-recorded once since, when the θ gradient became one reverse pass (2026-12-15): the
-routes agree to 1e-11, the designed gains moved by 1e-7 and what depends on them by at
-most 3e-5, except the MCMC chains, which amplify any change in the last digits of their
-data (the demo's effective sample sizes moved by up to 25 %).
+Recorded before the package was reorganised into layers; re-recorded since only on purpose
+(the commits say why). Each case is (name, argv); ``{tmp}`` is replaced by a scratch folder
+(a case may use the files an earlier case wrote there) and ``{golden}`` by tests/golden.
+Volatile fields (wall-clock seconds, the paths of written files) are dropped.
 
-Each case is (name, argv); ``{tmp}`` is replaced by a scratch folder, and a case may use
-the files an earlier case wrote there. Volatile fields (wall-clock seconds, the paths of
-written files) are dropped before comparing.
+Two kinds of number, two kinds of tolerance:
+
+- **Deterministic numbers** (designs, evaluations, co-simulation records, validation, the
+  prior half of the demo, the MAP point): relative 1e-6. They move only with the rounding
+  of another summation order (another BLAS kernel, 1e-12 and below; an optimiser that
+  stops at its tolerance amplifies that to about 1e-8). The redesign case reads a fixed
+  posterior, ``golden/posterior.nc`` (what the identify case wrote when it was recorded),
+  so that the redesign is pinned deterministically too and not through the sampler.
+- **Sampled numbers** (:data:`SAMPLED`: posterior means, sds, quantiles, τ, ESS, the
+  acceptance fraction, and what is computed from the draws: the demo's posterior design
+  and its evaluation). An MCMC chain amplifies last-bit differences of its log-posterior:
+  on another CPU's BLAS kernels an accept/reject decision can flip, and from there the
+  chain is another realisation. So each is compared at its own Monte Carlo error, measured:
+  ``golden/spread.json`` holds the standard deviation ``s`` of each sampled number over
+  :data:`SPREAD_SEEDS` chains of other seeds on the same record (``python -m
+  tests.golden.record --spread``). Two independent chains differ by N(0, 2σ²); the
+  tolerance is ``Z·√2·s`` with ``Z`` = :data:`Z`, which a fully decorrelated chain on
+  another machine exceeds with probability about 1e-4 per number (``s`` from 12 chains is
+  itself uncertain by about 20 %: that is why 5 and not 4). The spread is measured rather
+  than taken from the chain's own τ because the identify case's chain (30 steps) is far
+  too short for its τ (3 steps, against about 20 on long chains) to mean anything.
+  Numbers inside sampled strings (the warnings' "τ up to 3 steps") are masked.
+- **What the likelihood is** stays pinned: identify's MAP point θ* is deterministic (the
+  L-BFGS-B search stops at |∇| < 1e-3 in standard coordinates, within 1e-3 posterior sd of
+  the optimum), compared within :data:`MAP_SD` = 0.01 of each parameter's posterior sd; the
+  log posterior there within :data:`MAP_NATS` (½ Σ (0.01)² over eight parameters is 4e-4
+  nats). A 5 % change of one sensor's noise in the record moves them far outside that
+  while its sampled summaries stay within their Monte Carlo error
+  (``test_json_contract.py`` shows both).
 """
 
+from __future__ import annotations
+
+import fnmatch
+import json
+import re
+from pathlib import Path
+
+GOLDEN = Path(__file__).parent / "golden"
 VOLATILE = {"seconds", "out", "rrd", "files"}
+Z = 5.0
+SPREAD_SEEDS = 12
+MAP_SD = 0.01
+MAP_NATS = 1e-3
+REL = 1e-6
 
 CASES = [
     ("evaluate_c3", ["evaluate", "four-storey", "-c", "C3", "--json"]),
@@ -27,12 +66,24 @@ CASES = [
                       "--json"]),
     ("identify", ["identify", "{tmp}/run.nc", "--problem", "four-storey", "--walkers", "16",
                   "--steps", "40", "--seed", "1", "--out", "{tmp}/post.nc", "--json"]),
-    ("redesign", ["redesign", "four-storey", "--posterior", "{tmp}/post.nc", "-c", "C2",
-                  "--draws", "8", "--out", "{tmp}/c2-post.nc", "--json"]),
+    ("redesign", ["redesign", "four-storey", "--posterior", "{golden}/posterior.nc", "-c",
+                  "C2", "--draws", "8", "--out", "{tmp}/c2-post.nc", "--json"]),
     ("validate", ["validate", "four-storey", "-c", "C2", "--gains", "60", "--samples", "6",
                   "--duration", "2", "--warmup", "1", "--workers", "0",
                   "--lyapunov-samples", "50", "--out", "{tmp}/val.nc", "--json"]),
 ]
+
+# the numbers that come from the sampler, per case (dotted paths, fnmatch patterns)
+SAMPLED = {
+    "identify": ["parameters.*", "acceptance_fraction", "warnings*"],
+    "demo_quick": ["parameters.*.mean", "parameters.*.sd", "parameters.*.q0*",
+                   "parameters.*.q9*", "parameters.*.tau", "parameters.*.ess",
+                   "designs.posterior.*", "acceptance_fraction", "warnings*"],
+}
+
+
+def argv_of(argv: list[str], tmp: str) -> list[str]:
+    return [a.replace("{tmp}", tmp).replace("{golden}", str(GOLDEN)) for a in argv]
 
 
 def normalise(obj, tmp: str = ""):
@@ -46,27 +97,82 @@ def normalise(obj, tmp: str = ""):
     return obj
 
 
-def _close(a, b, path: str, rel: float) -> list[str]:
+def leaves(obj, path: str = ""):
+    """(dotted path, value) of every number, string and bool in a parsed JSON object."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from leaves(v, f"{path}.{k}" if path else k)
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from leaves(v, f"{path}[{i}]")
+    else:
+        yield path, obj
+
+
+def is_sampled(case: str, path: str) -> bool:
+    return any(fnmatch.fnmatchcase(path, p) for p in SAMPLED.get(case, []))
+
+
+def _mask(s: str) -> str:
+    return re.sub(r"[0-9]+(\.[0-9]+)?", "#", s)
+
+
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def tolerance(case: str, path: str, golden: dict, spread: dict) -> tuple[float, float]:
+    """(absolute, relative) tolerance of the number at ``path`` (see the module's text)."""
+    if case == "identify" and path.startswith("map.theta."):
+        name = path.rsplit(".", 1)[1]
+        return MAP_SD * golden["parameters"][name]["sd"], REL
+    if case == "identify" and path == "map.log_posterior":
+        return MAP_NATS, REL
+    if is_sampled(case, path):
+        s = spread.get(case, {}).get(path)
+        if s is None:
+            raise KeyError(f"{case}: no measured spread for the sampled number {path}: "
+                           "record it with python -m tests.golden.record --spread")
+        return Z * 2 ** 0.5 * s, REL
+    return 0.0, REL
+
+
+def _close(case, a, b, path, golden, spread) -> list[str]:
     if isinstance(a, dict) and isinstance(b, dict):
         diffs = [f"{path}: keys {sorted(set(a) ^ set(b))} differ"] if set(a) != set(b) else []
-        return diffs + [d for k in a if k in b for d in _close(a[k], b[k], f"{path}.{k}", rel)]
+        return diffs + [d for k in a if k in b
+                        for d in _close(case, a[k], b[k], f"{path}.{k}" if path else k,
+                                        golden, spread)]
     if isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
             return [f"{path}: length {len(a)} != {len(b)}"]
-        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _close(x, y, f"{path}[{i}]", rel)]
-    if isinstance(a, float) or isinstance(b, float):
-        if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(
-                a, bool) and abs(a - b) <= rel * max(abs(a), abs(b)) + 1e-300:
+        return [d for i, (x, y) in enumerate(zip(a, b))
+                for d in _close(case, x, y, f"{path}[{i}]", golden, spread)]
+    if _number(a) and _number(b) and (isinstance(a, float) or isinstance(b, float)):
+        atol, rel = tolerance(case, path, golden, spread)
+        if abs(a - b) <= atol + rel * max(abs(a), abs(b)) + 1e-300:
+            return []
+        return [f"{case}.{path}: {a!r} != {b!r} (tolerance {atol + rel * abs(b):.3g})"]
+    if isinstance(a, str) and isinstance(b, str) and is_sampled(case, path):
+        if _mask(a) == _mask(b):
             return []
     elif a == b:
         return []
-    return [f"{path}: {a!r} != {b!r}"]
+    return [f"{case}.{path}: {a!r} != {b!r}"]
 
 
-def differences(name: str, obj, tmp: str = "", rel: float = 1e-6) -> list[str]:
-    """Where ``obj`` (a command's parsed --json output) departs from golden/NAME.json:
-    the same keys and strings, numbers within ``rel`` (floating-point reordering only)."""
-    import json
-    from pathlib import Path
-    golden = json.loads((Path(__file__).parent / "golden" / f"{name}.json").read_text())
-    return _close(json.loads(json.dumps(normalise(obj, tmp), sort_keys=True)), golden, name, rel)
+def load_golden(name: str) -> dict:
+    return json.loads((GOLDEN / f"{name}.json").read_text())
+
+
+def load_spread() -> dict:
+    path = GOLDEN / "spread.json"
+    return json.loads(path.read_text())["spread"] if path.exists() else {}
+
+
+def differences(name: str, obj, tmp: str = "") -> list[str]:
+    """Where ``obj`` (a command's parsed --json output) departs from golden/NAME.json: the
+    same keys and strings, numbers within their tolerance (:func:`tolerance`)."""
+    golden = load_golden(name)
+    got = json.loads(json.dumps(normalise(obj, tmp), sort_keys=True))
+    return _close(name, got, golden, "", golden, load_spread())

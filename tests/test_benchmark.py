@@ -45,12 +45,13 @@ def test_evaluation_model_runs_with_delay_quantisation_saturation_and_anti_alias
 
 @pytest.fixture(scope="module")
 def designs(bench):
-    """C1; C2 with its ω_c searched (the outer search of `design`); C0 and C1_G0 (G_0
-    free: current accelerations only, and current and past; the delay ignored)."""
-    from rbrc_cosim.design.optimiser import design, optimise_gains
-    c2 = design(bench, "C2", starts=2)
+    """C1; C2 at the paper's filter cut-off ω_c (its gains optimised; the outer search over
+    ω_c is test_design.py's, and costs 40 s here); C0 and C1_G0 (G_0 free: current
+    accelerations only, and current and past; the delay ignored)."""
+    from rbrc_cosim.design.optimiser import optimise_gains
+    c2 = bench.with_values(bench.controller_config("C2").paper_parameters)
     return {"C1": (bench, optimise_gains(bench, "C1", starts=2)),
-            "C2": (bench.with_values(c2.design_values), c2),
+            "C2": (c2, optimise_gains(c2, "C2", starts=2)),
             "C0": (bench, optimise_gains(bench, "C0", starts=2)),
             "C1_G0": (bench, optimise_gains(bench, "C1_G0", starts=2))}
 

@@ -1,20 +1,78 @@
-"""Every command's --json output is the same as before the package was reorganised into
-layers (tests/golden, recorded on the flat layout): the same keys, the same strings, the
-same numbers to floating-point reordering."""
+"""Every command's --json output is the same as when it was recorded (tests/golden): the same
+keys and strings, deterministic numbers to floating-point reordering, sampled numbers
+within their measured Monte Carlo error (tests/golden_cases.py says which is which)."""
 import json
 
+import pytest
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
 
-from .golden_cases import CASES, differences
+from .golden_cases import (CASES, GOLDEN, SAMPLED, argv_of, differences, is_sampled, leaves,
+                           load_golden, load_spread)
 
 
-def test_json_outputs_are_unchanged(tmp_path):
-    tmp = str(tmp_path)
-    failures = []
+@pytest.fixture(scope="module")
+def golden_run(tmp_path_factory):
+    tmp = str(tmp_path_factory.mktemp("golden"))
+    outputs = {}
     for name, argv in CASES:
-        r = CliRunner().invoke(cli, [a.replace("{tmp}", tmp) for a in argv])
+        r = CliRunner().invoke(cli, argv_of(argv, tmp))
         assert r.exit_code == 0, f"{name}: {r.output}"
-        failures += differences(name, json.loads(r.stdout), tmp)
+        outputs[name] = json.loads(r.stdout)
+    return tmp, outputs
+
+
+def test_json_outputs_are_unchanged(golden_run):
+    tmp, outputs = golden_run
+    failures = [d for name, obj in outputs.items() for d in differences(name, obj, tmp)]
     assert not failures, "\n".join(failures)
+
+
+def test_every_sampled_number_has_a_measured_spread():
+    """A sampled number without its spread would have no tolerance; a spread of zero would
+    pin a sampled number to the bit (the spread's chains did not differ: a bug in the
+    recording)."""
+    spread = load_spread()
+    for case in SAMPLED:
+        paths = [p for p, v in leaves(load_golden(case))
+                 if is_sampled(case, p) and isinstance(v, float)]
+        assert paths, case
+        missing = [p for p in paths if p not in spread[case]]
+        assert not missing, (case, missing)
+        assert all(spread[case][p] > 0 for p in paths), case
+
+
+def test_a_five_percent_change_of_one_sensors_noise_fails_the_comparison(golden_run,
+                                                                         monkeypatch):
+    """The record of the golden chain made again with the first floor sensor's noise 5 %
+    larger (the same noise stream, scaled), then identified as the golden case is: the
+    comparison must fail, and through the numbers that say what the likelihood is (the
+    MAP point and the log posterior there), while the sampled summaries, compared at their
+    Monte Carlo error, cannot tell (printed)."""
+    import rbrc_cosim.cli.cosim as cosim_cli
+    tmp, _ = golden_run
+    plain = cosim_cli.problem_option
+
+    def louder(name, noise_std=None):
+        p = plain(name, noise_std)
+        sensors = list(p.sensors)
+        sensors[0] = sensors[0].model_copy(update={"noise_std": 1.05 * sensors[0].noise_std})
+        return p.model_copy(update={"sensors": sensors})
+
+    monkeypatch.setattr(cosim_cli, "problem_option", louder)
+    argv = dict(CASES)
+    r = CliRunner().invoke(cli, argv_of(argv["simulate_white"], tmp)[:-3]
+                           + ["--out", f"{tmp}/louder.nc", "--json"])
+    assert r.exit_code == 0, r.output
+    ident = [a.replace("run.nc", "louder.nc").replace("post.nc", "louder-post.nc")
+             for a in argv_of(argv["identify"], tmp)]
+    r = CliRunner().invoke(cli, ident)
+    assert r.exit_code == 0, r.output
+    failures = differences("identify", json.loads(r.stdout), tmp)
+    print("\n".join(failures))
+    assert failures
+    assert any(f.startswith("identify.map.log_posterior") for f in failures)
+    assert sum(f.startswith("identify.map.theta.") for f in failures) >= 4
+    assert not any("keys" in f or "length" in f for f in failures)
+    assert (GOLDEN / "posterior.nc").is_file()

@@ -110,11 +110,32 @@ def _chunks(n: int, size: int) -> list[list[int]]:
     return [list(range(i, min(i + size, n))) for i in range(0, n, size)]
 
 
+def _refused(address: str) -> str | None:
+    """Why a ``tcp://host:port`` address refuses a connection, or None (it accepts one, or
+    the address is not plain TCP and Dask's client is left to judge it)."""
+    import socket
+    m = re.fullmatch(r"tcp://\[?([^\]]+?)\]?:(\d+)", address)
+    if not m:
+        return None
+    try:
+        with socket.create_connection((m.group(1), int(m.group(2))), timeout=2.0):
+            return None
+    except ConnectionRefusedError:
+        return "the connection was refused (nothing listens there)"
+    except OSError:
+        return None                     # unreachable or slow: Dask's own timeout decides
+
+
 def connect(address: str, seconds: float = 10.0):
     """A Dask client of the scheduler at ``address``, or a ParameterError within about
     ``seconds``: a refused connection, or a listener that is not a Dask scheduler (whose
-    handshake would otherwise wait for ever)."""
+    handshake would otherwise wait for ever). A refused TCP connection is reported at once
+    (Dask's client would retry it until its timeout)."""
     from dask.distributed import Client
+    refused = _refused(address)
+    if refused:
+        raise ParameterError("scheduler", f"cannot reach a Dask scheduler at '{address}': "
+                             f"{refused}")
     box: dict = {}
 
     def attempt():

@@ -1,31 +1,100 @@
-"""Record the pinned --json outputs: python -m tests.golden.record (from the checkout).
+"""Record the pinned --json outputs: ``python -m tests.golden.record [NAME ...]`` (from the
+checkout), and the sampled numbers' Monte Carlo spread: ``python -m tests.golden.record
+--spread`` (about 3 minutes: the identify case and the quick demo, each on
+SPREAD_SEEDS other chains of the same record).
 
-Run only when a change of a --json output is intended, and say so in the commit."""
+Run only when a change of a --json output is intended, and say so in the commit. Recording
+the identify case also writes golden/posterior.nc, the redesign case's fixed input."""
 import json
+import shutil
 import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
-from tests.golden_cases import CASES, normalise
+from tests.golden_cases import CASES, SPREAD_SEEDS, argv_of, is_sampled, leaves, normalise
 
 HERE = Path(__file__).parent
+
+
+def run(argv, tmp):
+    r = CliRunner().invoke(cli, argv_of(argv, tmp))
+    if r.exit_code != 0:
+        raise SystemExit(f"{argv[0]}: exit {r.exit_code}: {r.output}")
+    return normalise(json.loads(r.stdout), tmp)
+
+
+def demo(out: str, sampler_seed=None):
+    from rbrc_cosim.demo import run_demo
+    d = run_demo(out, quick=True, seed=0, quiet=True, sampler_seed=sampler_seed)
+    return normalise(json.loads(json.dumps(d.to_dict())), out)
+
+
+def write(name, obj):
+    (HERE / f"{name}.json").write_text(json.dumps(obj, indent=1, sort_keys=True) + "\n")
+    print(name, "recorded")
 
 
 def main(names=None):
     with tempfile.TemporaryDirectory() as tmp:
         for name, argv in CASES:
-            r = CliRunner().invoke(cli, [a.replace("{tmp}", tmp) for a in argv])
-            if r.exit_code != 0:
-                raise SystemExit(f"{name}: exit {r.exit_code}: {r.output}")
-            if names and name not in names:
+            if name == "redesign" and (not names or "identify" in names):
+                shutil.copyfile(Path(tmp) / "post.nc", HERE / "posterior.nc")
+                print("posterior.nc recorded (the redesign case's input)")
+            obj = run(argv, tmp)
+            if not names or name in names:
+                write(name, obj)
+    if not names or "demo_quick" in names:
+        with tempfile.TemporaryDirectory() as out:
+            write("demo_quick", demo(out))
+
+
+def _sd(samples: list[dict]) -> dict:
+    values: dict = {}
+    for s in samples:
+        for path, v in s.items():
+            values.setdefault(path, []).append(v)
+    return {p: float(np.std(v, ddof=1)) for p, v in sorted(values.items())}
+
+
+def spread():
+    """The sd of every sampled number over SPREAD_SEEDS chains of other seeds."""
+    seeds = list(range(101, 101 + SPREAD_SEEDS))
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = []
+        for name, argv in CASES:
+            if name != "identify":
+                run(argv, tmp)
                 continue
-            (HERE / f"{name}.json").write_text(
-                json.dumps(normalise(json.loads(r.stdout), tmp), indent=1, sort_keys=True) + "\n")
-            print(name, "recorded")
+            i = argv.index("--seed")
+            for s in seeds:
+                obj = run(argv[:i + 1] + [str(s)] + argv[i + 2:], tmp)
+                runs.append({p: v for p, v in leaves(obj) if is_sampled(name, p)
+                             and isinstance(v, float)})
+                print(f"identify, seed {s}", flush=True)
+            out["identify"] = _sd(runs)
+    runs = []
+    for s in seeds:
+        with tempfile.TemporaryDirectory() as d:
+            runs.append({p: v for p, v in leaves(demo(d, s)) if is_sampled("demo_quick", p)
+                         and isinstance(v, float)})
+        print(f"demo, sampler seed {s}", flush=True)
+    out["demo_quick"] = _sd(runs)
+    (HERE / "spread.json").write_text(json.dumps(
+        {"about": f"sd of each sampled number over {SPREAD_SEEDS} chains of seeds "
+                  f"{seeds[0]}-{seeds[-1]} on the same record (tests/golden/record.py "
+                  "--spread); tests/golden_cases.py says how it is used",
+         "seeds": seeds, "spread": out}, indent=1, sort_keys=True) + "\n")
+    print("spread.json recorded")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    args = sys.argv[1:]
+    if args == ["--spread"]:
+        spread()
+    else:
+        main(args)
