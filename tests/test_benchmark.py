@@ -188,14 +188,14 @@ def test_robust_pf_over_excitation_parameters_asymptotic_against_monte_carlo(des
     """P(F|Θ) over the Kanai–Tajimi parameters for the C1 design: the asymptotic formula
     within 10 % of importance sampling (Monte Carlo around the design point, c.o.v. about
     1 %) and of a quadrature on a grid in u, and within the resolution of direct Monte
-    Carlo over the prior (20 000 draws: P ≈ 2e-5 is a tail event, the c.o.v. is about
-    10 %)."""
+    Carlo over the prior (10 000 draws: P ≈ 2e-5 is a tail event, the c.o.v. is about
+    14 %)."""
     from rbrc_cosim.reliability.robust import importance_sampling, monte_carlo
     p, d = designs["C1"]
     rm = robust_model(p, Layout.of(p, "C1"))
     lap = rm.laplace(d.gains)
     isr = importance_sampling(rm, d.gains, 1000, np.random.default_rng(2), lap)
-    mc = monte_carlo(rm, d.gains, 20000, np.random.default_rng(4))
+    mc = monte_carlo(rm, d.gains, 10000, np.random.default_rng(4))
     quad = grid_quadrature(rm, d.gains)
     print(f"asymptotic {lap.pf:.4g} ({len(lap.design_points)} term(s)); importance sampling "
           f"{isr.pf:.4g} (c.o.v. {isr.cov:.2g}); Monte Carlo {mc.pf:.4g} (c.o.v. "

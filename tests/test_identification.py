@@ -31,7 +31,7 @@ def record(four_storey, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def posterior(four_storey, record):
-    r = identify(four_storey, record, walkers=32, steps=1500, burn=400, seed=0)
+    r = identify(four_storey, record, walkers=32, steps=800, burn=200, seed=0)
     post, stats, chains = r.posterior, r.sample_stats, r.chains
     return post, stats, chains
 

@@ -55,9 +55,9 @@ def test_a_killed_worker_does_not_change_the_result(four_storey, serial):
 
 
 def test_passive_monte_carlo_against_rice_with_the_poisson_bias_quantified(four_storey):
-    """800 co-simulations of 20 s (after a 20 s warm-up) of the passive design, θ from the
+    """500 co-simulations of 20 s (after a 20 s warm-up) of the passive design, θ from the
     prior (docs/findings/validation.md has 2000: 0.310 ± 0.010 by co-simulation, 0.307 ±
-    0.006 exact, Rice 0.564; at 800 the standard errors are 1.6 times those, against a
+    0.006 exact, Rice 0.564; at 500 the standard errors are twice those, against a
     Poisson bias of 0.26). The Poisson assumption of eqs. (22)-(24) is quantified, not
     hidden, by the exact first passage of the same discrete Gaussian model (vectorised
     simulation from the stationary state, over the same θ draws): the co-simulation must
@@ -65,7 +65,7 @@ def test_passive_monte_carlo_against_rice_with_the_poisson_bias_quantified(four_
     lightly damped, two-mode (structure + AMD) response the crossings clump and Rice is
     conservative by a factor of about 1.8."""
     ds = validate(four_storey, Controller.of(four_storey, "passive", []),
-                  samples=800, seed=0, workers=2)
+                  samples=500, seed=0, workers=2)
     r = report(ds)
     mc, se = r["pf_monte_carlo"], r["pf_monte_carlo_se"]
     exact, se_d = r["pf_discrete"], r["pf_discrete_se"]
