@@ -70,13 +70,19 @@ def sbc_ranks(prior, replications, tau, seed=0, sigma=0.1):
 
 def test_sbc_of_the_real_sampler_passes_and_fails_for_a_posterior_25_percent_too_narrow(prior):
     """100 replications; the four parameters are exchangeable here, so their ranks are
-    pooled (400): one χ² on 10 bins and the 50 % interval's coverage."""
+    pooled (400): one χ² on 10 bins and the 50 % interval's coverage. The thresholds hold
+    for any realisation of the chains (another CPU's BLAS can flip an accept/reject
+    decision, and the chains are then others) but about one in 120: a calibrated sampler
+    fails p > 0.001 one time in a thousand and |coverage − 0.5| < 0.075 (3 sd of 400
+    ranks) one in 370; the 25 % too narrow posterior covers 0.387 on average (sd 0.024),
+    and 0.45 is 2.6 sd above that (one in 210). Measured with seed 0: p 0.56 and coverage
+    0.46; too narrow, p 1e-10 and coverage 0.36."""
     reps = 100
     for tau, passes in ((1.0, True), (0.75**2, False)):
         ranks = sbc_ranks(prior, reps, tau=tau).reshape(-1, 1)
         _, p = uniformity(ranks, RANK_DRAWS, 10)
         inside50 = np.mean((ranks >= 25) & (ranks <= 74))
         if passes:
-            assert p[0] > 0.01 and abs(inside50 - 0.5) < 0.075, (p, inside50)
+            assert p[0] > 1e-3 and abs(inside50 - 0.5) < 0.075, (p, inside50)
         else:
-            assert p[0] < 1e-3 and inside50 < 0.43, (p, inside50)
+            assert p[0] < 1e-3 and inside50 < 0.45, (p, inside50)
