@@ -39,7 +39,7 @@ class Identification:
         """The ``--json`` contract of ``rbrc identify``."""
         return {"problem": self.problem, "likelihood": self.likelihood,
                 "parameters": summary(self.posterior),
-                "map": {"theta": dict(zip(self.chains.names, self.chains.map_theta.tolist())),
+                "map": {"theta": self.chains.map,
                         "log_posterior": self.chains.map_log_posterior},
                 "acceptance_fraction": float(np.mean(self.chains.acceptance_fraction)),
                 "warnings": self.chains.warnings, "seconds": self.seconds}

@@ -24,7 +24,7 @@ def posterior_datasets(chains: Chains, problem: Problem, *, data_checksum: str, 
                        data=source, data_sha256=data_checksum, seed=int(seed),
                        prior=prior_spec, burn_in=int(chains.burn), steps=int(chains.steps),
                        tau=dict(zip(chains.names, chains.tau.tolist())),
-                       map=dict(zip(chains.names, chains.map_theta.tolist())),
+                       map=chains.map,
                        map_log_posterior=chains.map_log_posterior,
                        warnings=chains.warnings)
     post = xr.Dataset({n: (("chain", "draw"), chains.theta[..., i],

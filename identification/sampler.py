@@ -50,6 +50,11 @@ class Chains:
     names: list[str]
     warnings: list[str]
 
+    @property
+    def map(self) -> dict[str, float]:
+        """The MAP point θ*, by parameter name."""
+        return dict(zip(self.names, self.map_theta.tolist()))
+
 
 class LogPosterior:
     """ln p(D|θ(u)) - |u|²/2 for a batch of u; -inf where θ is outside the prior's support."""
@@ -220,7 +225,7 @@ def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
         notes.append(f"the chain ({steps - burn} steps after burn-in) is shorter than 50 τ "
                      f"(τ up to {np.max(tau):.0f} steps): run longer for reliable estimates")
     theta = prior.from_standard(chain[burn:])    # (draw, walker, dim)
-    lp_map = float(logpost(np.asarray(u_map)[None])[0])
+    lp_map = float(logpost(np.asarray(u_map)[None])[0])   # also after a resume, from its u*
     return Chains(np.transpose(theta, (1, 0, 2)), lp[burn:].T, accepted[burn:].T.astype(np.int8),
                   sampler.acceptance_fraction, np.asarray(tau), burn, steps,
-                  prior.from_standard(np.asarray(u_map)[None])[0], lp_map, prior.names, notes)
+                  prior.from_standard(u_map), lp_map, prior.names, notes)

@@ -113,6 +113,11 @@ def is_sampled(case: str, path: str) -> bool:
     return any(fnmatch.fnmatchcase(path, p) for p in SAMPLED.get(case, []))
 
 
+def sampled_numbers(case: str, obj) -> dict:
+    """{dotted path: value} of the sampled numbers in a case's output."""
+    return {p: v for p, v in leaves(obj) if is_sampled(case, p) and isinstance(v, float)}
+
+
 def _mask(s: str) -> str:
     return re.sub(r"[0-9]+(\.[0-9]+)?", "#", s)
 

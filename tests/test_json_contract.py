@@ -8,8 +8,8 @@ from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
 
-from .golden_cases import (CASES, GOLDEN, SAMPLED, argv_of, differences, is_sampled, leaves,
-                           load_golden, load_spread)
+from .golden_cases import (CASES, GOLDEN, SAMPLED, argv_of, differences, load_golden,
+                           load_spread, sampled_numbers)
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +35,7 @@ def test_every_sampled_number_has_a_measured_spread():
     recording)."""
     spread = load_spread()
     for case in SAMPLED:
-        paths = [p for p, v in leaves(load_golden(case))
-                 if is_sampled(case, p) and isinstance(v, float)]
+        paths = list(sampled_numbers(case, load_golden(case)))
         assert paths, case
         missing = [p for p in paths if p not in spread[case]]
         assert not missing, (case, missing)

@@ -15,7 +15,7 @@ import numpy as np
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
-from tests.golden_cases import CASES, SPREAD_SEEDS, argv_of, is_sampled, leaves, normalise
+from tests.golden_cases import CASES, SPREAD_SEEDS, argv_of, normalise, sampled_numbers
 
 HERE = Path(__file__).parent
 
@@ -73,15 +73,13 @@ def spread():
             i = argv.index("--seed")
             for s in seeds:
                 obj = run(argv[:i + 1] + [str(s)] + argv[i + 2:], tmp)
-                runs.append({p: v for p, v in leaves(obj) if is_sampled(name, p)
-                             and isinstance(v, float)})
+                runs.append(sampled_numbers(name, obj))
                 print(f"identify, seed {s}", flush=True)
             out["identify"] = _sd(runs)
     runs = []
     for s in seeds:
         with tempfile.TemporaryDirectory() as d:
-            runs.append({p: v for p, v in leaves(demo(d, s)) if is_sampled("demo_quick", p)
-                         and isinstance(v, float)})
+            runs.append(sampled_numbers("demo_quick", demo(d, s)))
         print(f"demo, sampler seed {s}", flush=True)
     out["demo_quick"] = _sd(runs)
     (HERE / "spread.json").write_text(json.dumps(
