@@ -48,7 +48,8 @@ class RunReport:
         r.notes = tuple(json.loads(ds.attrs.get("notes", "[]")))
         for m in json.loads(ds.attrs["messages"]):        # "case: message"
             case, _, text = m.partition(": ")
-            r.diverged[case] = f"{text}: {r.cause(case)}"
+            # a foreign FMU's NaN names the FMU (cosim.master._not_finite), not a cause
+            r.diverged[case] = text if text.startswith("FMU '") else f"{text}: {r.cause(case)}"
         return r
 
     def divergence(self) -> str:

@@ -6,8 +6,9 @@ import click
 
 from rbrc_cosim.cli.app import bar, cli
 from rbrc_cosim.cli.format import benchmark_text, emit, validation_text
-from rbrc_cosim.cli.options import (OUTPUT, controller_options, dask_options, gain_options,
-                                    json_option, problem_option, seed_option)
+from rbrc_cosim.cli.options import (OUTPUT, controller_options, dask_options,
+                                    fmu_timeout_option, gain_options, json_option,
+                                    problem_option, seed_option)
 
 
 @cli.command()
@@ -30,17 +31,19 @@ from rbrc_cosim.cli.options import (OUTPUT, controller_options, dask_options, ga
 @click.option("--per-level", type=click.IntRange(4, 10**7), default=500, show_default=True,
               help="subset simulation: samples per level")
 @click.option("--out", required=True, type=OUTPUT)
+@fmu_timeout_option
 @json_option
 def validate(problem, controller, gains, design_path, samples, duration, warmup, theta, seed,
              workers, scheduler, lyapunov_samples, method, level_probability, per_level, out,
-             as_json):
+             fmu_timeout, as_json):
     """Monte Carlo co-simulation ensembles (or subset simulation) against the designer's
     P(F) (Rice, eq. 28)."""
     from rbrc_cosim.analysis.validation import ValidationReport
     from rbrc_cosim.analysis.validation import validate as run_validate
     from rbrc_cosim.io.records import save_dataset
 
-    prob, ctl = controller_options(problem_option(problem), controller, gains, design_path)
+    prob, ctl = controller_options(problem_option(problem, fmu_timeout=fmu_timeout),
+                                   controller, gains, design_path)
     if method == "subset":
         from rbrc_cosim.analysis.subset_validation import subset_report, validate_subset
         from rbrc_cosim.cli.format import subset_text
@@ -152,9 +155,11 @@ def calibrate(problem, controller, gains, design_path, replications, likelihood,
 @click.option("--out", required=True, type=OUTPUT)
 @click.option("--png", type=OUTPUT, help="the fragility curves (PNG)")
 @click.option("--rrd", type=OUTPUT, help="the fragility curves as a rerun recording")
+@fmu_timeout_option
 @json_option
 def fragility(problem, controller, gains, design_paths, intensity, records, stochastic,
-              samples, theta, duration, seed, workers, scheduler, out, png, rrd, as_json):
+              samples, theta, duration, seed, workers, scheduler, out, png, rrd, fmu_timeout,
+              as_json):
     """Fragility curves by co-simulation: P(a quantity fails | PGA) for the uncontrolled,
     passive and controlled structure, over θ draws and scaled records; lognormal fits."""
     from pathlib import Path
@@ -164,7 +169,7 @@ def fragility(problem, controller, gains, design_paths, intensity, records, stoc
     from rbrc_cosim.cli.format import fragility_text
     from rbrc_cosim.io.records import save_dataset
 
-    prob = problem_option(problem)
+    prob = problem_option(problem, fmu_timeout=fmu_timeout)
     a = parse_intensities(intensity)
     designs, labels = [], []
     for path in design_paths or [None]:

@@ -8,8 +8,9 @@ import click
 
 from rbrc_cosim.cli.app import Group, UserError, bar, cli
 from rbrc_cosim.cli.format import emit, run_text
-from rbrc_cosim.cli.options import (OUTPUT, OUTPUT_FOLDER, controller_options, gain_options,
-                                    json_option, noise_option, problem_option, seed_option)
+from rbrc_cosim.cli.options import (OUTPUT, OUTPUT_FOLDER, controller_options,
+                                    fmu_timeout_option, gain_options, json_option,
+                                    noise_option, problem_option, seed_option)
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.fmu.specs import MAX_STOREYS
 from rbrc_cosim.model.parameters import WHICH
@@ -33,17 +34,18 @@ from rbrc_cosim.model.parameters import WHICH
 @click.option("--actuator-fmu", type=click.Path(), help="use this actuator FMU")
 @click.option("--out", required=True, type=OUTPUT, help="run record (netCDF)")
 @click.option("--rrd", type=OUTPUT, help="also write a rerun recording")
+@fmu_timeout_option
 @json_option
 def simulate(problem, controller, gains, design_path, excitation, duration, amplitude,
              time_scale, structure, noise_std, seed, structure_fmu, actuator_fmu, out, rrd,
-             as_json):
+             fmu_timeout, as_json):
     """Closed-loop co-simulation of the FMUs: uncontrolled, passive and controlled cases."""
     from rbrc_cosim.analysis.run_report import RunReport
     from rbrc_cosim.cosim.run import simulate as run_simulation
     from rbrc_cosim.io.records import save_dataset
 
-    prob, ctl = controller_options(problem_option(problem, noise_std), controller, gains,
-                                   design_path)
+    prob, ctl = controller_options(problem_option(problem, noise_std, fmu_timeout),
+                                   controller, gains, design_path)
     fmus = {k: v for k, v in (("structure", structure_fmu), ("actuator", actuator_fmu)) if v}
     with bar("co-simulation", " case", total=3, quiet=as_json) as b:
         ds = run_simulation(prob, ctl, excitation, duration=duration, structure=structure,

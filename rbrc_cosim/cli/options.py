@@ -14,9 +14,24 @@ from rbrc_cosim.io.atomic import writable_problem
 from rbrc_cosim.model.problem import Problem, load_problem
 
 
-def problem_option(source: str, noise_std: float | None = None) -> Problem:
-    """The problem named by a command's PROBLEM argument, with --noise-std applied."""
-    return load_problem(source).with_noise_std(noise_std)
+def problem_option(source: str, noise_std: float | None = None,
+                   fmu_timeout: float | None = None) -> Problem:
+    """The problem named by a command's PROBLEM argument, with --noise-std and
+    --fmu-timeout applied."""
+    problem = load_problem(source).with_noise_std(noise_std)
+    if fmu_timeout is None:
+        return problem
+    cosim = problem.cosim.model_copy(update={"fmu_timeout": fmu_timeout,
+                                             "fmu_setup_timeout": fmu_timeout})
+    return problem.model_copy(update={"cosim": cosim})
+
+
+def fmu_timeout_option(f):
+    """--fmu-timeout: how long an isolated (foreign) FMU's call may take."""
+    return click.option("--fmu-timeout", type=click.FloatRange(0.001, 86400.0),
+                        help="seconds any call of an FMU that is not ours may take before "
+                        "its process is stopped (default: [cosim] fmu_timeout, 10 s per "
+                        "step call, 60 s per set-up call)")(f)
 
 
 def parse_gains(text: str) -> list[float]:

@@ -9,6 +9,7 @@ instance object is never reused.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import ctypes
 import logging
 import shutil
@@ -19,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rbrc_cosim.cosim.kernel import CALLS
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.fmu.specs import FmuSpec
 
@@ -41,6 +43,7 @@ class Unpacked:
     dependencies: dict = field(default_factory=dict)  # output name -> its inputs' names
     #                                                   (None: every input, FMI's default)
     default_step: float | None = None                 # the DefaultExperiment's stepSize
+    ours: bool = False            # built by this package into its cache: run in-process
 
 
 _UNPACKED: dict[tuple[str, str], Unpacked] = {}
@@ -114,14 +117,33 @@ def unpack(path: str | Path, spec: FmuSpec | None = None) -> Unpacked:
                  {v.name: v.valueReference for v in md.modelVariables},
                  bool(md.coSimulation.canHandleVariableCommunicationStepSize), have, deps,
                  float(step) if step else None)
+    u.ours = built_here(path)
     _UNPACKED[key] = u
     return u
+
+
+def built_here(path: Path) -> bool:
+    """Whether ``path`` is one of our FMUs as our build wrote it: in the build cache, with
+    the sha256 its build recorded. Any other FMU (the user's, or ours copied and perhaps
+    changed) is foreign and runs in a process of its own (:mod:`rbrc_cosim.cosim.isolation`)."""
+    from rbrc_cosim.fmu.build import cache_dir, intact
+    try:
+        inside = path.resolve().parent == cache_dir().resolve()
+    except OSError:
+        return False
+    return inside and intact(path.resolve())
 
 
 REQUIRED = ("fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2Instantiate", "fmi2FreeInstance",
             "fmi2SetupExperiment", "fmi2EnterInitializationMode",
             "fmi2ExitInitializationMode", "fmi2Terminate", "fmi2SetReal", "fmi2GetReal",
             "fmi2DoStep")   # what a co-simulation run calls
+# the set-up calls, numbered after the loop's own (the watchdog's trace names a call by number)
+SETUP_CALLS = ("fmi2Instantiate", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
+               "fmi2SetReal", "fmi2ExitInitializationMode", "fmi2Terminate",
+               "fmi2FreeInstance")
+ALL_CALLS = CALLS + SETUP_CALLS
+_TRACE: list = []       # in an isolated run's process: its Trace (cosim.isolation)
 STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
 WARNINGS_SHOWN = 5            # per instance; the rest are counted
 _log = logging.getLogger("rbrc_cosim.fmu")
@@ -147,7 +169,10 @@ class FmuLog:
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
 
     def _record(self, env, instance, status, category, message):
-        text = (message or b"").decode("utf-8", "replace").strip()
+        # one line per message: an FMU's own line breaks and control characters would
+        # break the one-line error it ends up in
+        text = " ".join((message or b"").decode("utf-8", "replace").split())
+        text = "".join(ch if ch.isprintable() else "?" for ch in text)[:500]
         label = STATUS[status] if 0 <= status < len(STATUS) else f"status {status}"
         self.lines = (self.lines + [f"[{label}] {text}"])[-20:]
 
@@ -203,10 +228,12 @@ class Slave:
     """One instance of an FMU for one run."""
 
     def __init__(self, unpacked: Unpacked, name: str, parameters: dict[str, float],
-                 start_time: float = 0.0):
+                 start_time: float = 0.0, index: int = -1):
         from fmpy.fmi2 import FMU2Slave
         self.unpacked = unpacked
         self.name = name
+        self.index = index            # the component's number in its system (the trace)
+        self.failed = False           # a call returned fmi2Error or fmi2Fatal
         self.f = _Functions.of(unpacked.library)   # every function it needs is there
         self.log = FmuLog()
         self.warnings = 0
@@ -214,26 +241,47 @@ class Slave:
         self._fmpy = FMU2Slave(guid=unpacked.guid, unzipDirectory=unpacked.unzipdir,
                                modelIdentifier=unpacked.identifier, instanceName=name)
         try:
-            self._fmpy.instantiate(callbacks=self.log.callbacks, loggingOn=True)
+            with self.calling("fmi2Instantiate"):
+                self._fmpy.instantiate(callbacks=self.log.callbacks, loggingOn=True)
         except Exception:
             raise self.error("fmi2Instantiate", None) from None
         self._alive = True
         try:
-            self._fmpy.setupExperiment(startTime=start_time)
-            self._fmpy.enterInitializationMode()
+            with self.calling("fmi2SetupExperiment", start_time):
+                self._fmpy.setupExperiment(startTime=start_time)
+            with self.calling("fmi2EnterInitializationMode", start_time):
+                self._fmpy.enterInitializationMode()
             if parameters:
                 names = list(parameters)
-                self._fmpy.setReal([unpacked.vr[n] for n in names],
-                                   [float(parameters[n]) for n in names])
-            self._fmpy.exitInitializationMode()
+                with self.calling("fmi2SetReal", start_time):
+                    self._fmpy.setReal([unpacked.vr[n] for n in names],
+                                       [float(parameters[n]) for n in names])
+            with self.calling("fmi2ExitInitializationMode", start_time):
+                self._fmpy.exitInitializationMode()
         except Exception as e:
             call = getattr(e, "function", "its initialisation")
             status = getattr(e, "status", None)
+            self.failed = status is None or status >= 3
             self.free()
             raise self.error(call, status) from None
         self.component = self._fmpy.component
 
+    @contextlib.contextmanager
+    def calling(self, call: str, t: float = float("nan")):
+        """A set-up call, traced for the watchdog of an isolated run (odd ``seq`` while
+        it is under way); nothing is traced in-process."""
+        tr = _TRACE[0] if _TRACE else None
+        if tr is not None:
+            tr.unit, tr.call, tr.t = self.index, len(CALLS) + SETUP_CALLS.index(call), t
+            tr.seq += 1
+        try:
+            yield
+        finally:
+            if tr is not None:
+                tr.seq += 1
+
     def error(self, call: str, status: int | None, t: float | None = None) -> FmuError:
+        self.failed = status is None or status >= 3
         what = STATUS[status] if status is not None and 0 <= status < len(STATUS) else "failure"
         when = f" at t = {t:.6g} s" if t is not None else ""
         return FmuError(f"FMU '{self.unpacked.path}' ({self.unpacked.identifier}, instance "
@@ -284,10 +332,16 @@ class Slave:
             self.status(st, "fmi2DoStep", t)
 
     def free(self) -> None:
+        """fmi2Terminate and fmi2FreeInstance; after fmi2Error or fmi2Fatal only
+        fmi2FreeInstance, the one call FMI 2.0 allows there besides fmi2Reset (section
+        4.2.4's state machine)."""
         if self._alive:
             self._alive = False
-            try:
-                self._fmpy.terminate()
-            except Exception:     # an FMU that failed may refuse to terminate: free it anyway
-                pass
-            self._fmpy.freeInstance()
+            if not self.failed:
+                try:
+                    with self.calling("fmi2Terminate"):
+                        self._fmpy.terminate()
+                except Exception:     # an FMU that refuses to terminate is freed anyway
+                    pass
+            with self.calling("fmi2FreeInstance"):
+                self._fmpy.freeInstance()

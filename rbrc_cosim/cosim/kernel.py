@@ -17,12 +17,18 @@ SOURCE = "master_kernel.c"
 # no fused multiply-add: every product is rounded as Python rounds it
 CFLAGS = ("-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden",
           "-ffp-contract=off")
-CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
+CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")   # the loop's calls, by number
 
 _p = ctypes.c_void_p
 _i32 = ctypes.c_int32
 _i64 = ctypes.c_int64
 _f64 = ctypes.c_double
+
+
+class Trace(ctypes.Structure):
+    """``trace_t``: the call under way in an isolated run (odd ``seq``), for its watchdog."""
+
+    _fields_ = [("seq", _i64), ("unit", _i32), ("call", _i32), ("t", _f64)]
 
 
 class Link(ctypes.Structure):
@@ -51,7 +57,7 @@ class Run(ctypes.Structure):
                 ("zq_range", _f64), ("uq_lsb", _f64), ("uq_range", _f64), ("limit", _f64),
                 ("divergence_limit", _f64), ("done", _i64), ("diverged_at", _i64),
                 ("err_status", _i32), ("err_unit", _i32), ("err_call", _i32),
-                ("err_t", _f64)]
+                ("err_t", _f64), ("trace", _p)]
 
 
 @functools.lru_cache(maxsize=1)

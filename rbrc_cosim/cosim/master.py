@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rbrc_cosim.cosim import binding
 from rbrc_cosim.cosim.binding import Port, Slave
 from rbrc_cosim.cosim.control_law import ControlLaw, delay_segments
 from rbrc_cosim.cosim.kernel import CALLS, Link, Run, Unit, master_run
@@ -91,8 +92,8 @@ class _Unit:
 def _instantiate(plan: SystemPlan) -> list[_Unit]:
     units: list[_Unit] = []
     try:
-        for c in plan.components:
-            u = _Unit(Slave(c.unpacked, c.name, c.parameters), c.inputs, c.outputs)
+        for i, c in enumerate(plan.components):
+            u = _Unit(Slave(c.unpacked, c.name, c.parameters, index=i), c.inputs, c.outputs)
             units.append(u)
             u.read(0)
             u.read(1)
@@ -111,15 +112,54 @@ def _instantiate(plan: SystemPlan) -> list[_Unit]:
     return units
 
 
+def isolated(problem: Problem, plan: SystemPlan) -> bool:
+    """Whether the run goes to a process of its own (:mod:`rbrc_cosim.cosim.isolation`):
+    ``[cosim] isolation`` "always", or "auto" (the default) with any FMU not ours."""
+    mode = problem.cosim.isolation
+    return mode == "always" or (mode == "auto"
+                                and not all(c.unpacked.ours for c in plan.components))
+
+
 def run_system(problem: Problem, plan: SystemPlan, controller: Controller | None,
                ag: np.ndarray, noise: dict[str, np.ndarray]) -> SystemRun:
-    """Step the system through the ground motion ``ag`` (one value per Δt)."""
+    """Step the system through the ground motion ``ag`` (one value per Δt): here, or for
+    a system with FMUs that are not ours in a watched process of its own."""
+    if isolated(problem, plan):
+        from rbrc_cosim.cosim.isolation import Timeouts, Who, run_isolated
+        who = [Who(str(c.unpacked.path), c.unpacked.identifier, c.name)
+               for c in plan.components]
+        limits = Timeouts(problem.cosim.fmu_timeout,
+                          max(problem.cosim.fmu_timeout, problem.cosim.fmu_setup_timeout))
+        return run_isolated(_run_here, (problem, plan, controller, ag, noise), who, limits)
+    return _run_here(problem, plan, controller, ag, noise)
+
+
+def _run_here(problem: Problem, plan: SystemPlan, controller: Controller | None,
+              ag: np.ndarray, noise: dict[str, np.ndarray]) -> SystemRun:
     units = _instantiate(plan)
     try:
         return _run(problem, plan, units, controller, ag, noise)
     finally:
         for u in units:
             u.slave.free()
+
+
+def _not_finite(plan: SystemPlan, units: list[_Unit], records: list[np.ndarray],
+                row: int, dt: float) -> str:
+    """Which FMU's output was not finite at ``row`` (NaN or inf is an FMU's fault, not
+    a strong excitation's), or "" if every output was finite there. Our own FMUs'
+    outputs overflow only under an absurd excitation, and are not blamed."""
+    for c, u, rec in zip(plan.components, units, records):
+        if c.unpacked.ours:
+            continue
+        bad = np.flatnonzero(~np.isfinite(rec[row, :u.n_out]))
+        if bad.size:
+            value = rec[row, bad[0]]
+            return (f"FMU '{c.unpacked.path}' ({c.unpacked.identifier}, instance "
+                    f"'{c.name}') gave {value} for its output '{c.outputs[bad[0]]}' at t = "
+                    f"{row * dt:.6g} s (a NaN or an infinity is the FMU's, not the "
+                    "response's)")
+    return ""
 
 
 def _address(fn) -> int:
@@ -217,6 +257,7 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
     r.limit_on = law.limit is not None
     r.limit = law.limit or 0.0
     r.divergence_limit = opts.divergence_limit
+    r.trace = ctypes.addressof(binding._TRACE[0]) if binding._TRACE else None
     master_run()(ctypes.byref(r))
     for u, cu in zip(units, c_units):
         if cu.warnings:
@@ -226,8 +267,9 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
     done = int(r.done)
     message = ""
     if r.diverged_at >= 0:
-        message = (f"the response left every plausible bound at t = {r.diverged_at * dt:.3f} "
-                   f"s (|displacement| > {opts.divergence_limit:g} m or not finite)")
+        message = _not_finite(plan, units, records, int(r.diverged_at), dt) or (
+            f"the response left every plausible bound at t = {r.diverged_at * dt:.3f} "
+            f"s (|displacement| > {opts.divergence_limit:g} m)")
     names = list(plan.read)
     values = {n: records[c][:done, o] for n, (c, o) in zip(names, (plan.read[n] for n in names))}
     sensors = {s: measured[:done, j] for j, s in enumerate(fed)}

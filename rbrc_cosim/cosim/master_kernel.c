@@ -24,6 +24,15 @@ typedef int (*do_step_f)(void *, double, double, int);
 
 enum { CALL_SET = 0, CALL_GET = 1, CALL_STEP = 2 };
 
+/* Where the loop is, for a watchdog in another process (an isolated run of FMUs that are
+ * not ours, rbrc_cosim/cosim/isolation.py): seq is odd while an FMU call is under way,
+ * and unit, call and t name it. NULL in-process: nothing is written. */
+typedef struct {
+    volatile int64_t seq;
+    volatile int32_t unit, call;
+    volatile double t;
+} trace_t;
+
 typedef struct {
     int32_t input;      /* index into the unit's inputs */
     int32_t source;     /* index of the unit whose output feeds it */
@@ -83,6 +92,7 @@ typedef struct {
     int64_t diverged_at;          /* first row out of bounds, -1 if none */
     int32_t err_status, err_unit, err_call;
     double err_t;
+    trace_t *trace;               /* NULL, or where an isolated run reports its calls */
 } run_t;
 
 static double quantise(double x, double lsb, double range)
@@ -114,9 +124,19 @@ static double control_law(run_t *r)
     return u;
 }
 
+static void enter(run_t *r, int unit, int call, double t)
+{
+    trace_t *tr = r->trace;
+    if (tr) {
+        tr->unit = unit; tr->call = call; tr->t = t;
+        __atomic_store_n(&tr->seq, tr->seq + 1, __ATOMIC_RELEASE);
+    }
+}
+
 /* a status worse than fmi2Warning ends the run; a warning is counted */
 static int check(run_t *r, int unit, int call, double t, int st)
 {
+    if (r->trace) __atomic_store_n(&r->trace->seq, r->trace->seq + 1, __ATOMIC_RELEASE);
     if (st == 0) return 0;
     unit_t *u = &r->units[unit];
     if (st == 1) {
@@ -126,6 +146,10 @@ static int check(run_t *r, int unit, int call, double t, int st)
     r->err_status = st; r->err_unit = unit; r->err_call = call; r->err_t = t;
     return 1;
 }
+
+/* one FMU call: traced (isolated runs), then its status checked */
+#define FMI(r, unit, call, t, expr) (enter((r), (unit), (call), (t)), \
+                                     check((r), (unit), (call), (t), (expr)))
 
 static int row_bad(const run_t *r, int64_t k)
 {
@@ -178,10 +202,10 @@ int rbrc_master_run(run_t *r)
                         u->iv[l->input] = l->factor * r->units[l->source].buf[p][l->output]
                                           + l->offset;
                     }
-                    if (check(r, i, CALL_SET, t,
+                    if (FMI(r, i, CALL_SET, t,
                               u->set_real(u->component, u->in_vr, (size_t)u->n_in, u->iv)))
                         return 1;
-                    if (u->n_out && check(r, i, CALL_GET, t,
+                    if (u->n_out && FMI(r, i, CALL_GET, t,
                                           u->get_real(u->component, u->out_vr,
                                                       (size_t)u->n_out, u->buf[p])))
                         return 1;
@@ -208,16 +232,16 @@ int rbrc_master_run(run_t *r)
                                                      + src->buf[q][l->output]) + l->offset
                                 : l->factor * src->buf[p][l->output] + l->offset;
                         }
-                        if (u->n_in && check(r, i, CALL_SET, t,
+                        if (u->n_in && FMI(r, i, CALL_SET, t,
                                              u->set_real(u->component, u->in_vr,
                                                          (size_t)u->n_in, u->iv)))
                             return 1;
-                        if (first && u->late && check(r, i, CALL_GET, t,
+                        if (first && u->late && FMI(r, i, CALL_GET, t,
                                 u->get_real(u->component, u->out_vr, (size_t)u->n_out,
                                             u->record + k * u->n_out)))
                             return 1;
                     }
-                    if (check(r, i, CALL_STEP, t, u->do_step(u->component, t, h, 1)))
+                    if (FMI(r, i, CALL_STEP, t, u->do_step(u->component, t, h, 1)))
                         return 1;
                     if (u->reeval) {
                         for (int j = 0; j < u->n_links; j++) {
@@ -226,11 +250,11 @@ int rbrc_master_run(run_t *r)
                                 u->iv[l->input] = l->factor
                                     * r->units[l->source].buf[q][l->output] + l->offset;
                         }
-                        if (check(r, i, CALL_SET, t + h,
+                        if (FMI(r, i, CALL_SET, t + h,
                                   u->set_real(u->component, u->in_vr, (size_t)u->n_in, u->iv)))
                             return 1;
                     }
-                    if (u->n_out && check(r, i, CALL_GET, t + h,
+                    if (u->n_out && FMI(r, i, CALL_GET, t + h,
                                           u->get_real(u->component, u->out_vr,
                                                       (size_t)u->n_out, u->buf[q])))
                         return 1;

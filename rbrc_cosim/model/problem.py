@@ -328,6 +328,17 @@ class Cosim(_Strict):
         "2nd-order dynamics ω_a²/(s² + 2ζ_aω_a s + ω_a²), before the anti-aliasing filter: "
         "in the co-simulation only, not in the design model")
     accelerometer_damping: float = Field(0.7, gt=0.0, description="ζ_a of the accelerometers")
+    isolation: Literal["auto", "always", "never"] = Field(
+        "auto", description="run the FMUs in a watched process of their own: 'auto' when "
+        "any FMU is not one this package built, 'always', or 'never' (a crash of a foreign "
+        "FMU then ends the command)")
+    fmu_timeout: float = Field(10.0, gt=0.0, le=86400.0, allow_inf_nan=False,
+                               description="seconds an isolated FMU's fmi2SetReal, "
+                               "fmi2GetReal or fmi2DoStep may take before it is stopped")
+    fmu_setup_timeout: float = Field(60.0, gt=0.0, le=86400.0, allow_inf_nan=False,
+                                     description="seconds each of an isolated FMU's set-up "
+                                     "calls (fmi2Instantiate … fmi2ExitInitializationMode, "
+                                     "fmi2Terminate, fmi2FreeInstance) may take")
 
     @model_validator(mode="after")
     def _pairs(self):
