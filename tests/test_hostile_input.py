@@ -126,3 +126,100 @@ def test_the_foreign_fmu_runs_as_ours_does_when_it_behaves(fmu, tmp_path, monkey
     for v in ("drift_1", "command", "stroke"):
         assert np.array_equal(runs["always"][v].values, runs["never"][v].values,
                               equal_nan=True), v
+
+
+# -- whole commands in processes of their own: TMPDIR, children and signals --------------
+
+def system_problem(folder: Path, fmu: Path) -> Path:
+    """Example 1 as a [plant] system whose building is the hostile FMU."""
+    from rbrc_cosim.model.problem import builtin_text
+    plant = (Path(__file__).parents[1] / "docs/examples/four-storey-system.toml.plant"
+             ).read_text().replace("builtin:ShearBuildingAMD_N4", str(fmu))
+    path = folder / "system.toml"
+    path.write_text(builtin_text("four-storey") + "\n" + plant)
+    return path
+
+
+def rbrc(args, tmp: Path, fault: str | None = None, signal_after: float | None = None,
+         signum=None, timeout: float = 120.0):
+    """``rbrc ARGS`` in a session of its own with TMPDIR=tmp; with ``signal_after``, the
+    signal is sent to its whole process group (as a terminal's Ctrl-C is) that many
+    seconds after it starts. Returns (exit code, stdout, stderr)."""
+    import signal as sig
+    import subprocess
+    import sys
+    import time
+    env = dict(os.environ, TMPDIR=str(tmp))
+    env.pop("RBRC_TEST_FAULT", None)
+    if fault:
+        env["RBRC_TEST_FAULT"] = fault
+    p = subprocess.Popen([sys.executable, "-m", "rbrc_cosim.cli", *args], env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    if signal_after is not None:
+        time.sleep(signal_after)
+        os.killpg(p.pid, signum or sig.SIGINT)
+    try:
+        out, err = p.communicate(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, sig.SIGKILL)
+    for _ in range(100):                  # nothing of the group lives on (a worker that
+        try:                              # ended with the command is reaped by init)
+            os.killpg(p.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError("a process of the command outlived it by 10 s")
+    return p.returncode, out, err
+
+
+def one_line(err: str) -> str:
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_validate_on_two_workers_with_a_segfaulting_fmu_ends(fmu, tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    problem = system_problem(tmp_path, fmu)
+    code, out, err = rbrc(["validate", str(problem), "-c", "C3", "--samples", "8",
+                           "--duration", "2", "--warmup", "1", "--workers", "2",
+                           "--out", str(tmp_path / "v.nc")], tmp, "segv:fmi2DoStep:1")
+    line = one_line(err)
+    assert code == 2 and "SIGSEGV" in line and "fmi2DoStep" in line, err
+    assert list(tmp.iterdir()) == []
+    assert not (tmp_path / "v.nc").exists()
+
+
+@pytest.mark.parametrize("signum, code, word", [(2, 130, "interrupted"),
+                                                (15, 143, "terminated")])
+def test_a_signal_during_a_hung_fmu_cleans_up(fmu, tmp_path, signum, code, word):
+    """Ctrl-C (or SIGTERM) while a foreign FMU hangs in fmi2DoStep, the watchdog's
+    timeout far away: the command stops at once, says so in one line, and leaves no
+    process and no file."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    (tmp_path / "r.nc").write_bytes(PREVIOUS)
+    got, out, err = rbrc(["simulate", "four-storey", "-c", "C3", "-e", "white",
+                          "--duration", "1", "--structure-fmu", str(fmu),
+                          "--out", str(tmp_path / "r.nc")], tmp, "hang:fmi2DoStep",
+                         signal_after=5.0, signum=signum, timeout=30)
+    assert got == code and one_line(err) == word, (got, err)
+    assert list(tmp.iterdir()) == []
+    assert (tmp_path / "r.nc").read_bytes() == PREVIOUS
+
+
+@pytest.mark.parametrize("signum, code, word", [(2, 130, "interrupted"),
+                                                (15, 143, "terminated")])
+def test_a_signal_during_a_dask_validation_is_one_line(tmp_path, signum, code, word):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    got, out, err = rbrc(["validate", "four-storey", "-c", "C3", "--samples", "4000",
+                          "--duration", "20", "--workers", "2",
+                          "--out", str(tmp_path / "v.nc")], tmp,
+                         signal_after=7.0, signum=signum, timeout=60)
+    assert got == code and one_line(err) == word, (got, err)
+    assert list(tmp.iterdir()) == []

@@ -14,8 +14,14 @@ workers or the chunking.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
+import os
 import re
+import shutil
+import signal
+import tempfile
 import threading
 from dataclasses import dataclass
 from typing import Literal
@@ -154,11 +160,22 @@ def connect(address: str, seconds: float = 10.0):
     raise ParameterError("scheduler", f"cannot reach a Dask scheduler at '{address}': {why}")
 
 
+@contextlib.contextmanager
+def _sigint_ignored():
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        yield
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
+
+
 class Executor:
     """Serial, or a Dask client (a LocalCluster of processes or an existing scheduler)."""
 
     def __init__(self, workers: int = 0, scheduler: str | None = None):
-        self.client = self.cluster = None
+        self.client = self.cluster = self.scratch = None
         if scheduler or workers > 0:
             from dask.distributed import Client, LocalCluster
             if scheduler:
@@ -172,10 +189,32 @@ class Executor:
                 # glibc's mmap threshold at 128 KiB: every larger numpy array is then a fresh
                 # mapping, faulted in page by page. An SBC worker spent as long in the
                 # kernel as in our code (2026-12-17). glibc's own dynamic thresholds instead.
-                with dask.config.set({"distributed.nanny.pre-spawn-environ."
-                                      "MALLOC_TRIM_THRESHOLD_": None}):
-                    self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                                processes=True, dashboard_address=None)
+                # No dashboard, and the scheduler's HTTP server (it starts one even with
+                # dashboard_address=None, on 8787: two runs at once warned "Port 8787 is
+                # already in use") on a free port of the loopback. The workers' scratch
+                # space in a folder of ours, removed by close() (else every run left a
+                # dask-scratch-space in TMPDIR).
+                from rbrc_cosim.io.scratch import root
+                self.scratch = tempfile.mkdtemp(prefix="rbrc-dask-", dir=root())
+                # Ctrl-C reaches the terminal's whole process group: the workers start
+                # with SIGINT ignored (Python then installs no KeyboardInterrupt handler in
+                # them), so that only this process is interrupted and it closes the
+                # cluster, instead of each worker printing its own traceback
+                # Dask's own log (a cancelled task at Ctrl-C, a restarted worker, a task's
+                # failure with its traceback) is not the user's business: a task's error
+                # reaches the command as an exception, and is told there in one line
+                os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")
+                logging.getLogger("distributed").setLevel(logging.ERROR)
+                # after Ctrl-C its finalisers find the scratch space already gone
+                logging.getLogger("distributed.diskutils").setLevel(logging.CRITICAL)
+                with _sigint_ignored(), dask.config.set({"distributed.nanny.pre-spawn-environ."
+                                      "MALLOC_TRIM_THRESHOLD_": None,
+                                      "temporary-directory": self.scratch}):
+                    self.cluster = LocalCluster(
+                        n_workers=workers, threads_per_worker=1, processes=True,
+                        dashboard_address=None, local_directory=self.scratch,
+                        scheduler_kwargs={"dashboard": False,
+                                          "dashboard_address": "127.0.0.1:0"})
                 self.client = Client(self.cluster)
 
     def map(self, fn, args_list: list[tuple], progress=None) -> list:
@@ -194,10 +233,14 @@ class Executor:
         return self.client.gather(futures)
 
     def close(self):
-        if self.client is not None:
-            self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+        try:
+            if self.client is not None:
+                self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+        finally:
+            if self.scratch is not None:
+                shutil.rmtree(self.scratch, ignore_errors=True)
 
     def __enter__(self):
         return self

@@ -15,6 +15,21 @@ from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.parallel import computing
 
 INTERRUPTED = 130
+TERMINATED = 143           # 128 + SIGTERM, as a shell reports a process SIGTERM ended
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as Ctrl-C is: the command cleans up and exits (143)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+def handle_sigterm() -> None:
+    """SIGTERM raises :class:`Terminated` in the main thread (the CLI's entry point)."""
+    import signal
+    signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 class UserError(click.ClickException):
@@ -107,11 +122,12 @@ class Group(click.Group):
             if debugging(ctx):
                 raise
             raise UserError(os_message(e)) from None
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as e:
             if ctx.parent is not None or debugging(ctx):
                 raise
-            click.echo("interrupted", err=True)
-            ctx.exit(INTERRUPTED)
+            term = isinstance(e, Terminated)
+            click.echo("terminated" if term else "interrupted", err=True)
+            ctx.exit(TERMINATED if term else INTERRUPTED)
         except Exception as e:
             if ctx.parent is not None or debugging(ctx):
                 raise

@@ -8,11 +8,9 @@ instance object is never reused.
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import ctypes
 import logging
-import shutil
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
@@ -47,17 +45,11 @@ class Unpacked:
 
 
 _UNPACKED: dict[tuple[str, str], Unpacked] = {}
-_ROOT: list[str] = []        # this process's folder of extracted FMUs, removed at exit
-
-
 def _extract_root() -> str:
-    """One temporary folder per process for every FMU it extracts, removed when the
-    process ends (fmpy's own extraction leaves a folder per FMU behind)."""
-    if not _ROOT:
-        root = tempfile.mkdtemp(prefix="rbrc-fmus-")
-        _ROOT.append(root)
-        atexit.register(shutil.rmtree, root, True)
-    return _ROOT[0]
+    """The folder every FMU this process extracts goes into (fmpy's own extraction
+    leaves a folder per FMU behind): :func:`rbrc_cosim.io.scratch.root`."""
+    from rbrc_cosim.io.scratch import root
+    return root()
 
 
 def unpack(path: str | Path, spec: FmuSpec | None = None) -> Unpacked:
