@@ -142,8 +142,12 @@ static int rebuild(Model *m) {
 }
 
 static Step *discretise(Model *m, double h) {
+    /* a master whose h jitters in its last bits (t_{k+1} - t_k in floating point, as
+     * fmpy's and fmusim's do) reuses the step: within 1e-12 relative, the exponential
+     * differs by far less than its own rounding */
     for (int s = 0; s < 2; s++)
-        if (m->cache[s].h == h) return &m->cache[s];
+        if (m->cache[s].h > 0.0 && fabs(m->cache[s].h - h) <= 1e-12 * h)
+            return &m->cache[s];
     Step *st = &m->cache[m->next_slot];
     m->next_slot = 1 - m->next_slot;
     double Mx[NM * NM], E[NM * NM];

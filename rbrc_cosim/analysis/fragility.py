@@ -27,6 +27,7 @@ import numpy as np
 import xarray as xr
 from scipy import optimize, special, stats
 
+from rbrc_cosim.analysis.cost import check_work
 from rbrc_cosim.design.controller import Controller
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.io.records import provenance
@@ -37,17 +38,26 @@ from rbrc_cosim.progress import Progress
 BASE_CURVES = ("uncontrolled", "passive")
 
 
+MAX_INTENSITIES = 1000
+
+
 def parse_intensities(text: str) -> np.ndarray:
-    """``start:stop:count`` (evenly spaced, both ends) or a comma-separated list, in g."""
+    """``start:stop:count`` (evenly spaced, both ends) or a comma-separated list, in g;
+    at most :data:`MAX_INTENSITIES` of them."""
     try:
         if ":" in text:
             a, b, n = text.split(":")
-            out = np.linspace(float(a), float(b), int(n))
+            start, stop, count = float(a), float(b), int(n)
         else:
-            out = np.array([float(x) for x in text.split(",") if x.strip()])
+            values = [float(x) for x in text.split(",") if x.strip()]
+            count = len(values)
     except ValueError:
         raise ParameterError("intensity", f"give start:stop:count or a comma-separated "
                              f"list of PGAs in g, got '{text}'") from None
+    if count > MAX_INTENSITIES:
+        raise ParameterError("intensity", f"{count} PGAs; at most {MAX_INTENSITIES} make a "
+                             "curve (its fit needs tens)")
+    out = np.linspace(start, stop, max(count, 0)) if ":" in text else np.array(values)
     if out.size < 2 or not np.all(np.isfinite(out) & (out > 0)):
         raise ParameterError("intensity", f"need at least two PGAs, all > 0 g, got '{text}'")
     return np.sort(out)
@@ -192,6 +202,13 @@ def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
                              f"10 000, got {stochastic}")
     if not records and not stochastic:
         raise ParameterError("records", "give at least one record or --stochastic N")
+    T = problem.duration if duration is None else duration
+    if not (np.isfinite(T) and T >= problem.dt):
+        raise ParameterError("duration", f"the duration must be a finite number of seconds, "
+                             f"at least one control step (Δt = {problem.dt:g} s), got {T:g}")
+    check_work("intensity", len(intensities) * (len(records) + stochastic) * samples
+               * len(designs) * 3, T / problem.dt,
+               "the fragility study (PGAs × motions × draws × designs × 3 cases)")
     rng = np.random.default_rng([seed, 0xF4A6])
     if draws is None:
         draws = (PriorSet(problem).sample(samples, rng) if problem.uncertain
@@ -200,7 +217,6 @@ def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
         draws = np.asarray(draws)[np.linspace(0, len(draws) - 1, samples).round().astype(int)]
     values = parameter_values(problem, "actual")
     motions = [None] * len(records)
-    T = problem.duration if duration is None else duration
     for m in range(stochastic):      # artificial motion m is seeded by (seed, m) alone
         motions.append(enveloped_kanai_tajimi(
             problem, values, int(round(T / problem.dt)),

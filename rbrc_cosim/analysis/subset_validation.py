@@ -100,10 +100,12 @@ def validate_subset(problem: Problem, controller: Controller, *, per_level: int 
                              f"the actual structure, got '{theta}'")
     if theta == "prior" and not problem.uncertain:
         raise ParameterError("theta", "θ from the prior needs uncertain parameters")
+    from rbrc_cosim.analysis.cost import check_span, check_work
+    from rbrc_cosim.analysis.validation import MAX_SAMPLE_STEPS
     duration = problem.duration if duration is None else float(duration)
-    if not duration > 0 or not warmup >= 0:
-        raise ParameterError("duration", f"need a counted duration > 0 and a warm-up ≥ 0, "
-                             f"got {duration:g} and {warmup:g}")
+    steps = check_span(problem.dt, duration, float(warmup), MAX_SAMPLE_STEPS)
+    # the first level alone: the number of levels is not known before the run
+    check_work("per_level", per_level, steps, "one level of the subset simulation")
     g = CosimRatio(problem, controller, theta, duration, warmup)
     with Executor(workers, scheduler) as ex:
         res = subset_simulation(g, g.dim, per_level=per_level,

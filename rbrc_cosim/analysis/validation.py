@@ -29,6 +29,7 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 
+from rbrc_cosim.analysis.cost import check_span, check_work
 from rbrc_cosim.cosim.excitation import ground_motion
 from rbrc_cosim.cosim.run import performance_quantities, run_plant
 from rbrc_cosim.design.controller import Controller
@@ -266,15 +267,9 @@ def validate(problem: Problem, controller: Controller, *, samples: int = 1000,
     if theta == "prior" and not problem.uncertain:
         raise ParameterError("theta", "θ from the prior needs uncertain parameters in the "
                              "problem")
-    duration = problem.duration if duration is None else duration
-    if not duration > 0:
-        raise ParameterError("duration", f"the counted duration must be > 0, got {duration}")
-    if not warmup >= 0:
-        raise ParameterError("warmup", f"the warm-up must be ≥ 0, got {warmup}")
-    if (warmup + duration) / problem.dt > MAX_SAMPLE_STEPS:
-        raise ParameterError("duration", f"a sample of {warmup:g} s warm-up and {duration:g} s "
-                             f"is {(warmup + duration) / problem.dt:.3g} steps of Δt; at most "
-                             f"{MAX_SAMPLE_STEPS:.0e} per sample are supported")
+    duration = problem.duration if duration is None else float(duration)
+    steps = check_span(problem.dt, duration, float(warmup), MAX_SAMPLE_STEPS)
+    check_work("samples", samples, steps, "the ensemble")
     layout, gains = controller.layout, controller.gains
     spec = EnsembleSpec(problem, controller, theta, draws, seed, duration, warmup,
                         vanmarcke=poisson_check)

@@ -88,7 +88,33 @@ class OutputFile(click.ParamType):
         why = writable_problem(value)
         if why is not None:
             self.fail(why, param, ctx)
+        _distinct(value, param, ctx)
         return str(value)
+
+
+def _distinct(value, param, ctx) -> None:
+    """Two outputs of one command must be two files (``--out sbc.nc --png sbc.nc`` would
+    have the PNG overwrite the record)."""
+    import os
+    if ctx is None or param is None:
+        return
+    real = os.path.realpath(value)
+    if os.path.exists(real) and not os.path.isfile(real):
+        return                                     # /dev/null may take two outputs
+    seen = ctx.meta.setdefault("rbrc.outputs", {})
+    other = seen.get(real)
+    if other is not None and other != param.name:
+        raise click.BadParameter(f"'{value}' is also the {other_flag(ctx, other)} output; "
+                                 "give each output a file of its own", ctx, param) \
+            from None
+    seen[real] = param.name
+
+
+def other_flag(ctx, name: str) -> str:
+    for p in ctx.command.params:
+        if p.name == name:
+            return next((o for o in p.opts if o.startswith("--")), name)
+    return name
 
 
 class OutputFolder(click.ParamType):

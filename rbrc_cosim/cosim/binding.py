@@ -21,6 +21,7 @@ import numpy as np
 from rbrc_cosim.cosim.kernel import CALLS
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.fmu.specs import FmuSpec
+from rbrc_cosim.io.archive import extract
 
 _c_double_p = ctypes.c_void_p  # value arrays are passed as raw addresses (numpy buffers)
 
@@ -64,8 +65,13 @@ def unpack(path: str | Path, spec: FmuSpec | None = None) -> Unpacked:
         raise ProblemError(f"FMU '{path}' does not exist")
     if not zipfile.is_zipfile(path):
         raise ProblemError(f"'{path}' is not an FMU (not a zip archive)")
+    # extracted by our own bounded, contained extraction (io.archive), then read from
+    # the folder: fmpy's would write an entry of any size, and raise a bare Exception on
+    # an absolute or backslashed name
+    unzipdir = tempfile.mkdtemp(prefix=f"{path.stem[:40]}-", dir=_extract_root())
+    extract(path, Path(unzipdir), "FMU")
     try:
-        md = fmpy.read_model_description(str(path), validate=False)
+        md = fmpy.read_model_description(unzipdir, validate=False)
     except Exception as e:  # fmpy raises several kinds for broken files
         raise ProblemError(f"'{path}' is not a readable FMU: {e}") from None
     if md.fmiVersion != "2.0" or md.coSimulation is None:
@@ -88,11 +94,6 @@ def unpack(path: str | Path, spec: FmuSpec | None = None) -> Unpacked:
             + ("; " if missing and wrong else "")
             + (f"wrong causality or type: {wrong[:8]}" if wrong else ""))
     ident = md.coSimulation.modelIdentifier
-    try:
-        unzipdir = tempfile.mkdtemp(prefix=f"{path.stem[:40]}-", dir=_extract_root())
-        fmpy.extract(str(path), unzipdir=unzipdir)
-    except (zipfile.BadZipFile, EOFError, OSError) as e:
-        raise ProblemError(f"FMU '{path}' cannot be extracted: {e}") from None
     lib = Path(unzipdir) / "binaries" / "linux64" / f"{ident}.so"
     if not lib.is_file():
         folder = Path(unzipdir) / "binaries"

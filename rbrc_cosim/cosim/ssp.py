@@ -16,12 +16,14 @@ components that are not FMUs — is refused with a message naming it.
 
 from __future__ import annotations
 
+import math
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.io.archive import check_archive, extract
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -34,6 +36,18 @@ PARAMETER_SET = "application/x-ssp-parameter-set"
 class SspComponent:
     fmu: str                                   # absolute path of the FMU file
     parameters: dict[str, float] = field(default_factory=dict)
+    outside: str = ""      # the source, if it leaves the archive or the .ssd's folder:
+    #                        used only where the problem file names the FMU itself
+
+
+def _inside(folder: Path, source: str) -> Path | None:
+    """The file ``source`` names relative to ``folder``, or None if it leaves the folder
+    (an absolute path, or ``..`` out of it, symbolic links followed)."""
+    if Path(source).is_absolute() or "\\" in source:
+        return None
+    base = folder.resolve()
+    target = (folder / source).resolve()
+    return target if base in target.parents else None
 
 
 @dataclass
@@ -88,14 +102,11 @@ def _read_ssp(path: Path) -> SspSystem:
     from rbrc_cosim.cosim.binding import _extract_root
     if zipfile.is_zipfile(path):
         folder = Path(tempfile.mkdtemp(prefix=f"{path.stem[:40]}-ssp-", dir=_extract_root()))
-        try:
-            with zipfile.ZipFile(path) as z:
-                if "SystemStructure.ssd" not in z.namelist():
-                    raise ProblemError(f"'{path}': an .ssp archive must hold "
-                                       "SystemStructure.ssd at its root")
-                z.extractall(folder)
-        except (zipfile.BadZipFile, OSError) as e:
-            raise ProblemError(f"'{path}' cannot be extracted: {e}") from None
+        names = [i.filename for i in check_archive(path, "SSP archive")]
+        if "SystemStructure.ssd" not in names:
+            raise ProblemError(f"'{path}': an .ssp archive must hold "
+                               "SystemStructure.ssd at its root")
+        extract(path, folder, "SSP archive")
         ssd = folder / "SystemStructure.ssd"
     else:
         folder, ssd = path.parent, path
@@ -127,8 +138,11 @@ def _read_ssp(path: Path) -> SspSystem:
                                f"'{c.get('implementation')}'; only CoSimulation is supported")
         for conn in c.findall("ssd:Connectors/ssd:Connector", NS):
             _check_connector(conn, where)
-        source = c.get("source")
-        fmu = (folder / source).resolve()
+        source = c.get("source") or ""
+        fmu = _inside(folder, source)
+        if fmu is None:
+            components[name] = SspComponent("", _bindings(c, folder, where), source)
+            continue
         if not fmu.is_file():
             raise ProblemError(f"{where}: its FMU '{source}' is not in the file (looked "
                                f"at {fmu})")
@@ -146,7 +160,10 @@ def _read_ssp(path: Path) -> SspSystem:
         for t in cn:
             kind = _local(t)
             if kind == "LinearTransformation":
-                factor, offset = float(t.get("factor", 1.0)), float(t.get("offset", 0.0))
+                factor = _number(t.get("factor", "1"), f"{where}: LinearTransformation "
+                                 "factor")
+                offset = _number(t.get("offset", "0"), f"{where}: LinearTransformation "
+                                 "offset")
             elif kind not in ("ConnectionGeometry", "Annotations"):
                 raise ProblemError(f"{where}: a {kind} is not supported (only "
                                    "LinearTransformation)")
@@ -176,6 +193,17 @@ def _read_ssp(path: Path) -> SspSystem:
     return SspSystem(sname, components, connections, aliases)
 
 
+def _number(text, what: str) -> float:
+    """A finite number from an attribute (the schema admits NaN and INF as xs:double)."""
+    try:
+        x = float(text)
+    except (TypeError, ValueError):
+        raise ProblemError(f"{what} is '{text}', not a number") from None
+    if not math.isfinite(x):
+        raise ProblemError(f"{what} is {text}: it must be a finite number")
+    return x
+
+
 def _check_connector(conn, where: str) -> None:
     kinds = [_local(t) for t in conn if _local(t) in ("Real", "Integer", "Boolean", "String",
                                                        "Enumeration", "Binary")]
@@ -195,7 +223,12 @@ def _bindings(c, folder: Path, where: str) -> dict[str, float]:
                                "the FMU's own parameters in the parameter set")
         prefix = b.get("prefix", "")
         if b.get("source"):
-            f = (folder / b.get("source")).resolve()
+            f = _inside(folder, b.get("source"))
+            if f is None:
+                raise ProblemError(f"{where}: its parameter file '{b.get('source')}' is "
+                                   "outside the SSP file's folder; an SSP file's "
+                                   "resources must be inside it (set the parameters in "
+                                   "the problem file's [plant.components] instead)")
             if not f.is_file():
                 raise ProblemError(f"{where}: its parameter file '{b.get('source')}' is not "
                                    f"in the file (looked at {f})")
@@ -217,5 +250,5 @@ def _bindings(c, folder: Path, where: str) -> dict[str, float]:
                 if not name.startswith(prefix):
                     continue
                 name = name[len(prefix):]
-            out[name] = float(typed[0].get("value"))
+            out[name] = _number(typed[0].get("value"), f"{where}: parameter '{name}'")
     return out

@@ -205,6 +205,14 @@ def plan_system(problem: Problem, values: ParameterValues, dt: float) -> SystemP
         described = {n: (c.fmu, dict(c.parameters)) for n, c in ssp.components.items()}
         conns = list(ssp.connections)
         aliases = ssp.aliases
+        for n, c in ssp.components.items():
+            mine = system.components.get(n)
+            if c.outside and (mine is None or mine.fmu is None):
+                raise ProblemError(
+                    f"{source}: component '{n}' loads its FMU from '{c.outside}', outside "
+                    "the SSP file (an archive's or an .ssd's FMUs must be inside it); to "
+                    f"use that file, name it in the problem: [plant.components.{n}] fmu = "
+                    f"\"{c.outside}\"")
     for name, c in system.components.items():
         where = f"plant.components.{name}"
         if name not in described and c.fmu is None:

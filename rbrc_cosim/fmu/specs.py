@@ -98,10 +98,22 @@ def hydraulic_actuator_spec() -> FmuSpec:
         (Variable("fc", "N", "actuator force", depends=()),))
 
 
+# The LinearStateSpace FMU's discretisation works on (nx + nu)² matrices on the C stack,
+# and each matrix entry is a variable of its model description: 300x300x300 took 56 s to
+# build and then overflowed the stack. A design model of hundreds of DOFs is reduced
+# before it becomes an FMU.
+MAX_STATES, MAX_PORTS = 200, 64
+
+
 def linear_state_space_spec(nx: int, nu: int, ny: int) -> FmuSpec:
-    for k, v in (("nx", nx), ("nu", nu), ("ny", ny)):
+    for k, v, top in (("nx", nx, MAX_STATES), ("nu", nu, MAX_PORTS), ("ny", ny, None)):
         if int(v) < 1:
             raise ValueError(f"{k} must be ≥ 1, got {v}")
+        if top is not None and int(v) > top:
+            raise ValueError(f"{k} must be at most {top} (the LinearStateSpace FMU), "
+                             f"got {v}")
+    if ny > 3 * MAX_STATES + MAX_PORTS:
+        raise ValueError(f"ny must be at most {3 * MAX_STATES + MAX_PORTS}, got {ny}")
 
     def entries(mat, r, c):
         return [Variable(f"{mat}[{i},{j}]", "", f"{mat} entry ({i},{j})")

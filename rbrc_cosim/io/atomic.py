@@ -6,26 +6,53 @@ from __future__ import annotations
 import contextlib
 import glob
 import os
+import shutil
+import stat
 import tempfile
 from pathlib import Path
+
+
+def _special(target: Path) -> bool:
+    """An existing file that is not a regular file or a folder: a device, a FIFO, a
+    socket (after following symbolic links)."""
+    try:
+        mode = target.stat().st_mode
+    except OSError:
+        return False
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
 
 
 def writable_problem(target: str | Path) -> str | None:
     """Why ``target`` could not be written as a file, or None if it can: checked before
     long work, so a result is not lost at the end. The folder may not exist yet (it is
-    created); the nearest existing ancestor must be a writable folder."""
+    created); the nearest existing ancestor must be a folder in which a file can really
+    be made (tried: ``os.access`` says yes to root on /proc). An existing device or FIFO
+    is written in place (:func:`atomic_path`) and must be writable; a socket cannot be."""
     target = Path(target)
     if target.is_dir():
         return f"'{target}' is a directory, not a file"
-    parent = target.parent if str(target.parent) else Path(".")
+    if _special(target):
+        mode = target.stat().st_mode
+        if not (stat.S_ISCHR(mode) or stat.S_ISFIFO(mode)):
+            return f"cannot write '{target}': it is neither a file nor a device or FIFO"
+        if not os.access(target, os.W_OK):
+            return f"cannot write '{target}': permission denied"
+        return None
+    real = Path(os.path.realpath(target))        # a symbolic link: where it points
+    parent = real.parent
     while not parent.exists():
         if parent == parent.parent:
             break
         parent = parent.parent
     if not parent.is_dir():
         return f"cannot write '{target}': '{parent}' is not a directory"
-    if not os.access(parent, os.W_OK | os.X_OK):
-        return f"cannot write '{target}': the folder '{parent}' is not writable"
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".rbrc-probe-", dir=parent)
+    except OSError as e:
+        return f"cannot write '{target}': the folder '{parent}' does not take new files " \
+               f"({e.strerror or e})"
+    os.close(fd)
+    os.unlink(probe)
     return None
 
 
@@ -64,8 +91,16 @@ def atomic_path(target: str | Path):
     """Yield a temporary path in the target's folder; on success rename it to ``target``,
     on failure remove it. The file gets the mode a new file gets under the user's umask
     (``mkstemp`` creates it 0600); stale temporary files of killed writes to the same
-    target are removed first."""
-    target = Path(target)
+    target are removed first.
+
+    A symbolic link is followed: the file it points to is replaced, the link stays. A
+    target that exists and is not a regular file (``/dev/null``, ``/dev/stdout``, a FIFO)
+    is never renamed over: the finished file is copied into it in place."""
+    target = Path(os.path.realpath(target))
+    if _special(target):
+        with _in_place(target) as tmp:
+            yield tmp
+        return
     target.parent.mkdir(parents=True, exist_ok=True)
     remove_stale(target)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp",
@@ -75,6 +110,23 @@ def atomic_path(target: str | Path):
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def _in_place(target: Path):
+    from rbrc_cosim.io.scratch import root
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=root())
+    os.close(fd)
+    try:
+        yield tmp
+        try:
+            with open(tmp, "rb") as src, open(target, "wb") as dst:
+                shutil.copyfileobj(src, dst, 1 << 20)
+        except OSError as e:          # /dev/full: ENOSPC, named by the target
+            raise OSError(e.errno, e.strerror, str(target)) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)

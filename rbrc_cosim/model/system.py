@@ -23,6 +23,8 @@ dot (``actuator.A[1,1]``).
 
 from __future__ import annotations
 
+import math
+
 from typing import Union
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -57,6 +59,14 @@ class Component(_Strict):
     fmu: str | None = Field(None, description="the FMU file (relative to the problem file) "
                             "or builtin:MODEL; omitted for a component of the `ssp` file")
     parameters: dict[str, ParameterSetting] = {}
+
+    @model_validator(mode="after")
+    def _finite(self):
+        for k, v in self.parameters.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ValueError(f"parameter '{k}' = {v}: a parameter value must be a "
+                                 "finite number")
+        return self
 
 
 class Connection(_Strict):
