@@ -223,3 +223,269 @@ def test_a_signal_during_a_dask_validation_is_one_line(tmp_path, signum, code, w
                          signal_after=7.0, signum=signum, timeout=60)
     assert got == code and one_line(err) == word, (got, err)
     assert list(tmp.iterdir()) == []
+
+
+# -- outputs that are not plain files ----------------------------------------------------
+
+def quick(out: str, *extra):
+    return CliRunner().invoke(cli, ["simulate", "four-storey", "-c", "C3", "-e", "white",
+                                    "--duration", "0.5", "--out", out, *extra])
+
+
+@pytest.mark.parametrize("device", ["/dev/null", "/dev/stdout"])
+def test_an_output_on_a_device_is_written_in_place(device):
+    import stat
+    before = os.stat(device).st_mode
+    r = quick(device)
+    assert r.exit_code == 0, r.stderr
+    assert os.stat(device).st_mode == before and stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    assert Path(device).is_symlink() == (device == "/dev/stdout")
+
+
+def test_an_output_on_a_full_device_is_one_line():
+    r = quick("/dev/full")
+    fails_cleanly(r, "No space left on device", "/dev/full")
+    assert Path("/dev/full").is_char_device()
+
+
+def test_an_output_through_a_symlink_replaces_its_target_and_keeps_the_link(tmp_path):
+    target = tmp_path / "real.nc"
+    target.write_bytes(PREVIOUS)
+    link = tmp_path / "link.nc"
+    link.symlink_to(target)
+    r = quick(str(link))
+    assert r.exit_code == 0, r.stderr
+    assert link.is_symlink() and target.read_bytes()[:4] == b"\x89HDF"
+    assert temporary(tmp_path) == []
+
+
+def test_an_output_into_a_fifo_is_streamed(tmp_path):
+    import threading
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    reader.start()
+    r = quick(str(fifo))
+    reader.join(30)
+    assert r.exit_code == 0, r.stderr
+    assert fifo.is_fifo() and got and got[0][:4] == b"\x89HDF"
+
+
+@pytest.mark.parametrize("where", ["/proc/x.nc", "/proc/self/x.nc", "/sys/x.nc"])
+def test_an_output_where_no_file_can_be_made_is_refused_before_work(where):
+    r = quick(where)
+    fails_cleanly(r, "--out", where, "does not take new files")
+
+
+def test_a_socket_is_not_an_output(tmp_path):
+    import socket
+    path = tmp_path / "s"
+    s = socket.socket(socket.AF_UNIX)
+    s.bind(str(path))
+    try:
+        fails_cleanly(quick(str(path)), "neither a file nor a device")
+    finally:
+        s.close()
+
+
+@pytest.mark.parametrize("args", [
+    ["simulate", "four-storey", "-c", "C3", "-e", "white", "--out", "{a}", "--rrd", "{a}"],
+    ["simulate", "four-storey", "-c", "C3", "-e", "white", "--out", "{a}", "--rrd", "{link}"],
+    ["calibrate", "four-storey", "-c", "C3", "--out", "{a}", "--png", "{a}"],
+    ["fragility", "four-storey", "-c", "C3", "--out", "{a}", "--png", "{a}"],
+    ["fragility", "four-storey", "-c", "C3", "--out", "{a}", "--rrd", "{a}"],
+])
+def test_two_outputs_naming_one_file_are_refused(tmp_path, args):
+    a = tmp_path / "a.nc"
+    a.write_bytes(PREVIOUS)
+    (tmp_path / "link.nc").symlink_to(a)
+    argv = [x.format(a=a, link=tmp_path / "link.nc") for x in args]
+    fails_cleanly(CliRunner().invoke(cli, argv), "also the --out output")
+    assert a.read_bytes() == PREVIOUS
+
+
+# -- archives that reach outside themselves or expand without end -------------------------
+
+@pytest.fixture(scope="module")
+def good_fmu(tmp_path_factory):
+    from rbrc_cosim.fmu.build import build_fmu
+    from rbrc_cosim.fmu.specs import shear_building_spec
+    return build_fmu(shear_building_spec(4, True), tmp_path_factory.mktemp("good"),
+                     use_cache=False)
+
+
+@pytest.mark.parametrize("entry, words", [
+    ("/etc/evil.txt", "is an absolute path"),
+    ("binaries\\linux64\\evil.so", "backslash"),
+    ("../../evil.txt", "leaves the archive's folder"),
+    ("resources/../../evil.txt", "leaves the archive's folder"),
+    ("C:/evil.txt", "is an absolute path"),
+])
+def test_an_fmu_entry_outside_its_folder_is_refused(good_fmu, tmp_path, monkeypatch, entry,
+                                                   words):
+    from tests.hostile import rezip
+    bad = rezip(good_fmu, tmp_path / "bad.fmu", add={entry: b"x"})
+    r = simulate(bad, tmp_path / "r.nc", None, monkeypatch=monkeypatch)
+    fails_cleanly(r, "bad.fmu", entry, words)
+    assert not (tmp_path.parent / "evil.txt").exists() and not Path("/etc/evil.txt").exists()
+
+
+def test_a_zip_bomb_fmu_is_refused_by_its_ratio(good_fmu, tmp_path, monkeypatch):
+    from tests.hostile import bomb
+    bad = bomb(tmp_path / "bomb.fmu", "resources/zeros.bin", 64 << 20, base=good_fmu)
+    r = simulate(bad, tmp_path / "r.nc", None, monkeypatch=monkeypatch)
+    fails_cleanly(r, "resources/zeros.bin", "zip bomb")
+
+
+def test_an_fmu_beyond_the_extraction_limit_is_refused(good_fmu, tmp_path, monkeypatch):
+    from tests.hostile import rezip
+    bad = rezip(good_fmu, tmp_path / "big.fmu", add={"resources/data.bin": os.urandom(3 << 20)})
+    monkeypatch.setenv("RBRC_MAX_EXTRACT_MB", "2")
+    r = simulate(bad, tmp_path / "r.nc", None, monkeypatch=monkeypatch)
+    fails_cleanly(r, "big.fmu", "at most 2 MB", "RBRC_MAX_EXTRACT_MB")
+
+
+def ssp_with(tmp_path, replace=(), add=None):
+    """Example 1's SSP (tests/test_system.py) with its SSD edited and entries added."""
+    import zipfile
+
+    from rbrc_cosim.model.problem import load_problem
+    from tests.test_system import ssp_archive
+    path = ssp_archive(tmp_path, load_problem("four-storey"))
+    with zipfile.ZipFile(path) as z:
+        files = {i.filename: z.read(i) for i in z.infolist()}
+    ssd = files["SystemStructure.ssd"].decode()
+    for old, new in replace:
+        assert old in ssd, old
+        ssd = ssd.replace(old, new)
+    files["SystemStructure.ssd"] = ssd.encode()
+    files.update(add or {})
+    with zipfile.ZipFile(path, "w") as z:
+        for k, v in files.items():
+            z.writestr(k, v)
+    return path
+
+
+def run_ssp(tmp_path, plant_extra=""):
+    from tests.test_system import SSP_PLANT
+    from rbrc_cosim.model.problem import builtin_text
+    problem = tmp_path / "p.toml"
+    problem.write_text(builtin_text("four-storey") + "\n" + SSP_PLANT + plant_extra)
+    return CliRunner().invoke(cli, ["simulate", str(problem), "-c", "C3", "-e", "white",
+                                    "--duration", "0.5", "--out", str(tmp_path / "r.nc")])
+
+
+@pytest.mark.parametrize("source", ["../outside.fmu", "resources/../../outside.fmu",
+                                    "{abs}"])
+def test_an_ssp_component_outside_the_archive_is_refused(tmp_path, good_fmu, source):
+    import shutil
+    outside = tmp_path / "outside.fmu"
+    shutil.copy(good_fmu, outside)
+    src = source.format(abs=outside)
+    ssp_with(tmp_path, [('source="resources/building.fmu"', f'source="{src}"')])
+    fails_cleanly(run_ssp(tmp_path), "component 'building'", src, "outside the SSP file",
+                  "[plant.components.building] fmu")
+
+
+def test_an_outside_fmu_the_problem_names_itself_is_used(tmp_path, good_fmu):
+    import shutil
+    shutil.copy(good_fmu, tmp_path / "outside.fmu")
+    ssp_with(tmp_path, [('source="resources/building.fmu"', 'source="../outside.fmu"')])
+    r = run_ssp(tmp_path, '\n[plant.components.building]\nfmu = "outside.fmu"\n')
+    assert r.exit_code == 0, r.stderr
+
+
+def test_an_ssp_parameter_file_outside_the_archive_is_refused(tmp_path):
+    ssp_with(tmp_path, [('source="resources/building.ssv"', 'source="/etc/passwd"')])
+    fails_cleanly(run_ssp(tmp_path), "/etc/passwd", "outside the SSP file's folder")
+
+
+def test_a_zip_bomb_ssp_is_refused(tmp_path):
+    from tests.hostile import bomb
+    path = ssp_with(tmp_path)
+    bomb(tmp_path / "b.ssp", "resources/zeros.bin", 64 << 20, base=path)
+    path.unlink()
+    (tmp_path / "b.ssp").rename(path)
+    fails_cleanly(run_ssp(tmp_path), "resources/zeros.bin", "zip bomb")
+
+
+@pytest.mark.parametrize("attribute", ['factor="NaN"', 'factor="INF"', 'offset="-INF"',
+                                       'factor="1e999"'])
+def test_a_non_finite_ssp_transformation_is_refused(tmp_path, attribute):
+    old = 'factor="0.5" offset="0.0"'
+    new = old.replace(f'{attribute.split("=")[0]}="{"0.5" if "factor" in attribute else "0.0"}"',
+                      attribute)
+    ssp_with(tmp_path, [(old, new)])
+    fails_cleanly(run_ssp(tmp_path), "LinearTransformation", "finite")
+
+
+def test_a_non_finite_ssp_parameter_is_refused(tmp_path):
+    ssp_with(tmp_path, [('<ssv:Real value="2.0"/>', '<ssv:Real value="NaN"/>')])
+    fails_cleanly(run_ssp(tmp_path), "parameter 'D[1,1]'", "finite")
+
+
+@pytest.mark.parametrize("value", ["inf", "-inf", "nan"])
+def test_a_non_finite_plant_parameter_is_refused(tmp_path, value):
+    from rbrc_cosim.model.problem import builtin_text
+    plant = (Path(__file__).parents[1] / "docs/examples/four-storey-system.toml.plant"
+             ).read_text().replace('"D[1,1]" = 1.0', f'"D[1,1]" = {value}')
+    problem = tmp_path / "p.toml"
+    problem.write_text(builtin_text("four-storey") + "\n" + plant)
+    r = CliRunner().invoke(cli, ["simulate", str(problem), "-c", "C3", "-e", "white",
+                                 "--duration", "0.5", "--out", str(tmp_path / "r.nc")])
+    fails_cleanly(r, "D[1,1]", "finite")
+
+
+@pytest.mark.parametrize("model, words", [
+    ("LinearStateSpace_300x300x300", "nx must be at most 200"),
+    ("LinearStateSpace_2x100x1", "nu must be at most 64"),
+    ("LinearStateSpace_0x1x1", "nx must be ≥ 1"),
+])
+def test_built_in_state_space_sizes_are_bounded(tmp_path, model, words):
+    import time
+
+    from rbrc_cosim.model.problem import builtin_text
+    plant = (Path(__file__).parents[1] / "docs/examples/four-storey-system.toml.plant"
+             ).read_text().replace("builtin:LinearStateSpace_1x1x1", f"builtin:{model}")
+    problem = tmp_path / "p.toml"
+    problem.write_text(builtin_text("four-storey") + "\n" + plant)
+    t0 = time.perf_counter()
+    r = CliRunner().invoke(cli, ["simulate", str(problem), "-c", "C3", "-e", "white",
+                                 "--duration", "0.5", "--out", str(tmp_path / "r.nc")])
+    fails_cleanly(r, words)
+    assert time.perf_counter() - t0 < 20
+
+
+# -- options beyond any sane cost ---------------------------------------------------------
+
+@pytest.mark.parametrize("method", ["montecarlo", "subset"])
+@pytest.mark.parametrize("duration, words", [("inf", "finite"), ("1e308", "steps of Δt"),
+                                             ("1e-9", "at least one control step"),
+                                             ("nan", "finite")])
+def test_validate_durations_beyond_reason_are_one_line(tmp_path, method, duration, words):
+    r = CliRunner().invoke(cli, ["validate", "four-storey", "-c", "C3", "--method", method,
+                                 "--samples", "4", "--per-level", "20", "--workers", "0",
+                                 "--duration", duration, "--out", str(tmp_path / "v.nc")])
+    fails_cleanly(r, "--duration", words)
+    assert not (tmp_path / "v.nc").exists()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["validate", "four-storey", "-c", "C3", "--method", "subset", "--per-level", "10000000"],
+     ["--per-level", "hours", "RBRC_MAX_STEPS"]),
+    (["validate", "four-storey", "-c", "C3", "--samples", "10000000"],
+     ["--samples", "hours"]),
+    (["fragility", "four-storey", "-c", "C3", "--intensity", "0.05:1.5:100000"],
+     ["--intensity", "100000 PGAs", "at most 1000"]),
+    (["fragility", "four-storey", "-c", "C3", "--intensity", "0.05:1.5:1000", "--samples",
+      "1000"], ["--intensity", "hours"]),
+    (["fragility", "four-storey", "-c", "C3", "--duration", "inf"], ["--duration", "finite"]),
+    (["fragility", "four-storey", "-c", "C3", "--duration", "1e-9"], ["--duration"]),
+])
+def test_a_study_beyond_any_sane_cost_is_refused_before_work(tmp_path, argv, words):
+    import time
+    t0 = time.perf_counter()
+    r = CliRunner().invoke(cli, [*argv, "--workers", "0", "--out", str(tmp_path / "o.nc")])
+    fails_cleanly(r, *words)
+    assert time.perf_counter() - t0 < 10 and not (tmp_path / "o.nc").exists()
