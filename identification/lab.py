@@ -32,13 +32,22 @@ import numpy as np
 
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.io.text import read_text
-from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.problem import MAX_STEPS, Problem
 
 from .data import Data
 
 UNITS = {"": 1.0, "m": 1.0, "mm": 1e-3, "cm": 1e-2, "m/s": 1.0, "mm/s": 1e-3,
          "m/s2": 1.0, "m/s^2": 1.0, "m/s²": 1.0, "mm/s2": 1e-3, "mm/s^2": 1e-3,
          "g": 9.80665, "s": 1.0, "ms": 1e-3, "N": 1.0, "kN": 1e3, "V": 1.0}
+# what each unit measures: a channel's unit must measure what the channel is ("" and V:
+# any, with the channel's scale)
+DIMENSION = {"m": "displacement", "mm": "displacement", "cm": "displacement",
+             "m/s": "velocity", "mm/s": "velocity",
+             "m/s2": "acceleration", "m/s^2": "acceleration", "m/s²": "acceleration",
+             "mm/s2": "acceleration", "mm/s^2": "acceleration", "g": "acceleration",
+             "s": "time", "ms": "time", "N": "force", "kN": "force"}
+FACTOR_RANGE = (1e-9, 1e9)    # |unit × scale|: beyond, a slip (scale = 1e308 overflowed)
+MAX_UPSAMPLING = 20           # finer than this the resampled record is made, not measured
 INPUTS = ("ground_acceleration", "command")
 FILTER_HALF_LENGTH = 10      # resample_poly's default: 10 output periods each side
 
@@ -72,12 +81,26 @@ def read_mapping(path: Path, problem: Problem, label: str = "columns") -> dict:
         if unit not in UNITS:
             raise ProblemError(f"'{path}': `{name}` has unit '{unit}'; allowed: "
                                + ", ".join(repr(u) for u in UNITS if u))
+        want = ("time" if name == "time" else "acceleration" if name == "ground_acceleration"
+                else kinds.get(name))
+        have = DIMENSION.get(unit)
+        if want and have and have != want:
+            raise ProblemError(f"'{path}': `{name}` is a{'n' if want[0] in 'aeiou' else ''} "
+                               f"{want}, but its unit '{unit}' measures {have}")
         scale = v.get("scale", 1.0)
         if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not (
                 math.isfinite(scale) and scale != 0):
             raise ProblemError(f"'{path}': `{name}`'s scale must be a finite non-zero number, "
                                f"got {scale!r}")
-        return v["column"], UNITS[unit] * float(scale)
+        factor = UNITS[unit] * float(scale)
+        lo, hi = FACTOR_RANGE
+        if not lo <= abs(factor) <= hi:
+            raise ProblemError(f"'{path}': `{name}`'s unit and scale multiply its column by "
+                               f"{factor:g}; between {lo:g} and {hi:g} in magnitude are "
+                               "accepted (a factor beyond is a slip of the keyboard)")
+        return v["column"], factor
+
+    kinds = {s.name: s.kind for s in problem.sensors}
 
     out = {"time": entry("time", spec.get("time", "time"))}
     cols = spec.get("columns", {})
@@ -106,6 +129,7 @@ def _table(path: Path) -> dict[str, np.ndarray]:
         return out
     text = read_text(path, "data file")
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    del text
     if len(lines) < 2:
         raise ProblemError(f"'{path}': a header line and at least one row of numbers are "
                            "needed")
@@ -114,18 +138,23 @@ def _table(path: Path) -> dict[str, np.ndarray]:
     if all(_is_number(h) for h in header):
         raise ProblemError(f"'{path}': the first line must name the columns, got numbers "
                            f"({lines[0][:60]})")
-    rows = []
-    for i, ln in enumerate(lines[1:], start=2):
-        cells = [c.strip() for c in ln.split(sep)]
-        if len(cells) != len(header):
-            raise ProblemError(f"'{path}', line {i}: {len(cells)} values for {len(header)} "
-                               "columns")
-        try:
-            rows.append([float(c) if c not in ("", "nan", "NaN", "NA") else np.nan
-                         for c in cells])
-        except ValueError:
-            raise ProblemError(f"'{path}', line {i}: not a number in '{ln[:60]}'") from None
-    table = np.array(rows, dtype=float)
+    try:                              # numpy's C parser: 8 bytes a cell, at C speed
+        table = np.loadtxt(lines[1:], delimiter=sep, dtype=float, ndmin=2, comments=None)
+        if table.shape[1] != len(header):
+            raise ValueError
+    except ValueError:                # empty cells, NA, or a bad line: found line by line
+        table = np.empty((len(lines) - 1, len(header)))
+        for i, ln in enumerate(lines[1:], start=2):
+            cells = [c.strip() for c in ln.split(sep)]
+            if len(cells) != len(header):
+                raise ProblemError(f"'{path}', line {i}: {len(cells)} values for "
+                                   f"{len(header)} columns") from None
+            try:
+                table[i - 2] = [float(c) if c not in ("", "nan", "NaN", "NA") else np.nan
+                                for c in cells]
+            except ValueError:
+                raise ProblemError(f"'{path}', line {i}: not a number in '{ln[:60]}'") \
+                    from None
     return {h: table[:, j] for j, h in enumerate(header)}
 
 
@@ -178,6 +207,11 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
                            "likelihood needs the excitation, the command and every sensor")
     tcol, tf = mapping["time"]
     t = table[tcol] * tf
+    ragged = [f"{ch} ('{col}': {len(table[col])})" for ch, (col, _) in mapping.items()
+              if len(table[col]) != len(t)]
+    if ragged:
+        raise ProblemError(f"'{path}': the channels must have as many samples as the time "
+                           f"column '{tcol}' ({len(t)}); {', '.join(ragged)} differ")
     if len(t) < 3 or not np.all(np.isfinite(t)):
         raise ProblemError(f"'{path}': the time column '{tcol}' must be complete")
     steps = np.diff(t)
@@ -187,6 +221,14 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
                            f"(steps from {steps.min():g} to {steps.max():g} s)")
     ratio = _rate_ratio(dt_file, problem.dt, path)         # = up / down
     up, down = ratio.numerator, ratio.denominator
+    if up / down > MAX_UPSAMPLING:
+        raise ProblemError(f"'{path}': sampled every {dt_file:g} s, {up / down:g} times the "
+                           f"problem's Δt = {problem.dt:g} s; resampling more than "
+                           f"{MAX_UPSAMPLING} times finer makes a record up rather than "
+                           "measures it (record faster, or use a problem with a larger Δt)")
+    if len(t) * up / down > MAX_STEPS:
+        raise ProblemError(f"'{path}': {len(t)} samples at Δt = {problem.dt:g} s are "
+                           f"{len(t) * up / down:.3g} steps; at most {MAX_STEPS:.0e}")
     resampled = (up, down) != (1, 1)
     # a gap reaches the output samples within the filter's half-length of it
     reach = FILTER_HALF_LENGTH * down * dt_file if resampled else 0.0
@@ -194,6 +236,9 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
     def channel(name):
         col, f = mapping[name]
         x = table[col] * f
+        if np.isinf(x).any():
+            raise ProblemError(f"'{path}': `{name}` (column '{col}') times its factor {f:g} "
+                               "overflows")
         bad = ~np.isfinite(x)
         if name in INPUTS and bad.any():
             first = float(t[np.argmax(bad)])

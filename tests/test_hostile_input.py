@@ -489,3 +489,115 @@ def test_a_study_beyond_any_sane_cost_is_refused_before_work(tmp_path, argv, wor
     r = CliRunner().invoke(cli, [*argv, "--workers", "0", "--out", str(tmp_path / "o.nc")])
     fails_cleanly(r, *words)
     assert time.perf_counter() - t0 < 10 and not (tmp_path / "o.nc").exists()
+
+
+# -- lab files ------------------------------------------------------------------------------
+
+LAB_MAP = """time = "t"
+[columns]
+ground_acceleration = { column = "ag", unit = "g" }
+command = "u"
+x_1 = { column = "x0", unit = "mm" }
+x_2 = { column = "x1", unit = "mm" }
+x_3 = { column = "x2", unit = "mm" }
+x_4 = { column = "x3", unit = "mm" }
+"""
+
+
+def lab_csv(folder: Path, n: int = 600, dt: float = 0.01, bom: bool = False,
+            mapping: str = LAB_MAP, name: str = "lab") -> Path:
+    """A lab's CSV of ``n`` rows of noise (what identify does with it is not the point:
+    these cases end at the reading) and its column mapping."""
+    import numpy as np
+    rng = np.random.default_rng(0)
+    cols = {"t": np.arange(n) * dt, "ag": 0.01 * rng.standard_normal(n),
+            "u": rng.standard_normal(n)}
+    for i in range(4):
+        cols[f"x{i}"] = rng.standard_normal(n)
+    text = ",".join(cols) + "\n" + "\n".join(",".join(f"{v:.9g}" for v in row)
+                                             for row in zip(*cols.values())) + "\n"
+    path = folder / f"{name}.csv"
+    path.write_bytes(("\ufeff" if bom else "").encode() + text.encode())
+    (folder / f"{name}.columns.toml").write_text(mapping)
+    return path
+
+
+def identify_lab(path: Path, out: Path):
+    return CliRunner().invoke(cli, ["identify", str(path), "--problem", "four-storey",
+                                    "--steps", "20", "--walkers", "16", "--out", str(out)])
+
+
+def test_a_byte_order_mark_does_not_hide_the_time_column(tmp_path):
+    from identification.lab import load_lab
+    from rbrc_cosim.model.problem import load_problem
+    p = load_problem("four-storey")
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    plain = load_lab(lab_csv(tmp_path / "a"), p)
+    marked = load_lab(lab_csv(tmp_path / "b", bom=True), p)
+    assert (plain.measurement == marked.measurement).all()
+
+
+@pytest.mark.parametrize("old, new, words", [
+    ('x_1 = { column = "x0", unit = "mm" }', 'x_1 = { column = "x0", unit = "g" }',
+     ["x_1", "displacement", "'g' measures acceleration"]),
+    ('x_2 = { column = "x1", unit = "mm" }', 'x_2 = { column = "x1", unit = "mm/s" }',
+     ["x_2", "velocity"]),
+    ('{ column = "ag", unit = "g" }', '{ column = "ag", unit = "kN" }',
+     ["ground_acceleration", "'kN' measures force"]),
+    ('{ column = "ag", unit = "g" }', '{ column = "ag", unit = "mm" }',
+     ["ground_acceleration", "displacement"]),
+    ('time = "t"', 'time = { column = "t", unit = "mm" }', ["time", "displacement"]),
+    ('command = "u"', 'command = { column = "u", scale = 1e308 }', ["command", "1e+308"]),
+    ('command = "u"', 'command = { column = "u", scale = 1e-300 }', ["command", "1e-300"]),
+    ('x_1 = { column = "x0", unit = "mm" }', 'x_1 = { column = "x0", unit = "mm", '
+     'scale = 1e15 }', ["x_1", "1e+12"]),
+])
+def test_lab_units_that_measure_something_else_or_absurd_scales(tmp_path, old, new, words):
+    path = lab_csv(tmp_path, mapping=LAB_MAP.replace(old, new))
+    out = tmp_path / "p.nc"
+    out.write_bytes(PREVIOUS)
+    fails_cleanly(identify_lab(path, out), *words)
+    assert out.read_bytes() == PREVIOUS
+
+
+def test_a_lab_file_sampled_far_coarser_than_dt_is_refused(tmp_path):
+    path = lab_csv(tmp_path, n=300, dt=10.0)
+    fails_cleanly(identify_lab(path, tmp_path / "p.nc"), "every 10 s", "1000 times",
+                  "more than 20")
+
+
+def test_a_ragged_netcdf_lab_file_is_refused(tmp_path):
+    import numpy as np
+    import xarray as xr
+    rng = np.random.default_rng(1)
+    ds = xr.Dataset({"ag": (("t",), rng.standard_normal(600)),
+                     "u": (("t",), rng.standard_normal(600)),
+                     "x0": (("t2",), rng.standard_normal(300)),
+                     **{f"x{i}": (("t",), rng.standard_normal(600)) for i in (1, 2, 3)}},
+                    coords={"t": np.arange(600) * 0.01})
+    path = tmp_path / "lab.nc"
+    ds.to_netcdf(path, engine="h5netcdf")
+    (tmp_path / "lab.columns.toml").write_text(LAB_MAP)
+    fails_cleanly(identify_lab(path, tmp_path / "p.nc"), "as many samples", "x_1 ('x0': 300)")
+
+
+def test_a_large_lab_csv_is_read_in_a_few_times_its_size(tmp_path):
+    """A 13 MB CSV (100 000 rows) read in a process of its own: the peak memory above
+    the imports is a few times the file (numpy's C parser: 8 bytes a cell; a list of
+    Python floats a row took 17 GB for 185 MB)."""
+    import subprocess
+    import sys
+    path = lab_csv(tmp_path, n=100_000)
+    size = path.stat().st_size
+    code = ("import resource, sys\nfrom identification.lab import load_lab\n"
+            "from rbrc_cosim.model.problem import load_problem\n"
+            "p = load_problem('four-storey')\n"
+            "base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+            "load_lab(sys.argv[1], p)\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base)")
+    r = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    grown = int(r.stdout.strip()) * 1024
+    assert grown < 8 * size, (grown, size)

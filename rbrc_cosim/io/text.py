@@ -21,7 +21,8 @@ def read_text(path: str | Path, what: str) -> str:
     if b"\0" in data:
         raise ProblemError(f"'{path}' is a binary file, not {what}")
     try:
-        return data.decode("utf-8")
+        # a spreadsheet's UTF-8 byte-order mark is not part of the first column's name
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise ProblemError(f"'{path}' is not UTF-8 text (byte {e.start}), not {what}") \
             from None
