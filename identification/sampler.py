@@ -24,6 +24,8 @@ from scipy.optimize import minimize
 from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.model.priors import PriorSet
 
+from . import checkpoint as ckpt
+
 
 def moves() -> list:
     """Differential-evolution moves only. emcee's DESnookerMove (which we used at 20 %)
@@ -135,22 +137,49 @@ def _fingerprint(fingerprint: dict | None, seed: int) -> str:
     return json.dumps({"seed": int(seed), **(fingerprint or {})}, sort_keys=True)
 
 
-def _check_fingerprint(backend, checkpoint, fingerprint: dict | None, seed: int) -> None:
+def _check_fingerprint(saved, checkpoint, fingerprint: dict | None, seed: int) -> None:
     """Refuse a checkpoint of another record, seed or setting: its chain would be returned
     as if it were this one's."""
-    with backend.open() as f:
-        stored = f[backend.name].attrs.get("fingerprint")
-    if stored is None:
-        raise ParameterError("checkpoint", f"the checkpoint '{checkpoint}' does not say which "
-                             "record, seed and settings it was made with; delete it to start "
-                             "afresh")
-    old, new = json.loads(stored), json.loads(_fingerprint(fingerprint, seed))
+    old, new = json.loads(saved.fingerprint), json.loads(_fingerprint(fingerprint, seed))
     differ = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
     if differ:
         detail = ", ".join(f"{k} {old.get(k)}" for k in differ)[:200]
         raise ParameterError("checkpoint", f"the checkpoint '{checkpoint}' was made with "
                              f"another {' and '.join(differ)} ({detail}); delete it, or give "
                              "the same ones to resume it")
+
+
+BLOCK = 25                  # steps between looks at the clock (checkpoint, progress)
+SAVE_EVERY = 5.0            # seconds between checkpoints
+
+
+def _run_blocks(sampler, state, steps: int, checkpoint, u_map, fingerprint: str,
+                show_progress: bool) -> None:
+    """Advance the chain to ``steps`` in blocks of :data:`BLOCK` steps (the same chain as
+    one call: the generator's state carries over), saving the checkpoint every
+    :data:`SAVE_EVERY` seconds and at the end."""
+    import time
+
+    from tqdm import tqdm
+
+    def save():
+        b = sampler.backend
+        n = b.iteration
+        ckpt.save(checkpoint, ckpt.Checkpoint(b.chain[:n], b.log_prob[:n], b.accepted,
+                                              sampler.random_state, u_map, fingerprint))
+
+    last = time.monotonic()
+    with tqdm(total=steps, initial=sampler.iteration, desc="emcee", unit=" step",
+              disable=not show_progress) as bar:
+        while sampler.iteration < steps:
+            n = min(BLOCK, steps - sampler.iteration)
+            sampler.run_mcmc(state, n, progress=False)
+            state = None
+            bar.update(n)
+            if checkpoint is not None and (time.monotonic() - last > SAVE_EVERY
+                                           or sampler.iteration >= steps):
+                save()
+                last = time.monotonic()
 
 
 def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
@@ -170,40 +199,33 @@ def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
         raise ParameterError("burn", f"the burn-in must leave at least two steps of the "
                              f"{steps}, got {burn}")
     logpost = LogPosterior(likelihood, prior)
-    backend = None
-    done = 0
-    if checkpoint is not None:
-        backend = emcee.backends.HDFBackend(str(checkpoint))
-        if Path(checkpoint).is_file():
-            try:
-                done = backend.iteration
-                if backend.shape != (walkers, dim):
-                    raise ParameterError("checkpoint", f"the checkpoint '{checkpoint}' is for "
-                                         f"{backend.shape[0]} walkers × {backend.shape[1]} "
-                                         "parameters; delete it or give the same number of "
-                                         "walkers")
-            except (OSError, KeyError):
-                done = 0
-            if done:
-                _check_fingerprint(backend, checkpoint, fingerprint, seed)
+    backend = emcee.backends.Backend()
+    saved = None
+    if checkpoint is not None and Path(checkpoint).is_file():
+        saved = ckpt.load(checkpoint)
+        if saved.chain.shape[1:] != (walkers, dim):
+            raise ParameterError("checkpoint", f"the checkpoint '{checkpoint}' is for "
+                                 f"{saved.chain.shape[1]} walkers × {saved.chain.shape[2]} "
+                                 "parameters; delete it or give the same number of walkers")
+        _check_fingerprint(saved, checkpoint, fingerprint, seed)
+        backend.reset(walkers, dim)
+        backend.grow(saved.steps, None)
+        backend.chain[:saved.steps] = saved.chain
+        backend.log_prob[:saved.steps] = saved.log_prob
+        backend.accepted[:] = saved.accepted
+        backend.iteration = saved.steps
+        backend.random_state = saved.random_state
     sampler = emcee.EnsembleSampler(walkers, dim, logpost, vectorize=True, backend=backend,
                                     moves=moves())
-    if done == 0:
+    if saved is None:
         rng = np.random.default_rng(seed)
         u_map, R = find_map(logpost, dim)
-        p0 = u_map + rng.standard_normal((walkers, dim)) @ R.T
-        if backend is not None:
-            backend.reset(walkers, dim)
-            with backend.open("a") as f:
-                f[backend.name].attrs["map_u"] = u_map
-                f[backend.name].attrs["fingerprint"] = _fingerprint(fingerprint, seed)
+        state = u_map + rng.standard_normal((walkers, dim)) @ R.T
         sampler.random_state = np.random.RandomState(seed).get_state()
-        sampler.run_mcmc(p0, steps, progress=show_progress)
     else:
-        with backend.open() as f:
-            u_map = np.asarray(f[backend.name].attrs["map_u"])
-        if done < steps:
-            sampler.run_mcmc(None, steps - done, progress=show_progress)
+        u_map, state = saved.map_u, None
+    _run_blocks(sampler, state, steps, checkpoint, u_map, _fingerprint(fingerprint, seed),
+                show_progress)
     chain = sampler.get_chain()                  # (steps, walkers, dim)
     lp = sampler.get_log_prob()
     if chain.shape[0] < steps:

@@ -601,3 +601,86 @@ def test_a_large_lab_csv_is_read_in_a_few_times_its_size(tmp_path):
     assert r.returncode == 0, r.stderr
     grown = int(r.stdout.strip()) * 1024
     assert grown < 8 * size, (grown, size)
+
+
+# -- full disks and file size limits --------------------------------------------------------
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 1 MB tmpfs, filled but for 8 KB (root only; skipped where mounting is not
+    allowed: the ulimit cases below cover such machines)."""
+    import subprocess
+    folder = tmp_path / "full"
+    folder.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(folder)],
+                       capture_output=True)
+    if r.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        (folder / "previous.nc").write_bytes(PREVIOUS)
+        free = os.statvfs(folder).f_bavail * os.statvfs(folder).f_frsize
+        (folder / "filler").write_bytes(bytes(max(free - 8192, 0)))
+        yield folder
+    finally:
+        subprocess.run(["umount", "-l", str(folder)], capture_output=True)
+
+
+def test_a_record_onto_a_full_disk_is_one_line(full_disk):
+    r = CliRunner().invoke(cli, ["simulate", "four-storey", "-c", "C3", "-e", "white",
+                                 "--duration", "20", "--out", str(full_disk / "previous.nc")])
+    fails_cleanly(r, "No space left on device", str(full_disk / "previous.nc"))
+    assert (full_disk / "previous.nc").read_bytes() == PREVIOUS
+    assert temporary(full_disk) == []
+
+
+def test_a_recording_onto_a_full_disk_is_one_line(full_disk, tmp_path):
+    r = CliRunner().invoke(cli, ["simulate", "four-storey", "-c", "C3", "-e", "white",
+                                 "--duration", "20", "--out", str(tmp_path / "r.nc"),
+                                 "--rrd", str(full_disk / "r.rrd")])
+    fails_cleanly(r, "No space left on device", "r.rrd")
+    assert temporary(full_disk) == [] and not (full_disk / "r.rrd").exists()
+
+
+@pytest.fixture(scope="module")
+def small_record(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("rec")
+    r = CliRunner().invoke(cli, ["simulate", "four-storey", "-c", "C3", "-e", "white",
+                                 "--duration", "10", "--out", str(folder / "run.nc")])
+    assert r.exit_code == 0, r.stderr
+    return folder / "run.nc"
+
+
+def test_a_checkpoint_onto_a_full_disk_is_one_line(full_disk, small_record, tmp_path):
+    r = CliRunner().invoke(cli, ["identify", str(small_record), "--problem", "four-storey",
+                                 "--steps", "60", "--walkers", "16", "--checkpoint",
+                                 str(full_disk / "ck.h5"), "--out", str(tmp_path / "p.nc")])
+    fails_cleanly(r, "No space left on device", "ck.h5")
+    assert temporary(full_disk) == [] and not (tmp_path / "p.nc").exists()
+
+
+@pytest.mark.parametrize("argv, kb, name", [
+    (["simulate", "four-storey", "-c", "C3", "-e", "white", "--duration", "20", "--out",
+      "{tmp}/r.nc"], 64, "r.nc"),
+    (["identify", "{record}", "--problem", "four-storey", "--steps", "300", "--walkers",
+      "16", "--checkpoint", "{tmp}/ck.h5", "--out", "/dev/null"], 64, "ck.h5"),
+    (["validate", "four-storey", "-c", "C3", "--samples", "4", "--duration", "5",
+      "--warmup", "1", "--workers", "2", "--out", "{tmp}/v.nc"], 8, "extracting FMU"),
+])
+def test_a_file_size_limit_is_one_line(tmp_path, small_record, argv, kb, name):
+    """``ulimit -f``: HDF5 and rerun's own file sinks ended in a segfault with 150
+    lines, and Dask's workers in 76 lines; every file is now made in memory and written
+    by Python, which names it (at 8 KB even the FMUs cannot be extracted to TMPDIR)."""
+    import resource
+    import subprocess
+    import sys
+    argv = [a.format(tmp=tmp_path, record=small_record) for a in argv]
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (kb << 10, kb << 10))
+
+    r = subprocess.run([sys.executable, "-m", "rbrc_cosim.cli", *argv], capture_output=True,
+                       text=True, preexec_fn=limit, timeout=300)
+    assert r.returncode == 2, r.stderr
+    line = one_line(r.stderr)
+    assert "File too large" in line and name in line, line
+    assert temporary(tmp_path) == []

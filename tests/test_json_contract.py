@@ -53,8 +53,8 @@ def test_a_five_percent_change_of_one_sensors_noise_fails_the_comparison(golden_
     tmp, _ = golden_run
     plain = cosim_cli.problem_option
 
-    def louder(name, noise_std=None):
-        p = plain(name, noise_std)
+    def louder(name, noise_std=None, fmu_timeout=None):
+        p = plain(name, noise_std, fmu_timeout)
         sensors = list(p.sensors)
         sensors[0] = sensors[0].model_copy(update={"noise_std": 1.05 * sensors[0].noise_std})
         return p.model_copy(update={"sensors": sensors})

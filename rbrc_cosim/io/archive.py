@@ -107,7 +107,11 @@ def extract(path: Path, folder: Path, label: str) -> None:
                                 f"{label} '{path}': its entry '{info.filename}' expands "
                                 "beyond the size it declares (or the archive beyond "
                                 f"{max_bytes() / (1 << 20):.0f} MB): refused")
-                        dst.write(chunk)
+                        try:
+                            dst.write(chunk)
+                        except OSError as e:     # TMPDIR full: name where it was going
+                            raise OSError(e.errno, f"{e.strerror} (extracting {label} "
+                                          f"'{path}')", str(target)) from None
                 mode = (info.external_attr >> 16) & 0o777
                 if mode & 0o100:
                     os.chmod(target, 0o755)

@@ -107,7 +107,12 @@ def atomic_path(target: str | Path):
                                dir=target.parent)
     os.close(fd)
     try:
-        yield tmp
+        try:
+            yield tmp
+        except OSError as e:        # a full disk, a file size limit: name the output
+            if e.filename is None or str(e.filename) == tmp:
+                raise OSError(e.errno, e.strerror, str(target)) from None
+            raise
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
     finally:
@@ -121,7 +126,12 @@ def _in_place(target: Path):
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=root())
     os.close(fd)
     try:
-        yield tmp
+        try:
+            yield tmp
+        except OSError as e:        # the scratch folder's disk: name the output
+            if e.filename is None or str(e.filename) == tmp:
+                raise OSError(e.errno, e.strerror, str(target)) from None
+            raise
         try:
             with open(tmp, "rb") as src, open(target, "wb") as dst:
                 shutil.copyfileobj(src, dst, 1 << 20)

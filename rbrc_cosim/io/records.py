@@ -5,8 +5,8 @@ netCDF attributes cannot hold bool, dict or None: such values are stored as JSON
 
 from __future__ import annotations
 
+import io
 import json
-import shutil
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -21,12 +21,21 @@ ENGINE = "h5netcdf"
 
 def save_dataset(ds: xr.Dataset, path: str | Path, group: str | None = None,
                  mode: str = "w") -> Path:
-    """Write ``ds`` to ``path`` atomically: to a temporary file beside it, then rename."""
+    """Write ``ds`` to ``path`` atomically: to a temporary file beside it, then rename.
+
+    The netCDF file is made in memory and written with Python's own I/O: HDF5 does not
+    survive a write that fails (a full disk or ``ulimit -f`` ended in a segfault), while
+    Python's write raises an OSError naming the file. ``mode="a"`` adds ``group`` to the
+    existing file's content."""
     path = Path(path)
+    buffer = io.BytesIO()
+    if mode == "a" and path.exists():
+        buffer.write(path.read_bytes())
+        buffer.seek(0)
+    ds.to_netcdf(buffer, engine=ENGINE, group=group, mode=mode if mode == "a" else "w")
     with atomic_path(path) as tmp:
-        if mode == "a" and path.exists():
-            shutil.copyfile(path, tmp)
-        ds.to_netcdf(tmp, engine=ENGINE, group=group, mode=mode if mode == "a" else "w")
+        with open(tmp, "wb") as f:
+            f.write(buffer.getbuffer())
     return path
 
 

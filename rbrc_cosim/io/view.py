@@ -4,6 +4,7 @@ sample by sample."""
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 import subprocess
 import sys
@@ -16,6 +17,22 @@ from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.io.atomic import atomic_path
 
 COLORS = {"uncontrolled": [160, 160, 160], "passive": [80, 140, 220], "controlled": [220, 60, 40]}
+
+
+@contextlib.contextmanager
+def _recording(rec, path: Path, views):
+    """Log into memory, then write the file with Python's own I/O: a full disk or a file
+    size limit is then an OSError naming the file (rerun's file sink, like HDF5's, does
+    not survive it cleanly), and the file appears whole or not at all."""
+    memory = rec.memory_recording()
+    rec.send_blueprint(_blueprint(views), make_active=False, make_default=True)
+    yield
+    rec.flush()
+    data = memory.drain_as_bytes()
+    rec.disconnect()
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
 
 
 def _blueprint(views: list[tuple[str, str, list[str]]]):
@@ -50,8 +67,7 @@ def write_rrd(path: str | Path, run: xr.Dataset, quantities: list[str],
                       [f"$origin/{c}" for c in shown]))
     if chains is not None:
         views.append(("posterior chains", "/chains", ["$origin/**"]))
-    with atomic_path(path) as tmp:
-        rec.save(tmp, default_blueprint=_blueprint(views))
+    with _recording(rec, path, views):
         t = run["time"].values
         _series(rec, "/ground_acceleration", t, run["ground_acceleration"].values,
                 "ground acceleration")
@@ -67,7 +83,6 @@ def write_rrd(path: str | Path, run: xr.Dataset, quantities: list[str],
                     rec.log(p, rr.SeriesLines(names=f"{name} chain {ci}"), static=True)
                     rec.send_columns(p, indexes=[rr.TimeColumn("draw", sequence=draws)],
                                      columns=rr.Scalars.columns(scalars=x[ci]))
-        rec.disconnect()
     return path
 
 
@@ -99,8 +114,7 @@ def write_fragility_rrd(path: str | Path, ds: xr.Dataset) -> Path:
     rec = rr.RecordingStream("rbrc-cosim", recording_id=f"rbrc-fragility-{ds.attrs['problem']}")
     views = [("P(any quantity fails) against PGA", "/fragility", ["$origin/**"])]
     palette = [[160, 160, 160], [80, 140, 220], [220, 60, 40], [60, 170, 90], [150, 80, 200]]
-    with atomic_path(path) as tmp:
-        rec.save(tmp, default_blueprint=_blueprint(views))
+    with _recording(rec, path, views):
         for k, c in enumerate(ds["curve"].values.tolist()):
             col = palette[k % len(palette)]
             for kind, axis, values in (("fitted", "pga", ds["fitted"].sel(curve=c).values),
@@ -114,5 +128,4 @@ def write_fragility_rrd(path: str | Path, ds: xr.Dataset) -> Path:
                 mg = np.round(ds[axis].values[ok] * 1000).astype(np.int64)
                 rec.send_columns(p, indexes=[rr.TimeColumn("pga_mg", sequence=mg)],
                                  columns=rr.Scalars.columns(scalars=values[ok]))
-        rec.disconnect()
     return path
