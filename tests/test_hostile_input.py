@@ -684,3 +684,40 @@ def test_a_file_size_limit_is_one_line(tmp_path, small_record, argv, kb, name):
     line = one_line(r.stderr)
     assert "File too large" in line and name in line, line
     assert temporary(tmp_path) == []
+
+
+# -- the C boundary ---------------------------------------------------------------------------
+
+def test_the_ctypes_mirrors_match_the_c_layout():
+    """The master's four structures, 78 fields, against sizeof/offsetof of the compiler."""
+    from importlib import resources
+
+    from rbrc_cosim.cosim.kernel import STRUCTS
+    from rbrc_cosim.fmu.kernels import check_layout
+    source = resources.files("rbrc_cosim.cosim").joinpath("master_kernel.c").read_bytes()
+    check_layout(STRUCTS, source, "master_kernel")
+    assert sum(len(c._fields_) for c in STRUCTS.values()) >= 75
+
+
+@pytest.mark.parametrize("swap", ["order", "type"])
+def test_a_ctypes_mirror_that_drifted_is_caught(swap):
+    """A field moved or retyped in the mirror (what an edit of the C struct without its
+    mirror would make) is named."""
+    import ctypes
+    from importlib import resources
+
+    from rbrc_cosim.cosim.kernel import Link
+    from rbrc_cosim.fmu.kernels import check_layout
+    fields = list(Link._fields_)
+    if swap == "order":
+        fields[0], fields[1] = fields[1], fields[0]
+        fields[3], fields[4] = fields[4], fields[3]
+    else:
+        fields[3] = (fields[3][0], ctypes.c_int64)
+
+    class Drifted(ctypes.Structure):
+        _fields_ = fields
+
+    source = resources.files("rbrc_cosim.cosim").joinpath("master_kernel.c").read_bytes()
+    with pytest.raises(RuntimeError, match="link_t"):
+        check_layout({"link_t": Drifted}, source, "master_kernel")

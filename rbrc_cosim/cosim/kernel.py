@@ -11,7 +11,7 @@ from __future__ import annotations
 import ctypes
 import functools
 
-from rbrc_cosim.fmu.kernels import compiled_library
+from rbrc_cosim.fmu.kernels import check_layout, compiled_library
 
 SOURCE = "master_kernel.c"
 # no fused multiply-add: every product is rounded as Python rounds it
@@ -60,9 +60,17 @@ class Run(ctypes.Structure):
                 ("err_t", _f64), ("trace", _p)]
 
 
+STRUCTS = {"trace_t": Trace, "link_t": Link, "unit_t": Unit, "run_t": Run}
+
+
 @functools.lru_cache(maxsize=1)
 def master_run():
-    """The compiled ``rbrc_master_run(run_t *)`` (built into the cache on first use)."""
+    """The compiled ``rbrc_master_run(run_t *)`` (built into the cache on first use), its
+    structures' layout checked against the mirrors above
+    (:func:`~rbrc_cosim.fmu.kernels.check_layout`)."""
+    from importlib import resources
+    check_layout(STRUCTS, resources.files("rbrc_cosim.cosim").joinpath(SOURCE).read_bytes(),
+                 "master_kernel")
     fn = compiled_library("rbrc_cosim.cosim", SOURCE, CFLAGS,
                           "the master's loop").rbrc_master_run
     fn.argtypes = [ctypes.POINTER(Run)]

@@ -70,10 +70,26 @@ def _compiler_version(cc: str) -> str:
     return subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
 
 
+SANITIZE = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+            "-fno-omit-frame-pointer")
+
+
+def sanitizer_flags() -> tuple[str, ...]:
+    """``RBRC_SANITIZE=1``: our C (the FMUs and the kernels) built with AddressSanitizer
+    and UndefinedBehaviorSanitizer, any report fatal. ``.ci/run`` runs the C parts' tests
+    so, with the sanitizers' runtimes preloaded into Python. The flags are part of every
+    cache key, so sanitized and plain builds never mix."""
+    return SANITIZE if os.environ.get("RBRC_SANITIZE", "") not in ("", "0") else ()
+
+
+def build_flags() -> list[str]:
+    return [*CFLAGS, *sanitizer_flags()]
+
+
 @functools.lru_cache(maxsize=64)
 def content_hash(spec: FmuSpec, cc: str) -> str:
     h = hashlib.sha256()
-    for part in (spec.key(), " ".join(CFLAGS), _compiler_version(cc)):
+    for part in (spec.key(), " ".join(build_flags()), _compiler_version(cc)):
         h.update(part.encode())
     for name in spec.files + HEADERS:
         h.update((sources_dir() / name).read_bytes())
@@ -199,7 +215,7 @@ def _build(spec: FmuSpec, cc: str, guid: str, out_dir: Path, target: Path) -> No
             shutil.copyfile(sources_dir() / name, tmp / name)
         (tmp / "config.h").write_text(config_header(spec, guid))
         lib = f"{spec.model_name}.so"
-        cmd = [cc, *CFLAGS, "-I.", f"-I{fmi_headers()}", *spec.files, "-o", lib, "-lm"]
+        cmd = [cc, *build_flags(), "-I.", f"-I{fmi_headers()}", *spec.files, "-o", lib, "-lm"]
         r = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
         if r.returncode != 0:
             raise BuildError(f"compiling {spec.model_name} failed:\n{r.stderr}")

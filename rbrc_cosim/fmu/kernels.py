@@ -13,7 +13,8 @@ import tempfile
 from importlib import resources
 from pathlib import Path
 
-from rbrc_cosim.fmu.build import BuildError, _compiler_version, cache_dir, compiler
+from rbrc_cosim.fmu.build import (BuildError, _compiler_version, cache_dir, compiler,
+                                  sanitizer_flags)
 from rbrc_cosim.io.atomic import atomic_path
 
 
@@ -22,8 +23,15 @@ def compiled_library(package: str, source: str, cflags: tuple | list,
                      what: str) -> ctypes.CDLL:
     """``source`` of ``package`` compiled with ``cflags`` (a shared library), loaded.
     ``what`` names it in a failure's message."""
-    cc = compiler()
     src = resources.files(package).joinpath(source).read_bytes()
+    return compiled_source(src, source, cflags, what)
+
+
+def compiled_source(src: bytes, source: str, cflags: tuple | list, what: str) -> ctypes.CDLL:
+    """C source text ``src`` (named ``source``) compiled with ``cflags`` into the cache
+    (by the hash of the text, the flags and the compiler's version), loaded."""
+    cc = compiler()
+    cflags = tuple(cflags) + sanitizer_flags()
     h = hashlib.sha256(src)
     for part in (" ".join(cflags), _compiler_version(cc)):
         h.update(part.encode())
@@ -44,3 +52,28 @@ def compiled_library(package: str, source: str, cflags: tuple | list,
             raise BuildError(f"cannot write the cache '{target.parent}': {e.strerror or e} "
                              "(set RBRC_CACHE_DIR to a writable folder)") from None
     return ctypes.CDLL(str(target))
+
+
+def check_layout(structs: dict, source: bytes, label: str) -> None:
+    """Check ctypes mirrors of C structs against the C compiler's own layout: a probe
+    generated from the ctypes fields (``sizeof`` and each ``offsetof``), compiled with
+    ``source`` (which defines the structs) and cached like the kernels. ``structs`` maps
+    each C typedef name to its ctypes class. A mismatch is an internal error naming the
+    field: the loop would otherwise read and write the wrong bytes."""
+    lines = [source.decode(), "", "#include <stddef.h>"]
+    for i, (cname, cls) in enumerate(structs.items()):
+        items = [f"sizeof({cname})"] + [f"offsetof({cname}, {f[0]})" for f in cls._fields_]
+        lines.append(f"__attribute__((visibility(\"default\"))) size_t rbrc_layout_{i}(int k)"
+                     f" {{ static const size_t t[] = {{{', '.join(items)}}}; return t[k]; }}")
+    lib = compiled_source("\n".join(lines).encode(), f"{label}_layout.c",
+                          ("-std=c99", "-O0", "-shared", "-fPIC"), f"the layout probe of {label}")
+    for i, (cname, cls) in enumerate(structs.items()):
+        fn = getattr(lib, f"rbrc_layout_{i}")
+        fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_size_t
+        if fn(0) != ctypes.sizeof(cls):
+            raise RuntimeError(f"{label}: {cname} is {fn(0)} bytes in C and "
+                               f"{ctypes.sizeof(cls)} in its ctypes mirror {cls.__name__}")
+        for k, f in enumerate(cls._fields_, start=1):
+            if fn(k) != getattr(cls, f[0]).offset:
+                raise RuntimeError(f"{label}: {cname}.{f[0]} is at offset {fn(k)} in C and "
+                                   f"{getattr(cls, f[0]).offset} in {cls.__name__}")
