@@ -20,7 +20,9 @@
  * parameters' defaults GAIN_DEFAULTS (NLAG * NZ, lag-major), DT_DEFAULT and
  * OPTION_DEFAULTS (meas_bits, meas_range, cmd_bits, cmd_range, cmd_limit).
  * Value references: G_p,j (lag-major) 0..NG-1, then dt, meas_bits, meas_range, cmd_bits,
- * cmd_range, cmd_limit; inputs NP..NP+NZ-1; output u = NP+NZ.
+ * cmd_range, cmd_limit; inputs NP..NP+NZ-1; output u = NP+NZ. meas_bits and cmd_bits are
+ * Integer variables (fmi2SetInteger / fmi2GetInteger), the others Real; u is a discrete
+ * output (it changes only at sampling instants).
  */
 
 #include <math.h>
@@ -36,6 +38,9 @@
 #define NP (NG + 6)
 #define VR_Z0 (NP)
 #define VR_U (NP + NZ)
+#define VR_MEAS_BITS (NG + 1)
+#define VR_CMD_BITS (NG + 3)
+#define IS_INTEGER(r) ((r) == VR_MEAS_BITS || (r) == VR_CMD_BITS)
 
 typedef struct {
     fmi2CallbackFunctions cb;
@@ -141,6 +146,7 @@ FMI2_Export fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[
     Controller *m = (Controller *)c;
     for (size_t i = 0; i < n; i++) {
         fmi2ValueReference r = vr[i];
+        if (IS_INTEGER(r)) return fmi2Error;
         if (r < NP) value[i] = m->p[r];
         else if (r < VR_U) value[i] = m->z[r - VR_Z0];
         else if (r == VR_U) {
@@ -156,9 +162,33 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
     Controller *m = (Controller *)c;
     for (size_t i = 0; i < n; i++) {
         fmi2ValueReference r = vr[i];
+        if (IS_INTEGER(r)) return fmi2Error;
         if (r < NP) m->p[r] = value[i];
         else if (r < VR_U) { m->z[r - VR_Z0] = value[i]; m->fresh = 1; }
         else return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                      fmi2Integer value[]) {
+    Controller *m = (Controller *)c;
+    for (size_t i = 0; i < n; i++) {
+        if (!IS_INTEGER(vr[i])) return fmi2Error;
+        value[i] = (fmi2Integer)m->p[vr[i]];
+    }
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                      const fmi2Integer value[]) {
+    Controller *m = (Controller *)c;
+    for (size_t i = 0; i < n; i++) {
+        if (!IS_INTEGER(vr[i]) || value[i] < 0 || value[i] > 52) {
+            logmsg(m, fmi2Error, "converter bits must be 0 to 52, got %g", (double)value[i]);
+            return fmi2Error;
+        }
+        m->p[vr[i]] = (double)value[i];
     }
     return fmi2OK;
 }
@@ -182,4 +212,5 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
     return fmi2OK;
 }
 
+#define HAS_INTEGERS
 #include "fmi2_unsupported.h"

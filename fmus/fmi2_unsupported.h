@@ -2,14 +2,18 @@
  * source: each reports fmi2Error. Included at the end of a model's core file. */
 /* not supported: integers, booleans, strings, FMU state, derivatives */
 #define UNSUPPORTED(...) { (void)c; return fmi2Error; }
+#ifndef HAS_INTEGERS   /* a model with Integer variables defines its own */
 FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                       fmi2Integer v[]) { (void)vr; (void)n; (void)v; UNSUPPORTED() }
+#endif
 FMI2_Export fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                       fmi2Boolean v[]) { (void)vr; (void)n; (void)v; UNSUPPORTED() }
 FMI2_Export fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                      fmi2String v[]) { (void)vr; (void)n; (void)v; UNSUPPORTED() }
+#ifndef HAS_INTEGERS
 FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                       const fmi2Integer v[]) { (void)vr; (void)n; (void)v; UNSUPPORTED() }
+#endif
 FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                       const fmi2Boolean v[]) { (void)vr; (void)n; (void)v; UNSUPPORTED() }
 FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,

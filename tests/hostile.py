@@ -8,7 +8,8 @@ not ours by :func:`rbrc_cosim.cosim.binding.built_here`) with a fault hook at th
 every FMI function. The fault is chosen at run time by the environment variable
 ``RBRC_TEST_FAULT=MODE:CALL[:T]``: MODE one of segv, abort, exit, hang, stdout, log, nan;
 CALL the FMI function (fmi2DoStep, ...); T the model time from which it acts (default 0.5
-s for the loop's calls, 0 for the others)."""
+s for the loop's calls, 0 for the others). ``RBRC_TEST_TRAP=CALL`` makes the FMU exit(9)
+if CALL comes at all (a call FMI does not allow there)."""
 
 from __future__ import annotations
 
@@ -22,6 +23,8 @@ HOOK = r'''
 #include <stdio.h>
 #include <unistd.h>
 static int fault_mode(const char *call, double now) {
+    const char *trap = getenv("RBRC_TEST_TRAP");      /* a call that must not come */
+    if (trap && !strcmp(trap, call)) exit(9);
     const char *f = getenv("RBRC_TEST_FAULT");
     if (!f) return 0;
     const char *c = strchr(f, ':');

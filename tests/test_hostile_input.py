@@ -721,3 +721,46 @@ def test_a_ctypes_mirror_that_drifted_is_caught(swap):
     source = resources.files("rbrc_cosim.cosim").joinpath("master_kernel.c").read_bytes()
     with pytest.raises(RuntimeError, match="link_t"):
         check_layout({"link_t": Drifted}, source, "master_kernel")
+
+
+# -- FMI conformance --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("fault", ["log:fmi2DoStep", "log:fmi2ExitInitializationMode"])
+def test_no_terminate_after_an_fmi2error(fmu, tmp_path, monkeypatch, fault):
+    """After fmi2Error only fmi2FreeInstance (or fmi2Reset) is allowed: the FMU exits
+    with code 9 if fmi2Terminate comes, which would make the message a crash's."""
+    monkeypatch.setenv("RBRC_TEST_TRAP", "fmi2Terminate")
+    r = simulate(fmu, tmp_path / "r.nc", fault, monkeypatch=monkeypatch)
+    fails_cleanly(r, "returned fmi2Error", "first line second line")
+
+
+def test_the_controller_fmu_declares_what_it_is(tmp_path):
+    """u is sample-and-hold (discrete), the converters' bits are Integer parameters, and
+    fmpy's validation of the model description finds nothing."""
+    import fmpy
+    import fmpy.validation
+
+    from rbrc_cosim.cosim.controller_fmu import export_controller
+    from rbrc_cosim.design.controller import Controller
+    from rbrc_cosim.model.problem import load_problem
+    p = load_problem("four-storey")
+    p = p.model_copy(update={"cosim": p.cosim.model_copy(update={
+        "command_bits": 8, "command_range": 1.0})})
+    path = export_controller(p, Controller.of(p, "C3"), tmp_path / "c.fmu")
+    md = fmpy.read_model_description(str(path))
+    by = {v.name: v for v in md.modelVariables}
+    assert by["u"].variability == "discrete" and by["u"].causality == "output"
+    assert by["command_bits"].type == "Integer" and by["command_bits"].start == "8"
+    assert by["measurement_bits"].type == "Integer"
+    assert fmpy.validation.validate_fmu(str(path)) == []
+    # and the Integer is the quantiser: 2 bits over ±1 leaves the command in {-1, -1/3,...}
+    import numpy as np
+    inputs = np.array([(0.0, 0.01, 0.02, 0.03, 0.04), (1.0, 0.01, 0.02, 0.03, 0.04)],
+                      dtype=[("time", float)] + [(s, float) for s in ("x_1", "x_2", "x_3",
+                                                                      "x_4")])
+    names = set(Controller.of(p, "C3").sensors)
+    inputs = inputs[["time", *[n for n in ("x_1", "x_2", "x_3", "x_4") if n in names]]]
+    out = fmpy.simulate_fmu(str(path), stop_time=0.05, step_size=0.01, input=inputs,
+                            start_values={"command_bits": 2}, output=["u"])
+    levels = np.unique(np.round(out["u"], 12))
+    assert len(levels) <= 4, levels

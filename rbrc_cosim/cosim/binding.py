@@ -84,7 +84,7 @@ def unpack(path: str | Path, spec: FmuSpec | None = None) -> Unpacked:
         for v in group:
             if v.name not in have:
                 missing.append(v.name)
-            elif have[v.name].causality != causality or have[v.name].type != "Real":
+            elif have[v.name].causality != causality or have[v.name].type != v.type:
                 wrong.append(f"{v.name} ({have[v.name].causality} {have[v.name].type})")
     if missing or wrong:
         raise ProblemError(
@@ -244,11 +244,16 @@ class Slave:
                 self._fmpy.setupExperiment(startTime=start_time)
             with self.calling("fmi2EnterInitializationMode", start_time):
                 self._fmpy.enterInitializationMode()
-            if parameters:
-                names = list(parameters)
+            integer = [n for n in parameters if unpacked.variables[n].type == "Integer"]
+            real = [n for n in parameters if n not in integer]
+            if real:
                 with self.calling("fmi2SetReal", start_time):
-                    self._fmpy.setReal([unpacked.vr[n] for n in names],
-                                       [float(parameters[n]) for n in names])
+                    self._fmpy.setReal([unpacked.vr[n] for n in real],
+                                       [float(parameters[n]) for n in real])
+            if integer:
+                with self.calling("fmi2SetReal", start_time):   # traced as the setting
+                    self._fmpy.setInteger([unpacked.vr[n] for n in integer],
+                                          [int(parameters[n]) for n in integer])
             with self.calling("fmi2ExitInitializationMode", start_time):
                 self._fmpy.exitInitializationMode()
         except Exception as e:

@@ -8,8 +8,9 @@ Inputs: the controller's sensor readings, named as the problem names its sensors
 sensor noise is the plant's, not the controller's). Output: the command ``u``, which
 depends directly on the inputs (G_0). Parameters: ``G[p,j]`` (lag p = 0 … N_p, sensor j
 from 1, lag-major as the design's gains), ``dt`` (fixed), ``measurement_bits``,
-``measurement_range``, ``command_bits``, ``command_range`` (0 bits: no quantiser) and
-``command_limit`` (0: none).
+``measurement_range``, ``command_bits``, ``command_range`` (0 bits: no quantiser; the two
+``_bits`` are Integer variables) and ``command_limit`` (0: none). ``u`` is a discrete
+output: sample and hold, it changes only at the sampling instants.
 """
 
 from __future__ import annotations
@@ -47,11 +48,12 @@ def controller_spec(problem: Problem, controller: Controller) -> FmuSpec:
                 opts.command_limit or 0.0)]
     params = gains + [Variable("dt", "s", "sampling period Δt", float(problem.dt),
                                variability="fixed")]
-    params += [Variable(n, u, d, float(v)) for n, u, d, v in options]
+    params += [Variable(n, u, d, float(v), type="Integer" if n.endswith("_bits") else "Real")
+               for n, u, d, v in options]
     inputs = [Variable(s, SENSOR_KINDS[problem.sensor(s).kind].unit, f"reading of sensor {s}")
               for s in sensors]
     outputs = [Variable("u", "", "command u[k] = Σ_p G_p z[k-p], held over each Δt",
-                        depends=tuple(sensors))]
+                        depends=tuple(sensors), variability="discrete")]
     ident = "Controller_" + re.sub(r"[^A-Za-z0-9_]", "_", f"{problem.name}_{controller.name}")
     init = lambda xs: "{" + ", ".join(repr(float(x)) for x in xs) + "}"  # noqa: E731
     defines = (("NZ", len(sensors)), ("NLAG", G.shape[0]),

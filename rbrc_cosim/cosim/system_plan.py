@@ -129,7 +129,7 @@ def _variable(comp: PlannedComponent, var: str, where: str, roles: tuple[str, ..
                            f"has no variable '{var}'"
                            + (f"; did you mean {', '.join(close)}?" if close else ""))
     v = have[var]
-    if v.type != "Real":
+    if v.type != "Real" and not (v.type == "Integer" and roles == ("parameter",)):
         raise ProblemError(f"{where}: '{comp.name}.{var}' is of type {v.type}; the "
                            "co-simulation exchanges Real variables only")
     if v.causality not in roles:
@@ -232,7 +232,10 @@ def plan_system(problem: Problem, values: ParameterValues, dt: float) -> SystemP
         params = {k: _value(v, values, f"{where}.parameters.{k}") for k, v in settings.items()}
         comp = PlannedComponent(name, u, params)
         for k in params:
-            _variable(comp, k, f"{where}.parameters.{k}", ("parameter",))
+            v = _variable(comp, k, f"{where}.parameters.{k}", ("parameter",))
+            if v.type == "Integer" and params[k] != int(params[k]):
+                raise ProblemError(f"{where}.parameters.{k}: '{name}.{k}' is an Integer "
+                                   f"parameter, got {params[k]:g}")
         if not u.variable_step and u.default_step and abs(
                 dt / system.substeps / u.default_step
                 - round(dt / system.substeps / u.default_step)) > 1e-9:

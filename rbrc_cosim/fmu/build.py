@@ -135,10 +135,11 @@ def model_description(spec: FmuSpec, guid: str) -> str:
             "  <ModelVariables>"]
     vr = 0
     for v in spec.parameters:
+        value = (f'<Integer start="{int(v.start)}"/>' if v.type == "Integer"
+                 else f'<Real start="{v.start!r}"{_unit(v)}/>')
         out.append(f'    <ScalarVariable name={quoteattr(v.name)} valueReference="{vr}" '
                    f'description={quoteattr(v.description)} causality="parameter" '
-                   f'variability="{v.variability}"><Real start="{v.start!r}"{_unit(v)}/>'
-                   '</ScalarVariable>')
+                   f'variability="{v.variability}">{value}</ScalarVariable>')
         vr += 1
     first_input = vr
     for v in spec.inputs:
@@ -150,8 +151,8 @@ def model_description(spec: FmuSpec, guid: str) -> str:
     for v in spec.outputs:
         out.append(f'    <ScalarVariable name={quoteattr(v.name)} valueReference="{vr}" '
                    f'description={quoteattr(v.description)} causality="output" '
-                   f'variability="continuous" initial="calculated"><Real{_unit(v)}/>'
-                   '</ScalarVariable>')
+                   f'variability="{"discrete" if v.variability == "discrete" else "continuous"}" '
+                   f'initial="calculated"><Real{_unit(v)}/></ScalarVariable>')
         vr += 1
     index = {v.name: first_input + i + 1 for i, v in enumerate(spec.inputs)}
 

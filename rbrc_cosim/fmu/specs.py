@@ -14,7 +14,9 @@ class Variable:
     start: float = 0.0
     depends: tuple[str, ...] | None = None   # an output's direct feedthrough: the inputs it
                                              # depends on at the same instant (None: all)
-    variability: str = "tunable"             # a parameter's: tunable or fixed
+    variability: str = "tunable"             # a parameter's: tunable or fixed; an input's
+                                             # or output's: continuous or discrete
+    type: str = "Real"                       # Real or Integer (a parameter's)
 
 
 @dataclass(frozen=True)
