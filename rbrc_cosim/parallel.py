@@ -107,7 +107,7 @@ def split_rows(obj, method: str, rows, *args) -> list:
     bounds = [n * k // parts for k in range(parts + 1)]
     try:
         if s.pool is None:
-            from rbrc_cosim.io.scratch import root
+            from rbrc_cosim.scratch import root
             root()                       # the workers' folders go inside this one's
             s.pool = ProcessPoolExecutor(s.workers - 1, multiprocessing.get_context("spawn"),
                                          initializer=_start_worker)

@@ -392,9 +392,12 @@ def test_a_failed_write_leaves_the_previous_file_and_no_temporary(tmp_path, monk
     previous record stays, and no temporary file is left."""
     import xarray as xr
 
-    def fail(self, path, *a, **k):
-        Path(path).write_bytes(b"half a record")
-        raise OSError(28, "No space left on device", str(path))
+    def fail(self, path, *a, **k):          # the record is made in memory, then written
+        if hasattr(path, "write"):
+            path.write(b"half a record")
+        else:
+            Path(path).write_bytes(b"half a record")
+        raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(xr.Dataset, "to_netcdf", fail)
     out = tmp_path / "previous.nc"

@@ -137,7 +137,7 @@ def test_hysteretic_problem_records_ductility_residual_drift_and_energy():
         drift = np.stack([ds[f"drift_{i}"].sel(case=c).values for i in range(1, 5)], 1)
         np.testing.assert_allclose(ds["ductility"].sel(case=c).values,
                                    np.abs(drift).max(0) / 0.01, rtol=1e-12)
-        np.testing.assert_allclose(ds["residual_drift"].sel(case=c).values, drift[-1],
+        np.testing.assert_allclose(ds["end_drift"].sel(case=c).values, drift[-1],
                                    rtol=1e-12)
         e = ds["hysteretic_energy"].sel(case=c).values
         assert np.all(np.diff(e[:, 0]) > -1e-9)            # dissipation never goes back
@@ -182,3 +182,36 @@ def test_a_design_of_the_base_problem_applies_to_its_hysteretic_variant(tmp_path
     assert ctl.name == "C2" and ctl.gains.size == 1
     with pytest.raises(ProblemError, match="is for problem 'four-storey'"):
         read_controller(out, load_problem("amd-benchmark"))
+
+
+def test_the_residual_drift_is_the_permanent_set_after_the_motion_decays():
+    """The residual drift is the mean drift over the last 2 s of a free-vibration tail
+    run after the record (its length in the record's attributes): the same number as the
+    drift of a run whose record is the first one followed by that much stillness, and
+    there the building no longer sways (its drift varies by < 2 % of its peak over
+    those 2 s), while the drift at the record's end, mid-swing, is another number."""
+    from dataclasses import replace
+
+    from rbrc_cosim.cosim.excitation import ground_motion
+    from rbrc_cosim.cosim.run import simulate
+    from rbrc_cosim.design.controller import Controller
+    from rbrc_cosim.model.parameters import parameter_values
+    from rbrc_cosim.model.problem import load_problem
+    p = load_problem("four-storey-hysteretic")
+    ctl = Controller.of(p, "C3")
+    ds = simulate(p, ctl, "elcentro", structure="actual", duration=8.0, amplitude=0.5)
+    tail = ds["residual_drift"].attrs["free_vibration_tail_s"]
+    assert 5.0 <= tail <= 120.0
+    gm = ground_motion(p, parameter_values(p, "actual"), "elcentro", 800,
+                       np.random.default_rng(0), 0.5)
+    still = replace(gm, values=np.concatenate([gm.values, np.zeros(int(round(tail / 0.01)))]))
+    long = simulate(p, ctl, still, structure="actual")
+    for c in ("uncontrolled", "controlled"):
+        d1 = long["drift_1"].sel(case=c).values
+        quiet = d1[-200:]
+        got = float(ds["residual_drift"].sel(case=c, storey=1))
+        assert got == pytest.approx(quiet.mean(), rel=1e-9, abs=1e-12)
+        assert np.ptp(quiet) < 0.02 * np.abs(d1).max()
+        end = float(ds["end_drift"].sel(case=c, storey=1))
+        print(f"{c}: drift_1 at the record's end {end * 1e3:+.3f} mm, permanent set "
+              f"{got * 1e3:+.3f} mm after {tail:g} s of free vibration")

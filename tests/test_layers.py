@@ -8,6 +8,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # lowest first; a name is a module or folder of rbrc_cosim, or a top-level package
 LAYERS = [
+    ["rbrc_cosim.scratch"],
     ["rbrc_cosim.errors", "rbrc_cosim.version", "rbrc_cosim.progress", "rbrc_cosim.parallel",
      "rbrc_cosim.data", "rbrc_cosim.examples"],
     ["rbrc_cosim.io"],

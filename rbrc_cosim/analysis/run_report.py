@@ -46,6 +46,8 @@ class RunReport:
                                 ("ductility", "residual_drift", "dissipated_energy")}
                             for c in ds["case"].values.tolist()}
         r.notes = tuple(json.loads(ds.attrs.get("notes", "[]")))
+        if "residual_drift" in ds and ds["residual_drift"].attrs.get("free_vibration_tail_s"):
+            r.notes += (f"residual drift: {ds['residual_drift'].attrs['long_name']}",)
         for m in json.loads(ds.attrs["messages"]):        # "case: message"
             case, _, text = m.partition(": ")
             # a foreign FMU's NaN names the FMU (cosim.master._not_finite), not a cause

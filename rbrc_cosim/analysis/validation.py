@@ -195,7 +195,7 @@ class Executor:
                 # already in use") on a free port of the loopback. The workers' scratch
                 # space in a folder of ours, removed by close() (else every run left a
                 # dask-scratch-space in TMPDIR).
-                from rbrc_cosim.io.scratch import root
+                from rbrc_cosim.scratch import root
                 self.scratch = tempfile.mkdtemp(prefix="rbrc-dask-", dir=root())
                 # Ctrl-C reaches the terminal's whole process group: the workers start
                 # with SIGINT ignored (Python then installs no KeyboardInterrupt handler in

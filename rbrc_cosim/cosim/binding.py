@@ -48,8 +48,8 @@ class Unpacked:
 _UNPACKED: dict[tuple[str, str], Unpacked] = {}
 def _extract_root() -> str:
     """The folder every FMU this process extracts goes into (fmpy's own extraction
-    leaves a folder per FMU behind): :func:`rbrc_cosim.io.scratch.root`."""
-    from rbrc_cosim.io.scratch import root
+    leaves a folder per FMU behind): :func:`rbrc_cosim.scratch.root`."""
+    from rbrc_cosim.scratch import root
     return root()
 
 

@@ -55,9 +55,14 @@ def simulate(problem: Problem, controller: Controller, excitation: str | GroundM
         gm = ground_motion(problem, values, excitation, n_steps, rng_ex, amplitude,
                            time_scale)
     K = len(gm.values)
+    # a yielding building runs on in free vibration after the record, until its motion
+    # has decayed, for its permanent set (residual drift); the record keeps the K rows
+    tail = free_vibration_tail(problem, values)
+    n_tail = int(round(tail / problem.dt))
+    ag = np.concatenate([gm.values, np.zeros(n_tail)]) if n_tail else gm.values
     # one stream per sensor, each a sequence in time: a longer run extends a shorter one
     streams = ss_noise.spawn(len(problem.sensors))
-    noise = {s.name: s.noise_std * np.random.default_rng(c).standard_normal(K)
+    noise = {s.name: s.noise_std * np.random.default_rng(c).standard_normal(K + n_tail)
              for s, c in zip(problem.sensors, streams)}
     runs: dict[str, tuple[CaseRun | SystemRun, FmuPlant | SystemPlan]] = {}
     shas: dict[str, dict[str, str]] = {"sha256": {}, "path": {}}
@@ -70,13 +75,41 @@ def simulate(problem: Problem, controller: Controller, excitation: str | GroundM
                 progress(1)
             continue
         fed_back = controller if c == "controlled" and controller.layout.n_free else None
-        runs[c] = run_plant(problem, values, c, fed_back, gm.values, noise, fmus, sensors)
+        runs[c] = run_plant(problem, values, c, fed_back, ag, noise, fmus, sensors)
         shas["sha256"].update(runs[c][1].sha256)
         shas["path"].update(runs[c][1].paths)
         if progress is not None:
             progress(1)
     return run_dataset(problem, controller, values, structure, seed, gm, noise, runs, shas,
-                       skipped)
+                       skipped, n_tail)
+
+
+TAIL_DECAY = 0.01           # the free-vibration tail: until the first mode is down to 1 %
+TAIL_BOUNDS = (5.0, 120.0)  # s
+TAIL_MEAN = 2.0             # s at the tail's end over which the permanent set is averaged
+
+
+def free_vibration_tail(problem: Problem, values: ParameterValues) -> float:
+    """Seconds of zero ground acceleration run after the record of a yielding building
+    (0 for a linear one): ln(1/0.01) / (ζ₁ω₁), the time the elastic first mode takes to
+    decay to 1 % of its amplitude, within 5 to 120 s. Its last 2 s give the permanent
+    set."""
+    st = problem.structure
+    if getattr(st, "hysteresis", None) is None:
+        return 0.0
+    from scipy.linalg import eig
+
+    from rbrc_cosim.model.plant import structure_mck
+    M, C, K, _ = structure_mck(problem, values, with_amd=False)
+    n = M.shape[0]
+    A = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    lam = eig(A, right=False)
+    first = lam[np.argmin(np.abs(lam))]            # the slowest mode
+    decay = -first.real                            # ζ₁ω₁
+    t = np.log(1.0 / TAIL_DECAY) / decay if decay > 0 else TAIL_BOUNDS[1]
+    lo, hi = TAIL_BOUNDS
+    return float(np.clip(np.ceil(t), lo, hi))
 
 
 def run_plant(problem: Problem, values: ParameterValues, case: str,
@@ -107,10 +140,12 @@ def performance_quantities(problem: Problem, r: CaseRun | SystemRun,
 
 def run_dataset(problem: Problem, controller: Controller, values: ParameterValues,
                 structure: Which, seed: int, gm, noise: dict, runs: dict,
-                shas: dict, skipped: list[str] = ()) -> xr.Dataset:
+                shas: dict, skipped: list[str] = (), tail: int = 0) -> xr.Dataset:
     """The run record: per case and control step the excitation, command, force, the
-    measured outputs z and the true responses and performance quantities."""
-    K = len(gm.values)
+    measured outputs z and the true responses and performance quantities. The runs may
+    go on ``tail`` steps past the record (a yielding building's free vibration): those
+    rows give the permanent set and are not kept."""
+    K = len(gm.values) + tail
     n = problem.structure.storeys
     cases = list(runs)
     time = np.arange(K) * problem.dt
@@ -162,6 +197,12 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
         diverged[ci] = int(r.diverged)
         if r.diverged:
             messages.append(f"{c}: {r.message}")
+    hyst = hysteresis_records(disp, restoring, energy, dy, tail, problem.dt) \
+        if hysteretic else {}
+    K -= tail                                    # the record's own rows from here on
+    time = time[:K]
+    disp, acc, meas, cmd, force = (x[:, :K] for x in (disp, acc, meas, cmd, force))
+    qty = {k: v[:, :K] for k, v in qty.items()}
     data = {
         "ground_acceleration": (("time",), gm.values,
                                 {"long_name": f"ground acceleration ({gm.name})", "units": "m/s2"}),
@@ -185,7 +226,7 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
     coords = {"case": cases, "time": ("time", time, {"units": "s"}),
               "floor": np.arange(1, n + 1), "sensor": sensors}
     if hysteretic:
-        data.update(hysteresis_records(disp, restoring, energy, dy))
+        data.update(hyst)
         coords["storey"] = np.arange(1, n + 1)
     ds = xr.Dataset(
         data,
@@ -222,26 +263,45 @@ def _system_columns(problem: Problem, r: SystemRun, plan: SystemPlan, noise: dic
 
 
 def hysteresis_records(disp: np.ndarray, restoring: np.ndarray, energy: np.ndarray,
-                       dy: np.ndarray) -> dict:
+                       dy: np.ndarray, tail: int, dt: float) -> dict:
     """What a yielding building's record adds, per case and storey: the restoring force and
     the dissipated hysteretic energy over time, the ductility demand (peak |drift| / δ_y),
-    the residual drift (at the record's end) and the energy dissipated in all."""
+    the residual drift, the drift at the record's end and the energy dissipated in all.
+
+    The arrays run ``tail`` steps past the record, in free vibration. The residual drift
+    (the permanent set) is the mean drift over the tail's last :data:`TAIL_MEAN` s, when
+    the motion has decayed; the drift at the record's last sample, while the building
+    still sways, is ``end_drift``. A case that diverged before the tail's end has no
+    residual drift (NaN)."""
     drift = np.diff(np.concatenate([np.zeros_like(disp[..., :1]), disp], axis=-1), axis=-1)
-    done = np.maximum(np.sum(np.isfinite(disp[:, :, 0]), axis=1) - 1, 0)  # last step run
+    K = disp.shape[1] - tail                               # the record's rows
+    done = np.minimum(np.maximum(np.sum(np.isfinite(disp[:, :K, 0]), axis=1) - 1, 0),
+                      K - 1)                               # the record's last step run
 
     def last(x):
         return x[np.arange(len(x)), done]
 
+    if tail:
+        n_mean = max(1, min(tail, int(round(TAIL_MEAN / dt))))
+        end = drift[:, disp.shape[1] - n_mean:]
+        residual = np.where(np.isfinite(end).all(axis=1), np.mean(end, axis=1), np.nan)
+        how = (f"permanent set: mean drift over the last {n_mean * dt:g} s of "
+               f"{tail * dt:g} s of free vibration after the record")
+    else:
+        residual, how = last(drift), "drift at the record's end (no free-vibration tail)"
     cts, cs = ("case", "time", "storey"), ("case", "storey")
     return {
-        "restoring_force": (cts, restoring, {"long_name": "storey restoring force (without "
-                                             "the viscous part)", "units": "N"}),
-        "hysteretic_energy": (cts, energy, {"long_name": "hysteretic energy dissipated in "
-                                            "the storey", "units": "J"}),
-        "ductility": (cs, np.nanmax(np.abs(drift), axis=1) / dy,
+        "restoring_force": (cts, restoring[:, :K], {"long_name": "storey restoring force "
+                                                    "(without the viscous part)",
+                                                    "units": "N"}),
+        "hysteretic_energy": (cts, energy[:, :K], {"long_name": "hysteretic energy "
+                                                   "dissipated in the storey", "units": "J"}),
+        "ductility": (cs, np.nanmax(np.abs(drift[:, :K]), axis=1) / dy,
                       {"long_name": "ductility demand: peak |drift| / yield drift"}),
-        "residual_drift": (cs, last(drift), {"long_name": "drift at the record's end",
-                                             "units": "m"}),
+        "residual_drift": (cs, residual, {"long_name": how, "units": "m",
+                                          "free_vibration_tail_s": tail * dt}),
+        "end_drift": (cs, last(drift), {"long_name": "drift at the record's last sample",
+                                        "units": "m"}),
         "dissipated_energy": (cs, last(energy), {"long_name": "hysteretic energy dissipated "
                                                  "over the record", "units": "J"}),
         "yield_drift": (("storey",), dy, {"long_name": "yield drift δ_y", "units": "m"}),

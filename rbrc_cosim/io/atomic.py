@@ -122,7 +122,7 @@ def atomic_path(target: str | Path):
 
 @contextlib.contextmanager
 def _in_place(target: Path):
-    from rbrc_cosim.io.scratch import root
+    from rbrc_cosim.scratch import root
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=root())
     os.close(fd)
     try:
