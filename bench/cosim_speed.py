@@ -2,9 +2,12 @@
 actuator FMU and the controller C3) against a plain numpy loop of the exact discrete
 closed-loop model, in the same run; the same plant written as a `[plant]` system of FMUs
 (docs/examples/four-storey-system.toml.plant) stepped by the general master; and a 300 s
-run at 1 kHz.
+run at 1 kHz; and what isolation costs: the same run with the FMUs in a watched process
+of their own (``[cosim] isolation = "always"``, the route a foreign FMU takes), per step
+over a long run and per run over short ones (the fork and the result's transfer).
 
-Targets: ≤ 10 µs per step, ≤ 3× the numpy loop, 300 s at 1 kHz in under 5 s.
+Targets: ≤ 1 µs per step for our own FMUs in-process (the general master's C loop),
+≤ 10 µs per step through run_case, ≤ 3× the numpy loop, 300 s at 1 kHz in under 5 s.
 """
 
 import time
@@ -75,6 +78,31 @@ def timed_system(problem, ctl, ag, noise):
     return time.perf_counter() - t
 
 
+def isolation_cost(problem, ctl, rng, steps=50_000, short=100, runs=20):
+    """(µs/step in-process, µs/step isolated, ms/run in-process, ms/run isolated): the
+    [plant] system of our FMUs run here and in a forked, watched child."""
+    base = parse_problem(builtin_text("four-storey") + SYSTEM.read_text(), "system")
+    out = []
+    for n, repeat in ((steps, 3), (short, runs)):
+        ag = rng.standard_normal(n) * np.sqrt(2 * np.pi * problem.excitation.S0 / problem.dt)
+        noise = {s.name: s.noise_std * rng.standard_normal(n) for s in problem.sensors}
+        row = []
+        for mode in ("never", "always"):
+            p = base.model_copy(update={"cosim": base.cosim.model_copy(
+                update={"isolation": mode})})
+            plan = plan_system(p, parameter_values(p, "actual"), p.dt)
+            best = float("inf")
+            for _ in range(repeat):
+                t = time.perf_counter()
+                run_system(p, plan, ctl, ag, noise)
+                best = min(best, time.perf_counter() - t)
+            row.append(best)
+        out.append(row)
+    (long_here, long_iso), (short_here, short_iso) = out
+    return (long_here / steps * 1e6, long_iso / steps * 1e6, short_here * 1e3,
+            short_iso * 1e3)
+
+
 def main():
     rng = np.random.default_rng(0)
     problem = load_problem("four-storey")
@@ -89,6 +117,14 @@ def main():
           f"{us_sys / us_fmu:.2f}× the built-in loop)")
     print(f"  numpy exact discrete loop:           {us_np:6.2f} µs/step")
     print(f"  ratio:                               {us_fmu / us_np:6.2f}×        (target ≤ 3×)")
+    here, iso, run_here, run_iso = isolation_cost(problem, Controller("C3", Layout.of(
+        problem, "C3"), np.array(problem.controller_config("C3").paper_gains)), rng)
+    print(f"  [plant] system, in-process:          {here:6.2f} µs/step   (target ≤ 1, our "
+          "own FMUs)")
+    print(f"  [plant] system, isolated process:    {iso:6.2f} µs/step   ({iso / here:.2f}×; "
+          "a foreign FMU's route)")
+    print(f"  a 100-step run, in-process/isolated: {run_here:6.2f} / {run_iso:.2f} ms/run "
+          f"(isolation adds {run_iso - run_here:.2f} ms a run: fork, watch, result)")
     fast = problem.model_copy(update={"dt": 0.001})
     t_fmu, _, _ = timed(fast, 300_000, rng)
     print(f"  300 s at 1 kHz (300 000 steps):      {t_fmu:6.2f} s        (target < 5 s)")
