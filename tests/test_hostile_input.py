@@ -764,3 +764,57 @@ def test_the_controller_fmu_declares_what_it_is(tmp_path):
                             start_values={"command_bits": 2}, output=["u"])
     levels = np.unique(np.round(out["u"], 12))
     assert len(levels) <= 4, levels
+
+
+def test_the_structure_fmu_keeps_its_step_when_h_jitters_in_the_last_bit():
+    """fmpy and fmusim step with h = t_{k+1} - t_k in floating point, which jitters in the
+    last bits: the FMU reuses its discretisation for an h within 1e-12 (before, it made a
+    new matrix exponential every step). Reused, the states are bit for bit those of
+    constant steps; recomputed, they would differ in the last bits."""
+    import numpy as np
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from rbrc_cosim.fmu.build import build_fmu
+    from rbrc_cosim.fmu.specs import shear_building_spec
+    path = build_fmu(shear_building_spec(4, True))
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    runs = []
+    for jitter in (0.0, 1.0):
+        d = extract(str(path))
+        s = FMU2Slave(guid=md.guid, unzipDirectory=d,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="s")
+        s.instantiate()
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        t, out = 0.0, []
+        for k in range(200):
+            h = 0.01 * (1 + jitter * (2e-16 if k % 2 else -3e-16)) if k else 0.01
+            s.setReal([vr["ag"]], [np.sin(0.3 * k)])
+            s.doStep(t, h)
+            t += h
+            out.append(s.getReal([vr["x_1"], vr["x_4"]]))
+        s.terminate()
+        s.freeInstance()
+        runs.append(np.array(out))
+    assert np.array_equal(runs[0], runs[1])
+    assert np.abs(runs[0]).max() > 0
+
+
+def test_two_dask_validations_at_once_share_no_port(tmp_path):
+    """Each Dask scheduler's HTTP server is on a free loopback port, none on 8787 (two
+    runs at once printed "Port 8787 is already in use")."""
+    import subprocess
+    import sys
+    env = dict(os.environ, TMPDIR=str(tmp_path))
+    argv = [sys.executable, "-m", "rbrc_cosim.cli", "validate", "four-storey", "-c", "C3",
+            "--samples", "4", "--duration", "2", "--warmup", "1", "--workers", "1"]
+    ps = [subprocess.Popen(argv + ["--out", str(tmp_path / f"v{i}.nc")], env=env,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+          for i in range(2)]
+    errs = [p.communicate(timeout=180)[1] for p in ps]
+    assert [p.returncode for p in ps] == [0, 0], errs
+    assert not any("8787" in e or "Traceback" in e for e in errs), errs
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["v0.nc", "v1.nc"]  # no scratch
