@@ -212,14 +212,19 @@ def test_a_signal_during_a_hung_fmu_cleans_up(fmu, tmp_path, signum, code, word)
     assert (tmp_path / "r.nc").read_bytes() == PREVIOUS
 
 
-@pytest.mark.parametrize("signum, code, word", [(2, 130, "interrupted"),
-                                                (15, 143, "terminated")])
-def test_a_signal_during_a_dask_validation_is_one_line(tmp_path, signum, code, word):
+@pytest.mark.parametrize("command, signum, code, word", [
+    (["validate", "--samples", "4000", "--duration", "20"], 2, 130, "interrupted"),
+    (["validate", "--samples", "4000", "--duration", "20"], 15, 143, "terminated"),
+    (["fragility", "--samples", "50"], 2, 130, "interrupted"),
+])
+def test_a_signal_during_a_dask_study_is_one_line(tmp_path, command, signum, code, word):
+    """Ctrl-C reaches the whole process group, the Dask workers included: they ignore it,
+    the command closes them and says one word (a validation printed 50 lines, a
+    fragility study 148)."""
     tmp = tmp_path / "tmp"
     tmp.mkdir()
-    got, out, err = rbrc(["validate", "four-storey", "-c", "C3", "--samples", "4000",
-                          "--duration", "20", "--workers", "2",
-                          "--out", str(tmp_path / "v.nc")], tmp,
+    got, out, err = rbrc([command[0], "four-storey", "-c", "C3", *command[1:], "--workers",
+                          "2", "--out", str(tmp_path / "v.nc")], tmp,
                          signal_after=7.0, signum=signum, timeout=60)
     assert got == code and one_line(err) == word, (got, err)
     assert list(tmp.iterdir()) == []

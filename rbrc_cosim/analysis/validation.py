@@ -205,9 +205,9 @@ class Executor:
                 # failure with its traceback) is not the user's business: a task's error
                 # reaches the command as an exception, and is told there in one line
                 os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")
-                logging.getLogger("distributed").setLevel(logging.ERROR)
-                # after Ctrl-C its finalisers find the scratch space already gone
-                logging.getLogger("distributed.diskutils").setLevel(logging.CRITICAL)
+                # here too, critical included: after Ctrl-C the scheduler in this process
+                # logs each task it can no longer report to the closed client
+                logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
                 with _sigint_ignored(), dask.config.set({"distributed.nanny.pre-spawn-environ."
                                       "MALLOC_TRIM_THRESHOLD_": None,
                                       "temporary-directory": self.scratch}):
