@@ -89,6 +89,7 @@ def test_design_model_modes_match_the_evaluation_model(bench):
     np.testing.assert_allclose(nearest(f_eval), published, rtol=0.02)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["C1", "C2"])
 def test_delayed_lag_designs_are_stable_and_improve_J1_to_J5(designs, name):
     """C1 and C2 on the evaluation model (delay, converters, saturation, anti-aliasing).
@@ -123,6 +124,7 @@ def with_attachment(problem, hz, zeta=0.3):
     return problem.model_copy(update={"amd": amd})
 
 
+@pytest.mark.slow
 def test_J3_hinges_on_the_assumed_amd_attachment(bench):
     """The README's explanation of J3 >= 1, checked: C1 redesigned on a stiffer AMD
     attachment (6 Hz instead of the assumed 2 Hz, both 30 %), design model, stationary
@@ -143,6 +145,7 @@ def test_J3_hinges_on_the_assumed_amd_attachment(bench):
         assert abs(J[6.0][k] / J[2.0][k] - 1) < 0.08, k
 
 
+@pytest.mark.slow
 def test_delay_claim_current_acceleration_feedback_is_reported(designs):
     """The paper (§4.2, after May & Beck): feeding back current accelerations while ignoring
     the delay loses stability. Two G_0-free designs, made on the delay-free design model,
@@ -184,6 +187,7 @@ def test_delay_claim_current_acceleration_feedback_is_reported(designs):
     assert loop_stability(p, Controller.of(p, "C1", d.gains), delay=1.0, stages=False).stable
 
 
+@pytest.mark.slow
 def test_robust_pf_over_excitation_parameters_asymptotic_against_monte_carlo(designs):
     """P(F|Θ) over the Kanai–Tajimi parameters for the C1 design: the asymptotic formula
     within 10 % of importance sampling (Monte Carlo around the design point, c.o.v. about
@@ -292,6 +296,7 @@ def test_jackknife_standard_errors_match_the_spread_over_records():
     np.testing.assert_allclose(mean_se, spread, rtol=0.15)
 
 
+@pytest.mark.slow
 def test_J1_to_J5_by_cosimulation_against_the_stationary_covariance(designs):
     """The co-simulated criteria against an independent route: with the evaluation model's
     extra effects switched off (no sensor dynamics, anti-aliasing, delay, converters or

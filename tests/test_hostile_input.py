@@ -181,6 +181,7 @@ def one_line(err: str) -> str:
     return lines[0]
 
 
+@pytest.mark.slow
 def test_validate_on_two_workers_with_a_segfaulting_fmu_ends(fmu, tmp_path):
     tmp = tmp_path / "tmp"
     tmp.mkdir()
@@ -194,6 +195,7 @@ def test_validate_on_two_workers_with_a_segfaulting_fmu_ends(fmu, tmp_path):
     assert not (tmp_path / "v.nc").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum, code, word", [(2, 130, "interrupted"),
                                                 (15, 143, "terminated")])
 def test_a_signal_during_a_hung_fmu_cleans_up(fmu, tmp_path, signum, code, word):
@@ -217,6 +219,7 @@ def test_a_signal_during_a_hung_fmu_cleans_up(fmu, tmp_path, signum, code, word)
     (["validate", "--samples", "4000", "--duration", "20"], 15, 143, "terminated"),
     (["fragility", "--samples", "50"], 2, 130, "interrupted"),
 ])
+@pytest.mark.slow
 def test_a_signal_during_a_dask_study_is_one_line(tmp_path, command, signum, code, word):
     """Ctrl-C reaches the whole process group, the Dask workers included: they ignore it,
     the command closes them and says one word (a validation printed 50 lines, a
@@ -671,6 +674,7 @@ def test_a_checkpoint_onto_a_full_disk_is_one_line(full_disk, small_record, tmp_
     (["validate", "four-storey", "-c", "C3", "--samples", "4", "--duration", "5",
       "--warmup", "1", "--workers", "2", "--out", "{tmp}/v.nc"], 8, "extracting FMU"),
 ])
+@pytest.mark.slow
 def test_a_file_size_limit_is_one_line(tmp_path, small_record, argv, kb, name):
     """``ulimit -f``: HDF5 and rerun's own file sinks ended in a segfault with 150
     lines, and Dask's workers in 76 lines; every file is now made in memory and written
@@ -808,6 +812,7 @@ def test_the_structure_fmu_keeps_its_step_when_h_jitters_in_the_last_bit():
     assert np.abs(runs[0]).max() > 0
 
 
+@pytest.mark.slow
 def test_two_dask_validations_at_once_share_no_port(tmp_path):
     """Each Dask scheduler's HTTP server is on a free loopback port, none on 8787 (two
     runs at once printed "Port 8787 is already in use")."""

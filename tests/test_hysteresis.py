@@ -85,6 +85,7 @@ def bouc_wen_rhs(n, p, ag):
     return f
 
 
+@pytest.mark.slow
 def test_past_yield_under_el_centro_it_matches_radau():
     """Unscaled El Centro, yield drift 5 mm (the first storey to a ductility of 5): peak
     drifts of the first 5 s within 1e-4 of Radau at rtol 1e-10 (interval by interval, the

@@ -68,6 +68,7 @@ def sbc_ranks(prior, replications, tau, seed=0, sigma=0.1):
     return out
 
 
+@pytest.mark.slow
 def test_sbc_of_the_real_sampler_passes_and_fails_for_a_posterior_25_percent_too_narrow(prior):
     """100 replications; the four parameters are exchangeable here, so their ranks are
     pooled (400): one χ² on 10 bins and the 50 % interval's coverage. The thresholds hold

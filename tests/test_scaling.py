@@ -59,6 +59,7 @@ def test_second_differences_need_the_larger_step():
     assert abs(noisy[2] - fd) > 0.1 * abs(fd)
 
 
+@pytest.mark.slow
 def test_twenty_storeys_expansion_against_monte_carlo():
     """The gains `rbrc design` finds for the generated 20-storey building (bench/scaling.py)
     and their P(F|Θ) by eq. (28), against the mean of P(F|θ) over 8000 prior draws:

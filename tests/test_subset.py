@@ -47,6 +47,7 @@ def test_same_seed_same_result_for_one_and_two_workers():
     assert dask.pf == serial.pf and dask.thresholds == serial.thresholds
 
 
+@pytest.mark.slow
 def test_cosimulated_first_passage_agrees_with_direct_monte_carlo(four_storey):
     """Example 1's C3 on the actual structure, 2 s counted after 3 s of warm-up: direct
     Monte Carlo of the same Y(u) (1200 co-simulations) and subset simulation (300 per level)

@@ -54,6 +54,7 @@ def test_a_killed_worker_does_not_change_the_result(four_storey, serial):
     assert_same(serial, ds)
 
 
+@pytest.mark.slow
 def test_passive_monte_carlo_against_rice_with_the_poisson_bias_quantified(four_storey):
     """500 co-simulations of 20 s (after a 20 s warm-up) of the passive design, θ from the
     prior (docs/findings/validation.md has 2000: 0.310 ± 0.010 by co-simulation, 0.307 ±
