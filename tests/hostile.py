@@ -6,7 +6,8 @@ more than they declare.
 The FMU is our 4-storey structure FMU built from our sources into a test folder (so it is
 not ours by :func:`rbrc_cosim.cosim.binding.built_here`) with a fault hook at the top of
 every FMI function. The fault is chosen at run time by the environment variable
-``RBRC_TEST_FAULT=MODE:CALL[:T]``: MODE one of segv, abort, exit, hang, stdout, log, nan;
+``RBRC_TEST_FAULT=MODE:CALL[:T]``: MODE one of segv, forksegv (after forking a process that keeps the FMU's files open),
+abort, exit, hang, stdout, log, nan;
 CALL the FMI function (fmi2DoStep, ...); T the model time from which it acts (default 0.5
 s for the loop's calls, 0 for the others). ``RBRC_TEST_TRAP=CALL`` makes the FMU exit(9)
 if CALL comes at all (a call FMI does not allow there)."""
@@ -36,6 +37,13 @@ static int fault_mode(const char *call, double now) {
                || !strcmp(call, "fmi2SetReal");
     if (loop && now < from - 1e-9) return 0;
     if (!strncmp(f, "segv:", 5)) { volatile int *p = NULL; *p = 1; }
+    if (!strncmp(f, "forksegv:", 9)) {      /* a child that outlives us, holding our fds */
+        int g = (int)fork();
+        if (g == 0) { sleep(30); _exit(0); }
+        const char *pf = getenv("RBRC_TEST_PIDFILE");
+        if (pf) { FILE *o = fopen(pf, "w"); if (o) { fprintf(o, "%d\n", (int)g); fclose(o); } }
+        volatile int *p = NULL; *p = 1;
+    }
     if (!strncmp(f, "abort:", 6)) abort();
     if (!strncmp(f, "exit:", 5)) exit(3);
     if (!strncmp(f, "hang:", 5)) for (;;) sleep(1);

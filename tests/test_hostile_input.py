@@ -87,6 +87,25 @@ def test_a_foreign_fmu_that_crashes_exits_or_hangs_is_one_line(fmu, tmp_path, mo
     assert children() <= before                          # the child was reaped
 
 
+def test_a_crash_whose_grandchild_holds_the_pipe_still_ends(fmu, tmp_path, monkeypatch):
+    """The FMU forks a process that sleeps 30 s with the FMU's files open, then crashes:
+    the command does not wait for the grandchild (the pipe stays open), but ends at once."""
+    import time
+    monkeypatch.setenv("RBRC_TEST_PIDFILE", str(tmp_path / "grandchild"))
+    t0 = time.perf_counter()
+    r = simulate(fmu, tmp_path / "r.nc", "forksegv:fmi2DoStep", monkeypatch=monkeypatch)
+    fails_cleanly(r, "SIGSEGV", "fmi2DoStep")
+    assert time.perf_counter() - t0 < 20
+    grandchild = int((tmp_path / "grandchild").read_text())
+    for _ in range(50):                     # killed with the child's process group
+        if not Path(f"/proc/{grandchild}").exists() or \
+                Path(f"/proc/{grandchild}/stat").read_text().split()[2] == "Z":
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError(f"the FMU's own process {grandchild} outlived the command")
+
+
 def test_an_fmu_printing_to_stdout_does_not_break_json(fmu, tmp_path, monkeypatch, capfd):
     r = simulate(fmu, tmp_path / "r.nc", "stdout:fmi2DoStep", "--json",
                  monkeypatch=monkeypatch)

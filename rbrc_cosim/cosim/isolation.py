@@ -134,14 +134,22 @@ def _child(fn, args, trace: Trace, w: int) -> None:
 
 
 def _reap(pid: int) -> int:
-    try:
-        os.kill(pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
+    """Kill the child's process group (the child and whatever its FMU started), reap the
+    child."""
+    _kill_group(pid)
     try:
         return os.waitpid(pid, 0)[1]
     except ChildProcessError:
         return 0
+
+
+def _kill_group(pid: int) -> None:
+    for kill in (os.killpg, os.kill):
+        try:
+            kill(pid, signal.SIGKILL)
+            return
+        except (ProcessLookupError, PermissionError):
+            continue
 
 
 def run_isolated(fn, args: tuple, who: list[Who], timeouts: Timeouts):
@@ -157,11 +165,17 @@ def run_isolated(fn, args: tuple, who: list[Who], timeouts: Timeouts):
     pid = os.fork()
     if pid == 0:
         os.close(r)
+        os.setpgid(0, 0)          # a group of its own: what the FMU starts goes with it
         _child(fn, args, trace, w)
+    try:
+        os.setpgid(pid, pid)      # (both sides set it: no race with the first kill)
+    except OSError:
+        pass
     os.close(w)
     chunks: list[bytes] = []
     try:
         seen, since = -1, time.monotonic()
+        status = None
         while True:
             ready, _, _ = select.select([r], [], [], POLL)
             if ready:
@@ -170,6 +184,14 @@ def run_isolated(fn, args: tuple, who: list[Who], timeouts: Timeouts):
                     break
                 chunks.append(data)
                 continue
+            # the child gone while the pipe stays open (a process the FMU started holds
+            # it): what it sent is all there will be
+            done, code = os.waitpid(pid, os.WNOHANG)
+            if done:
+                status = code
+                while select.select([r], [], [], 0)[0] and (data := os.read(r, 1 << 20)):
+                    chunks.append(data)
+                break
             now, seq = time.monotonic(), int(trace.seq)
             if seq != seen:
                 seen, since = seq, now
@@ -180,7 +202,9 @@ def run_isolated(fn, args: tuple, who: list[Who], timeouts: Timeouts):
                 pid = 0
                 raise FmuError(f"{what} did not return from {call} within {limit:g} s (the "
                                "FMU timeout, --fmu-timeout); its process was stopped")
-        status = os.waitpid(pid, 0)[1]
+        if status is None:
+            status = os.waitpid(pid, 0)[1]
+        _kill_group(pid)          # processes the FMU left behind (the child is reaped)
         pid = 0
         during, last = bool(trace.seq % 2), _where(trace, who) if trace.seq else None
     except BaseException:
