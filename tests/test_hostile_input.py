@@ -717,7 +717,7 @@ def test_a_file_size_limit_is_one_line(tmp_path, small_record, argv, kb, name):
 # -- the C boundary ---------------------------------------------------------------------------
 
 def test_the_ctypes_mirrors_match_the_c_layout():
-    """The master's four structures, 78 fields, against sizeof/offsetof of the compiler."""
+    """The master's four structures, 76 fields, against sizeof/offsetof of the compiler."""
     from importlib import resources
 
     from rbrc_cosim.cosim.kernel import STRUCTS
