@@ -22,7 +22,17 @@ The package is layered; a module imports only from its own folder and the layers
 """
 
 from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.model.problem import Problem, load_problem
-from rbrc_cosim.version import __version__
 
 __all__ = ["ProblemError", "Problem", "load_problem", "__version__"]
+
+
+def __getattr__(name):
+    """``Problem`` and ``load_problem`` on first use: importing the package (and so every
+    ``rbrc`` command, ``rbrc --version`` included) does not pay for pydantic and numpy."""
+    if name in ("Problem", "load_problem"):
+        from rbrc_cosim.model import problem
+        return getattr(problem, name)
+    if name == "__version__":           # importlib.metadata: 40 ms
+        from rbrc_cosim.version import __version__
+        return __version__
+    raise AttributeError(f"module 'rbrc_cosim' has no attribute {name!r}")

@@ -75,7 +75,8 @@ def computing(workers: int | None = None) -> Iterator[None]:
     global _session
     n = cores() if workers is None else max(1, int(workers))
     previous = _session
-    _load_blas()
+    if not _pinned_by_environment():
+        _load_blas()
     with threadpool_limits(limits=1, user_api="blas"):
         session = _Session(n) if n > 1 else None
         _session = session
@@ -139,6 +140,24 @@ _limits = None
 _objects: dict[str, object] = {}
 
 
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def pin_blas_threads() -> None:
+    """One BLAS thread for the whole process, set before any BLAS library loads (the
+    ``rbrc`` command's start): then :func:`computing` need not load numpy's and scipy's
+    BLAS up front to limit them (0.3 s that every command paid, ``rbrc example list``
+    included)."""
+    for var in BLAS_THREADS:
+        os.environ.setdefault(var, "1")
+
+
+def _pinned_by_environment() -> bool:
+    import sys
+    loaded = "numpy" in sys.modules or "scipy.linalg" in sys.modules
+    return not loaded and all(os.environ.get(v) == "1" for v in BLAS_THREADS)
+
+
 def _load_blas() -> None:
     """Load numpy's and scipy's BLAS (two libraries) so that a limit reaches both: the
     limit applies only to what is loaded when it is set."""
@@ -149,7 +168,7 @@ def _load_blas() -> None:
 def _start_worker() -> None:
     global _limits
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # the parent handles Ctrl-C
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    for var in BLAS_THREADS:
         os.environ[var] = "1"                        # read when the libraries load
     _load_blas()
     _limits = threadpool_limits(limits=1, user_api="blas")

@@ -8,6 +8,8 @@ from rbrc_cosim.cli.app import cli, handle_sigterm
 
 
 def main():
+    from rbrc_cosim.parallel import pin_blas_threads
+    pin_blas_threads()
     handle_sigterm()
     cli(prog_name="rbrc")
 

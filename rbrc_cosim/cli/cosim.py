@@ -13,7 +13,7 @@ from rbrc_cosim.cli.options import (OUTPUT, OUTPUT_FOLDER, controller_options,
                                     noise_option, problem_option, seed_option)
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.fmu.specs import MAX_STOREYS
-from rbrc_cosim.model.parameters import WHICH
+from rbrc_cosim.model.which import WHICH
 
 
 @cli.command()

@@ -8,7 +8,7 @@ from rbrc_cosim.cli.app import bar, cli
 from rbrc_cosim.cli.format import design_text, emit, evaluation_text, redesign_text
 from rbrc_cosim.cli.options import (OUTPUT, controller_options, gain_options, json_option,
                                     noise_option, problem_option, seed_option)
-from rbrc_cosim.model.parameters import WHICH
+from rbrc_cosim.model.which import WHICH
 
 
 @cli.command()

@@ -5,9 +5,9 @@ returns."""
 from __future__ import annotations
 
 import json
+import math
 
 import click
-import numpy as np
 
 from rbrc_cosim.model.units import G
 
@@ -24,7 +24,7 @@ def table(headers: list[str], rows: list[list], floatfmt: str = "{:.4g}") -> str
 
 def finite(obj):
     """JSON has no inf/nan: they become null."""
-    if isinstance(obj, float) and not np.isfinite(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
         return {k: finite(v) for k, v in obj.items()}

@@ -4,20 +4,23 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
-from rbrc_cosim.design.controller import Controller
-from rbrc_cosim.design.record import read_controller
 from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.io.atomic import writable_problem
-from rbrc_cosim.model.problem import Problem, load_problem
+
+if TYPE_CHECKING:       # the heavy layers load when a command runs, not when rbrc starts
+    from rbrc_cosim.design.controller import Controller
+    from rbrc_cosim.model.problem import Problem
 
 
 def problem_option(source: str, noise_std: float | None = None,
                    fmu_timeout: float | None = None) -> Problem:
     """The problem named by a command's PROBLEM argument, with --noise-std and
     --fmu-timeout applied."""
+    from rbrc_cosim.model.problem import load_problem
     problem = load_problem(source).with_noise_std(noise_std)
     if fmu_timeout is None:
         return problem
@@ -47,6 +50,8 @@ def controller_options(problem: Problem, name: str | None, gains: str | None,
     """The controller the options name, and the problem with its design parameters set:
     from --design (a design record), else --controller with --gains, the paper's gains,
     or zeros."""
+    from rbrc_cosim.design.controller import Controller
+    from rbrc_cosim.design.record import read_controller
     if design_path is not None:
         try:
             c = read_controller(design_path, problem, name)

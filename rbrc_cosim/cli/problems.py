@@ -5,7 +5,6 @@ from __future__ import annotations
 import click
 
 from rbrc_cosim.cli.app import Group, cli
-from rbrc_cosim.model.problem import builtin_names, builtin_text, load_problem
 
 
 @cli.group(cls=Group)
@@ -16,6 +15,7 @@ def example():
 @example.command("list")
 def example_list():
     """List the built-in problems."""
+    from rbrc_cosim.model.problem import builtin_names, load_problem
     for n in builtin_names():
         click.echo(f"{n:16s} {load_problem(n).title}")
 
@@ -24,6 +24,7 @@ def example_list():
 @click.argument("name")
 def example_show(name):
     """Print a built-in problem file (a start for your own)."""
+    from rbrc_cosim.model.problem import builtin_text
     click.echo(builtin_text(name), nl=False)
 
 

@@ -12,7 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable, Literal
 
-import numpy as np
+if TYPE_CHECKING:       # numpy loads when a row is made, not when a problem file is read
+    import numpy as np
 
 if TYPE_CHECKING:
     from rbrc_cosim.model.problem import Quantity, Sensor
@@ -32,6 +33,7 @@ class Rows:
         self.fc_P, self.fc_D, self.m_amd = fc_P, fc_D, m_amd
 
     def _unit(self, offset: int, dof: int):
+        import numpy as np
         P = np.zeros((1, self.n), self.dtype)
         P[0, offset + dof] = 1.0
         return P, np.zeros((1, 1), self.dtype)

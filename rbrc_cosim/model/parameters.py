@@ -9,17 +9,16 @@
 
 from __future__ import annotations
 
-from typing import Literal, Union
+from typing import Union
 
 import numpy as np
 
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.which import WHICH, Which  # noqa: F401 (re-exported)
 
 ParameterValues = dict[str, Union[float, complex]]
 Theta = np.ndarray
-Which = Literal["nominal", "actual"]
-WHICH = ("nominal", "actual")
 
 
 def resolve(value, values: ParameterValues):
