@@ -4,7 +4,7 @@ Markov parameters and an FFT (and by stepping the recursion in numpy), in the sa
 the wall time of `rbrc identify` on the demo's data with 32 walkers × 2000 steps, and of
 `rbrc demo --quick` and `rbrc demo`.
 
-Targets: identification < 60 s; demo --quick < 60 s; demo < 5 min.
+Targets: identification ≤ 20 s (issue 27); demo --quick < 60 s; demo < 5 min.
 
     python bench/identify_speed.py [--rates-only]   (--rates-only: the likelihood rates)
 """
@@ -75,7 +75,7 @@ def main():
     rbrc = [sys.executable, "-m", "rbrc_cosim.cli"]
     t_id = wall(rbrc + ["identify", str(run), "--problem", "four-storey", "--walkers", "32",
                         "--steps", "2000", "--out", str(tmp / "post.nc"), "--json"])
-    print(f"rbrc identify, 32 walkers × 2000 steps: {t_id:6.1f} s   (target < 60 s)")
+    print(f"rbrc identify, 32 walkers × 2000 steps: {t_id:6.1f} s   (target ≤ 20 s)")
     t_q = wall(rbrc + ["demo", "--quick", "--out", str(tmp / "q"), "--json"])
     print(f"rbrc demo --quick:                      {t_q:6.1f} s   (target < 60 s)")
     t_f = wall(rbrc + ["demo", "--out", str(tmp / "f"), "--json"])

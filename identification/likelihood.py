@@ -29,11 +29,14 @@ from .data import Data
 CFLAGS = ("-std=c99", "-O3", "-shared", "-fPIC", "-fvisibility=hidden", "-ffp-contract=off")
 
 
-@functools.lru_cache(maxsize=1)
-def _stepper():
+INTERLEAVE_FROM = 8      # walkers; fewer are stepped one after another (measured faster)
+
+
+@functools.lru_cache(maxsize=2)
+def _stepper(name: str = "rbrc_lti_response_interleaved"):
     lib = compiled_library("identification", "state_space.c", CFLAGS,
                            "the likelihood's state-space filter")
-    fn = lib.rbrc_lti_response
+    fn = getattr(lib, name)
     f64 = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
     fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_long,
                    f64, f64, f64, f64, f64]
@@ -44,19 +47,39 @@ def _stepper():
 def lti_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, inputs: np.ndarray) -> np.ndarray:
     """y[k] = C x[k] of x[k+1] = A x[k] + B u[k], x[0] = 0, for a batch of systems.
 
-    A (W, n, n), B (W, n, N_i), C (W, N_o, n), inputs (N_i, K); returns (W, K, N_o). The
-    systems are stepped in C (``state_space.c``): O(K n (n + N_i + N_o)) per system, 3–6
-    times faster than :func:`lti_response_fft` (the tests' second route) at Example 1's
-    sizes. A non-finite state (an unstable system) makes the rest of its rows NaN, which
-    the sampler's log-posterior turns into -inf.
+    A (W, n, n), B (W, n, N_i), C (W, N_o, n), inputs (N_i, K); returns (W, K, N_o) (a
+    view). The systems are stepped in C (``state_space.c``), all W in lock-step with the
+    walker innermost (long vectors; AVX2 where the CPU has it): O(K n (n + N_i + N_o)) per
+    system, the same numbers to the bit as stepping them one by one
+    (:func:`lti_response_per_system`), and several times faster than
+    :func:`lti_response_fft` (the tests' second route). A non-finite state (an unstable
+    system) makes the rest of its rows NaN, which the sampler's log-posterior turns into
+    -inf.
     """
+    W, n, ni = B.shape
+    no, K = C.shape[-2], inputs.shape[1]
+    if W < INTERLEAVE_FROM:          # too few walkers to fill a vector: one by one
+        return lti_response_per_system(A, B, C, inputs)
+    y = np.empty((K, no, W))
+
+    def last(M):                     # the walker axis last: (W, r, c) -> (r, c, W)
+        return np.ascontiguousarray(np.moveaxis(M, 0, -1), dtype=np.float64)
+    u = np.ascontiguousarray(inputs.T, dtype=np.float64)
+    if _stepper()(W, n, ni, no, K, last(A), last(B), last(C), u, y) == 2:
+        raise MemoryError("the state-space filter could not allocate its state")
+    return np.moveaxis(y, -1, 0)
+
+
+def lti_response_per_system(A, B, C, inputs) -> np.ndarray:
+    """:func:`lti_response` stepping one system after another (the kernel it replaced):
+    the tests' check that interleaving the walkers changed no bit."""
     W, n, ni = B.shape
     no, K = C.shape[-2], inputs.shape[1]
     y = np.empty((W, K, no))
 
     def T(M):
         return np.ascontiguousarray(np.swapaxes(M, -1, -2), dtype=np.float64)
-    if _stepper()(W, n, ni, no, K, T(A), T(B), T(C), T(inputs), y) == 2:
+    if _stepper("rbrc_lti_response")(W, n, ni, no, K, T(A), T(B), T(C), T(inputs), y) == 2:
         raise MemoryError("the state-space filter could not allocate its state")
     return y
 
@@ -180,13 +203,15 @@ class MeasuredExcitation(_Model):
         return np.full(len(thetas), float(s0))
 
     def __call__(self, thetas: np.ndarray) -> np.ndarray:
-        err = self.predict(thetas) - self.data.measurement[None]
+        # in the stepper's own layout (K, N_o, W): contiguous, no copy of the prediction
+        err = np.moveaxis(self.predict(thetas), 0, -1) - self.data.measurement[:, :, None]
         valid = self.data.valid
         if valid is None:
-            sse = np.sum(err**2, axis=1)              # (W, N_o)
+            sse = np.einsum("kow,kow->wo", err, err)  # (W, N_o)
             return -0.5 * self.data.n * np.sum(np.log(sse), axis=1)
         # samples left out (gaps, a transient) do not count: K_i samples in channel i
-        sse = np.sum(np.where(valid[None], err, 0.0) ** 2, axis=1)
+        err = np.where(valid[:, :, None], err, 0.0)
+        sse = np.einsum("kow,kow->wo", err, err)
         return -0.5 * np.sum(valid.sum(0) * np.log(sse), axis=1)
 
 

@@ -78,3 +78,91 @@ EXPORT int rbrc_lti_response(int W, int n, int ni, int no, long K,
     free(xn);
     return bad;
 }
+
+/* The same responses with the walkers interleaved: every array has the walker last, so
+ * that the innermost loop runs over the W systems in lock-step (long, contiguous vectors
+ * instead of one system's n). Each element accumulates its terms in the same order as
+ * rbrc_lti_response (j = 0, 1, … of A, then of B; j of C), so the numbers are the same to
+ * the bit; only the memory order differs.
+ *
+ * A (n, n, W): A[(i n + j) W + w] = A_w[i][j]; B (n, ni, W); C (no, n, W); u (K, ni);
+ * y (K, no, W). Returns as rbrc_lti_response. Built for AVX2 where the CPU has it
+ * (target_clones: the choice is made when the library loads), the x86-64 baseline
+ * otherwise. */
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define CLONES
+#endif
+
+CLONES EXPORT int rbrc_lti_response_interleaved(int W, int n, int ni, int no, long K,
+                                                const double *A, const double *B,
+                                                const double *C, const double *u, double *y)
+{
+    double *x = calloc((size_t)n * W, sizeof(double));
+    double *xn = calloc((size_t)n * W, sizeof(double));
+    long *dead = malloc((size_t)W * sizeof(long));
+    if (x == NULL || xn == NULL || dead == NULL) {
+        free(x);
+        free(xn);
+        free(dead);
+        return 2;
+    }
+    for (int w = 0; w < W; w++)
+        dead[w] = K;
+    int bad = 0;
+    for (long k = 0; k < K; k++) {
+        const double *uk = u + (size_t)k * ni;
+        double *yk = y + (size_t)k * no * W;
+        for (int o = 0; o < no; o++) {
+            double *yo = yk + (size_t)o * W;
+            const double *co = C + (size_t)o * n * W;
+            for (int w = 0; w < W; w++)
+                yo[w] = 0.0;
+            for (int j = 0; j < n; j++) {
+                const double *c = co + (size_t)j * W;
+                const double *xj = x + (size_t)j * W;
+                for (int w = 0; w < W; w++)
+                    yo[w] += c[w] * xj[w];
+            }
+        }
+        for (int i = 0; i < n; i++) {
+            double *xi = xn + (size_t)i * W;
+            const double *ai = A + (size_t)i * n * W;
+            const double *bi = B + (size_t)i * ni * W;
+            for (int w = 0; w < W; w++)
+                xi[w] = 0.0;
+            for (int j = 0; j < n; j++) {
+                const double *a = ai + (size_t)j * W;
+                const double *xj = x + (size_t)j * W;
+                for (int w = 0; w < W; w++)
+                    xi[w] += a[w] * xj[w];
+            }
+            for (int m = 0; m < ni; m++) {
+                const double *b = bi + (size_t)m * W;
+                const double um = uk[m];
+                for (int w = 0; w < W; w++)
+                    xi[w] += b[w] * um;
+            }
+        }
+        double *t = x;
+        x = xn;
+        xn = t;
+        for (int i = 0; i < n; i++) {
+            const double *xi = x + (size_t)i * W;
+            for (int w = 0; w < W; w++)
+                if (!isfinite(xi[w]) && dead[w] == K) {
+                    dead[w] = k;
+                    bad = 1;
+                }
+        }
+    }
+    for (int w = 0; w < W; w++)                 /* after a non-finite state: NaN */
+        for (long m = dead[w] + 1; m < K; m++)
+            for (int o = 0; o < no; o++)
+                y[((size_t)m * no + o) * W + w] = NAN;
+    free(x);
+    free(xn);
+    free(dead);
+    return bad;
+}

@@ -70,12 +70,15 @@ def test_prediction_in_c_equals_the_numpy_recursion(four_storey, record):
     np.testing.assert_allclose((a[0] - data.measurement).std(0), 1e-4, rtol=0.05)
 
 
-def test_state_space_stepping_in_c_equals_the_fft_convolution():
+@pytest.mark.parametrize("W", [5, 20])       # one system after another; interleaved
+def test_state_space_stepping_in_c_equals_the_fft_convolution(W):
     """The C stepper against Markov parameters and an FFT (another route), for a batch of
     random stable systems of Example 1's sizes; an unstable system's rows turn NaN where
-    its state overflows, and the other systems are untouched."""
+    its state overflows, and the other systems are untouched. Interleaved (the walkers
+    in lock-step, W ≥ 8) it gives the per-system stepper's numbers to the bit."""
+    from identification.likelihood import lti_response_per_system
     rng = np.random.default_rng(7)
-    W, n, ni, no, K = 5, 10, 5, 4, 1500
+    n, ni, no, K = 10, 5, 4, 1500
     A = rng.normal(size=(W, n, n))
     A *= 0.97 / np.abs(np.linalg.eigvals(A)).max(-1)[:, None, None]
     B, C = rng.normal(size=(W, n, ni)), rng.normal(size=(W, no, n))
@@ -87,6 +90,7 @@ def test_state_space_stepping_in_c_equals_the_fft_convolution():
     c = lti_response(A, B, C, u)
     assert np.isnan(c[2, -1]).all() and np.isfinite(c[2, :10]).all()
     np.testing.assert_array_equal(np.delete(c, 2, 0), np.delete(a, 2, 0))
+    np.testing.assert_array_equal(c, lti_response_per_system(A, B, C, u))
 
 
 def test_doubling_riccati_against_scipy(four_storey, record):
