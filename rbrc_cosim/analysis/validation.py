@@ -227,7 +227,10 @@ class Executor:
                     progress(1)
             return out
         from dask.distributed import as_completed
-        futures = [self.client.submit(fn, *a, retries=3, pure=False) for a in args_list]
+        # no retries: a task's exception is deterministic (a user's error, a foreign FMU's
+        # crash reported by its isolated process) and would only be run again; a worker
+        # that dies is Dask's own business (its tasks go to another worker)
+        futures = [self.client.submit(fn, *a, pure=False) for a in args_list]
         for _ in as_completed(futures):
             if progress:
                 progress(1)
