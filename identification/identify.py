@@ -62,7 +62,8 @@ def read_record(path, problem: Problem, *, likelihood: str = "measured",
                                "starts at rest")
         return load_data(path, problem, case=case, group=group,
                          excitation=likelihood == "measured")
-    return load_lab(path, problem, columns=columns, transient=transient)
+    return load_lab(path, problem, columns=columns, transient=transient,
+                    likelihood=likelihood)
 
 
 def identify(problem: Problem, run_path, *, likelihood: str = "measured", walkers: int = 32,

@@ -169,8 +169,10 @@ def _is_number(text: str) -> bool:
 def _rate_ratio(dt_file: float, dt: float, path: Path) -> Fraction:
     r = Fraction(dt_file / dt).limit_denominator(1000)
     if abs(float(r) - dt_file / dt) > 1e-6 * dt_file / dt or r.numerator > 1000:
-        raise ProblemError(f"'{path}': sampled every {dt_file:g} s; the problem's Δt = "
-                           f"{dt:g} s is not a ratio of small integers of it")
+        raise ProblemError(f"'{path}': sampled every {dt_file:.10g} s, {dt_file / dt:.10g} "
+                           f"times the problem's Δt = {dt:.10g} s; the ratio must be one "
+                           f"of small integers to 1e-6 (the nearest, {r}, is "
+                           f"{abs(float(r) - dt_file / dt) / (dt_file / dt):.2g} off)")
     return r
 
 
@@ -183,10 +185,20 @@ def _fill(x: np.ndarray) -> np.ndarray:
     return np.interp(k, k[~bad], x[~bad])
 
 
+def needed_inputs(problem: Problem, likelihood: str) -> tuple[str, ...]:
+    """The input channels a likelihood replays: the ground acceleration for the measured
+    excitation's (not the ambient one's), the command only where the problem has an
+    actuator (a structure with no AMD is never commanded: its command is zero)."""
+    return tuple(ch for ch in INPUTS
+                 if not (ch == "ground_acceleration" and likelihood == "ambient")
+                 and not (ch == "command" and problem.amd is None))
+
+
 def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
-             min_samples: int = 200) -> Data:
+             min_samples: int = 200, likelihood: str = "measured") -> Data:
     """Read a lab file (module docstring) into identification :class:`Data` at the
-    problem's Δt, with the sensors' gaps and the transient marked in ``valid``."""
+    problem's Δt, with the sensors' gaps and the transient marked in ``valid``. An input
+    the likelihood does not replay (:func:`needed_inputs`) may be left out: it is zero."""
     from scipy.signal import resample_poly
 
     path = Path(path)
@@ -201,10 +213,13 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
         raise ProblemError(f"'{path}' has no column(s) {', '.join(missing)} (it has: "
                            f"{', '.join(table)})")
     need = [s.name for s in problem.sensors]
-    absent = [ch for ch in list(INPUTS) + need if ch not in mapping]
+    inputs = needed_inputs(problem, likelihood)
+    absent = [ch for ch in list(inputs) + need if ch not in mapping]
     if absent:
-        raise ProblemError(f"'{mpath}' maps no column to {absent}: the measured-excitation "
-                           "likelihood needs the excitation, the command and every sensor")
+        what = ", ".join(["the excitation" if c == "ground_acceleration" else "the command"
+                          for c in inputs] + ["every sensor"])
+        raise ProblemError(f"'{mpath}' maps no column to {absent}: the {likelihood} "
+                           f"likelihood of problem '{problem.name}' needs {what}")
     tcol, tf = mapping["time"]
     t = table[tcol] * tf
     ragged = [f"{ch} ('{col}': {len(table[col])})" for ch, (col, _) in mapping.items()
@@ -215,7 +230,10 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
     if len(t) < 3 or not np.all(np.isfinite(t)):
         raise ProblemError(f"'{path}': the time column '{tcol}' must be complete")
     steps = np.diff(t)
-    dt_file = float(np.median(steps))
+    # the step of the whole column, not of one pair of samples: a time column written to
+    # 6 decimals at 120 Hz has steps of 0.008333 and 0.008334 s, and its mean step is
+    # 1/120 s to a part in 10⁸ over a minute of record
+    dt_file = float((t[-1] - t[0]) / (len(t) - 1))
     if not dt_file > 0 or np.max(np.abs(steps - dt_file)) > 1e-3 * dt_file:
         raise ProblemError(f"'{path}': the time column '{tcol}' must rise in equal steps "
                            f"(steps from {steps.min():g} to {steps.max():g} s)")
@@ -256,10 +274,12 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
             gap = nearest <= reach + 0.5 * problem.dt
         return y, gap
 
-    ag, _ = channel("ground_acceleration")
-    u, _ = channel("command")
     z, gaps = zip(*(channel(s) for s in need))
-    K = min(len(ag), len(u), *(len(x) for x in z))
+    K = min(len(x) for x in z)
+    ag = channel("ground_acceleration")[0] if "ground_acceleration" in mapping \
+        else np.zeros(K)
+    u = channel("command")[0] if "command" in mapping else np.zeros(K)
+    K = min(K, len(ag), len(u))
     z = np.stack([x[:K] for x in z], 1)
     valid = ~np.stack([g[:K] for g in gaps], 1)
     if transient < 0 or not math.isfinite(transient):

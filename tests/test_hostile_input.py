@@ -847,3 +847,41 @@ def test_two_dask_validations_at_once_share_no_port(tmp_path):
     assert [p.returncode for p in ps] == [0, 0], errs
     assert not any("8787" in e or "Traceback" in e for e in errs), errs
     assert sorted(x.name for x in tmp_path.iterdir()) == ["v0.nc", "v1.nc"]  # no scratch
+
+
+def test_a_time_column_rounded_to_microseconds_at_120_hz_is_read(tmp_path):
+    """A 120 Hz logger's time column written to 6 decimals (steps of 0.008333 and
+    0.008334 s) was refused as "not a ratio of small integers" of Δt: the file's step is
+    now the whole column's, 1/120 s to a part in 10⁸, and 120 Hz becomes the problem's
+    100 Hz (5/6)."""
+    import numpy as np
+
+    from identification.lab import load_lab
+    from rbrc_cosim.model.problem import load_problem
+    path = lab_csv(tmp_path, n=2400, dt=1 / 120)
+    lines = path.read_text().splitlines()
+    rows = [ln.split(",") for ln in lines[1:]]
+    for r in rows:
+        r[0] = f"{float(r[0]):.6f}"
+    path.write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
+    d = load_lab(path, load_problem("four-storey"))
+    assert d.dt == 0.01 and abs(len(d.ground_acceleration) - 2000) <= 2
+    assert np.isfinite(d.measurement).all()
+
+
+def test_an_ambient_lab_file_needs_no_excitation_column(tmp_path):
+    """The ambient likelihood does not replay the ground acceleration: a lab file without
+    it is read (the column was required, and the message spoke of the measured
+    excitation's likelihood); without the command it names the ambient likelihood."""
+    from identification.lab import load_lab
+    from rbrc_cosim.errors import ProblemError
+    from rbrc_cosim.model.problem import load_problem
+    p = load_problem("four-storey")
+    mapping = LAB_MAP.replace('ground_acceleration = { column = "ag", unit = "g" }\n', "")
+    d = load_lab(lab_csv(tmp_path, mapping=mapping), p, likelihood="ambient")
+    assert (d.ground_acceleration == 0).all() and d.command.any()
+    with pytest.raises(ProblemError, match="ambient likelihood.*needs the command"):
+        load_lab(lab_csv(tmp_path, mapping=mapping.replace('command = "u"\n', "")), p,
+                 likelihood="ambient")
+    with pytest.raises(ProblemError, match="measured likelihood.*the excitation"):
+        load_lab(lab_csv(tmp_path, mapping=mapping), p)
