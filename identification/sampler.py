@@ -173,7 +173,8 @@ def _run_blocks(sampler, state, steps: int, checkpoint, u_map, fingerprint: str,
               disable=not show_progress) as bar:
         while sampler.iteration < steps:
             n = min(BLOCK, steps - sampler.iteration)
-            sampler.run_mcmc(state, n, progress=False)
+            with np.errstate(invalid="ignore"):   # emcee's -inf - -inf for walkers that
+                sampler.run_mcmc(state, n, progress=False)   # stay where p = 0: rejected
             state = None
             bar.update(n)
             if checkpoint is not None and (time.monotonic() - last > SAVE_EVERY
@@ -243,7 +244,11 @@ def sample(likelihood, prior: PriorSet, *, walkers: int = 32, steps: int = 2000,
             tau = emcee.autocorr.integrated_time(chain[burn:], quiet=True)
     finally:
         log.setLevel(level)
-    if np.any(steps - burn < 50 * tau):
+    if not np.all(np.isfinite(tau)):
+        notes.append(f"the autocorrelation time τ of the chain ({steps - burn} steps after "
+                     "burn-in) cannot be estimated (a parameter that never moved): run "
+                     "longer, and check the record against the problem")
+    elif np.any(steps - burn < 50 * tau):
         notes.append(f"the chain ({steps - burn} steps after burn-in) is shorter than 50 τ "
                      f"(τ up to {np.max(tau):.0f} steps): run longer for reliable estimates")
     theta = prior.from_standard(chain[burn:])    # (draw, walker, dim)

@@ -58,3 +58,33 @@ def test_bad_generator_options(args, words):
     assert r.exit_code == 2 and r.stderr.count("\n") == 1
     for w in words:
         assert w in r.stderr, r.stderr
+
+
+def test_an_identification_only_building_needs_no_hand_editing(tmp_path):
+    """``--no-amd`` writes the bare building (issue 24's fifth report): no AMD, actuator,
+    controllers or control quantities, the same structure and priors as with the AMD;
+    a lab record with no command column (nothing commands a bare building) is then
+    identified as it is."""
+    r = CliRunner().invoke(cli, ["example", "new", "shear-building", "--storeys", "3",
+                                 "--no-amd"])
+    assert r.exit_code == 0, r.output
+    bare = parse_problem(r.output, "bare")
+    full = parse_problem(CliRunner().invoke(cli, ["example", "new", "shear-building",
+                                                  "--storeys", "3"]).output, "full")
+    assert bare.amd is None and not bare.controllers
+    assert [q.kind for q in bare.quantities] == ["drift"] * 3
+    assert bare.parameters == full.parameters and bare.structure == full.structure
+    problem = tmp_path / "bare.toml"
+    problem.write_text(r.output)
+    rng = np.random.default_rng(0)
+    t = np.arange(1000) * 0.01
+    (tmp_path / "lab.csv").write_text("t,table,roof\n" + "\n".join(
+        f"{a:.6f},{b:.6g},{c:.6g}" for a, b, c in
+        zip(t, rng.standard_normal(1000), 1e-3 * rng.standard_normal(1000))) + "\n")
+    (tmp_path / "lab.columns.toml").write_text(
+        'time = "t"\n[columns]\nground_acceleration = "table"\nx_roof = "roof"\n')
+    r = CliRunner().invoke(cli, ["identify", str(tmp_path / "lab.csv"), "--problem",
+                                 str(problem), "--steps", "20", "--walkers", "12",
+                                 "--out", str(tmp_path / "p.nc")])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "p.nc").is_file() and "Traceback" not in r.stderr

@@ -47,13 +47,17 @@ def example_new():
               help="m (default 0.08 m / N: Example 1's 2 cm at four storeys)")
 @click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True,
               help="seed of the actual structure's draw from the priors")
+@click.option("--no-amd", is_flag=True,
+              help="the bare building, to identify from records: no AMD, actuator, "
+              "controllers or control quantities")
 def example_new_shear_building(storeys, frequency, damping, mass_ratio, cov_stiffness,
-                               cov_damping, drift_threshold, seed):
-    """A uniform N-storey shear building with an AMD and roof-feedback controllers."""
+                               cov_damping, drift_threshold, seed, no_amd):
+    """A uniform N-storey shear building with an AMD and roof-feedback controllers (or,
+    with --no-amd, without them: for identification)."""
     from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
     from rbrc_cosim.model.problem import parse_problem
     text = shear_building_toml(ShearBuildingSpec(
         storeys, frequency, damping, mass_ratio, cov_stiffness, cov_damping,
-        drift_threshold, seed=seed))
+        drift_threshold, seed=seed, amd=not no_amd))
     parse_problem(text, "generated")            # valid by construction; checked all the same
     click.echo(text)

@@ -37,6 +37,8 @@ class ShearBuildingSpec:
     noise_std: float = 1e-4         # m, the roof displacement sensor
     S0: float = 0.01                # m² s⁻³, white-noise ground acceleration
     seed: int = 0                   # of the "actual" structure's draw
+    amd: bool = True                # False: the bare building, to identify (no actuator,
+    #                                 controllers or control quantities)
 
     def check(self) -> None:
         checks = [("storeys", 1 <= self.storeys <= MAX_GENERATED_STOREYS,
@@ -73,14 +75,21 @@ def shear_building_toml(spec: ShearBuildingSpec) -> str:
     actual_c = c * (1 + spec.cov_damping * rng.standard_normal(n))
     actual_k, actual_c = np.maximum(actual_k, 0.5 * k), np.maximum(actual_c, 0.1 * c)
     f = lambda x: f"{x:.6g}"  # noqa: E731
+    bare = not spec.amd
     out = [
-        f"# A uniform {n}-storey shear building with an active mass driver on the roof,",
-        f"# written by `rbrc example new shear-building --storeys {n}`. All values SI.",
+        f"# A uniform {n}-storey shear building"
+        + (" with no actuator, to identify from records" if bare else
+           " with an active mass driver on the roof,"),
+        f"# written by `rbrc example new shear-building --storeys {n}"
+        + (" --no-amd" if bare else "") + "`. All values SI.",
         f"# First mode {spec.frequency:g} Hz, damped {100 * spec.damping:g} % (damping",
-        "# proportional to stiffness); the AMD tuned to it by eq. (29) of Yuen & Beck (2003).",
+        "# proportional to stiffness)" + ("." if bare else
+                                           "; the AMD tuned to it by eq. (29) of Yuen & "
+                                           "Beck (2003)."),
         "# Edit freely: a string where a number is expected names an entry of [parameters].",
         "",
-        f'title = "Uniform {n}-storey shear building, {spec.frequency:g} Hz, with an AMD"',
+        f'title = "Uniform {n}-storey shear building, {spec.frequency:g} Hz'
+        + ('"' if bare else ', with an AMD"'),
         "dt = 0.01        # sampling interval Δt (s)",
         "duration = 20.0  # T, the duration of the failure event (s)",
         "",
@@ -91,15 +100,20 @@ def shear_building_toml(spec: ShearBuildingSpec) -> str:
         f"stiffness_per_mass = [{names('k', n)}]",
         f"damping_per_mass = [{names('c', n)}]",
         "",
-        "[amd]",
-        f"mass_ratio = {f(spec.mass_ratio)}   # μ = M_s / Σ M_i",
-        f"stiffness_per_mass = {f(ks)}   # k_s / M_s (s^-2), eq. (29)",
-        f"damping_per_mass = {f(cs)}   # c_s / M_s (s^-1), eq. (29)",
-        "",
-        "[actuator]",
-        'kind = "ideal"',
-        "force_per_command = 1.0",
-        "",
+    ]
+    if not bare:
+        out += [
+            "[amd]",
+            f"mass_ratio = {f(spec.mass_ratio)}   # μ = M_s / Σ M_i",
+            f"stiffness_per_mass = {f(ks)}   # k_s / M_s (s^-2), eq. (29)",
+            f"damping_per_mass = {f(cs)}   # c_s / M_s (s^-1), eq. (29)",
+            "",
+            "[actuator]",
+            'kind = "ideal"',
+            "force_per_command = 1.0",
+            "",
+        ]
+    out += [
         "[excitation]",
         'kind = "white-noise"',
         f"S0 = {f(spec.S0)}   # spectral intensity of the ground acceleration (m^2 s^-3)",
@@ -118,10 +132,13 @@ def shear_building_toml(spec: ShearBuildingSpec) -> str:
             f"noise_std = {f(spec.noise_std)}", "",
             f"# Performance quantities: every drift ({f(drift)} m: the roof's motion spread "
             "over the storeys, as Example 1's 2 cm",
-            "# over four), the AMD's stroke (2 m), its force per AMD mass (10 g)."]
+            "# over four)" + ("." if bare else ", the AMD's stroke (2 m), its force per AMD "
+                              "mass (10 g).")]
     for i in range(1, n + 1):
         out += ["[[quantities]]", f'name = "drift_{i}"', 'kind = "drift"', f"storey = {i}",
                 f"threshold = {f(drift)}"]
+    if bare:
+        return "\n".join(out + [""])
     out += ["[[quantities]]", 'name = "stroke"', 'kind = "stroke"', "threshold = 2.0",
             "[[quantities]]", 'name = "fcn"', 'kind = "force-per-actuator-mass"',
             f"threshold = {f(10 * G)}", "",
