@@ -87,6 +87,19 @@ def test_a_foreign_fmu_that_crashes_exits_or_hangs_is_one_line(fmu, tmp_path, mo
     assert children() <= before                          # the child was reaped
 
 
+def test_a_crash_prints_no_fault_handler_dump(fmu, tmp_path, monkeypatch):
+    """With Python's fault handler on (PYTHONFAULTHANDLER=1, or pytest's) the isolated
+    child printed "Fatal Python error: Segmentation fault" and 170 module names on the
+    command's stderr before the one line."""
+    monkeypatch.setenv("PYTHONFAULTHANDLER", "1")
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    code, out, err = rbrc(["simulate", "four-storey", "-c", "C3", "-e", "white",
+                           "--duration", "1", "--structure-fmu", str(fmu),
+                           "--out", str(tmp_path / "r.nc")], tmp, "segv:fmi2DoStep")
+    assert code == 2 and "SIGSEGV" in one_line(err), err
+
+
 def test_a_crash_whose_grandchild_holds_the_pipe_still_ends(fmu, tmp_path, monkeypatch):
     """The FMU forks a process that sleeps 30 s with the FMU's files open, then crashes:
     the command does not wait for the grandchild (the pipe stays open), but ends at once."""

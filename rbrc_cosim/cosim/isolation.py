@@ -23,6 +23,7 @@ break ``--json``.
 from __future__ import annotations
 
 import ctypes
+import faulthandler
 import logging
 import math
 import mmap
@@ -106,6 +107,9 @@ def _child(fn, args, trace: Trace, w: int) -> None:
     atexit handlers (they remove the parent's extracted FMUs)."""
     code = 0
     try:
+        # the FMU's crash is the parent's to report, in one line: no dump of Python's
+        # fault handler (on under pytest and PYTHONFAULTHANDLER)
+        faulthandler.disable()
         os.dup2(2, 1)                             # an FMU's stdout goes to our stderr
         signal.signal(signal.SIGINT, signal.SIG_DFL)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
