@@ -95,6 +95,22 @@ EXPORT int rbrc_lti_response(int W, int n, int ni, int no, long K,
 #define CLONES
 #endif
 
+/* out[w] = Σ_j M[j][w] x[j][w], j = 0, 1, … in order, for every walker w: one row of a
+   matrix (M: (cols, W)) times the walkers' states (x: (cols, W)). Inlined into each
+   clone of the caller. */
+static inline void row_times_state(double *out, const double *M, const double *x, int cols,
+                                   int W)
+{
+    for (int w = 0; w < W; w++)
+        out[w] = 0.0;
+    for (int j = 0; j < cols; j++) {
+        const double *m = M + (size_t)j * W;
+        const double *xj = x + (size_t)j * W;
+        for (int w = 0; w < W; w++)
+            out[w] += m[w] * xj[w];
+    }
+}
+
 CLONES EXPORT int rbrc_lti_response_interleaved(int W, int n, int ni, int no, long K,
                                                 const double *A, const double *B,
                                                 const double *C, const double *u, double *y)
@@ -114,30 +130,12 @@ CLONES EXPORT int rbrc_lti_response_interleaved(int W, int n, int ni, int no, lo
     for (long k = 0; k < K; k++) {
         const double *uk = u + (size_t)k * ni;
         double *yk = y + (size_t)k * no * W;
-        for (int o = 0; o < no; o++) {
-            double *yo = yk + (size_t)o * W;
-            const double *co = C + (size_t)o * n * W;
-            for (int w = 0; w < W; w++)
-                yo[w] = 0.0;
-            for (int j = 0; j < n; j++) {
-                const double *c = co + (size_t)j * W;
-                const double *xj = x + (size_t)j * W;
-                for (int w = 0; w < W; w++)
-                    yo[w] += c[w] * xj[w];
-            }
-        }
+        for (int o = 0; o < no; o++)
+            row_times_state(yk + (size_t)o * W, C + (size_t)o * n * W, x, n, W);
         for (int i = 0; i < n; i++) {
             double *xi = xn + (size_t)i * W;
-            const double *ai = A + (size_t)i * n * W;
             const double *bi = B + (size_t)i * ni * W;
-            for (int w = 0; w < W; w++)
-                xi[w] = 0.0;
-            for (int j = 0; j < n; j++) {
-                const double *a = ai + (size_t)j * W;
-                const double *xj = x + (size_t)j * W;
-                for (int w = 0; w < W; w++)
-                    xi[w] += a[w] * xj[w];
-            }
+            row_times_state(xi, A + (size_t)i * n * W, x, n, W);
             for (int m = 0; m < ni; m++) {
                 const double *b = bi + (size_t)m * W;
                 const double um = uk[m];

@@ -197,10 +197,6 @@ class Executor:
                 # dask-scratch-space in TMPDIR).
                 from rbrc_cosim.scratch import root
                 self.scratch = tempfile.mkdtemp(prefix="rbrc-dask-", dir=root())
-                # Ctrl-C reaches the terminal's whole process group: the workers start
-                # with SIGINT ignored (Python then installs no KeyboardInterrupt handler in
-                # them), so that only this process is interrupted and it closes the
-                # cluster, instead of each worker printing its own traceback
                 # Dask's own log (a cancelled task at Ctrl-C, a restarted worker, a task's
                 # failure with its traceback) is not the user's business: a task's error
                 # reaches the command as an exception, and is told there in one line
@@ -208,6 +204,10 @@ class Executor:
                 # here too, critical included: after Ctrl-C the scheduler in this process
                 # logs each task it can no longer report to the closed client
                 logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
+                # Ctrl-C reaches the terminal's whole process group: the workers start
+                # with SIGINT ignored (Python then installs no KeyboardInterrupt handler in
+                # them), so that only this process is interrupted and it closes the
+                # cluster, instead of each worker printing its own traceback
                 with _sigint_ignored(), dask.config.set({"distributed.nanny.pre-spawn-environ."
                                       "MALLOC_TRIM_THRESHOLD_": None,
                                       "temporary-directory": self.scratch}):

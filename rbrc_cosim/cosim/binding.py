@@ -142,6 +142,11 @@ WARNINGS_SHOWN = 5            # per instance; the rest are counted
 _log = logging.getLogger("rbrc_cosim.fmu")
 
 
+def fmu_name(path, identifier: str, instance: str) -> str:
+    """How every message names an FMU instance."""
+    return f"FMU '{path}' ({identifier}, instance '{instance}')"
+
+
 class FmuError(ProblemError):
     """An FMU failed a call (fmi2Discard, fmi2Error, fmi2Fatal): which FMU, which call, at
     which time, and the last lines of its log."""
@@ -282,9 +287,8 @@ class Slave:
         self.failed = status is None or status >= 3
         what = STATUS[status] if status is not None and 0 <= status < len(STATUS) else "failure"
         when = f" at t = {t:.6g} s" if t is not None else ""
-        return FmuError(f"FMU '{self.unpacked.path}' ({self.unpacked.identifier}, instance "
-                        f"'{self.name}'): {call} returned {what}{when}; its log: "
-                        f"{self.log.tail()}")
+        return FmuError(f"{fmu_name(self.unpacked.path, self.unpacked.identifier, self.name)}"
+                        f": {call} returned {what}{when}; its log: {self.log.tail()}")
 
     def status(self, st: int, call: str, t: float | None = None) -> None:
         """Act on a call's status: fmi2Warning is logged and the run goes on; anything

@@ -36,7 +36,7 @@ import time
 from dataclasses import dataclass
 
 from rbrc_cosim.cosim import binding
-from rbrc_cosim.cosim.binding import ALL_CALLS, CALLS, FmuError
+from rbrc_cosim.cosim.binding import ALL_CALLS, CALLS, FmuError, fmu_name
 from rbrc_cosim.cosim.kernel import Trace
 from rbrc_cosim.errors import ProblemError
 
@@ -64,7 +64,7 @@ class Who:
     name: str
 
     def __str__(self) -> str:
-        return f"FMU '{self.path}' ({self.identifier}, instance '{self.name}')"
+        return fmu_name(self.path, self.identifier, self.name)
 
 
 def _signal_name(signum: int) -> str:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import ctypes
 import functools
 
-from rbrc_cosim.fmu.kernels import check_layout, compiled_library
+from rbrc_cosim.fmu.kernels import check_layout, compiled_source
 
 SOURCE = "master_kernel.c"
 # no fused multiply-add: every product is rounded as Python rounds it
@@ -69,10 +69,9 @@ def master_run():
     structures' layout checked against the mirrors above
     (:func:`~rbrc_cosim.fmu.kernels.check_layout`)."""
     from importlib import resources
-    check_layout(STRUCTS, resources.files("rbrc_cosim.cosim").joinpath(SOURCE).read_bytes(),
-                 "master_kernel")
-    fn = compiled_library("rbrc_cosim.cosim", SOURCE, CFLAGS,
-                          "the master's loop").rbrc_master_run
+    source = resources.files("rbrc_cosim.cosim").joinpath(SOURCE).read_bytes()
+    check_layout(STRUCTS, source, "master_kernel")
+    fn = compiled_source(source, SOURCE, CFLAGS, "the master's loop").rbrc_master_run
     fn.argtypes = [ctypes.POINTER(Run)]
     fn.restype = ctypes.c_int
     return fn

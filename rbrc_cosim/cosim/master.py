@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rbrc_cosim.cosim import binding
-from rbrc_cosim.cosim.binding import Port, Slave
+from rbrc_cosim.cosim.binding import Port, Slave, fmu_name
 from rbrc_cosim.cosim.control_law import ControlLaw, delay_segments
 from rbrc_cosim.cosim.kernel import CALLS, Link, Run, Unit, master_run
 from rbrc_cosim.cosim.system_plan import SystemPlan
@@ -155,10 +155,9 @@ def _not_finite(plan: SystemPlan, units: list[_Unit], records: list[np.ndarray],
         bad = np.flatnonzero(~np.isfinite(rec[row, :u.n_out]))
         if bad.size:
             value = rec[row, bad[0]]
-            return (f"FMU '{c.unpacked.path}' ({c.unpacked.identifier}, instance "
-                    f"'{c.name}') gave {value} for its output '{c.outputs[bad[0]]}' at t = "
-                    f"{row * dt:.6g} s (a NaN or an infinity is the FMU's, not the "
-                    "response's)")
+            return (f"{fmu_name(c.unpacked.path, c.unpacked.identifier, c.name)} gave "
+                    f"{value} for its output '{c.outputs[bad[0]]}' at t = {row * dt:.6g} s "
+                    "(a NaN or an infinity is the FMU's, not the response's)")
     return ""
 
 

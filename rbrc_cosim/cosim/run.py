@@ -97,16 +97,10 @@ def free_vibration_tail(problem: Problem, values: ParameterValues) -> float:
     st = problem.structure
     if getattr(st, "hysteresis", None) is None:
         return 0.0
-    from scipy.linalg import eig
-
-    from rbrc_cosim.model.plant import structure_mck
+    from rbrc_cosim.model.plant import modal_properties, structure_mck
     M, C, K, _ = structure_mck(problem, values, with_amd=False)
-    n = M.shape[0]
-    A = np.block([[np.zeros((n, n)), np.eye(n)],
-                  [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
-    lam = eig(A, right=False)
-    first = lam[np.argmin(np.abs(lam))]            # the slowest mode
-    decay = -first.real                            # ζ₁ω₁
+    hz, zeta = modal_properties(M, C, K)
+    decay = zeta[0] * 2 * np.pi * hz[0] if len(hz) else 0.0     # ζ₁ω₁
     t = np.log(1.0 / TAIL_DECAY) / decay if decay > 0 else TAIL_BOUNDS[1]
     lo, hi = TAIL_BOUNDS
     return float(np.clip(np.ceil(t), lo, hi))

@@ -102,11 +102,11 @@ def _read_ssp(path: Path) -> SspSystem:
     from rbrc_cosim.cosim.binding import _extract_root
     if zipfile.is_zipfile(path):
         folder = Path(tempfile.mkdtemp(prefix=f"{path.stem[:40]}-ssp-", dir=_extract_root()))
-        names = [i.filename for i in check_archive(path, "SSP archive")]
-        if "SystemStructure.ssd" not in names:
+        infos = check_archive(path, "SSP archive")
+        if "SystemStructure.ssd" not in {i.filename for i in infos}:
             raise ProblemError(f"'{path}': an .ssp archive must hold "
                                "SystemStructure.ssd at its root")
-        extract(path, folder, "SSP archive")
+        extract(path, folder, "SSP archive", infos)
         ssd = folder / "SystemStructure.ssd"
     else:
         folder, ssd = path.parent, path

@@ -80,9 +80,11 @@ def check_archive(path: Path, label: str) -> list[zipfile.ZipInfo]:
     return infos
 
 
-def extract(path: Path, folder: Path, label: str) -> None:
-    """Extract ``path`` into ``folder`` (module docstring's checks)."""
-    infos = check_archive(path, label)
+def extract(path: Path, folder: Path, label: str,
+            infos: list[zipfile.ZipInfo] | None = None) -> None:
+    """Extract ``path`` into ``folder`` (module docstring's checks; ``infos``: the entries
+    :func:`check_archive` already returned)."""
+    infos = check_archive(path, label) if infos is None else infos
     folder = Path(folder)
     base = folder.resolve()
     budget = max_bytes()

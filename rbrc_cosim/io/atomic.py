@@ -107,12 +107,8 @@ def atomic_path(target: str | Path):
                                dir=target.parent)
     os.close(fd)
     try:
-        try:
+        with _naming(target, tmp):
             yield tmp
-        except OSError as e:        # a full disk, a file size limit: name the output
-            if e.filename is None or str(e.filename) == tmp:
-                raise OSError(e.errno, e.strerror, str(target)) from None
-            raise
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
     finally:
@@ -121,17 +117,25 @@ def atomic_path(target: str | Path):
 
 
 @contextlib.contextmanager
+def _naming(target: Path, tmp: str):
+    """A write to ``tmp`` that fails (a full disk, a file size limit) names the output the
+    user gave, not our temporary name."""
+    try:
+        yield
+    except OSError as e:
+        if e.filename is None or str(e.filename) == tmp:
+            raise OSError(e.errno, e.strerror, str(target)) from None
+        raise
+
+
+@contextlib.contextmanager
 def _in_place(target: Path):
     from rbrc_cosim.scratch import root
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=root())
     os.close(fd)
     try:
-        try:
+        with _naming(target, tmp):
             yield tmp
-        except OSError as e:        # the scratch folder's disk: name the output
-            if e.filename is None or str(e.filename) == tmp:
-                raise OSError(e.errno, e.strerror, str(target)) from None
-            raise
         try:
             with open(tmp, "rb") as src, open(target, "wb") as dst:
                 shutil.copyfileobj(src, dst, 1 << 20)
