@@ -265,6 +265,39 @@ def test_a_signal_during_a_dask_study_is_one_line(tmp_path, command, signum, cod
     assert list(tmp.iterdir()) == []
 
 
+@pytest.mark.parametrize("signum, word", [(2, "KeyboardInterrupt"), (15, "Terminated")])
+def test_a_signal_inside_a_gc_callback_is_not_lost(signum, word):
+    """Python swallows an exception raised in a gc callback ("Exception ignored in: ..."),
+    so a Ctrl-C that arrived while Dask's ran was lost and the study ran to its end (CI,
+    2026-12-17). The CLI's hook signals it again; the main loop below then ends at once."""
+    import subprocess
+    import sys
+    script = f"""
+import gc, os, signal, time
+from rbrc_cosim.cli.app import handle_sigterm
+handle_sigterm()
+def callback(phase, info):
+    if phase == "start" and not fired:
+        fired.append(1)
+        os.kill(os.getpid(), {signum})
+        time.sleep(0.05)        # the signal's handler runs here, inside the callback
+fired = []
+gc.callbacks.append(callback)
+gc.collect()
+gc.callbacks.remove(callback)
+try:
+    t = time.monotonic()
+    while time.monotonic() - t < 5:
+        pass
+    print("lost")
+except KeyboardInterrupt as e:
+    print(type(e).__name__)
+"""
+    p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                       timeout=30)
+    assert p.stdout.strip() == word and p.stderr == "", (p.stdout, p.stderr)
+
+
 # -- outputs that are not plain files ----------------------------------------------------
 
 def quick(out: str, *extra):

@@ -27,9 +27,31 @@ def _on_sigterm(signum, frame):
 
 
 def handle_sigterm() -> None:
-    """SIGTERM raises :class:`Terminated` in the main thread (the CLI's entry point)."""
+    """SIGTERM raises :class:`Terminated` in the main thread (the CLI's entry point), and
+    an interrupt that Python would swallow is delivered again (:func:`_redeliver`)."""
     import signal
     signal.signal(signal.SIGTERM, _on_sigterm)
+    sys.unraisablehook = _redeliver
+
+
+def _redeliver(unraisable) -> None:
+    """Python cannot raise an exception out of a garbage-collector callback or a
+    ``__del__``: it prints "Exception ignored in: ..." and goes on. A Ctrl-C or SIGTERM
+    that arrives while one runs (Dask's client has a gc callback) was thus lost, and the
+    study ran to its end (seen in CI, 2026-12-17). Here it is signalled again, so that the
+    main thread raises it once this hook has returned (a moment later, from a thread: a
+    signal sent from inside the hook would be raised in it, and lost again), with nothing
+    printed. One that lands in a callback again comes back here, and is sent again."""
+    import signal
+    import threading
+    e = unraisable.exc_value
+    if isinstance(e, KeyboardInterrupt):
+        signum = signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT
+        t = threading.Timer(0.01, os.kill, (os.getpid(), signum))
+        t.daemon = True
+        t.start()
+        return
+    sys.__unraisablehook__(unraisable)
 
 
 class UserError(click.ClickException):
