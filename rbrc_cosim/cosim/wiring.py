@@ -24,7 +24,7 @@ from rbrc_cosim.fmu.specs import (
     shear_building_spec,
 )
 from rbrc_cosim.model.parameters import ParameterValues, resolve
-from rbrc_cosim.model.plant import amd_mass, structure_mck
+from rbrc_cosim.model.plant import amd_mass, influence, structure_mck
 from rbrc_cosim.model.problem import (HydraulicActuator, Problem, ShearBuilding,
                                       check_hysteresis)
 from rbrc_cosim.model.stages import evaluation_stages, sensor_stages
@@ -57,16 +57,18 @@ class FmuPlant:
     yield_drift: tuple[float, ...] = ()            # δ_y per storey of Bouc–Wen storeys
 
 
-def structure_state_space(M, C, K, Tc, n_floors: int):
+def structure_state_space(M, C, K, Tc, n_floors: int, r=None, attach: int | None = None):
     """A, B, C, D and output names of eq. (1) in the ShearBuilding FMU's conventions
     (inputs ag, fc; outputs x_i, v_i, a_i, then amd_x, amd_v, amd_a, stroke,
-    stroke_velocity), for a structure given by its matrices (a LinearStateSpace FMU)."""
+    stroke_velocity), for a structure given by its matrices (a LinearStateSpace FMU):
+    ``r`` the ground's influence on each DOF (default 1), ``attach`` the DOF the AMD acts
+    on (default the last floor)."""
     nd = M.shape[0]
     has_amd = Tc.shape[1] == 1
     Minv = np.linalg.inv(M)
     A = np.block([[np.zeros((nd, nd)), np.eye(nd)], [-Minv @ K, -Minv @ C]])
     B = np.zeros((2 * nd, 1 + has_amd))
-    B[nd:, 0] = -1.0
+    B[nd:, 0] = -1.0 if r is None else -np.asarray(r, dtype=float)
     if has_amd:
         B[nd:, 1] = (Minv @ Tc)[:, 0]
     rows, names = [], []
@@ -93,11 +95,12 @@ def structure_state_space(M, C, K, Tc, n_floors: int):
         d = B[nd + s].copy()
         d[0] = 0.0
         out("amd_a", A[nd + s].copy(), d)
+        a = s - 1 if attach is None else attach
         c = np.zeros(2 * nd)
-        c[s], c[s - 1] = 1.0, -1.0
+        c[s], c[a] = 1.0, -1.0
         out("stroke", c, np.zeros(B.shape[1]))
         c = np.zeros(2 * nd)
-        c[nd + s], c[nd + s - 1] = 1.0, -1.0
+        c[nd + s], c[nd + a] = 1.0, -1.0
         out("stroke_velocity", c, np.zeros(B.shape[1]))
     Cm = np.array([r[0] for r in rows])
     Dm = np.array([r[1] for r in rows])
@@ -177,7 +180,10 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
         fmu_out = names
     else:
         M, C, K, Tc = structure_mck(problem, values, with_amd)
-        A, B, Cm, Dm, names = structure_state_space(M, C, K, Tc, n)
+        r = influence(problem)
+        if with_amd:
+            r = np.append(r, r[problem.amd_dof])
+        A, B, Cm, Dm, names = structure_state_space(M, C, K, Tc, n, r, problem.amd_dof)
         sspec = linear_state_space_spec(A.shape[0], B.shape[1], Cm.shape[0])
         params = _matrix_parameters(A, B, Cm, Dm)
         names = tuple(names)

@@ -27,10 +27,11 @@ class Rows:
     control force f_c = fc_P v + fc_D u."""
 
     def __init__(self, n: int, n_dof: int, ix: int, iv: int, dtype, accel, fc_P, fc_D,
-                 m_amd):
+                 m_amd, attach: int):
         self.n, self.n_dof, self.ix, self.iv, self.dtype = n, n_dof, ix, iv, dtype
         self._accel = accel
         self.fc_P, self.fc_D, self.m_amd = fc_P, fc_D, m_amd
+        self.attach = attach          # the DOF the AMD acts on
 
     def _unit(self, offset: int, dof: int):
         import numpy as np
@@ -45,6 +46,14 @@ class Rows:
         if state == "v":
             return self._unit(self.iv, dof)
         return self._accel(dof)
+
+    def combination(self, state: State, weights):
+        """(P, D) of Σ c · (the DOF's state) over (DOF, c) in ``weights``."""
+        P, D = 0.0, 0.0
+        for dof, c in weights:
+            p, d = self.state(state, dof)
+            P, D = P + c * p, D + c * d
+        return P, D
 
     def relative(self, state: State, dof: int, below: int | None):
         """(P, D) of DOF ``dof`` relative to DOF ``below`` (None: the ground)."""
@@ -68,6 +77,10 @@ class Columns:
     def __getitem__(self, name: str) -> np.ndarray:
         return self._col[name]
 
+    def combination(self, prefix: str, weights) -> np.ndarray:
+        """Σ c · (output PREFIX_{DOF+1}) over (DOF, c) in ``weights``."""
+        return sum(c * self._col[f"{prefix}_{dof + 1}"] for dof, c in weights)
+
 
 @dataclass(frozen=True)
 class QuantityKind:
@@ -81,25 +94,21 @@ class QuantityKind:
     extract: Callable[[Columns, "Quantity"], np.ndarray]  # co-simulation: values per step
 
     def describe(self, q: "Quantity") -> str:
-        return self.name + (f" {q.storey}" if q.storey else "")
+        where = (f" {q.storey}" if q.storey else f" {q.dof}" + (f"−{q.below}" if q.below
+                 else "") if q.dof else " (combination)" if q.combination else "")
+        return self.name + where
 
 
-def _drift_row(r: Rows, q):
-    i = q.storey - 1
-    return r.relative("x", i, i - 1 if i > 0 else None)
-
-
-def _drift_values(c: Columns, q):
-    i = q.storey
-    return c[f"x_{i}"] - (c[f"x_{i - 1}"] if i > 1 else 0.0)
-
-
+# a drift and a floor's acceleration are combinations of DOFs (q.weights: a storey's two
+# floors, or a linear structure's labelled DOFs); `needs_storey` says a kind needs them
 QUANTITY_KINDS: dict[str, QuantityKind] = {k.name: k for k in (
-    QuantityKind("drift", "m", False, True, _drift_row, _drift_values),
+    QuantityKind("drift", "m", False, True, lambda r, q: r.combination("x", q.weights),
+                 lambda c, q: c.combination("x", q.weights)),
     QuantityKind("floor-acceleration", "m/s2", False, True,
-                 lambda r, q: r.state("a", q.storey - 1), lambda c, q: c[f"a_{q.storey}"]),
+                 lambda r, q: r.combination("a", q.weights),
+                 lambda c, q: c.combination("a", q.weights)),
     QuantityKind("stroke", "m", True, False,
-                 lambda r, q: r.relative("x", r.n_dof - 1, r.n_dof - 2),
+                 lambda r, q: r.relative("x", r.n_dof - 1, r.attach),
                  lambda c, q: c["stroke"]),
     QuantityKind("force-per-actuator-mass", "m/s2", True, False,
                  lambda r, q: (r.fc_P / r.m_amd, r.fc_D / r.m_amd),

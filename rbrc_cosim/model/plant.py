@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rbrc_cosim.model.kinds import QUANTITY_KINDS, Rows, measured_state
+from rbrc_cosim.model.linear import LinearStructure, linear_mck
 from rbrc_cosim.model.parameters import ParameterValues, resolve
 from rbrc_cosim.model.problem import (
     HydraulicActuator,
@@ -76,19 +77,13 @@ def shear_building_mck(masses, k_per_m, c_per_m):
 
 def structure_mck(problem: Problem, values: ParameterValues, with_amd: bool = True):
     """M, C, K and the control-force distribution T_c (eq. 1), AMD included if asked."""
-    st = problem.structure
-    if isinstance(st, ShearBuilding):
-        M, C, K = shear_building_mck(st.floor_mass,
-                                     [resolve(v, values) for v in st.stiffness_per_mass],
-                                     [resolve(v, values) for v in st.damping_per_mass])
-    else:
-        assert isinstance(st, Matrices)
-        M, C, K = (np.array(getattr(st, k), dtype=float) for k in ("M", "C", "K"))
+    M, C, K, _ = _structure(problem, values)
     n = M.shape[0]
     if not (with_amd and problem.amd is not None):
         return M, C, K, np.zeros((n, 0))
     amd = problem.amd
-    ms = resolve(amd.mass_ratio, values) * np.real(np.trace(M))
+    ms = amd_mass(problem, values)
+    a = problem.amd_dof
     ks = resolve(amd.stiffness_per_mass, values) * ms
     cs = resolve(amd.damping_per_mass, values) * ms
     dtype = np.result_type(M, C, K, np.asarray(ms), np.asarray(ks), np.asarray(cs))
@@ -96,18 +91,48 @@ def structure_mck(problem: Problem, values: ParameterValues, with_amd: bool = Tr
     Ma[:n, :n], Ca[:n, :n], Ka[:n, :n] = M, C, K
     Ma[n, n] = ms
     for mat, val in ((Ka, ks), (Ca, cs)):
-        mat[n - 1, n - 1] += val
+        mat[a, a] += val
         mat[n, n] += val
-        mat[n, n - 1] -= val
-        mat[n - 1, n] -= val
+        mat[n, a] -= val
+        mat[a, n] -= val
     Tc = np.zeros((n + 1, 1))
-    Tc[n - 1, 0], Tc[n, 0] = -1.0, 1.0
+    Tc[a, 0], Tc[n, 0] = -1.0, 1.0
     return Ma, Ca, Ka, Tc
 
 
-def amd_mass(problem: Problem, values: ParameterValues):
+def _structure(problem: Problem, values: ParameterValues):
+    """M, C, K of the structure alone and its influence vector r (eq. 1)."""
     st = problem.structure
-    total = sum(st.floor_mass) if isinstance(st, ShearBuilding) else float(np.trace(st.M))
+    if isinstance(st, ShearBuilding):
+        M, C, K = shear_building_mck(st.floor_mass,
+                                     [resolve(v, values) for v in st.stiffness_per_mass],
+                                     [resolve(v, values) for v in st.damping_per_mass])
+    elif isinstance(st, LinearStructure):
+        return linear_mck(st, lambda v: resolve(v, values))
+    else:
+        assert isinstance(st, Matrices)
+        M, C, K = (np.array(getattr(st, k), dtype=float) for k in ("M", "C", "K"))
+    return M, C, K, np.ones(M.shape[0])
+
+
+def influence(problem: Problem) -> np.ndarray:
+    """r of eq. (1): the ground acceleration's share of each DOF of the structure."""
+    st = problem.structure
+    if isinstance(st, LinearStructure):
+        return st.model.r[list(st.model.kept)]
+    return np.ones(st.storeys)
+
+
+def amd_mass(problem: Problem, values: ParameterValues):
+    """M_s = μ · rᵀ M r: μ times the mass the ground shakes (Σ M_i of a shear building)."""
+    st = problem.structure
+    if isinstance(st, ShearBuilding):
+        total = sum(st.floor_mass)
+    elif isinstance(st, LinearStructure):
+        r = influence(problem)
+        total = float(r @ st.model.M[np.ix_(st.model.kept, st.model.kept)] @ r)
+    else:
+        total = float(np.trace(st.M))
     return resolve(problem.amd.mass_ratio, values) * total
 
 
@@ -147,7 +172,9 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
     Awf, Bwf, Cwf, Dwf = excitation_filter(problem, values)
     nwf = Awf.shape[0]
     Minv = np.linalg.inv(M)
-    ones = np.ones((nd, 1))
+    r = influence(problem)
+    # the AMD moves along the DOF it acts on, and is shaken as that DOF is
+    ones = np.concatenate([r, r[[problem.amd_dof]] if nd > len(r) else []])[:, None]
     hydraulic = has_amd and isinstance(problem.actuator, HydraulicActuator)
     keep = (lambda s: True) if sensors is None else (lambda s: s.name in sensors)  # noqa: E731
     filtered = [s for s in problem.sensors if s.cutoff is not None and keep(s)]
@@ -179,7 +206,7 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
             Af, Bf, Bfu = -2 * beta * ka / V, -2 * beta * area**2 / V, 2 * beta * area * kq / V
             A[if0, if0] = Af
             A[if0, iv + nd - 1] += Bf      # ẋ_a = ẋ_AMD - ẋ_roof
-            A[if0, iv + nd - 2] -= Bf
+            A[if0, iv + problem.amd_dof] -= Bf
             Bc[if0, 0] = Bfu
             fc_P[0, if0] = 1.0
             A[iv:iv + nd, if0] = (Minv @ Tc)[:, 0]
@@ -200,7 +227,7 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
         return P, D
 
     rows = Rows(n, nd, ix, iv, dtype, abs_accel, fc_P, fc_D,
-                amd_mass(problem, values) if has_amd else None)
+                amd_mass(problem, values) if has_amd else None, problem.amd_dof)
     # sensors (eq. 4 for the filtered ones: H_i or H_d, a FilterStage on the reading)
     k = if0 + int(hydraulic)
     for s in problem.sensors:

@@ -17,11 +17,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, ValidationError,
+                      field_validator, model_validator)
 
 from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.io.text import read_text
 from rbrc_cosim.model.kinds import QUANTITY_KINDS, SENSOR_KINDS
+from rbrc_cosim.model.linear import LinearStructure, check_positive
 from rbrc_cosim.model.system import PlantSystem
 
 Value = Union[float, str]  # a number, or the name of a parameter
@@ -218,7 +220,10 @@ class Matrices(_Strict):
 
 
 class AMD(_Strict):
-    mass_ratio: Value = Field(description="μ = M_s / Σ M_i")
+    mass_ratio: Value = Field(description="μ = M_s / Σ M_i (a linear structure: M_s / rᵀMr, "
+                              "the mass the ground shakes)")
+    dof: str | None = Field(None, description="a linear structure's DOF the AMD acts on "
+                            "(default: its last DOF with mass)")
     stiffness_per_mass: Value
     damping_per_mass: Value
 
@@ -257,7 +262,8 @@ class KanaiTajimi(_Strict):
 class Sensor(_Strict):
     name: str
     kind: Literal[tuple(SENSOR_KINDS)]
-    floor: int = Field(ge=1, description="1..N, or N+1 for the AMD")
+    floor: int | None = Field(None, ge=1, description="1..N, or N+1 for the AMD")
+    dof: str | None = Field(None, description="a linear structure's DOF label, or \"amd\"")
     noise_std: float = Field(ge=0.0)
     cutoff: Value | None = Field(None, description="filter ω0 (rad/s), or a parameter name")
     filter: Literal["low-pass", "differentiator"] = Field(
@@ -277,7 +283,19 @@ class Quantity(_Strict):
     name: str
     kind: Literal[tuple(QUANTITY_KINDS)]   # the registry in :mod:`rbrc_cosim.model.kinds`
     storey: int | None = Field(None, ge=1)
+    dof: str | None = Field(None, description="a linear structure's DOF label")
+    below: str | None = Field(None, description="a drift's lower DOF label (default: the "
+                              "ground)")
+    combination: dict[str, float] | None = Field(None, description="Σ c·(DOF) instead of "
+                                                 "`dof` and `below`: a corner drift")
     threshold: float
+    # the DOFs the quantity combines, (index in the design model, coefficient): set when
+    # the problem is checked, from `storey` or from the labels
+    _weights: tuple = PrivateAttr(())
+
+    @property
+    def weights(self) -> tuple[tuple[int, float], ...]:
+        return self._weights
 
     @field_validator("threshold")
     @classmethod
@@ -360,7 +378,8 @@ class Problem(_Strict):
     title: str = ""
     dt: float
     duration: float
-    structure: Annotated[Union[ShearBuilding, Matrices], Field(discriminator="kind")]
+    structure: Annotated[Union[ShearBuilding, Matrices, LinearStructure],
+                         Field(discriminator="kind")]
     amd: AMD | None = None
     actuator: Annotated[Union[IdealActuator, HydraulicActuator],
                         Field(discriminator="kind")] = IdealActuator(kind="ideal")
@@ -391,6 +410,18 @@ class Problem(_Strict):
         return self
 
     @model_validator(mode="after")
+    def _linear(self):
+        st = self.structure
+        if isinstance(st, LinearStructure):
+            st.load(self.folder)
+            for which in ("nominal", "actual"):
+                vals = {k: (p.actual if which == "actual" and p.actual is not None
+                            else p.nominal) for k, p in self.parameters.items()}
+                if all(not isinstance(v, str) or v in vals for _, v in st.scales()):
+                    check_positive(st, lambda v: vals[v] if isinstance(v, str) else v, which)
+        return self
+
+    @model_validator(mode="after")
     def _references(self):
         params = set(self.parameters)
         for path, v in _values(self):
@@ -406,6 +437,12 @@ class Problem(_Strict):
                     SMALLEST <= v <= LARGEST):
                 raise ValueError(f"`{path}` = {v}: must lie between {SMALLEST:g} and "
                                  f"{LARGEST:g}, where the model's matrices stay well scaled")
+        used = {v for _, v in _values(self) if isinstance(v, str)}
+        used |= {ref for _, ref in self.plant.references()} if self.plant else set()
+        idle = [k for k in self.parameters if k not in used]
+        if idle:
+            raise ValueError(f"parameter '{idle[0]}' is used by no field (it scales nothing "
+                             "and sets nothing): refer to it, or remove it from [parameters]")
         for name, p in self.parameters.items():
             _check_parameter_value(self, name, p.nominal, "nominal")
             if p.actual is not None:
@@ -421,14 +458,21 @@ class Problem(_Strict):
         if both:
             raise ValueError(f"a quantity and a sensor may not share a name: {both}")
         n = self.structure.storeys
+        linear = isinstance(self.structure, LinearStructure)
+        if self.amd is not None and self.amd.dof is not None:
+            if not linear:
+                raise ValueError("`amd.dof` needs a [structure] of kind \"linear\" (a shear "
+                                 "building's AMD is on its roof)")
+            self.structure.index(self.amd.dof, "`amd.dof`")
         for s in self.sensors:
             top = n + 1 if self.amd else n
+            _locate_sensor(self, s, linear, n)
             if s.floor > top:
                 raise ValueError(f"sensor '{s.name}': floor {s.floor} does not exist (1..{top})")
         for q in self.quantities:
             kind = QUANTITY_KINDS[q.kind]
-            if kind.needs_storey and (q.storey is None or q.storey > n):
-                raise ValueError(f"quantity '{q.name}': `storey` must be 1..{n}, got {q.storey}")
+            if kind.needs_storey:
+                q._weights = _quantity_weights(self, q, linear, n)
             if kind.needs_amd and self.amd is None:
                 raise ValueError(f"quantity '{q.name}' ({q.kind}) needs an [amd]")
         for cname, c in self.controllers.items():
@@ -471,6 +515,14 @@ class Problem(_Strict):
                                  f"problem's {group}; missing: {missing}")
 
     # -- convenience -------------------------------------------------------------------
+    @property
+    def amd_dof(self) -> int:
+        """The index of the DOF the AMD acts on (its own DOF comes after the structure's)."""
+        st = self.structure
+        if isinstance(st, LinearStructure) and self.amd is not None and self.amd.dof:
+            return st.index(self.amd.dof, "`amd.dof`")
+        return st.storeys - 1
+
     @property
     def uncertain(self) -> list[str]:
         """Names of the parameters with a prior, in file order: the θ of eq. (25)."""
@@ -533,12 +585,76 @@ MAX_STEPS = 1e8         # control steps in T (a co-simulation record of that man
 
 # physical constraints on values that may be parameters
 _POSITIVE = {"stiffness_per_mass", "damping_per_mass", "mass_ratio", "S0", "omega_g",
-             "zeta_g", "bulk_modulus", "volume", "area", "cutoff"}
+             "zeta_g", "bulk_modulus", "volume", "area", "cutoff", "scale", "ratios"}
+
+
+def _locate_sensor(problem: Problem, s: Sensor, linear: bool, n: int) -> None:
+    """A sensor's ``floor`` from its ``dof`` label (a linear structure), so that the rest
+    of the package reads one index (N+1: the AMD)."""
+    if s.dof is None:
+        if s.floor is None:
+            raise ValueError(f"sensor '{s.name}': give its `floor`" +
+                             (" or its `dof` label" if linear else ""))
+        return
+    if not linear:
+        raise ValueError(f"sensor '{s.name}': a `dof` label needs a [structure] of kind "
+                         "\"linear\"; a shear building's sensors give their `floor`")
+    if s.dof == "amd":
+        if problem.amd is None:
+            raise ValueError(f"sensor '{s.name}': `dof` = \"amd\" needs an [amd]")
+        floor = n + 1
+    else:
+        floor = problem.structure.index(s.dof, f"sensor '{s.name}'") + 1
+    if s.floor is not None and s.floor != floor:
+        raise ValueError(f"sensor '{s.name}': `floor` = {s.floor} and `dof` = '{s.dof}' "
+                         f"(index {floor}) disagree; give one of them")
+    object.__setattr__(s, "floor", floor)      # a derived field of a frozen model
+
+
+def _quantity_weights(problem: Problem, q: Quantity, linear: bool, n: int) -> tuple:
+    """(DOF index, coefficient) of a drift (x_dof − x_below) or a floor's acceleration,
+    from ``storey`` (a storey i: floors i and i−1) or from labels."""
+    labelled = q.dof is not None or q.combination is not None
+    where = f"quantity '{q.name}'"
+    if not labelled:
+        if q.below is not None:
+            raise ValueError(f"{where}: `below` goes with `dof`")
+        if q.storey is None or q.storey > n:
+            raise ValueError(f"{where}: `storey` must be 1..{n}, got {q.storey}"
+                             + (" (or give `dof` labels)" if linear else ""))
+        i = q.storey - 1
+        if q.kind == "drift" and i > 0:
+            return ((i, 1.0), (i - 1, -1.0))
+        return ((i, 1.0),)
+    if not linear:
+        raise ValueError(f"{where}: DOF labels need a [structure] of kind \"linear\"; a "
+                         "shear building's quantities give their `storey`")
+    if q.storey is not None or (q.dof is not None and q.combination is not None):
+        raise ValueError(f"{where}: give one of `storey`, `dof` (with `below`), "
+                         "`combination`")
+    st = problem.structure
+    if q.combination is not None:
+        if not q.combination or q.below is not None:
+            raise ValueError(f"{where}: `combination` maps DOF labels to coefficients, "
+                             "without `below`")
+        out = [(st.index(k, f"{where}.combination"), float(c))
+               for k, c in q.combination.items()]
+        if any(not math.isfinite(c) for _, c in out):
+            raise ValueError(f"{where}: a `combination` coefficient is not finite")
+        return tuple(out)
+    if q.below is not None and q.kind != "drift":
+        raise ValueError(f"{where}: `below` is for a drift")
+    out = [(st.index(q.dof, where), 1.0)]
+    if q.below is not None:
+        out.append((st.index(q.below, f"{where}.below"), -1.0))
+    return tuple(out)
 
 
 def _values(problem: Problem):
     """(path, value) of every field that may hold a parameter reference."""
     st = problem.structure
+    if isinstance(st, LinearStructure):
+        yield from st.scales()
     if isinstance(st, ShearBuilding):
         for k in ("stiffness_per_mass", "damping_per_mass"):
             for i, v in enumerate(getattr(st, k)):
@@ -554,7 +670,7 @@ def _values(problem: Problem):
         if obj is None:
             continue
         for k, v in obj:
-            if k != "kind" and isinstance(v, (int, float, str)):
+            if k not in ("kind", "dof") and isinstance(v, (int, float, str)):
                 yield f"{section}.{k}", v
 
 

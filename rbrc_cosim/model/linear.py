@@ -1,0 +1,376 @@
+"""A general linear structure (``[structure] kind = "linear"``): an engineer's own
+finite-element model as the design model of eq. (1).
+
+    M ẍ + C ẋ + K x = −M r ẍ_g + T_c f_c,      K = Σ_j s_j K_j,
+
+with each scale s_j a number or an entry of ``[parameters]``: the substructure
+parametrisation of Bayesian model updating (a K_j per storey, per wall, per element group;
+a K_j scaled by 1 is the fixed part K₀). Damping is Rayleigh (C = a₀M + a₁K, the
+coefficients numbers or parameters), modal (ratios ζ_i of the undamped modes), or
+C = Σ_j s_j C_j. r is the ground motion's influence vector: 1 on every DOF of the shaking
+direction (the part of a DOF's label after its last dot: ``"3.ux"`` is node 3's ux), or
+given.
+
+Matrices are given inline (a list of rows) or by name: an array of the ``file`` beside the
+problem (``.npz``), or a file of their own (``.mtx`` Matrix Market, ``.npy``).
+
+A DOF without mass (a rotation of a frame whose masses are lumped at translations) is
+condensed out statically after K(θ) is assembled: K_c = K_mm − K_mo K_oo⁻¹ K_om, and C
+through the same transformation T = [I; −K_oo⁻¹ K_om]. That is exact for Rayleigh damping
+(the a₁K part condenses to a₁K_c, since a massless DOF's equation is then
+a₁ṡ + s = 0 with s its elastic force) and for C_j that touch only DOFs with mass; sensors
+and quantities refer to the DOFs that keep their mass.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, model_validator
+
+Value = Union[float, str]
+MatrixRef = Union[str, list[list[float]]]
+VectorRef = Union[str, list[float]]
+
+MAX_DOFS = 5000        # DOFs of a model file (dense matrices: 200 MB at this size)
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Term(_Strict):
+    """s · X: a matrix and its scale (a number, or a parameter's name)."""
+
+    matrix: MatrixRef
+    scale: Value = 1.0
+
+
+class Rayleigh(_Strict):
+    kind: Literal["rayleigh"]
+    mass: Value = 0.0         # a₀ (s⁻¹)
+    stiffness: Value = 0.0    # a₁ (s)
+
+    @model_validator(mode="after")
+    def _signs(self):
+        for k in ("mass", "stiffness"):
+            v = getattr(self, k)
+            if isinstance(v, float) and not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"`damping.{k}` = {v}: a Rayleigh coefficient is a finite "
+                                 "number ≥ 0")
+        return self
+
+
+class ModalDamping(_Strict):
+    kind: Literal["modal"]
+    ratios: Union[Value, list[Value]] = Field(description="ζ of each undamped mode, lowest "
+                                              "first; the last applies to the higher modes")
+
+
+class DampingTerms(_Strict):
+    kind: Literal["matrices"]
+    terms: list[Term] = Field(min_length=1)
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """A linear structure's arrays, read and checked: the full model's matrices and the
+    DOFs with mass it is condensed to."""
+
+    labels: tuple[str, ...]           # every DOF of the file
+    kept: tuple[int, ...]             # DOFs with mass, in file order
+    M: object                         # np.ndarray, full
+    K: tuple                          # ((array, scale), ...)
+    C: tuple                          # ((array, scale), ...), for kind = "matrices"
+    r: object                         # influence vector, full
+
+    @property
+    def kept_labels(self) -> tuple[str, ...]:
+        return tuple(self.labels[i] for i in self.kept)
+
+
+class LinearStructure(_Strict):
+    """The ``[structure]`` of kind ``linear``; see the module's documentation."""
+
+    kind: Literal["linear"]
+    file: str | None = Field(None, description="an .npz beside the problem file holding the "
+                             "arrays that the fields name")
+    dofs: Union[str, list[str]] = Field("dofs", description="the DOF labels (node.direction), "
+                                        "or the name of the file's array of them")
+    mass: MatrixRef = "M"
+    stiffness: list[Term] = Field(min_length=1)
+    damping: Annotated[Union[Rayleigh, ModalDamping, DampingTerms], Field(discriminator="kind")]
+    ground: str = Field("ux", description="the shaking direction: r = 1 on the DOFs whose "
+                        "label ends in .GROUND")
+    influence: VectorRef | None = Field(None, description="r itself, instead of `ground`")
+    _model: LinearModel | None = PrivateAttr(None)
+
+    @model_validator(mode="after")
+    def _inline_sizes(self):
+        if isinstance(self.dofs, list) and len(set(self.dofs)) != len(self.dofs):
+            dup = sorted({d for d in self.dofs if self.dofs.count(d) > 1})
+            raise ValueError(f"`dofs` must be unique labels; repeated: {dup}")
+        return self
+
+    # -- after loading ------------------------------------------------------------------
+    @property
+    def model(self) -> LinearModel:
+        if self._model is None:
+            raise ValueError("the linear structure's matrices are not loaded")
+        return self._model
+
+    @property
+    def storeys(self) -> int:
+        """The DOFs of the design model (those with mass): what a shear building's floors
+        are to the rest of the package."""
+        return len(self.model.kept)
+
+    def index(self, label: str, where: str) -> int:
+        """The design model's index of a DOF label (0-based), or a ValueError naming
+        ``where``."""
+        m = self.model
+        if label not in m.labels:
+            near = [x for x in m.labels if x.split(".")[0] == label.split(".")[0]]
+            raise ValueError(f"{where}: no DOF '{label}' in the structure (labels are "
+                             f"node.direction; {'this node has ' + str(near) if near else 'e.g. ' + str(list(m.labels[:4]))})")
+        i = m.labels.index(label)
+        if i not in m.kept:
+            raise ValueError(f"{where}: DOF '{label}' has no mass, so it is condensed out of "
+                             "the design model; refer to a DOF with mass")
+        return m.kept.index(i)
+
+    def scales(self) -> list[tuple[str, Value]]:
+        """(where, value) of every scale or coefficient that may name a parameter."""
+        out = [(f"structure.stiffness[{j}].scale", t.scale) for j, t in enumerate(self.stiffness)]
+        d = self.damping
+        if isinstance(d, Rayleigh):
+            out += [("structure.damping.mass", d.mass), ("structure.damping.stiffness",
+                                                          d.stiffness)]
+        elif isinstance(d, ModalDamping):
+            ratios = d.ratios if isinstance(d.ratios, list) else [d.ratios]
+            out += [(f"structure.damping.ratios[{i}]", v) for i, v in enumerate(ratios)]
+        else:
+            out += [(f"structure.damping.terms[{j}].scale", t.scale)
+                    for j, t in enumerate(d.terms)]
+        return out
+
+    def load(self, folder: str) -> None:
+        """Read and check the arrays (ValueError naming the field on any fault)."""
+        import numpy as np
+        arrays = _Arrays(self.file, folder)
+        labels = arrays.labels(self.dofs)
+        n = len(labels)
+        if not 1 <= n <= MAX_DOFS:
+            raise ValueError(f"`structure.dofs`: {n} DOFs; 1 to {MAX_DOFS} are supported")
+        M = arrays.matrix(self.mass, "structure.mass", n)
+        _symmetric(M, "structure.mass")
+        kept = tuple(int(i) for i in np.flatnonzero(np.any(M != 0, axis=1)))
+        if not kept:
+            raise ValueError("`structure.mass` is zero: the model defines no mass")
+        free = [i for i in range(n) if i not in kept]
+        Mk = M[np.ix_(kept, kept)]
+        try:
+            np.linalg.cholesky(Mk)
+        except np.linalg.LinAlgError:
+            raise ValueError("`structure.mass` is not positive definite on the DOFs with "
+                             "mass") from None
+        K = tuple((arrays.matrix(t.matrix, f"structure.stiffness[{j}].matrix", n), t.scale)
+                  for j, t in enumerate(self.stiffness))
+        for j, (X, _) in enumerate(K):
+            _symmetric(X, f"structure.stiffness[{j}].matrix")
+        C = ()
+        if isinstance(self.damping, DampingTerms):
+            C = tuple((arrays.matrix(t.matrix, f"structure.damping.terms[{j}].matrix", n),
+                       t.scale) for j, t in enumerate(self.damping.terms))
+            for j, (X, _) in enumerate(C):
+                _symmetric(X, f"structure.damping.terms[{j}].matrix")
+                if free and np.any(X[free]):
+                    raise ValueError(f"`structure.damping.terms[{j}].matrix` damps a DOF "
+                                     f"without mass ('{labels[free[0]]}'...); give damping "
+                                     "on DOFs with mass, or Rayleigh damping")
+        if self.influence is not None:
+            r = arrays.vector(self.influence, "structure.influence", n)
+        else:
+            r = np.array([1.0 if x.rsplit(".", 1)[-1] == self.ground else 0.0 for x in labels])
+            if not r.any():
+                raise ValueError(f"`structure.ground` = '{self.ground}': no DOF label ends in "
+                                 f".{self.ground} (labels: {list(labels[:6])}...)")
+        arrays.all_used()
+        self._model = LinearModel(tuple(labels), kept, M, K, C, r)
+
+
+def _symmetric(X, where: str) -> None:
+    import numpy as np
+    scale = float(np.max(np.abs(X))) if X.size else 0.0
+    if scale and float(np.max(np.abs(X - X.T))) > 1e-10 * scale:
+        i, j = np.unravel_index(np.argmax(np.abs(X - X.T)), X.shape)
+        raise ValueError(f"`{where}` is not symmetric: entry ({i + 1},{j + 1}) is "
+                         f"{X[i, j]:.6g}, ({j + 1},{i + 1}) is {X[j, i]:.6g}")
+
+
+class _Arrays:
+    """The arrays the fields name: of the .npz ``file``, or files of their own."""
+
+    def __init__(self, file: str | None, folder: str):
+        import numpy as np
+        self.folder = Path(folder or ".")
+        self.npz: dict = {}
+        self.used: set[str] = set()
+        self.file = file
+        if file is not None:
+            path = self.folder / file
+            if path.suffix != ".npz":
+                raise ValueError(f"`structure.file` = '{file}': an .npz archive of arrays is "
+                                 "expected (a single matrix may be named by its own .mtx or "
+                                 ".npy file instead)")
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    self.npz = {k: z[k] for k in z.files}
+            except FileNotFoundError:
+                raise ValueError(f"`structure.file`: no file '{path}'") from None
+            except (OSError, ValueError) as e:
+                raise ValueError(f"`structure.file` '{path}' is not a readable .npz "
+                                 f"archive: {e}") from None
+
+    def _named(self, name: str, where: str):
+        import numpy as np
+        if name.endswith((".mtx", ".npy")):
+            path = self.folder / name
+            try:
+                if name.endswith(".npy"):
+                    return np.load(path, allow_pickle=False)
+                import scipy.io
+                X = scipy.io.mmread(str(path))
+                return X.toarray() if hasattr(X, "toarray") else np.asarray(X)
+            except FileNotFoundError:
+                raise ValueError(f"`{where}`: no file '{path}'") from None
+            except (OSError, ValueError, TypeError) as e:
+                raise ValueError(f"`{where}`: '{path}' is not a readable matrix file: "
+                                 f"{e}") from None
+        if name not in self.npz:
+            have = f"the arrays of '{self.file}' are {sorted(self.npz)}" if self.file else \
+                "no `structure.file` is given"
+            raise ValueError(f"`{where}` = '{name}': no such array ({have}; or name an "
+                             ".mtx or .npy file)")
+        self.used.add(name)
+        return self.npz[name]
+
+    def labels(self, ref) -> list[str]:
+        if isinstance(ref, list):
+            return list(ref)
+        x = self._named(ref, "structure.dofs")
+        out = [str(v) for v in x.reshape(-1)]
+        if len(set(out)) != len(out):
+            raise ValueError("`structure.dofs`: the labels must be unique")
+        return out
+
+    def matrix(self, ref, where: str, n: int):
+        import numpy as np
+        X = np.array(ref, dtype=float) if isinstance(ref, list) else self._named(ref, where)
+        try:
+            X = np.asarray(X, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"`{where}` is not a matrix of numbers") from None
+        if X.shape != (n, n):
+            raise ValueError(f"`{where}` is {'×'.join(map(str, X.shape))}; the structure has "
+                             f"{n} DOFs, so {n}×{n} is expected")
+        if not np.all(np.isfinite(X)):
+            raise ValueError(f"`{where}` has a non-finite entry")
+        return X
+
+    def vector(self, ref, where: str, n: int):
+        import numpy as np
+        x = np.array(ref, dtype=float) if isinstance(ref, list) else self._named(ref, where)
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.shape != (n,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"`{where}` must be {n} finite numbers, got shape {x.shape}")
+        return x
+
+    def all_used(self) -> None:
+        """A stiffness or damping matrix of the file that no term uses is a mistake (a
+        substructure the model forgot), not something to ignore."""
+        left = sorted(k for k in self.npz if k not in self.used and k[:1] in "KC")
+        if left:
+            raise ValueError(f"`structure.file` '{self.file}' has {left}, which no "
+                             "`structure.stiffness` or `structure.damping` term uses")
+
+
+# -- assembly (eq. 1) -------------------------------------------------------------------
+
+def _sum(terms, resolve):
+    import numpy as np
+    vals = [resolve(s) for _, s in terms]
+    dtype = np.result_type(float, *[np.asarray(v) for v in vals])
+    out = np.zeros(terms[0][0].shape, dtype)
+    for (X, _), v in zip(terms, vals):
+        out = out + v * X
+    return out
+
+
+def linear_mck(st: LinearStructure, resolve):
+    """M, C, K and r of the design model (the DOFs with mass), at the parameter values
+    ``resolve`` gives: K = Σ s_j K_j assembled, then condensed; complex values welcome
+    (the complex step)."""
+    import numpy as np
+    m = st.model
+    K = _sum(m.K, resolve)
+    kept = list(m.kept)
+    free = [i for i in range(len(m.labels)) if i not in m.kept]
+    M = m.M[np.ix_(kept, kept)]
+    if free:
+        Koo = K[np.ix_(free, free)]
+        try:
+            X = np.linalg.solve(Koo, K[np.ix_(free, kept)])     # K_oo⁻¹ K_om
+        except np.linalg.LinAlgError:
+            raise ValueError("the stiffness of the DOFs without mass is singular (a node "
+                             "with no element, or a mechanism)") from None
+        T = np.vstack([np.eye(len(kept)), -X])
+        order = kept + free
+        Kc = K[np.ix_(kept, kept)] - K[np.ix_(kept, free)] @ X
+    else:
+        Kc, T, order = K, None, kept
+    d = st.damping
+    if isinstance(d, Rayleigh):
+        C = resolve(d.mass) * M + resolve(d.stiffness) * Kc
+    elif isinstance(d, ModalDamping):
+        C = _modal_damping(M, Kc, d.ratios if isinstance(d.ratios, list) else [d.ratios],
+                           resolve)
+    else:
+        Cf = _sum(m.C, resolve)
+        C = Cf[np.ix_(kept, kept)] if T is None else T.T @ Cf[np.ix_(order, order)] @ T
+    Kc = 0.5 * (Kc + Kc.T)
+    return M, C, Kc, m.r[kept]
+
+
+def _modal_damping(M, K, ratios, resolve):
+    """C = M Φ diag(2ζ_i ω_i) Φ⁻¹ with M⁻¹K = Φ Λ Φ⁻¹ (independent of how Φ is scaled,
+    and analytic in K: the complex step goes through)."""
+    import numpy as np
+    lam, Phi = np.linalg.eig(np.linalg.solve(M, K))
+    order = np.argsort(lam.real)
+    lam, Phi = lam[order], Phi[:, order]
+    z = [resolve(v) for v in ratios]
+    zeta = np.array([z[min(i, len(z) - 1)] for i in range(len(lam))])
+    C = M @ Phi @ np.diag(2 * zeta * np.sqrt(lam)) @ np.linalg.inv(Phi)
+    return C if np.iscomplexobj(K) or np.iscomplexobj(zeta) else C.real
+
+
+def check_positive(st: LinearStructure, resolve, which: str) -> None:
+    """K(θ) positive definite on the design model at ``which`` values (else the model
+    has a mechanism, or a scale is negative)."""
+    import numpy as np
+    M, C, K, r = linear_mck(st, resolve)
+    try:
+        np.linalg.cholesky(np.real(K))
+    except np.linalg.LinAlgError:
+        w = np.linalg.eigvalsh(np.real(K))
+        raise ValueError(f"the stiffness K = Σ s_j K_j at the {which} parameter values is not "
+                         f"positive definite (smallest eigenvalue {w[0]:.3g}): a mechanism, "
+                         "or a negative scale") from None
+    if not np.all(np.isfinite(C)):
+        raise ValueError(f"the damping at the {which} parameter values is not finite")
+    if not math.isfinite(float(np.real(r @ r))):
+        raise ValueError("the influence vector is not finite")

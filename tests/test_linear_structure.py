@@ -1,0 +1,211 @@
+"""[structure] kind = "linear": an engineer's own finite-element model as the design model
+(issue 23), checked by routes that do not share its code: Example 1 written as K = Σ θ_j K_j
+against the shear building, the condensed frame's frequencies against the full pencil's
+generalised eigenvalues, the damping ratios against their definitions, the Lyapunov σ of a
+labelled drift against a long co-simulation, and bad files against one-line errors."""
+
+import re
+
+import numpy as np
+import pytest
+import scipy.linalg
+from click.testing import CliRunner
+
+from rbrc_cosim import load_problem
+from rbrc_cosim.cli import cli
+from rbrc_cosim.design.controller import Controller
+from rbrc_cosim.design.evaluation import evaluate
+from rbrc_cosim.model.parameters import parameter_values
+from rbrc_cosim.model.plant import build_plant, modal_properties, structure_mck
+from rbrc_cosim.model.problem import builtin_text
+from tests.frames import frame, problem_text
+
+
+def storey_pattern(n, i):
+    P = np.zeros((n, n))
+    P[i, i] += 1
+    if i > 0:
+        P[i - 1, i - 1] += 1
+        P[i, i - 1] -= 1
+        P[i - 1, i] -= 1
+    return P
+
+
+@pytest.fixture(scope="module")
+def example1_linear(tmp_path_factory):
+    """Example 1 with K₀ = 0, one K_j per storey scaled by k_j, one C_j by c_j."""
+    folder = tmp_path_factory.mktemp("ex1")
+    n = 4
+    np.savez(folder / "ex1.npz", M=np.eye(n), dofs=np.array([f"{i + 1}.ux" for i in range(n)]),
+             **{f"K_{i + 1}": storey_pattern(n, i) for i in range(n)},
+             **{f"C_{i + 1}": storey_pattern(n, i) for i in range(n)})
+    terms = lambda m, p: ", ".join(f'{{matrix = "{m}_{i}", scale = "{p}_{i}"}}'  # noqa: E731
+                                   for i in range(1, n + 1))
+    section = (f'[structure]\nkind = "linear"\nfile = "ex1.npz"\nstiffness = [{terms("K", "k")}]\n'
+               f'damping = {{kind = "matrices", terms = [{terms("C", "c")}]}}\n')
+    text = re.sub(r"\[structure\]\n(.*\n)*?(?=\n\[amd\])", section, builtin_text("four-storey"))
+    assert 'kind = "linear"' in text
+    (folder / "ex1.toml").write_text(text)
+    return load_problem(folder / "ex1.toml")
+
+
+def test_example1_as_a_linear_structure_has_the_shear_buildings_design_model(
+        example1_linear, four_storey):
+    a = build_plant(four_storey, parameter_values(four_storey, "actual"))
+    b = build_plant(example1_linear, parameter_values(example1_linear, "actual"))
+    for X, Y in ((a.A, b.A), (a.B, b.B), (a.Bc, b.Bc)):
+        assert np.allclose(X, Y, rtol=0, atol=1e-12 * np.abs(X).max())
+    assert a.rows.keys() == b.rows.keys()
+    for k in a.rows:
+        assert np.allclose(a.rows[k][0], b.rows[k][0], rtol=0, atol=1e-12)
+
+
+def _design(problem, c):
+    from rbrc_cosim.design.optimiser import design
+    d = design(problem, c, starts=2, seed=0)
+    return np.asarray(d.gains), d.robust.pf
+
+
+@pytest.mark.parametrize("c", ["C2", pytest.param("C1", marks=pytest.mark.slow),
+                               pytest.param("C3", marks=pytest.mark.slow),
+                               pytest.param("C4", marks=pytest.mark.slow)])
+def test_example1_as_a_linear_structure_reproduces_the_design(example1_linear, four_storey, c):
+    ga, pa = _design(four_storey, c)
+    gb, pb = _design(example1_linear, c)
+    assert np.allclose(ga, gb, rtol=1e-9, atol=0) and abs(pa - pb) <= 1e-9 * pa, (ga, gb, pa, pb)
+
+
+def test_example1_as_a_linear_structure_cosimulates_the_same(example1_linear, four_storey,
+                                                             tmp_path):
+    from rbrc_cosim.cosim.run import simulate
+    out = {}
+    for name, p in (("shear", four_storey), ("linear", example1_linear)):
+        c = Controller.of(p, "C3", p.controller_config("C3").paper_gains)
+        out[name] = simulate(p, c, "elcentro", duration=5.0)
+    a, b = out["shear"], out["linear"]
+    for v in ("drift_1", "drift_4", "stroke", "command", "floor_acceleration"):
+        x, y = a[v].values, b[v].values
+        assert np.nanmax(np.abs(x - y)) <= 1e-9 * np.nanmax(np.abs(x)), v
+    assert "LinearStateSpace" in b.attrs["fmu_sha256"] and "ShearBuilding" in a.attrs["fmu_sha256"]
+
+
+@pytest.fixture(scope="module")
+def plane_frame(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("frame")
+    fr = frame(4, 2)
+    fr.save(folder / "frame.npz")
+    (folder / "frame.toml").write_text(problem_text(fr))
+    return fr, folder
+
+
+def test_a_frames_massless_dofs_are_condensed_to_its_exact_frequencies(plane_frame):
+    """Condensation (a solve after K(θ) is assembled) against the generalised eigenvalues
+    of the full pencil (K, M), whose massless DOFs give infinite eigenvalues."""
+    fr, folder = plane_frame
+    p = load_problem(folder / "frame.toml")
+    assert p.structure.storeys == 12 and p.structure.model.kept_labels[0] == "101.ux"
+    values = parameter_values(p, "actual")
+    M, C, K, _ = structure_mck(p, values, with_amd=False)
+    hz, _ = modal_properties(M, C, K)
+    Kf = fr.K["K_0"] + sum(values[f"k_{j}"] * fr.K[f"K_{j}"] for j in range(1, 5))
+    w = scipy.linalg.eig(Kf, fr.M, right=False)
+    w = np.sort(np.real(w[np.isfinite(w)]))
+    undamped = np.sqrt(np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real)) / (2 * np.pi)
+    assert np.allclose(undamped, np.sqrt(w) / (2 * np.pi), rtol=1e-8)
+    assert np.allclose(hz[:3], undamped[:3], rtol=0.01)       # lightly damped
+
+
+def test_rayleigh_and_modal_damping_give_their_ratios(plane_frame):
+    fr, folder = plane_frame
+    p = load_problem(folder / "frame.toml")
+    M, C, K, _ = structure_mck(p, parameter_values(p), with_amd=False)
+    hz, zeta = modal_properties(M, C, K)
+    w0 = np.sqrt(np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real))
+    expect = 0.3 / (2 * w0) + 0.002 * w0 / 2           # ζ = a₀/(2ω) + a₁ω/2
+    assert np.allclose(zeta[:6], expect[:6], rtol=1e-6)
+    text = problem_text(fr, damping='damping = {kind = "modal", ratios = [0.02, 0.03, 0.05]}')
+    (folder / "modal.toml").write_text(text)
+    p = load_problem(folder / "modal.toml")
+    M, C, K, _ = structure_mck(p, parameter_values(p), with_amd=False)
+    hz, zeta = modal_properties(M, C, K)
+    assert np.allclose(zeta[:5], [0.02, 0.03, 0.05, 0.05, 0.05], rtol=1e-8)
+
+
+@pytest.mark.slow
+def test_a_labelled_drifts_lyapunov_sigma_matches_a_long_cosimulation(plane_frame):
+    """σ of eq. (23) for drifts between labelled DOFs, a stroke at the AMD's DOF and a
+    sensor fed back from a label, against 2000 s of co-simulated white noise (batch-means
+    standard error)."""
+    from rbrc_cosim.cosim.run import simulate
+    fr, folder = plane_frame
+    p = load_problem(folder / "frame.toml")
+    c = Controller.of(p, "C1", [20.0])
+    ev = evaluate(p, c, "actual").quantities()
+    run = simulate(p, c, "white", duration=2000.0, cases=("controlled",), seed=3)
+    for name in ("drift_1", "drift_4", "stroke"):
+        x = run[name].values[0, 2000:]
+        batches = np.array([b.std() for b in np.array_split(x, 40)])
+        se = batches.std(ddof=1) / np.sqrt(len(batches))
+        assert abs(x.std() - ev[name]["sigma"]) < 4 * se + 1e-12, (name, x.std(),
+                                                                  ev[name]["sigma"], se)
+
+
+def _cli_error(folder, text, *needles, npz=None):
+    if npz is not None:
+        np.savez(folder / "bad.npz", **npz)
+    (folder / "bad.toml").write_text(text)
+    r = CliRunner().invoke(cli, ["evaluate", str(folder / "bad.toml"), "-c", "passive"])
+    assert r.exit_code == 2, r.output
+    line = r.stderr.strip()
+    assert line.count("\n") == 0 and "Traceback" not in line, line
+    for n in needles:
+        assert n in line, line
+    return line
+
+
+def _arrays(fr, **change):
+    out = {"M": fr.M, "dofs": np.array(fr.labels), **fr.K}
+    out.update(change)
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def test_bad_linear_structures_are_one_line(plane_frame):
+    fr, folder = plane_frame
+    text = problem_text(fr, file="bad.npz")
+    M = fr.M.copy()
+    M[0, 3] = 1.0
+    _cli_error(folder, text, "structure.mass", "not symmetric", npz=_arrays(fr, M=M))
+    K1 = fr.K["K_1"].copy()
+    K1[0, 1] += 5.0
+    _cli_error(folder, text, "structure.stiffness[1].matrix", "not symmetric",
+               npz=_arrays(fr, K_1=K1))
+    _cli_error(folder, text, "structure.stiffness[1].matrix", "36×36",
+               npz=_arrays(fr, K_1=np.eye(5)))
+    _cli_error(folder, text, "not positive definite", npz=_arrays(fr, K_1=0 * K1))
+    _cli_error(folder, text, "no mass", npz=_arrays(fr, M=0 * fr.M))
+    Mneg = fr.M.copy()
+    Mneg[0, 0] = -1.0
+    _cli_error(folder, text, "structure.mass", "not positive definite", npz=_arrays(fr, M=Mneg))
+    _cli_error(folder, text, "K_9", "no `structure.stiffness`",
+               npz=_arrays(fr, K_9=fr.K["K_1"]))
+    _cli_error(folder, text, "structure.stiffness[1].matrix", "K_1", "no such array",
+               npz=_arrays(fr, K_1=None))
+    good = _arrays(fr)
+    _cli_error(folder, text.replace('dof = "401.ux"\nnoise', 'dof = "401.uz"\nnoise'),
+               "sensor 'roof'", "no DOF '401.uz'", npz=good)
+    _cli_error(folder, text.replace('dof = "401.ux"\nnoise', 'dof = "401.rz"\nnoise'),
+               "sensor 'roof'", "no mass", npz=good)
+    _cli_error(folder, text.replace('below = "101.ux"', 'below = "999.ux"'),
+               "quantity 'drift_2'", "999.ux", npz=good)
+    _cli_error(folder, text + "[parameters.spare]\nnominal = 1.0\n", "parameter 'spare'",
+               "used by no field", npz=good)
+    _cli_error(folder, text.replace('file = "bad.npz"', 'file = "missing.npz"'),
+               "structure.file", "missing.npz", npz=good)
+    _cli_error(folder, text.replace('ratios', 'x').replace(
+        'damping = {kind = "rayleigh", mass = 0.3', 'damping = {kind = "rayleigh", mass = -0.3'),
+        "Rayleigh", npz=good)
+
+
+def test_dof_labels_on_a_shear_building_are_refused(tmp_path):
+    text = builtin_text("four-storey").replace("floor = 4\n", 'dof = "4.ux"\n', 1)
+    _cli_error(tmp_path, text, "sensor 'x_4'", "kind \"linear\"")
