@@ -48,6 +48,9 @@ typedef struct {
     double x[NX];
     double A[NX * NX], B[NX * NU], C[NY * NX], D[NY * NU];
     Step cache[2];
+    /* the exponential's seven NM x NM workspaces, here on the heap with the instance (on
+     * the stack they overflowed it from about 192 storeys: 7 x 8 (2N+3)^2 bytes > 8 MiB) */
+    double work[7 * NM * NM];
     int next_slot;
     int dirty;       /* parameters changed: rebuild matrices, drop the cache */
     double time;
@@ -98,7 +101,7 @@ static int solve(int n, double *a, double *b) {
 }
 
 /* E = expm(M), n x n: [6/6] Pade, scaled so that ||M / 2^s||_1 <= 0.5, then squared */
-static int expm(int n, const double *M, double *E) {
+static int expm(int n, const double *M, double *E, double *work) {
     static const double c[7] = {1.0, 0.5, 5.0 / 44.0, 1.0 / 66.0, 1.0 / 792.0,
                                 1.0 / 15840.0, 1.0 / 665280.0};
     double norm = 0.0;
@@ -110,7 +113,7 @@ static int expm(int n, const double *M, double *E) {
     int sq = 0;
     if (norm > 0.5) sq = (int)ceil(log2(norm / 0.5));
     double scale = ldexp(1.0, -sq);
-    double X[NM * NM], P[NM * NM], T[NM * NM], Nm[NM * NM], Dm[NM * NM];
+    double *X = work, *P = X + n * n, *T = P + n * n, *Nm = T + n * n, *Dm = Nm + n * n;
     for (int i = 0; i < n * n; i++) X[i] = M[i] * scale;
     for (int i = 0; i < n * n; i++) { Nm[i] = 0.0; Dm[i] = 0.0; P[i] = 0.0; }
     for (int i = 0; i < n; i++) { Nm[i * n + i] = 1.0; Dm[i * n + i] = 1.0; P[i * n + i] = 1.0; }
@@ -150,13 +153,13 @@ static Step *discretise(Model *m, double h) {
             return &m->cache[s];
     Step *st = &m->cache[m->next_slot];
     m->next_slot = 1 - m->next_slot;
-    double Mx[NM * NM], E[NM * NM];
-    memset(Mx, 0, sizeof Mx);
+    double *Mx = m->work + 5 * NM * NM, *E = Mx + NM * NM;
+    memset(Mx, 0, sizeof(double) * NM * NM);
     for (int i = 0; i < NX; i++) {
         for (int j = 0; j < NX; j++) Mx[i * NM + j] = m->A[i * NX + j] * h;
         for (int j = 0; j < NU; j++) Mx[i * NM + NX + j] = m->B[i * NU + j] * h;
     }
-    if (expm(NM, Mx, E) != 0) return NULL;
+    if (expm(NM, Mx, E, m->work) != 0) return NULL;
     for (int i = 0; i < NX; i++) {
         for (int j = 0; j < NX; j++) st->Phi[i * NX + j] = E[i * NM + j];
         for (int j = 0; j < NU; j++) st->Gam[i * NU + j] = E[i * NM + NX + j];

@@ -209,3 +209,28 @@ def test_bad_linear_structures_are_one_line(plane_frame):
 def test_dof_labels_on_a_shear_building_are_refused(tmp_path):
     text = builtin_text("four-storey").replace("floor = 4\n", 'dof = "4.ux"\n', 1)
     _cli_error(tmp_path, text, "sensor 'x_4'", "kind \"linear\"")
+
+
+@pytest.mark.slow
+def test_the_largest_allowed_models_cosimulate(tmp_path):
+    """No crash at any size the schema allows: 200 storeys (the exponential's workspaces
+    on the stack overflowed it from 192) and a frame with the 99 DOFs with mass a linear
+    structure may have (297 DOFs); one more is refused in one line."""
+    from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
+    text = shear_building_toml(ShearBuildingSpec(200, 0.5, 0.02, 0.01, 0.05, 0.2, None))
+    (tmp_path / "b200.toml").write_text(text)
+    (tmp_path / "b201.toml").write_text(text.replace("floor_mass = [", "floor_mass = [1.0, "))
+    r = CliRunner().invoke(cli, ["evaluate", str(tmp_path / "b201.toml"), "-c", "passive"])
+    assert r.exit_code == 2 and "201 storeys; at most 200" in r.stderr, r.output
+    fr = frame(33, 2)
+    fr.save(tmp_path / "frame.npz")
+    (tmp_path / "frame.toml").write_text(problem_text(fr))
+    for name in ("b200.toml", "frame.toml"):
+        r = CliRunner().invoke(cli, ["simulate", str(tmp_path / name), "-c", "passive", "-e",
+                                     "white", "--duration", "0.5", "--out",
+                                     str(tmp_path / f"{name}.nc")])
+        assert r.exit_code == 0, (name, r.output)
+    fr = frame(25, 3)                              # 100 DOFs with mass
+    fr.save(tmp_path / "frame.npz")
+    _cli_error(tmp_path, problem_text(fr, file="frame.npz"), "100 DOFs have mass",
+               "at most 99")

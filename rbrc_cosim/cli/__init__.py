@@ -3,7 +3,8 @@
 options they share (:mod:`.options`) and the formatting of their results
 (:mod:`.format`). User errors print one message and exit with code 2."""
 
-from rbrc_cosim.cli import analysis, cosim, demo, designer, export, identify, problems  # noqa: F401
+from rbrc_cosim.cli import (analysis, cosim, demo, designer, export, identify,  # noqa: F401
+                            imports, problems)
 from rbrc_cosim.cli.app import cli, handle_sigterm
 
 

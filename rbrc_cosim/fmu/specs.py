@@ -49,7 +49,7 @@ class FmuSpec:
                      self.defines, self.parameters, self.inputs, self.outputs, self.step))
 
 
-MAX_STOREYS = 500   # the ShearBuilding FMU's state is 2(N + 1) long
+MAX_STOREYS = 200   # the ShearBuilding FMU's state is 2(N + 1) long; the largest tested
 
 
 def shear_building_spec(n_storeys: int, with_amd: bool = True) -> FmuSpec:

@@ -36,6 +36,9 @@ MatrixRef = Union[str, list[list[float]]]
 VectorRef = Union[str, list[float]]
 
 MAX_DOFS = 5000        # DOFs of a model file (dense matrices: 200 MB at this size)
+# DOFs with mass: the co-simulation runs them (and the AMD's) in a LinearStateSpace FMU of
+# at most 200 states (fmu.specs.MAX_STATES), so 99; more needs the modal reduction
+MAX_WITH_MASS = 99
 
 
 class _Strict(BaseModel):
@@ -170,6 +173,10 @@ class LinearStructure(_Strict):
         kept = tuple(int(i) for i in np.flatnonzero(np.any(M != 0, axis=1)))
         if not kept:
             raise ValueError("`structure.mass` is zero: the model defines no mass")
+        if len(kept) > MAX_WITH_MASS:
+            raise ValueError(f"`structure.mass`: {len(kept)} DOFs have mass; at most "
+                             f"{MAX_WITH_MASS} are supported (the co-simulation's "
+                             "state-space FMU), so lump the masses or reduce the model")
         free = [i for i in range(n) if i not in kept]
         Mk = M[np.ix_(kept, kept)]
         try:

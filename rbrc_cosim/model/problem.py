@@ -158,6 +158,10 @@ class ShearBuilding(_Strict):
     @field_validator("floor_mass")
     @classmethod
     def _masses(cls, v):
+        from rbrc_cosim.fmu.specs import MAX_STOREYS
+        if len(v) > MAX_STOREYS:
+            raise ValueError(f"{len(v)} storeys; at most {MAX_STOREYS} are supported (the "
+                             "largest building the tests run)")
         return [_finite_positive(f"floor_mass[{i}]", m) for i, m in enumerate(v)]
 
     @model_validator(mode="after")
@@ -295,12 +299,20 @@ class Quantity(_Strict):
 
     @property
     def weights(self) -> tuple[tuple[int, float], ...]:
-        return self._weights
+        if self._weights or self.storey is None:
+            return self._weights
+        return _storey_weights(self.kind, self.storey)     # a quantity made in code
 
     @field_validator("threshold")
     @classmethod
     def _thr(cls, v):
         return _finite_positive("threshold", v)
+
+
+def _storey_weights(kind: str, storey: int) -> tuple:
+    """A storey i's drift (floor i − floor i−1) or its floor's acceleration."""
+    i = storey - 1
+    return ((i, 1.0), (i - 1, -1.0)) if kind == "drift" and i > 0 else ((i, 1.0),)
 
 
 class ControllerConfig(_Strict):
@@ -440,7 +452,7 @@ class Problem(_Strict):
         used = {v for _, v in _values(self) if isinstance(v, str)}
         used |= {ref for _, ref in self.plant.references()} if self.plant else set()
         idle = [k for k in self.parameters if k not in used]
-        if idle:
+        if idle and isinstance(self.structure, LinearStructure):   # a substructure's scale
             raise ValueError(f"parameter '{idle[0]}' is used by no field (it scales nothing "
                              "and sets nothing): refer to it, or remove it from [parameters]")
         for name, p in self.parameters.items():
@@ -622,10 +634,7 @@ def _quantity_weights(problem: Problem, q: Quantity, linear: bool, n: int) -> tu
         if q.storey is None or q.storey > n:
             raise ValueError(f"{where}: `storey` must be 1..{n}, got {q.storey}"
                              + (" (or give `dof` labels)" if linear else ""))
-        i = q.storey - 1
-        if q.kind == "drift" and i > 0:
-            return ((i, 1.0), (i - 1, -1.0))
-        return ((i, 1.0),)
+        return _storey_weights(q.kind, q.storey)
     if not linear:
         raise ValueError(f"{where}: DOF labels need a [structure] of kind \"linear\"; a "
                          "shear building's quantities give their `storey`")

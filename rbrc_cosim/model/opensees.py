@@ -1,0 +1,251 @@
+"""``rbrc import opensees``: an engineer's openseespy model as a linear structure
+(:mod:`rbrc_cosim.model.linear`).
+
+The user's script runs in a process of its own (:mod:`rbrc_cosim.model.opensees_child`),
+with a timeout: OpenSees assembles M and K, and the K_j of the element groups that the
+user maps to parameter names (``--group k_1=1-3``: elements 1 to 3 are substructure k_1).
+The importer writes the matrices (``PREFIX.npz``) and a commented problem file
+(``PREFIX.toml``) whose priors, thresholds and excitation are the user's to fill in, then
+reads the problem back as the package will and prints its frequencies beside OpenSees'
+own ``eigen``.
+
+openseespy is an optional extra (``pip install 'rbrc-cosim[opensees]'``); its licence
+allows research, education and internal use, and it is never redistributed here.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rbrc_cosim.errors import ParameterError, ProblemError
+
+PREFIX = "rbrc-import: "
+
+
+@dataclass
+class Imported:
+    npz: Path
+    toml: Path
+    dofs: int
+    kept: int
+    groups: list[str]
+    ours_hz: list[float]
+    opensees_hz: list[float]
+    amd: str
+    drifts: list[tuple[str, str | None]] = field(default_factory=list)
+
+    @property
+    def worst(self) -> float:
+        return max((abs(a - b) / b for a, b in zip(self.ours_hz, self.opensees_hz)),
+                   default=0.0)
+
+    def to_dict(self) -> dict:
+        return {"matrices": str(self.npz), "problem": str(self.toml), "dofs": self.dofs,
+                "dofs_with_mass": self.kept, "groups": self.groups, "amd": self.amd,
+                "frequencies_hz": self.ours_hz, "opensees_frequencies_hz": self.opensees_hz,
+                "largest_relative_difference": self.worst}
+
+
+def parse_tags(text: str, where: str) -> list[int]:
+    """``"1-3,7"`` → [1, 2, 3, 7]."""
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if "-" in part[1:]:
+                a, b = part.split("-", 1) if not part.startswith("-") else (part, part)
+                lo, hi = int(a), int(b)
+                if hi < lo or hi - lo > 1_000_000:
+                    raise ValueError
+                out += list(range(lo, hi + 1))
+            else:
+                out.append(int(part))
+        except ValueError:
+            raise ParameterError("group", f"{where}: element tags are numbers and ranges "
+                                 f"like 1-3,7; got '{part}'") from None
+    return out
+
+
+def run_script(script: Path, groups: dict[str, list[int]], modes: int, timeout: float,
+               folder: Path) -> dict:
+    """The arrays of the child (see :mod:`~rbrc_cosim.model.opensees_child`)."""
+    import numpy as np
+    request = folder / "request.json"
+    request.write_text(json.dumps({"groups": groups, "modes": modes}))
+    target = folder / "model.npz"
+    cmd = [sys.executable, "-m", "rbrc_cosim.model.opensees_child", str(script.resolve()),
+           str(target), str(request)]
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    try:
+        _, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+        raise ProblemError(f"the OpenSees script '{script}' did not finish in {timeout:g} s "
+                           "(see --timeout)") from None
+    except BaseException:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+        raise
+    ours = [line[len(PREFIX):] for line in err.splitlines() if line.startswith(PREFIX)]
+    if p.returncode != 0 or not target.exists():
+        why = ours[-1] if ours else (f"its process ended with code {p.returncode}"
+                                     if p.returncode >= 0 else
+                                     f"its process was killed by signal {-p.returncode}")
+        raise ProblemError(f"OpenSees script '{script}': {why}")
+    with np.load(target, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _rayleigh(omega: list[float], zeta: float = 0.05) -> tuple[float, float]:
+    """a₀, a₁ giving ζ at the first and third modes (the second with two)."""
+    wi, wj = omega[0], omega[min(2, len(omega) - 1)]
+    if wj <= wi * (1 + 1e-9):
+        return 2 * zeta * wi, 0.0
+    return 2 * zeta * wi * wj / (wi + wj), 2 * zeta / (wi + wj)
+
+
+def _default_drifts(dofs, heights, kept, ground) -> list[tuple[str, str | None]]:
+    """Interstorey drifts up the first line of nodes: at each height with mass, the lowest
+    tagged node's DOF in the shaking direction, relative to the one below (the first to
+    the ground)."""
+    levels: dict[float, str] = {}
+    for i in kept:
+        lab = dofs[i]
+        if lab.rsplit(".", 1)[-1] != ground:
+            continue
+        h = round(float(heights[i]), 9)
+        node = int(lab.split(".")[0])
+        if h not in levels or node < int(levels[h].split(".")[0]):
+            levels[h] = lab
+    order = [levels[h] for h in sorted(levels)]
+    return [(top, order[k - 1] if k else None) for k, top in enumerate(order)]
+
+
+def problem_toml(name: str, script: Path, npz_name: str, groups: list[str], amd: str,
+                 omega1: float, rayleigh: tuple[float, float], sensors: list[str],
+                 drifts: list[tuple[str, str | None]], ground: str) -> str:
+    from rbrc_cosim.model.plant import optimal_passive_amd
+    mu = 0.01
+    ks, cs = optimal_passive_amd(omega1, mu)
+    terms = ['{ matrix = "K_0" }'] + [f'{{ matrix = "K_{g}", scale = "{g}" }}' for g in groups]
+    lines = [
+        f"# written by `rbrc import opensees {script.name}`: the model's M and K as OpenSees",
+        "# assembled them (matrices in " + npz_name + "). Every value marked ASSUMED is a",
+        "# placeholder: set it to your problem's before you design.",
+        f'title = "{name} (imported from OpenSees)"',
+        "dt = 0.01        # ASSUMED: the controller's sampling interval (s)",
+        "duration = 20.0  # ASSUMED: T, the duration of the failure event (s)",
+        "",
+        "[structure]",
+        'kind = "linear"',
+        f'file = "{npz_name}"',
+        "# K = K_0 (the elements in no group) + Σ scale · K_group",
+        "stiffness = [" + ", ".join(terms) + "]",
+        "# ASSUMED: Rayleigh damping, 5 % at the first and third modes",
+        f'damping = {{ kind = "rayleigh", mass = {rayleigh[0]:.6g}, stiffness = '
+        f'{rayleigh[1]:.6g} }}',
+        f'ground = "{ground}"   # the shaking direction: r = 1 on every DOF labelled *.{ground}',
+        "",
+        "[amd]",
+        f'dof = "{amd}"',
+        f"mass_ratio = {mu}            # ASSUMED: μ = M_s / rᵀMr",
+        f"stiffness_per_mass = {ks:.6g}   # eq. (29)'s optimum for μ at the first mode",
+        f"damping_per_mass = {cs:.6g}",
+        "",
+        "[actuator]",
+        'kind = "ideal"',
+        "force_per_command = 1000.0   # ASSUMED: N per unit command",
+        "",
+        "[excitation]",
+        'kind = "white-noise"',
+        "S0 = 0.01                    # ASSUMED: m^2 s^-3",
+    ]
+    for g in groups:
+        lines += ["", f"[parameters.{g}]   # the scale of group {g}'s stiffness",
+                  "nominal = 1.0", "actual = 1.0",
+                  'prior = { kind = "truncated-normal", cov = 0.10, lower = 0.0 }   # ASSUMED']
+    for s in sensors:
+        lines += ["", "[[sensors]]", f'name = "{_name(s)}"', 'kind = "displacement"',
+                  f'dof = "{s}"', "noise_std = 1.0e-4          # ASSUMED (m)"]
+    for k, (top, below) in enumerate(drifts, start=1):
+        lines += ["", "[[quantities]]", f'name = "drift_{k}"', 'kind = "drift"',
+                  f'dof = "{top}"'] + ([f'below = "{below}"'] if below else []) + [
+                  "threshold = 0.02            # ASSUMED (m)"]
+    lines += ["", "[[quantities]]", 'name = "stroke"', 'kind = "stroke"',
+              "threshold = 1.0              # ASSUMED (m)", "",
+              "[controllers.passive]", "sensors = []", "lags = []"]
+    if sensors:
+        lines += ["", "[controllers.C1]",
+                  "sensors = [" + ", ".join(f'"{_name(s)}"' for s in sensors) + "]",
+                  "lags = [0]"]
+    return "\n".join(lines) + "\n"
+
+
+def _name(label: str) -> str:
+    return "x_" + label.replace(".", "_")
+
+
+def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str], *,
+                    amd: str | None = None, sensors: tuple[str, ...] = (),
+                    drifts: tuple[str, ...] = (), ground: str = "ux", modes: int = 6,
+                    timeout: float = 60.0) -> Imported:
+    """Run the script, write OUT.npz and OUT.toml, read them back and compare the
+    frequencies (see the module's documentation)."""
+    import numpy as np
+    from rbrc_cosim.io.atomic import atomic_path
+    from rbrc_cosim.model.linear import linear_mck
+    from rbrc_cosim.model.problem import load_problem
+    script = Path(script)
+    if not script.is_file():
+        raise ParameterError("script", f"no OpenSees script '{script}'")
+    out = Path(out)
+    npz_path, toml_path = out.with_name(out.name + ".npz"), out.with_name(out.name + ".toml")
+    for name in groups:
+        if not name.isidentifier():
+            raise ParameterError("group", f"a group's name is a parameter name (letters, "
+                                 f"digits, _), got '{name}'")
+    tags = {g: parse_tags(t, f"--group {g}") for g, t in groups.items()}
+    with tempfile.TemporaryDirectory(prefix="rbrc-opensees-") as tmp:
+        arrays = run_script(script, tags, modes, timeout, Path(tmp))
+    dofs = [str(x) for x in arrays["dofs"]]
+    for g in groups:
+        if not np.any(arrays[f"K_{g}"]):
+            raise ProblemError(f"group '{g}' adds no stiffness (its elements: {groups[g]})")
+    kept = [i for i in range(len(dofs)) if np.any(arrays["M"][i])]
+    if amd is None:
+        up = _default_drifts(dofs, arrays["heights"], kept, ground)
+        if not up:
+            raise ProblemError(f"no DOF with mass in the shaking direction '{ground}' "
+                               "(see --ground)")
+        amd = up[-1][0]
+    drift_pairs = [(d.split(":", 1)[0], d.split(":", 1)[1] or None) if ":" in d else (d, None)
+                   for d in drifts] or _default_drifts(dofs, arrays["heights"], kept, ground)
+    omega_os = np.sqrt(np.maximum(arrays["omega2"], 0.0))
+    with atomic_path(npz_path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+    text = problem_toml(out.name, script, npz_path.name, list(groups), amd,
+                        float(omega_os[0]), _rayleigh(list(omega_os)), list(sensors),
+                        drift_pairs, ground)
+    with atomic_path(toml_path) as tmp:
+        Path(tmp).write_text(text)
+    try:
+        problem = load_problem(toml_path)
+    except ProblemError as e:
+        raise ProblemError(f"the imported problem does not load (check --amd, --sensor, "
+                           f"--drift): {e}") from None
+    M, _, K, _ = linear_mck(problem.structure, lambda v: 1.0 if isinstance(v, str) else v)
+    lam = np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real)
+    ours = [math.sqrt(max(x, 0.0)) / (2 * math.pi) for x in lam[:len(omega_os)]]
+    return Imported(npz_path, toml_path, len(dofs), len(kept), list(groups), ours,
+                    [float(w) / (2 * math.pi) for w in omega_os], amd, drift_pairs)

@@ -1,0 +1,79 @@
+"""An openseespy script for the tests, written as an engineer would: a plane moment frame
+(the geometry of :mod:`tests.frames`), fixed at the base, masses lumped at the floor nodes'
+ux, elastic beam-columns. ``script(...)`` writes it; ``transient(...)`` is OpenSees' own
+linear response history (Newmark, average acceleration) to compare a co-simulation with."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from tests.frames import BAY, BEAM, COLUMN, E, HEIGHT, NODE_MASS
+
+TEMPLATE = '''import openseespy.opensees as ops
+
+STOREYS, BAYS = {storeys}, {bays}
+ops.wipe()
+ops.model("basic", "-ndm", 2, "-ndf", 3)
+for f in range(STOREYS + 1):
+    for line in range(BAYS + 1):
+        ops.node(100 * f + line + 1, line * {bay}, f * {height})
+        if f == 0:
+            ops.fix(100 * f + line + 1, 1, 1, 1)
+        else:
+            ops.mass(100 * f + line + 1, {mass}, 0.0, 0.0)
+ops.geomTransf("Linear", 1)
+tag = 1
+for f in range(1, STOREYS + 1):
+    for line in range(BAYS + 1):          # the storey's columns: tags {{first}}..
+        ops.element("elasticBeamColumn", tag, 100 * (f - 1) + line + 1, 100 * f + line + 1,
+                    {col_a}, {e}, {col_i}, 1)
+        tag += 1
+    for line in range(BAYS):              # the floor's beams
+        ops.element("elasticBeamColumn", tag, 100 * f + line + 1, 100 * f + line + 2,
+                    {beam_a}, {e}, {beam_i}, 1)
+        tag += 1
+{extra}
+'''
+
+
+def script(path: Path, storeys: int = 10, bays: int = 2, extra: str = "") -> Path:
+    path.write_text(TEMPLATE.format(storeys=storeys, bays=bays, bay=BAY, height=HEIGHT,
+                                    mass=NODE_MASS, col_a=COLUMN[0], col_i=COLUMN[1],
+                                    beam_a=BEAM[0], beam_i=BEAM[1], e=E, extra=extra))
+    return path
+
+
+def column_groups(storeys: int = 10, bays: int = 2) -> dict[str, str]:
+    """--group k_j=TAGS: storey j's columns."""
+    per = 2 * bays + 1
+    return {f"k_{j}": f"{(j - 1) * per + 1}-{(j - 1) * per + bays + 1}"
+            for j in range(1, storeys + 1)}
+
+
+def transient(path: Path, ag, dt_record: float, dt: float, rayleigh: tuple[float, float],
+              nodes: list[int], storeys: int = 10, bays: int = 2):
+    """OpenSees' linear response history of the script's frame under ground acceleration
+    ``ag`` (m/s², at ``dt_record``), Newmark average acceleration at step ``dt``: the
+    displacement relative to the ground of each node's ux, per step."""
+    import numpy as np
+    import openseespy.opensees as ops
+    namespace: dict = {}
+    exec(compile(path.read_text(), str(path), "exec"), namespace)
+    ops.rayleigh(rayleigh[0], rayleigh[1], 0.0, 0.0)
+    ops.timeSeries("Path", 1, "-dt", dt_record, "-values", *[float(a) for a in ag])
+    ops.pattern("UniformExcitation", 1, 1, "-accel", 1)
+    ops.wipeAnalysis()
+    ops.constraints("Plain")
+    ops.numberer("Plain")
+    ops.system("BandGeneral")
+    ops.algorithm("Linear")
+    ops.integrator("Newmark", 0.5, 0.25)
+    ops.analysis("Transient")
+    steps = int(round(len(ag) * dt_record / dt))
+    out = np.zeros((steps + 1, len(nodes)))
+    for k in range(1, steps + 1):
+        if ops.analyze(1, dt) != 0:
+            raise RuntimeError(f"OpenSees' transient analysis failed at step {k}")
+        out[k] = [ops.nodeDisp(n, 1) for n in nodes]
+    ops.wipe()
+    return out

@@ -1,0 +1,138 @@
+"""`rbrc import opensees` against OpenSees itself (issue 23): a ten-storey plane moment frame
+built by an openseespy script, its imported frequencies against OpenSees' `eigen`, and a
+co-simulated El Centro run of the imported model against OpenSees' own Newmark response
+history; scripts that fail, hang or define no mass are one line and exit code 2.
+
+openseespy is an optional extra; it needs the system's libblas3 and liblapack3 (.ci/run
+installs them). Without a working openseespy these tests skip and say why."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from rbrc_cosim.cli import cli
+from tests.opensees_frame import column_groups, script
+
+
+def _opensees_works() -> str | None:
+    p = subprocess.run([sys.executable, "-c", "import openseespy.opensees"],
+                       capture_output=True, text=True, timeout=60)
+    return None if p.returncode == 0 else (p.stderr.strip().splitlines() or ["?"])[-1]
+
+
+_why = _opensees_works()
+pytestmark = pytest.mark.skipif(_why is not None, reason=f"openseespy does not import: {_why}")
+
+
+def _import(tmp_path, *extra, name="frame10.py", storeys=10):
+    path = script(tmp_path / name, storeys=storeys)
+    groups = [f"--group={k}={v}" for k, v in column_groups(storeys).items()]
+    return CliRunner().invoke(cli, ["import", "opensees", str(path), *groups,
+                                    "--sensor", f"{100 * storeys + 1}.ux", "--out",
+                                    str(tmp_path / "f10"), "--json", *extra])
+
+
+@pytest.fixture(scope="module")
+def imported(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("opensees")
+    r = _import(tmp)
+    assert r.exit_code == 0, r.output
+    return tmp, json.loads(r.stdout)
+
+
+def test_imported_frequencies_match_opensees_eigen(imported):
+    tmp, out = imported
+    assert out["dofs"] == 90 and out["dofs_with_mass"] == 30
+    assert len(out["frequencies_hz"]) == 6
+    assert np.allclose(out["frequencies_hz"], out["opensees_frequencies_hz"], rtol=1e-6, atol=0)
+    assert out["amd"] == "1001.ux"
+    from rbrc_cosim import load_problem
+    p = load_problem(tmp / "f10.toml")
+    assert p.uncertain == [f"k_{j}" for j in range(1, 11)]
+    with np.load(tmp / "f10.npz") as z:        # K_0 + Σ K_j is the assembled K, split
+        K = z["K_0"] + sum(z[f"K_k_{j}"] for j in range(1, 11))
+        assert np.allclose(K, K.T) and np.any(z["K_k_1"]) and not np.any(z["K_k_1"][-3:])
+
+
+def _staircase(ag, dt):
+    t = np.repeat(np.arange(len(ag)) * dt, 2)
+    t[1::2] += dt * (1 - 1e-6)
+    return t, np.repeat(ag, 2)
+
+
+def test_a_cosimulated_el_centro_run_matches_opensees_transient(imported):
+    """The imported model co-simulated (our LTI FMU, exact discretisation) against OpenSees'
+    Newmark response history of the script's own model at a tenth of the step, fed the
+    same ground acceleration (held over each step, as the co-simulation holds it)."""
+    import openseespy.opensees as ops
+    from rbrc_cosim import load_problem
+    from rbrc_cosim.cosim.run import simulate
+    from rbrc_cosim.design.controller import Controller
+    tmp, _ = imported
+    text = (tmp / "f10.toml").read_text().replace("dt = 0.01 ", "dt = 0.005 ")
+    (tmp / "f10-fine.toml").write_text(text)
+    p = load_problem(tmp / "f10-fine.toml")
+    run = simulate(p, Controller.of(p, "passive"), "elcentro", duration=12.0,
+                   cases=("uncontrolled",))
+    ag = run["ground_acceleration"].values.reshape(-1)
+    d = p.structure.damping
+    exec(compile((tmp / "frame10.py").read_text(), "frame10.py", "exec"), {})
+    ops.rayleigh(d.mass, d.stiffness, 0.0, 0.0)
+    t, a = _staircase(ag, p.dt)
+    ops.timeSeries("Path", 1, "-time", *t.tolist(), "-values", *a.tolist())
+    ops.pattern("UniformExcitation", 1, 1, "-accel", 1)
+    for cmd, *args in (("constraints", "Plain"), ("numberer", "Plain"),
+                       ("system", "BandGeneral"), ("algorithm", "Linear"),
+                       ("integrator", "Newmark", 0.5, 0.25), ("analysis", "Transient")):
+        getattr(ops, cmd)(*args)
+    nodes = [100 * f + 1 for f in range(1, 11)]
+    U = [np.zeros(10)]
+    for _ in range(1, len(ag)):
+        assert ops.analyze(10, p.dt / 10) == 0
+        U.append([ops.nodeDisp(n, 1) for n in nodes])
+    ops.wipe()
+    U = np.array(U)
+    drift = np.diff(np.hstack([np.zeros((len(U), 1)), U]), axis=1)
+    for j in range(10):
+        ours = np.max(np.abs(run[f"drift_{j + 1}"].values))
+        theirs = np.max(np.abs(drift[:, j]))
+        assert abs(ours - theirs) <= 0.005 * theirs, (j + 1, ours, theirs)
+
+
+@pytest.mark.parametrize("extra, timeout, needles", [
+    ("raise ValueError('bad section')", None, ["the script failed", "bad section"]),
+    ("import time\ntime.sleep(600)", "2", ["did not finish in 2 s"]),
+    ("for t in ops.getNodeTags():\n    ops.mass(t, 0.0, 0.0, 0.0)", None, ["no mass"]),
+    ("import sys\nsys.exit(4)", None, ["exited with 4"]),
+])
+def test_a_script_that_fails_hangs_or_has_no_mass_is_one_line(tmp_path, extra, timeout,
+                                                              needles):
+    from tests.opensees_frame import script as write
+    path = write(tmp_path / "bad.py", storeys=2, extra=extra)
+    args = ["import", "opensees", str(path), "--group", "k_1=1-3", "--out", str(tmp_path / "b")]
+    r = CliRunner().invoke(cli, args + (["--timeout", timeout] if timeout else []))
+    assert r.exit_code == 2, r.output
+    line = r.stderr.strip()
+    assert "\n" not in line and "Traceback" not in line, line
+    for n in needles:
+        assert n in line, line
+    assert not (tmp_path / "b.npz").exists() and not (tmp_path / "b.toml").exists()
+
+
+@pytest.mark.parametrize("groups, needle", [
+    (["k_1=1-3", "k_2=3-4"], "element 3 is in two groups"),
+    (["k_1=900"], "no element with tag [900]"),
+    (["k_1"], "NAME=TAGS"),
+    (["k_1=1-x"], "element tags are numbers"),
+])
+def test_a_bad_group_is_one_line(tmp_path, groups, needle):
+    path = script(tmp_path / "f.py", storeys=2)
+    args = ["import", "opensees", str(path), "--out", str(tmp_path / "b")]
+    for g in groups:
+        args += ["--group", g]
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 2 and needle in r.stderr and r.stderr.count("\n") == 1, r.output
