@@ -136,3 +136,34 @@ def test_a_bad_group_is_one_line(tmp_path, groups, needle):
         args += ["--group", g]
     r = CliRunner().invoke(cli, args)
     assert r.exit_code == 2 and needle in r.stderr and r.stderr.count("\n") == 1, r.output
+
+
+@pytest.mark.slow
+def test_substructure_stiffnesses_of_an_imported_frame_are_identified(tmp_path):
+    """Four storeys' column stiffness scales θ_j of an imported frame, recovered by emcee
+    from a co-simulated record of its floors (the measured likelihood) within 3 posterior
+    sd of the values the record was made with."""
+    import re
+    path = script(tmp_path / "f4.py", storeys=4)
+    groups = [f"--group={k}={v}" for k, v in column_groups(4).items()]
+    sensors = [a for f in range(1, 5) for a in ("--sensor", f"{100 * f + 1}.ux")]
+    r = CliRunner().invoke(cli, ["import", "opensees", str(path), *groups, *sensors,
+                                 "--out", str(tmp_path / "f4")])
+    assert r.exit_code == 0, r.output
+    actual = iter([0.92, 1.06, 0.97, 1.10])
+    text = re.sub(r"actual = 1\.0", lambda m: f"actual = {next(actual)}",
+                  (tmp_path / "f4.toml").read_text())
+    (tmp_path / "f4.toml").write_text(text.replace("duration = 20.0", "duration = 30.0"))
+    run = tmp_path / "run.nc"
+    r = CliRunner().invoke(cli, ["simulate", str(tmp_path / "f4.toml"), "-c", "passive", "-e",
+                                 "white", "--seed", "1", "--out", str(run)])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(cli, ["identify", str(run), "--problem", str(tmp_path / "f4.toml"),
+                                 "--case", "passive", "--walkers", "16", "--steps", "300",
+                                 "--seed", "2", "--out", str(tmp_path / "post.nc"), "--json"])
+    assert r.exit_code == 0, r.output
+    post = json.loads(r.stdout)["parameters"]
+    for name, true in zip(("k_1", "k_2", "k_3", "k_4"), (0.92, 1.06, 0.97, 1.10)):
+        p = post[name]
+        assert abs(p["mean"] - true) < 3 * p["sd"] + 1e-4 * true, (name, p, true)
+        assert p["sd"] < 0.02          # informative: the prior's sd is 0.1
