@@ -27,7 +27,8 @@ class Frame:
     nodes: dict            # tag -> (x, y)
     elements: list         # (tag, i, j, A, I, group): group j ≥ 1 a storey's columns, 0 beams
     M: np.ndarray
-    K: dict                # "K_0" (beams), "K_1".. (columns of each storey)
+    K: dict                # "K_0" (beams), "K_1".. (columns of each storey, or group)
+    groups: int = 0        # the substructures K_1..K_groups
 
     def node_tag(self, floor: int, line: int) -> int:
         return 100 * floor + line + 1
@@ -53,7 +54,10 @@ def element_stiffness(xi, yi, xj, yj, A, I):
     return R.T @ k @ R
 
 
-def frame(storeys: int = 4, bays: int = 2, node_mass: float = NODE_MASS) -> Frame:
+def frame(storeys: int = 4, bays: int = 2, node_mass: float = NODE_MASS,
+          groups: int | None = None) -> Frame:
+    """``groups``: the storeys' columns in that many substructures of consecutive storeys
+    (K_1 the lowest), instead of one per storey."""
     nodes = {}
     for f in range(storeys + 1):
         for ln in range(bays + 1):
@@ -66,12 +70,13 @@ def frame(storeys: int = 4, bays: int = 2, node_mass: float = NODE_MASS) -> Fram
     tag = 1
     for f in range(1, storeys + 1):
         for ln in range(bays + 1):
-            elements.append((tag, 100 * (f - 1) + ln + 1, 100 * f + ln + 1, *COLUMN, f))
+            g = f if groups is None else 1 + (f - 1) * groups // storeys
+            elements.append((tag, 100 * (f - 1) + ln + 1, 100 * f + ln + 1, *COLUMN, g))
             tag += 1
         for ln in range(bays):
             elements.append((tag, 100 * f + ln + 1, 100 * f + ln + 2, *BEAM, 0))
             tag += 1
-    K = {f"K_{g}": np.zeros((n, n)) for g in range(storeys + 1)}
+    K = {f"K_{g}": np.zeros((n, n)) for g in range((groups or storeys) + 1)}
     for _, i, j, A, I, g in elements:
         k = element_stiffness(*nodes[i], *nodes[j], A, I)
         dofs = [index.get(f"{t}.{d}") for t in (i, j) for d in ("ux", "uy", "rz")]
@@ -82,26 +87,27 @@ def frame(storeys: int = 4, bays: int = 2, node_mass: float = NODE_MASS) -> Fram
     M = np.zeros((n, n))
     for t in free:
         M[index[f"{t}.ux"], index[f"{t}.ux"]] = node_mass
-    return Frame(storeys, bays, labels, nodes, elements, M, K)
+    return Frame(storeys, bays, labels, nodes, elements, M, K, groups or storeys)
 
 
 def problem_text(fr: Frame, file: str = "frame.npz", damping: str | None = None,
-                 extra: str = "") -> str:
+                 extra: str = "", s0: float = 0.001, reduction: str | None = None) -> str:
     """A problem on the frame: k_j uncertain (10 %), an AMD (1 %) on the roof's first
     node, white-noise shaking; drifts of the first column line, the roof's ux measured."""
     roof = fr.node_tag(fr.storeys, 0)
     terms = ", ".join(['{matrix = "K_0"}'] + [f'{{matrix = "K_{j}", scale = "k_{j}"}}'
-                                              for j in range(1, fr.storeys + 1)])
+                                              for j in range(1, fr.groups + 1)])
     lines = [
         'title = "plane frame"', "dt = 0.01", "duration = 20.0", "",
         "[structure]", 'kind = "linear"', f'file = "{file}"', f"stiffness = [{terms}]",
-        damping or 'damping = {kind = "rayleigh", mass = 0.3, stiffness = 0.002}', "",
+        damping or 'damping = {kind = "rayleigh", mass = 0.3, stiffness = 0.002}',
+        f"reduction = {reduction}" if reduction else "", "",
         "[amd]", "mass_ratio = 0.01", "stiffness_per_mass = 40.0", "damping_per_mass = 1.0",
         f'dof = "{roof}.ux"', "",
         "[actuator]", 'kind = "ideal"', "force_per_command = 1000.0", "",
-        "[excitation]", 'kind = "white-noise"', "S0 = 0.001", "",
+        "[excitation]", 'kind = "white-noise"', f"S0 = {s0}", "",
     ]
-    for j in range(1, fr.storeys + 1):
+    for j in range(1, fr.groups + 1):
         lines += [f"[parameters.k_{j}]", "nominal = 1.0", f"actual = {1.0 - 0.03 * j:.2f}",
                   'prior = { kind = "truncated-normal", cov = 0.10, lower = 0.0 }']
     lines += ["", "[[sensors]]", 'name = "roof"', 'kind = "displacement"', f'dof = "{roof}.ux"',

@@ -283,9 +283,9 @@ def callback(phase, info):
         time.sleep(0.05)        # the signal's handler runs here, inside the callback
 fired = []
 gc.callbacks.append(callback)
-gc.collect()
-gc.callbacks.remove(callback)
 try:
+    gc.collect()            # the signal comes back here, or in the loop below
+    gc.callbacks.remove(callback)
     t = time.monotonic()
     while time.monotonic() - t < 5:
         pass

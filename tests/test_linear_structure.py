@@ -234,3 +234,67 @@ def test_the_largest_allowed_models_cosimulate(tmp_path):
     fr.save(tmp_path / "frame.npz")
     _cli_error(tmp_path, problem_text(fr, file="frame.npz"), "100 DOFs have mass",
                "at most 99")
+
+
+ACCEL = '''
+[[quantities]]
+name = "roof_acceleration"
+kind = "floor-acceleration"
+dof = "401.ux"
+threshold = 5.0
+
+[[sensors]]
+name = "roof_a"
+kind = "acceleration"
+dof = "401.ux"
+noise_std = 0.01
+cutoff = 60.0
+
+[controllers.C2]
+sensors = ["roof", "roof_a"]
+lags = [0, 1]
+'''
+
+
+def test_a_reduction_to_every_mode_is_the_whole_model(plane_frame):
+    """x = Φq with all 12 modes is a change of coordinates: σ of every drift, the stroke
+    and a floor acceleration, and P(F|θ), as without the reduction (the attachment
+    through Φ's row, the participation factors, ψ's rows for sensors and quantities)."""
+    fr, folder = plane_frame
+    out = {}
+    for name, red in (("full", None), ("all", "{modes = 12}"), ("band", "{band = [0.0, 1e4]}")):
+        (folder / f"{name}.toml").write_text(problem_text(fr, reduction=red, extra=ACCEL))
+        p = load_problem(folder / f"{name}.toml")
+        ev = evaluate(p, Controller.of(p, "C2", [20.0, 0.5, -10.0, 0.2]), "actual")
+        out[name] = ev
+    sig = {k: np.array([q["sigma"] for q in v.quantities().values()]) for k, v in out.items()}
+    for k in ("all", "band"):
+        assert np.allclose(sig[k], sig["full"], rtol=1e-8), (k, sig[k] / sig["full"] - 1)
+        assert abs(out[k].pf_conditional - out["full"].pf_conditional) <= \
+            1e-8 * out["full"].pf_conditional
+
+
+def test_a_reduction_to_few_modes_approximates_and_is_checked(plane_frame):
+    """Four of twelve modes: the drifts' σ within 3 % of the whole model's (the first
+    modes carry them), and the design model is the smaller one."""
+    fr, folder = plane_frame
+    sig = {}
+    for name, red in (("full", None), ("four", "{modes = 4}")):
+        (folder / f"{name}.toml").write_text(problem_text(fr, reduction=red))
+        p = load_problem(folder / f"{name}.toml")
+        plant = build_plant(p, parameter_values(p))
+        sig[name] = (plant.A.shape[0], np.array([
+            evaluate(p, Controller.of(p, "C1", [20.0]), "nominal").quantities()[f"drift_{j}"]
+            ["sigma"] for j in range(1, 5)]))
+    assert sig["four"][0] == 2 * (4 + 1) and sig["full"][0] == 2 * (12 + 1)
+    assert np.allclose(sig["four"][1], sig["full"][1], rtol=0.03), sig
+
+
+def test_bad_reductions_are_one_line(plane_frame):
+    fr, folder = plane_frame
+    good = _arrays(fr)
+    for red, needles in (("{modes = 40}", ["modes", "has 12 modes"]),
+                         ("{band = [1e6, 2e6]}", ["band", "holds no mode"]),
+                         ("{modes = 3, band = [0.0, 9.0]}", ["one of them"]),
+                         ("{band = [5.0, 1.0]}", ["low < high"])):
+        _cli_error(folder, problem_text(fr, file="bad.npz", reduction=red), *needles, npz=good)

@@ -24,7 +24,7 @@ from rbrc_cosim.fmu.specs import (
     shear_building_spec,
 )
 from rbrc_cosim.model.parameters import ParameterValues, resolve
-from rbrc_cosim.model.plant import amd_mass, influence, structure_mck
+from rbrc_cosim.model.plant import amd_mass, structure_model
 from rbrc_cosim.model.problem import (HydraulicActuator, Problem, ShearBuilding,
                                       check_hysteresis)
 from rbrc_cosim.model.stages import evaluation_stages, sensor_stages
@@ -179,11 +179,9 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
         fmu_in = ("ag", "fc") if with_amd else ("ag",)
         fmu_out = names
     else:
-        M, C, K, Tc = structure_mck(problem, values, with_amd)
-        r = influence(problem)
-        if with_amd:
-            r = np.append(r, r[problem.amd_dof])
-        A, B, Cm, Dm, names = structure_state_space(M, C, K, Tc, n, r, problem.amd_dof)
+        s = structure_model(problem, values, with_amd)       # the whole model, unreduced
+        A, B, Cm, Dm, names = structure_state_space(s.M, s.C, s.K, s.Tc, n, s.r,
+                                                    problem.amd_dof)
         sspec = linear_state_space_spec(A.shape[0], B.shape[1], Cm.shape[0])
         params = _matrix_parameters(A, B, Cm, Dm)
         names = tuple(names)

@@ -27,16 +27,20 @@ class Rows:
     control force f_c = fc_P v + fc_D u."""
 
     def __init__(self, n: int, n_dof: int, ix: int, iv: int, dtype, accel, fc_P, fc_D,
-                 m_amd, attach: int):
+                 m_amd, attach: int, psi=None):
         self.n, self.n_dof, self.ix, self.iv, self.dtype = n, n_dof, ix, iv, dtype
         self._accel = accel
         self.fc_P, self.fc_D, self.m_amd = fc_P, fc_D, m_amd
         self.attach = attach          # the DOF the AMD acts on
+        self.psi = psi                # physical DOFs from the coordinates (None: the same)
 
     def _unit(self, offset: int, dof: int):
         import numpy as np
         P = np.zeros((1, self.n), self.dtype)
-        P[0, offset + dof] = 1.0
+        if self.psi is None:
+            P[0, offset + dof] = 1.0
+        else:
+            P[0, offset:offset + self.psi.shape[1]] = self.psi[dof]
         return P, np.zeros((1, 1), self.dtype)
 
     def state(self, state: State, dof: int):

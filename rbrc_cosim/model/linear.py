@@ -73,6 +73,26 @@ class ModalDamping(_Strict):
                                               "first; the last applies to the higher modes")
 
 
+class Reduction(_Strict):
+    """Modal truncation of the design model: the first ``modes`` undamped modes, or those
+    within ``band`` (Hz), of K and M at the nominal parameter values. The co-simulation
+    still runs the whole model, so a reduced design's error is measured, not assumed."""
+
+    modes: int | None = Field(None, ge=1)
+    band: tuple[float, float] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        if (self.modes is None) == (self.band is None):
+            raise ValueError("`structure.reduction`: give `modes` (a count) or `band` "
+                             "([low, high] Hz), one of them")
+        if self.band is not None and not (0 <= self.band[0] < self.band[1]
+                                          and math.isfinite(self.band[1])):
+            raise ValueError(f"`structure.reduction.band` = {list(self.band)}: [low, high] "
+                             "in Hz with 0 ≤ low < high")
+        return self
+
+
 class DampingTerms(_Strict):
     kind: Literal["matrices"]
     terms: list[Term] = Field(min_length=1)
@@ -89,6 +109,11 @@ class LinearModel:
     K: tuple                          # ((array, scale), ...)
     C: tuple                          # ((array, scale), ...), for kind = "matrices"
     r: object                         # influence vector, full
+    # for assembly: each term's nonzeros (rows, columns, values) in the DOF order kept
+    # then free, and M on the kept DOFs (a storey's K_j touches a few DOFs of hundreds)
+    K_nz: tuple = ()
+    C_nz: tuple = ()
+    M_kept: object = None
 
     @property
     def kept_labels(self) -> tuple[str, ...]:
@@ -109,7 +134,9 @@ class LinearStructure(_Strict):
     ground: str = Field("ux", description="the shaking direction: r = 1 on the DOFs whose "
                         "label ends in .GROUND")
     influence: VectorRef | None = Field(None, description="r itself, instead of `ground`")
+    reduction: Reduction | None = None
     _model: LinearModel | None = PrivateAttr(None)
+    _basis: object = PrivateAttr(None)      # Φ (DOFs with mass × modes), mass-normalised
 
     @model_validator(mode="after")
     def _inline_sizes(self):
@@ -144,6 +171,33 @@ class LinearStructure(_Strict):
             raise ValueError(f"{where}: DOF '{label}' has no mass, so it is condensed out of "
                              "the design model; refer to a DOF with mass")
         return m.kept.index(i)
+
+    @property
+    def basis(self):
+        """Φ of the reduction (None: the design model keeps every DOF with mass)."""
+        return self._basis
+
+    def set_basis(self, resolve) -> None:
+        """The reduction's modes at the values ``resolve`` gives (the nominal ones)."""
+        if self.reduction is None:
+            return
+        import numpy as np
+        import scipy.linalg
+        M, _, K, _ = linear_mck(self, resolve)
+        lam, Phi = scipy.linalg.eigh(np.real(K), np.real(M))
+        hz = np.sqrt(np.maximum(lam, 0.0)) / (2 * math.pi)
+        red = self.reduction
+        if red.modes is not None:
+            if red.modes > len(lam):
+                raise ValueError(f"`structure.reduction.modes` = {red.modes}: the model has "
+                                 f"{len(lam)} modes")
+            keep = np.arange(red.modes)
+        else:
+            keep = np.flatnonzero((hz >= red.band[0]) & (hz <= red.band[1]))
+            if not len(keep):
+                raise ValueError(f"`structure.reduction.band` = {list(red.band)} Hz holds no "
+                                 f"mode (the model's: {hz[0]:.4g} to {hz[-1]:.4g} Hz)")
+        self._basis = Phi[:, keep]
 
     def scales(self) -> list[tuple[str, Value]]:
         """(where, value) of every scale or coefficient that may name a parameter."""
@@ -206,7 +260,17 @@ class LinearStructure(_Strict):
                 raise ValueError(f"`structure.ground` = '{self.ground}': no DOF label ends in "
                                  f".{self.ground} (labels: {list(labels[:6])}...)")
         arrays.all_used()
-        self._model = LinearModel(tuple(labels), kept, M, K, C, r)
+        order = list(kept) + free
+        position = np.empty(n, dtype=np.intp)
+        position[order] = np.arange(n)
+
+        def nonzeros(X):
+            i, j = np.nonzero(X)
+            return position[i], position[j], X[i, j]
+
+        self._model = LinearModel(tuple(labels), kept, M, K, C, r,
+                                  tuple(nonzeros(X) for X, _ in K),
+                                  tuple(nonzeros(X) for X, _ in C), Mk)
 
 
 def _symmetric(X, where: str) -> None:
@@ -307,38 +371,47 @@ class _Arrays:
 
 # -- assembly (eq. 1) -------------------------------------------------------------------
 
-def _sum(terms, resolve):
+def _sum(terms, nonzeros, resolve):
+    """Σ s_j X_j, in the order kept DOFs then free ones, from each term's nonzeros."""
     import numpy as np
     vals = [resolve(s) for _, s in terms]
     dtype = np.result_type(float, *[np.asarray(v) for v in vals])
     out = np.zeros(terms[0][0].shape, dtype)
-    for (X, _), v in zip(terms, vals):
-        out = out + v * X
+    for (i, j, x), v in zip(nonzeros, vals):
+        out[i, j] += v * x                 # (i, j) pairs are distinct within a term
     return out
 
 
-def linear_mck(st: LinearStructure, resolve):
-    """M, C, K and r of the design model (the DOFs with mass), at the parameter values
+def linear_mck(st: LinearStructure, resolve, reduced: bool = False):
+    """M, C, K and r of the structure (the DOFs with mass), at the parameter values
     ``resolve`` gives: K = Σ s_j K_j assembled, then condensed; complex values welcome
-    (the complex step)."""
+    (the complex step). ``reduced``: in the modal coordinates q of the reduction (x = Φq),
+    ΦᵀMΦ, ΦᵀCΦ, ΦᵀKΦ and the participation Γ = (ΦᵀMΦ)⁻¹ΦᵀM r in place of r."""
+    M, C, K, r = _condensed(st, resolve)
+    Phi = st.basis
+    if not reduced or Phi is None:
+        return M, C, K, r
+    import numpy as np
+    Mr = Phi.T @ M @ Phi
+    return Mr, Phi.T @ C @ Phi, Phi.T @ K @ Phi, np.linalg.solve(Mr, Phi.T @ (M @ r))
+
+
+def _condensed(st: LinearStructure, resolve):
     import numpy as np
     m = st.model
-    K = _sum(m.K, resolve)
-    kept = list(m.kept)
-    free = [i for i in range(len(m.labels)) if i not in m.kept]
-    M = m.M[np.ix_(kept, kept)]
-    if free:
-        Koo = K[np.ix_(free, free)]
+    K = _sum(m.K, m.K_nz, resolve)          # kept DOFs first, then the free ones
+    nk = len(m.kept)
+    M = m.M_kept
+    if nk < len(m.labels):
         try:
-            X = np.linalg.solve(Koo, K[np.ix_(free, kept)])     # K_oo⁻¹ K_om
+            X = np.linalg.solve(K[nk:, nk:], K[nk:, :nk])     # K_oo⁻¹ K_om
         except np.linalg.LinAlgError:
             raise ValueError("the stiffness of the DOFs without mass is singular (a node "
                              "with no element, or a mechanism)") from None
-        T = np.vstack([np.eye(len(kept)), -X])
-        order = kept + free
-        Kc = K[np.ix_(kept, kept)] - K[np.ix_(kept, free)] @ X
+        T = np.vstack([np.eye(nk), -X])
+        Kc = K[:nk, :nk] - K[:nk, nk:] @ X
     else:
-        Kc, T, order = K, None, kept
+        Kc, T = K, None
     d = st.damping
     if isinstance(d, Rayleigh):
         C = resolve(d.mass) * M + resolve(d.stiffness) * Kc
@@ -346,10 +419,10 @@ def linear_mck(st: LinearStructure, resolve):
         C = _modal_damping(M, Kc, d.ratios if isinstance(d.ratios, list) else [d.ratios],
                            resolve)
     else:
-        Cf = _sum(m.C, resolve)
-        C = Cf[np.ix_(kept, kept)] if T is None else T.T @ Cf[np.ix_(order, order)] @ T
+        Cf = _sum(m.C, m.C_nz, resolve)
+        C = Cf if T is None else T.T @ Cf @ T
     Kc = 0.5 * (Kc + Kc.T)
-    return M, C, Kc, m.r[kept]
+    return M, C, Kc, m.r[list(m.kept)]
 
 
 def _modal_damping(M, K, ratios, resolve):

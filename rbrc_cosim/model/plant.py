@@ -75,15 +75,44 @@ def shear_building_mck(masses, k_per_m, c_per_m):
     return M, C, K
 
 
+@dataclass
+class StructureModel:
+    """Eq. (1) in the design model's coordinates: M, C, K, T_c, the ground's influence r
+    (M⁻¹ times the ground force per unit −ẍ_g), and ψ, the physical DOFs in terms of the
+    coordinates (None: they are the physical DOFs; a reduced model's x = Φq)."""
+
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    Tc: np.ndarray
+    r: np.ndarray
+    psi: np.ndarray | None = None
+
+
 def structure_mck(problem: Problem, values: ParameterValues, with_amd: bool = True):
-    """M, C, K and the control-force distribution T_c (eq. 1), AMD included if asked."""
-    M, C, K, _ = _structure(problem, values)
+    """M, C, K and the control-force distribution T_c (eq. 1) of the whole structure, AMD
+    included if asked (what the co-simulation runs)."""
+    s = structure_model(problem, values, with_amd)
+    return s.M, s.C, s.K, s.Tc
+
+
+def structure_model(problem: Problem, values: ParameterValues, with_amd: bool = True,
+                    reduced: bool = False) -> StructureModel:
+    """The structure of eq. (1), AMD included if asked; ``reduced``: in the modal
+    coordinates of a linear structure's reduction, if it has one."""
+    st = problem.structure
+    Phi = st.basis if reduced and isinstance(st, LinearStructure) else None
+    M, C, K, r = _structure(problem, values, Phi is not None)
     n = M.shape[0]
     if not (with_amd and problem.amd is not None):
-        return M, C, K, np.zeros((n, 0))
-    amd = problem.amd
-    ms = amd_mass(problem, values)
+        return StructureModel(M, C, K, np.zeros((n, 0)), r, Phi)
+    r_phys = influence(problem)
     a = problem.amd_dof
+    r = np.concatenate([r, r_phys[[a]]])     # the AMD is shaken as the DOF it acts on
+    ms = amd_mass(problem, values)
+    if Phi is not None:
+        return _reduced_with_amd(problem, values, M, C, K, r, Phi, ms)
+    amd = problem.amd
     ks = resolve(amd.stiffness_per_mass, values) * ms
     cs = resolve(amd.damping_per_mass, values) * ms
     dtype = np.result_type(M, C, K, np.asarray(ms), np.asarray(ks), np.asarray(cs))
@@ -97,10 +126,34 @@ def structure_mck(problem: Problem, values: ParameterValues, with_amd: bool = Tr
         mat[a, n] -= val
     Tc = np.zeros((n + 1, 1))
     Tc[a, 0], Tc[n, 0] = -1.0, 1.0
-    return Ma, Ca, Ka, Tc
+    return StructureModel(Ma, Ca, Ka, Tc, r)
 
 
-def _structure(problem: Problem, values: ParameterValues):
+def _reduced_with_amd(problem, values, M, C, K, r, Phi, ms) -> StructureModel:
+    """The AMD joined to x_a = t q (t: the attachment DOF's row of Φ) by its spring and
+    dashpot; its force acts on q through −tᵀ."""
+    amd = problem.amd
+    ks = resolve(amd.stiffness_per_mass, values) * ms
+    cs = resolve(amd.damping_per_mass, values) * ms
+    t = Phi[problem.amd_dof]
+    m = M.shape[0]
+    dtype = np.result_type(M, C, K, np.asarray(ms), np.asarray(ks), np.asarray(cs))
+    Ma, Ca, Ka = (np.zeros((m + 1, m + 1), dtype) for _ in range(3))
+    Ma[:m, :m], Ca[:m, :m], Ka[:m, :m] = M, C, K
+    Ma[m, m] = ms
+    for mat, val in ((Ka, ks), (Ca, cs)):
+        mat[:m, :m] += val * np.outer(t, t)
+        mat[m, m] += val
+        mat[m, :m] -= val * t
+        mat[:m, m] -= val * t
+    Tc = np.zeros((m + 1, 1))
+    Tc[:m, 0], Tc[m, 0] = -t, 1.0
+    psi = np.zeros((Phi.shape[0] + 1, m + 1))
+    psi[:-1, :m], psi[-1, m] = Phi, 1.0
+    return StructureModel(Ma, Ca, Ka, Tc, r, psi)
+
+
+def _structure(problem: Problem, values: ParameterValues, reduced: bool = False):
     """M, C, K of the structure alone and its influence vector r (eq. 1)."""
     st = problem.structure
     if isinstance(st, ShearBuilding):
@@ -108,7 +161,7 @@ def _structure(problem: Problem, values: ParameterValues):
                                      [resolve(v, values) for v in st.stiffness_per_mass],
                                      [resolve(v, values) for v in st.damping_per_mass])
     elif isinstance(st, LinearStructure):
-        return linear_mck(st, lambda v: resolve(v, values))
+        return linear_mck(st, lambda v: resolve(v, values), reduced)
     else:
         assert isinstance(st, Matrices)
         M, C, K = (np.array(getattr(st, k), dtype=float) for k in ("M", "C", "K"))
@@ -166,15 +219,15 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
     ``sensors``: the sensors to include (default all); a controller's design model needs
     only its own, and leaving the others' filter states out changes no response statistic.
     """
-    M, C, K, Tc = structure_mck(problem, values, with_amd)
+    sm = structure_model(problem, values, with_amd, reduced=True)
+    M, C, K, Tc, psi = sm.M, sm.C, sm.K, sm.Tc, sm.psi
     nd = M.shape[0]
+    n_phys = nd if psi is None else psi.shape[0]     # physical DOFs, the AMD's included
     has_amd = Tc.shape[1] == 1
     Awf, Bwf, Cwf, Dwf = excitation_filter(problem, values)
     nwf = Awf.shape[0]
     Minv = np.linalg.inv(M)
-    r = influence(problem)
-    # the AMD moves along the DOF it acts on, and is shaken as that DOF is
-    ones = np.concatenate([r, r[[problem.amd_dof]] if nd > len(r) else []])[:, None]
+    ones = sm.r[:, None]
     hydraulic = has_amd and isinstance(problem.actuator, HydraulicActuator)
     keep = (lambda s: True) if sensors is None else (lambda s: s.name in sensors)  # noqa: E731
     filtered = [s for s in problem.sensors if s.cutoff is not None and keep(s)]
@@ -206,7 +259,10 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
             Af, Bf, Bfu = -2 * beta * ka / V, -2 * beta * area**2 / V, 2 * beta * area * kq / V
             A[if0, if0] = Af
             A[if0, iv + nd - 1] += Bf      # ẋ_a = ẋ_AMD - ẋ_roof
-            A[if0, iv + problem.amd_dof] -= Bf
+            if psi is None:
+                A[if0, iv + problem.amd_dof] -= Bf
+            else:
+                A[if0, iv:iv + nd] -= Bf * psi[problem.amd_dof]
             Bc[if0, 0] = Bfu
             fc_P[0, if0] = 1.0
             A[iv:iv + nd, if0] = (Minv @ Tc)[:, 0]
@@ -215,24 +271,28 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
             Bc[iv:iv + nd] = Minv @ Tc * problem.actuator.force_per_command
     plant = Plant(A, B, Bc, nd, nwf, has_amd)
 
+    # a physical DOF's row of a coordinate matrix: the row itself, or ψ_dof times it
+    of = (lambda X, dof: X[dof]) if psi is None else (lambda X, dof: psi[dof] @ X)  # noqa: E731
+
     def abs_accel(dof):
-        """Absolute acceleration of a DOF: (M⁻¹(-K x - C ẋ + T_c f_c))_dof, no w term."""
+        """Absolute acceleration of a DOF: (M⁻¹(-K x - C ẋ + T_c f_c))_dof, no w term (a
+        reduced model's: that of its retained modes)."""
         P = np.zeros((1, n), dtype)
-        P[0, ix:ix + nd] = -(Minv @ K)[dof]
-        P[0, iv:iv + nd] = -(Minv @ C)[dof]
+        P[0, ix:ix + nd] = -of(Minv @ K, dof)
+        P[0, iv:iv + nd] = -of(Minv @ C, dof)
         D = np.zeros((1, 1), dtype)
         if has_amd:
-            P = P + (Minv @ Tc)[dof, 0] * fc_P
-            D = D + (Minv @ Tc)[dof, 0] * fc_D
+            P = P + of(Minv @ Tc, dof)[0] * fc_P
+            D = D + of(Minv @ Tc, dof)[0] * fc_D
         return P, D
 
-    rows = Rows(n, nd, ix, iv, dtype, abs_accel, fc_P, fc_D,
-                amd_mass(problem, values) if has_amd else None, problem.amd_dof)
+    rows = Rows(n, n_phys, ix, iv, dtype, abs_accel, fc_P, fc_D,
+                amd_mass(problem, values) if has_amd else None, problem.amd_dof, psi)
     # sensors (eq. 4 for the filtered ones: H_i or H_d, a FilterStage on the reading)
     k = if0 + int(hydraulic)
     for s in problem.sensors:
         dof = s.floor - 1
-        if dof >= nd or not keep(s):
+        if dof >= n_phys or not keep(s):
             continue  # not asked for, or the AMD's sensor on a structure built without it
         P, D = rows.state(measured_state(s), dof)
         if s.cutoff is not None:

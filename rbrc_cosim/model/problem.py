@@ -431,6 +431,8 @@ class Problem(_Strict):
                             else p.nominal) for k, p in self.parameters.items()}
                 if all(not isinstance(v, str) or v in vals for _, v in st.scales()):
                     check_positive(st, lambda v: vals[v] if isinstance(v, str) else v, which)
+                    if which == "nominal":
+                        st.set_basis(lambda v: vals[v] if isinstance(v, str) else v)
         return self
 
     @model_validator(mode="after")
