@@ -77,3 +77,50 @@ def transient(path: Path, ag, dt_record: float, dt: float, rayleigh: tuple[float
         out[k] = [ops.nodeDisp(n, 1) for n in nodes]
     ops.wipe()
     return out
+
+
+TORSIONAL = '''import openseespy.opensees as ops
+
+# five storeys of four columns, a rigid diaphragm per floor whose master node carries the
+# floor's mass and rotational inertia at an eccentric centre of mass (torsion)
+STOREYS, H, LX, LY = 5, 3.0, 6.0, 4.0
+E, G = 2.0e11, 8.0e10
+A, Iz, Iy, J = 0.02, 2.0e-4, 1.5e-4, 1.0e-4
+MASS = 4.0e4
+ops.wipe()
+ops.model("basic", "-ndm", 3, "-ndf", 6)
+corners = [(0, 0), (LX, 0), (LX, LY), (0, LY)]
+for f in range(STOREYS + 1):
+    for c, (x, y) in enumerate(corners):
+        ops.node(100 * f + c + 1, x, y, f * H)
+        if f == 0:
+            ops.fix(100 * f + c + 1, 1, 1, 1, 1, 1, 1)
+for f in range(1, STOREYS + 1):
+    m = 100 * f + 99
+    ops.node(m, 0.6 * LX, 0.55 * LY, f * H)
+    ops.fix(m, 0, 0, 1, 1, 1, 0)
+    ops.mass(m, MASS, MASS, 0.0, 0.0, 0.0, MASS * (LX**2 + LY**2) / 12)
+    ops.rigidDiaphragm(3, m, *[100 * f + c + 1 for c in range(4)])
+ops.geomTransf("Linear", 1, 1.0, 0.0, 0.0)     # columns
+ops.geomTransf("Linear", 2, 0.0, 0.0, 1.0)     # beams
+tag = 1
+for f in range(1, STOREYS + 1):
+    for c in range(4):                         # the storey's columns: tags 8(f-1)+1..+4
+        ops.element("elasticBeamColumn", tag, 100 * (f - 1) + c + 1, 100 * f + c + 1,
+                    A, E, G, J, Iy, Iz, 1)
+        tag += 1
+    for c in range(4):
+        ops.element("elasticBeamColumn", tag, 100 * f + c + 1, 100 * f + (c + 1) % 4 + 1,
+                    A, E, G, J, Iy, Iz, 2)
+        tag += 1
+'''
+
+
+def torsional_script(path: Path) -> Path:
+    """A 3D five-storey frame with rigid diaphragms and eccentric masses."""
+    path.write_text(TORSIONAL)
+    return path
+
+
+def torsional_groups() -> dict[str, str]:
+    return {f"k_{f}": f"{8 * (f - 1) + 1}-{8 * (f - 1) + 4}" for f in range(1, 6)}

@@ -81,21 +81,9 @@ def test_a_cosimulated_el_centro_run_matches_opensees_transient(imported):
     ag = run["ground_acceleration"].values.reshape(-1)
     d = p.structure.damping
     exec(compile((tmp / "frame10.py").read_text(), "frame10.py", "exec"), {})
-    ops.rayleigh(d.mass, d.stiffness, 0.0, 0.0)
-    t, a = _staircase(ag, p.dt)
-    ops.timeSeries("Path", 1, "-time", *t.tolist(), "-values", *a.tolist())
-    ops.pattern("UniformExcitation", 1, 1, "-accel", 1)
-    for cmd, *args in (("constraints", "Plain"), ("numberer", "Plain"),
-                       ("system", "BandGeneral"), ("algorithm", "Linear"),
-                       ("integrator", "Newmark", 0.5, 0.25), ("analysis", "Transient")):
-        getattr(ops, cmd)(*args)
     nodes = [100 * f + 1 for f in range(1, 11)]
-    U = [np.zeros(10)]
-    for _ in range(1, len(ag)):
-        assert ops.analyze(10, p.dt / 10) == 0
-        U.append([ops.nodeDisp(n, 1) for n in nodes])
-    ops.wipe()
-    U = np.array(U)
+    U = _newmark(ops, ag, p.dt, (d.mass, d.stiffness), "Plain",
+                 lambda: np.array([ops.nodeDisp(n, 1) for n in nodes]))
     drift = np.diff(np.hstack([np.zeros((len(U), 1)), U]), axis=1)
     for j in range(10):
         ours = np.max(np.abs(run[f"drift_{j + 1}"].values))
@@ -167,3 +155,60 @@ def test_substructure_stiffnesses_of_an_imported_frame_are_identified(tmp_path):
         p = post[name]
         assert abs(p["mean"] - true) < 3 * p["sd"] + 1e-4 * true, (name, p, true)
         assert p["sd"] < 0.02          # informative: the prior's sd is 0.1
+
+
+def _newmark(ops, ag, dt, rayleigh, constraints, read):
+    """OpenSees' own linear response history of the model built in ``ops``: Newmark
+    average acceleration at dt/10, ground acceleration ``ag`` held over each step (as the
+    co-simulation holds it), ``read()`` after each step."""
+    ops.rayleigh(rayleigh[0], rayleigh[1], 0.0, 0.0)
+    t, a = _staircase(ag, dt)
+    ops.timeSeries("Path", 1, "-time", *t.tolist(), "-values", *a.tolist())
+    ops.pattern("UniformExcitation", 1, 1, "-accel", 1)
+    for cmd, *args in (("constraints", constraints), ("numberer", "Plain"),
+                       ("system", "BandGeneral"), ("algorithm", "Linear"),
+                       ("integrator", "Newmark", 0.5, 0.25), ("analysis", "Transient")):
+        getattr(ops, cmd)(*args)
+    out = [read() * 0.0]
+    for _ in range(1, len(ag)):
+        assert ops.analyze(10, dt / 10) == 0
+        out.append(read())
+    ops.wipe()
+    return np.array(out)
+
+
+def test_a_torsional_3d_frame_imports_and_cosimulates_as_opensees_runs_it(tmp_path):
+    """Rigid diaphragms (Transformation constraints) with eccentric masses: the imported
+    frequencies against `eigen`, and El Centro along x co-simulated against OpenSees'
+    Newmark history in the peak drifts of the centre of mass and of a corner column (a
+    `combination` of the diaphragm's ux and rz: x_c = x_m − (y_c − y_m) θ_z)."""
+    import openseespy.opensees as ops
+    from rbrc_cosim import load_problem
+    from rbrc_cosim.cosim.run import simulate
+    from rbrc_cosim.design.controller import Controller
+    from tests.opensees_frame import torsional_groups, torsional_script
+    path = torsional_script(tmp_path / "frame3d.py")
+    groups = [f"--group={k}={v}" for k, v in torsional_groups().items()]
+    r = CliRunner().invoke(cli, ["import", "opensees", str(path), *groups, "--amd", "599.ux",
+                                 "--drift", "199.ux", "--drift", "299.ux:199.ux",
+                                 "--out", str(tmp_path / "f3"), "--json"])
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    assert out["dofs_with_mass"] == 15               # ux, uy, rz of five diaphragms
+    assert np.allclose(out["frequencies_hz"], out["opensees_frequencies_hz"], rtol=1e-6)
+    corner = ('\n[[quantities]]\nname = "corner_drift_1"\nkind = "drift"\n'
+              'combination = { "199.ux" = 1.0, "199.rz" = 2.2 }\nthreshold = 0.02\n')
+    text = (tmp_path / "f3.toml").read_text().replace("dt = 0.01 ", "dt = 0.005 ")
+    (tmp_path / "f3.toml").write_text(text + corner)
+    p = load_problem(tmp_path / "f3.toml")
+    run = simulate(p, Controller.of(p, "passive"), "elcentro", duration=10.0,
+                   cases=("uncontrolled",))
+    ag = run["ground_acceleration"].values.reshape(-1)
+    exec(compile(path.read_text(), str(path), "exec"), {})
+    U = _newmark(ops, ag, p.dt, (p.structure.damping.mass, p.structure.damping.stiffness),
+                 "Transformation",
+                 lambda: np.array([ops.nodeDisp(n, 1) for n in (199, 299, 101)]))
+    theirs = {"drift_1": U[:, 0], "drift_2": U[:, 1] - U[:, 0], "corner_drift_1": U[:, 2]}
+    for k, v in theirs.items():
+        a, b = np.max(np.abs(run[k].values)), np.max(np.abs(v))
+        assert abs(a - b) <= 0.005 * b, (k, a, b)
