@@ -298,3 +298,38 @@ def test_bad_reductions_are_one_line(plane_frame):
                          ("{modes = 3, band = [0.0, 9.0]}", ["one of them"]),
                          ("{band = [5.0, 1.0]}", ["low < high"])):
         _cli_error(folder, problem_text(fr, file="bad.npz", reduction=red), *needles, npz=good)
+
+
+def test_matrices_inline_and_in_matrix_market_files_give_one_model(tmp_path, four_storey):
+    """Example 1's matrices inline in the problem file, and as Matrix Market files with
+    an explicit influence vector: the same design model as the shear building."""
+    import scipy.io
+    import scipy.sparse
+    n = 4
+    Ks = [storey_pattern(n, i) for i in range(n)]
+    for i, K in enumerate(Ks):
+        scipy.io.mmwrite(str(tmp_path / f"K{i + 1}.mtx"), scipy.sparse.coo_matrix(K))
+    np.save(tmp_path / "M.npy", np.eye(n))
+    inline = lambda X: "[" + ", ".join("[" + ", ".join(f"{v:g}" for v in row) + "]"  # noqa
+                                       for row in X) + "]"
+    c = ", ".join(f'{{matrix = {inline(Ks[i])}, scale = "c_{i + 1}"}}' for i in range(n))
+    sections = {
+        "inline": (f'dofs = {[f"{i + 1}.ux" for i in range(n)]}\nmass = {inline(np.eye(n))}\n'
+                   "stiffness = [" + ", ".join(f'{{matrix = {inline(Ks[i])}, scale = "k_{i + 1}"}}'
+                                               for i in range(n)) + "]\n"),
+        "mtx": (f'dofs = {[f"{i + 1}.sway" for i in range(n)]}\nmass = "M.npy"\n'
+                "influence = [1.0, 1.0, 1.0, 1.0]\n"
+                "stiffness = [" + ", ".join(f'{{matrix = "K{i + 1}.mtx", scale = "k_{i + 1}"}}'
+                                            for i in range(n)) + "]\n"),
+    }
+    a = build_plant(four_storey, parameter_values(four_storey))
+    for name, body in sections.items():
+        section = (f'[structure]\nkind = "linear"\n{body}'.replace("'", '"')
+                   + f'damping = {{kind = "matrices", terms = [{c}]}}\n')
+        text = re.sub(r"\[structure\]\n(.*\n)*?(?=\n\[amd\])", section,
+                      builtin_text("four-storey"))
+        (tmp_path / f"{name}.toml").write_text(text)
+        p = load_problem(tmp_path / f"{name}.toml")
+        b = build_plant(p, parameter_values(p))
+        assert np.allclose(a.A, b.A, rtol=0, atol=1e-12 * np.abs(a.A).max()), name
+        assert np.array_equal(a.B, b.B) and np.array_equal(a.Bc, b.Bc), name
