@@ -256,14 +256,24 @@ lags = [0, 1]
 '''
 
 
-def test_a_reduction_to_every_mode_is_the_whole_model(plane_frame):
+HYDRAULIC = ('[actuator]\nkind = "hydraulic"\nbulk_modulus = 1.0e9\nvolume = 1.0e-5\n'
+             'area = 3.1706655e-6\nk_a = 1.5708e-12\nk_q = 4.9541649e-5\n')
+
+
+@pytest.mark.parametrize("actuator", ["ideal", "hydraulic"])
+def test_a_reduction_to_every_mode_is_the_whole_model(plane_frame, actuator):
     """x = Φq with all 12 modes is a change of coordinates: σ of every drift, the stroke
     and a floor acceleration, and P(F|θ), as without the reduction (the attachment
-    through Φ's row, the participation factors, ψ's rows for sensors and quantities)."""
+    through Φ's row, the participation factors, ψ's rows for sensors and quantities, the
+    hydraulic actuator's stroke velocity)."""
     fr, folder = plane_frame
     out = {}
     for name, red in (("full", None), ("all", "{modes = 12}"), ("band", "{band = [0.0, 1e4]}")):
-        (folder / f"{name}.toml").write_text(problem_text(fr, reduction=red, extra=ACCEL))
+        text = problem_text(fr, reduction=red, extra=ACCEL)
+        if actuator == "hydraulic":
+            text = re.sub(r"\[actuator\]\n(.*\n)*?(?=\n)", HYDRAULIC, text)
+            assert "hydraulic" in text
+        (folder / f"{name}.toml").write_text(text)
         p = load_problem(folder / f"{name}.toml")
         ev = evaluate(p, Controller.of(p, "C2", [20.0, 0.5, -10.0, 0.2]), "actual")
         out[name] = ev
