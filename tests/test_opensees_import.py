@@ -208,6 +208,7 @@ def test_a_torsional_3d_frame_imports_and_cosimulates_as_opensees_runs_it(tmp_pa
     U = _newmark(ops, ag, p.dt, (p.structure.damping.mass, p.structure.damping.stiffness),
                  "Transformation",
                  lambda: np.array([ops.nodeDisp(n, 1) for n in (199, 299, 101)]))
+    assert list(run["dof"].values[:3]) == ["199.ux", "199.uy", "199.rz"]   # labelled DOFs
     theirs = {"drift_1": U[:, 0], "drift_2": U[:, 1] - U[:, 0], "corner_drift_1": U[:, 2]}
     for k, v in theirs.items():
         a, b = np.max(np.abs(run[k].values)), np.max(np.abs(v))

@@ -219,6 +219,9 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
                          "units": QUANTITY_KINDS[q.kind].unit, "threshold": q.threshold})
     coords = {"case": cases, "time": ("time", time, {"units": "s"}),
               "floor": np.arange(1, n + 1), "sensor": sensors}
+    labels = getattr(problem.structure, "model", None)
+    if labels is not None:                     # a linear structure: its DOFs by label
+        coords["dof"] = ("floor", list(labels.kept_labels))
     if hysteretic:
         data.update(hyst)
         coords["storey"] = np.arange(1, n + 1)
