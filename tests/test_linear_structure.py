@@ -343,3 +343,20 @@ def test_matrices_inline_and_in_matrix_market_files_give_one_model(tmp_path, fou
         b = build_plant(p, parameter_values(p))
         assert np.allclose(a.A, b.A, rtol=0, atol=1e-12 * np.abs(a.A).max()), name
         assert np.array_equal(a.B, b.B) and np.array_equal(a.Bc, b.Bc), name
+
+
+def test_an_amd_without_a_dof_goes_on_the_last_shaken_dof(plane_frame):
+    """A frame labelled ux, uy, rz per node, with a rotational inertia on the roof's last
+    node: the default AMD DOF is the last ux with mass, not the last DOF with mass."""
+    fr, folder = plane_frame
+    M = fr.M.copy()
+    k = fr.labels.index("403.rz")
+    M[k, k] = 1.0e3
+    np.savez(folder / "inertia.npz", **_arrays(fr, M=M))
+    text = problem_text(fr, file="inertia.npz").replace('dof = "401.ux"\n\n[actuator]',
+                                                         '\n[actuator]')
+    assert "[amd]" in text and 'dof = "401.ux"\n\n[actuator]' not in text
+    (folder / "default-amd.toml").write_text(text)
+    p = load_problem(folder / "default-amd.toml")
+    assert p.structure.model.kept_labels[-1] == "403.rz"
+    assert p.structure.model.kept_labels[p.amd_dof] == "403.ux"

@@ -199,6 +199,14 @@ class LinearStructure(_Strict):
                                  f"mode (the model's: {hz[0]:.4g} to {hz[-1]:.4g} Hz)")
         self._basis = Phi[:, keep]
 
+    @property
+    def default_amd_dof(self) -> int:
+        """Where an AMD goes when ``[amd] dof`` is not given: the last DOF with mass that
+        the ground shakes (r ≠ 0), in file order."""
+        m = self.model
+        shaken = [k for k, i in enumerate(m.kept) if m.r[i] != 0]
+        return shaken[-1] if shaken else len(m.kept) - 1
+
     def scales(self) -> list[tuple[str, Value]]:
         """(where, value) of every scale or coefficient that may name a parameter."""
         out = [(f"structure.stiffness[{j}].scale", t.scale) for j, t in enumerate(self.stiffness)]

@@ -227,7 +227,7 @@ class AMD(_Strict):
     mass_ratio: Value = Field(description="μ = M_s / Σ M_i (a linear structure: M_s / rᵀMr, "
                               "the mass the ground shakes)")
     dof: str | None = Field(None, description="a linear structure's DOF the AMD acts on "
-                            "(default: its last DOF with mass)")
+                            "(default: its last DOF with mass that the ground shakes)")
     stiffness_per_mass: Value
     damping_per_mass: Value
 
@@ -533,8 +533,8 @@ class Problem(_Strict):
     def amd_dof(self) -> int:
         """The index of the DOF the AMD acts on (its own DOF comes after the structure's)."""
         st = self.structure
-        if isinstance(st, LinearStructure) and self.amd is not None and self.amd.dof:
-            return st.index(self.amd.dof, "`amd.dof`")
+        if isinstance(st, LinearStructure) and self.amd is not None:
+            return st.index(self.amd.dof, "`amd.dof`") if self.amd.dof else st.default_amd_dof
         return st.storeys - 1
 
     @property
