@@ -1,4 +1,5 @@
 """The FMUs: valid, reproducible, exact against scipy's ZOH, robust over many instances."""
+import os
 import zipfile
 
 import fmpy
@@ -85,6 +86,9 @@ def test_hydraulic_actuator_first_order_exact():
     np.testing.assert_allclose(y, exact, rtol=1e-12, atol=1e-15)
 
 
+@pytest.mark.skipif(os.environ.get("RBRC_SANITIZE") == "1",
+                    reason="AddressSanitizer keeps freed memory in quarantine (up to 256 MB), "
+                    "so RSS says nothing of leaks there; the plain run checks it")
 def test_thousand_instantiate_run_free_cycles_bounded_memory():
     spec = shear_building_spec(4, True)
     unpacked = unpack(build_fmu(spec), spec)
