@@ -164,8 +164,9 @@ class LinearStructure(_Strict):
         m = self.model
         if label not in m.labels:
             near = [x for x in m.labels if x.split(".")[0] == label.split(".")[0]]
+            hint = f"this node has {near}" if near else f"e.g. {list(m.labels[:4])}"
             raise ValueError(f"{where}: no DOF '{label}' in the structure (labels are "
-                             f"node.direction; {'this node has ' + str(near) if near else 'e.g. ' + str(list(m.labels[:4]))})")
+                             f"node.direction; {hint})")
         i = m.labels.index(label)
         if i not in m.kept:
             raise ValueError(f"{where}: DOF '{label}' has no mass, so it is condensed out of "
