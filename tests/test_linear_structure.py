@@ -75,8 +75,7 @@ def test_example1_as_a_linear_structure_reproduces_the_design(example1_linear, f
     assert np.allclose(ga, gb, rtol=1e-9, atol=0) and abs(pa - pb) <= 1e-9 * pa, (ga, gb, pa, pb)
 
 
-def test_example1_as_a_linear_structure_cosimulates_the_same(example1_linear, four_storey,
-                                                             tmp_path):
+def test_example1_as_a_linear_structure_cosimulates_the_same(example1_linear, four_storey):
     from rbrc_cosim.cosim.run import simulate
     out = {}
     for name, p in (("shear", four_storey), ("linear", example1_linear)):

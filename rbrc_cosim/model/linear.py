@@ -100,24 +100,26 @@ class DampingTerms(_Strict):
 
 @dataclass(frozen=True)
 class LinearModel:
-    """A linear structure's arrays, read and checked: the full model's matrices and the
-    DOFs with mass it is condensed to."""
+    """A linear structure's arrays, read and checked, as assembly needs them: M and r on
+    the DOFs with mass, and each stiffness or damping term as its nonzeros (rows, columns,
+    values) in the DOF order kept then free, with its scale (a storey's K_j touches a few
+    DOFs of hundreds, and dense copies of every term would be kept for nothing)."""
 
     labels: tuple[str, ...]           # every DOF of the file
     kept: tuple[int, ...]             # DOFs with mass, in file order
-    M: object                         # np.ndarray, full
-    K: tuple                          # ((array, scale), ...)
-    C: tuple                          # ((array, scale), ...), for kind = "matrices"
-    r: object                         # influence vector, full
-    # for assembly: each term's nonzeros (rows, columns, values) in the DOF order kept
-    # then free, and M on the kept DOFs (a storey's K_j touches a few DOFs of hundreds)
-    K_nz: tuple = ()
-    C_nz: tuple = ()
-    M_kept: object = None
+    M: object                         # np.ndarray on the kept DOFs
+    r: object                         # the influence vector on the kept DOFs
+    K: tuple                          # (((rows, columns, values), scale), ...)
+    C: tuple = ()                     # the same, for damping of kind "matrices"
 
     @property
     def kept_labels(self) -> tuple[str, ...]:
         return tuple(self.labels[i] for i in self.kept)
+
+    @property
+    def shaken_mass(self) -> float:
+        """rᵀ M r: the mass the ground shakes (an AMD's mass ratio is of it)."""
+        return float(self.r @ self.M @ self.r)
 
 
 class LinearStructure(_Strict):
@@ -205,7 +207,7 @@ class LinearStructure(_Strict):
         """Where an AMD goes when ``[amd] dof`` is not given: the last DOF with mass that
         the ground shakes (r ≠ 0), in file order."""
         m = self.model
-        shaken = [k for k, i in enumerate(m.kept) if m.r[i] != 0]
+        shaken = [k for k in range(len(m.kept)) if m.r[k] != 0]
         return shaken[-1] if shaken else len(m.kept) - 1
 
     def scales(self) -> list[tuple[str, Value]]:
@@ -233,14 +235,15 @@ class LinearStructure(_Strict):
             raise ValueError(f"`structure.dofs`: {n} DOFs; 1 to {MAX_DOFS} are supported")
         M = arrays.matrix(self.mass, "structure.mass", n)
         _symmetric(M, "structure.mass")
-        kept = tuple(int(i) for i in np.flatnonzero(np.any(M != 0, axis=1)))
+        massive = np.any(M != 0, axis=1)
+        kept = tuple(int(i) for i in np.flatnonzero(massive))
         if not kept:
             raise ValueError("`structure.mass` is zero: the model defines no mass")
         if len(kept) > MAX_WITH_MASS:
             raise ValueError(f"`structure.mass`: {len(kept)} DOFs have mass; at most "
                              f"{MAX_WITH_MASS} are supported (the co-simulation's "
                              "state-space FMU), so lump the masses or reduce the model")
-        free = [i for i in range(n) if i not in kept]
+        free = [int(i) for i in np.flatnonzero(~massive)]
         Mk = M[np.ix_(kept, kept)]
         try:
             np.linalg.cholesky(Mk)
@@ -277,9 +280,9 @@ class LinearStructure(_Strict):
             i, j = np.nonzero(X)
             return position[i], position[j], X[i, j]
 
-        self._model = LinearModel(tuple(labels), kept, M, K, C, r,
-                                  tuple(nonzeros(X) for X, _ in K),
-                                  tuple(nonzeros(X) for X, _ in C), Mk)
+        self._model = LinearModel(tuple(labels), kept, Mk, r[list(kept)],
+                                  tuple((nonzeros(X), s) for X, s in K),
+                                  tuple((nonzeros(X), s) for X, s in C))
 
 
 def _symmetric(X, where: str) -> None:
@@ -380,13 +383,14 @@ class _Arrays:
 
 # -- assembly (eq. 1) -------------------------------------------------------------------
 
-def _sum(terms, nonzeros, resolve):
-    """Σ s_j X_j, in the order kept DOFs then free ones, from each term's nonzeros."""
+def _sum(terms, n: int, resolve):
+    """Σ s_j X_j (n × n), in the order kept DOFs then free ones, from each term's
+    nonzeros."""
     import numpy as np
     vals = [resolve(s) for _, s in terms]
     dtype = np.result_type(float, *[np.asarray(v) for v in vals])
-    out = np.zeros(terms[0][0].shape, dtype)
-    for (i, j, x), v in zip(nonzeros, vals):
+    out = np.zeros((n, n), dtype)
+    for ((i, j, x), _), v in zip(terms, vals):
         out[i, j] += v * x                 # (i, j) pairs are distinct within a term
     return out
 
@@ -408,10 +412,10 @@ def linear_mck(st: LinearStructure, resolve, reduced: bool = False):
 def _condensed(st: LinearStructure, resolve):
     import numpy as np
     m = st.model
-    K = _sum(m.K, m.K_nz, resolve)          # kept DOFs first, then the free ones
-    nk = len(m.kept)
-    M = m.M_kept
-    if nk < len(m.labels):
+    n, nk = len(m.labels), len(m.kept)
+    K = _sum(m.K, n, resolve)               # kept DOFs first, then the free ones
+    M = m.M
+    if nk < n:
         try:
             X = np.linalg.solve(K[nk:, nk:], K[nk:, :nk])     # K_oo⁻¹ K_om
         except np.linalg.LinAlgError:
@@ -428,10 +432,10 @@ def _condensed(st: LinearStructure, resolve):
         C = _modal_damping(M, Kc, d.ratios if isinstance(d.ratios, list) else [d.ratios],
                            resolve)
     else:
-        Cf = _sum(m.C, m.C_nz, resolve)
+        Cf = _sum(m.C, n, resolve)
         C = Cf if T is None else T.T @ Cf @ T
     Kc = 0.5 * (Kc + Kc.T)
-    return M, C, Kc, m.r[list(m.kept)]
+    return M, C, Kc, m.r
 
 
 def _modal_damping(M, K, ratios, resolve):
@@ -451,7 +455,7 @@ def check_positive(st: LinearStructure, resolve, which: str) -> None:
     """K(θ) positive definite on the design model at ``which`` values (else the model
     has a mechanism, or a scale is negative)."""
     import numpy as np
-    M, C, K, r = linear_mck(st, resolve)
+    _, C, K, _ = linear_mck(st, resolve)
     try:
         np.linalg.cholesky(np.real(K))
     except np.linalg.LinAlgError:
@@ -461,5 +465,3 @@ def check_positive(st: LinearStructure, resolve, which: str) -> None:
                          "or a negative scale") from None
     if not np.all(np.isfinite(C)):
         raise ValueError(f"the damping at the {which} parameter values is not finite")
-    if not math.isfinite(float(np.real(r @ r))):
-        raise ValueError("the influence vector is not finite")

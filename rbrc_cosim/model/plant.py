@@ -172,7 +172,7 @@ def influence(problem: Problem) -> np.ndarray:
     """r of eq. (1): the ground acceleration's share of each DOF of the structure."""
     st = problem.structure
     if isinstance(st, LinearStructure):
-        return st.model.r[list(st.model.kept)]
+        return st.model.r
     return np.ones(st.storeys)
 
 
@@ -182,8 +182,7 @@ def amd_mass(problem: Problem, values: ParameterValues):
     if isinstance(st, ShearBuilding):
         total = sum(st.floor_mass)
     elif isinstance(st, LinearStructure):
-        r = influence(problem)
-        total = float(r @ st.model.M[np.ix_(st.model.kept, st.model.kept)] @ r)
+        total = st.model.shaken_mass
     else:
         total = float(np.trace(st.M))
     return resolve(problem.amd.mass_ratio, values) * total
