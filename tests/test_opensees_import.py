@@ -213,3 +213,12 @@ def test_a_torsional_3d_frame_imports_and_cosimulates_as_opensees_runs_it(tmp_pa
     for k, v in theirs.items():
         a, b = np.max(np.abs(run[k].values)), np.max(np.abs(v))
         assert abs(a - b) <= 0.005 * b, (k, a, b)
+
+
+def test_a_label_that_names_no_dof_leaves_no_file(tmp_path):
+    """The imported problem is read back before its files are put in place."""
+    path = script(tmp_path / "f.py", storeys=2)
+    r = CliRunner().invoke(cli, ["import", "opensees", str(path), "--group", "k_1=1-3",
+                                 "--sensor", "201.uz", "--out", str(tmp_path / "b")])
+    assert r.exit_code == 2 and "201.uz" in r.stderr and r.stderr.count("\n") == 1, r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.py"]

@@ -18,11 +18,12 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from rbrc_cosim.errors import ParameterError, ProblemError
@@ -40,7 +41,6 @@ class Imported:
     ours_hz: list[float]
     opensees_hz: list[float]
     amd: str
-    drifts: list[tuple[str, str | None]] = field(default_factory=list)
 
     @property
     def worst(self) -> float:
@@ -222,30 +222,34 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
         if not np.any(arrays[f"K_{g}"]):
             raise ProblemError(f"group '{g}' adds no stiffness (its elements: {groups[g]})")
     kept = [i for i in range(len(dofs)) if np.any(arrays["M"][i])]
+    up = _default_drifts(dofs, arrays["heights"], kept, ground)
     if amd is None:
-        up = _default_drifts(dofs, arrays["heights"], kept, ground)
         if not up:
             raise ProblemError(f"no DOF with mass in the shaking direction '{ground}' "
                                "(see --ground)")
         amd = up[-1][0]
     drift_pairs = [(d.split(":", 1)[0], d.split(":", 1)[1] or None) if ":" in d else (d, None)
-                   for d in drifts] or _default_drifts(dofs, arrays["heights"], kept, ground)
+                   for d in drifts] or up
     omega_os = np.sqrt(np.maximum(arrays["omega2"], 0.0))
-    with atomic_path(npz_path) as tmp:
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
     text = problem_toml(out.name, script, npz_path.name, list(groups), amd,
                         float(omega_os[0]), _rayleigh(list(omega_os)), list(sensors),
                         drift_pairs, ground)
-    with atomic_path(toml_path) as tmp:
-        Path(tmp).write_text(text)
-    try:
-        problem = load_problem(toml_path)
-    except ProblemError as e:
-        raise ProblemError(f"the imported problem does not load (check --amd, --sensor, "
-                           f"--drift): {e}") from None
+    # the problem is read back from a folder of its own before either file is put in
+    # place: a label that names no DOF leaves nothing behind
+    with tempfile.TemporaryDirectory(prefix="rbrc-opensees-") as tmp:
+        staged = Path(tmp)
+        np.savez(staged / npz_path.name, **arrays)
+        (staged / toml_path.name).write_text(text)
+        try:
+            problem = load_problem(staged / toml_path.name)
+        except ProblemError as e:
+            raise ProblemError(f"the imported problem does not load (check --amd, --sensor, "
+                               f"--drift): {e}") from None
+        for name, target in ((npz_path.name, npz_path), (toml_path.name, toml_path)):
+            with atomic_path(target) as final:
+                shutil.copyfile(staged / name, final)
     M, _, K, _ = linear_mck(problem.structure, lambda v: 1.0 if isinstance(v, str) else v)
     lam = np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real)
     ours = [math.sqrt(max(x, 0.0)) / (2 * math.pi) for x in lam[:len(omega_os)]]
     return Imported(npz_path, toml_path, len(dofs), len(kept), list(groups), ours,
-                    [float(w) / (2 * math.pi) for w in omega_os], amd, drift_pairs)
+                    [float(w) / (2 * math.pi) for w in omega_os], amd)
