@@ -931,3 +931,17 @@ def test_an_ambient_lab_file_needs_no_excitation_column(tmp_path):
                  likelihood="ambient")
     with pytest.raises(ProblemError, match="measured likelihood.*the excitation"):
         load_lab(lab_csv(tmp_path, mapping=mapping), p)
+
+
+@pytest.mark.parametrize("args, flag", [
+    (["simulate", "four-storey", "-c", "C3", "-e", "white", "--fmu-timeout", "nan"],
+     "--fmu-timeout"),
+    (["validate", "four-storey", "-c", "C3", "--warmup", "nan"], "--warmup"),
+    (["import", "opensees", "x.py", "--timeout", "nan"], "--timeout"),
+    (["identify", "x.nc", "--problem", "four-storey", "--transient", "nan"], "--transient"),
+])
+def test_a_bounded_number_that_is_not_finite_is_one_line(tmp_path, args, flag):
+    """click's FloatRange lets NaN through its bounds; every bounded option refuses it."""
+    r = CliRunner().invoke(cli, args + ["--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and flag in r.stderr and "not a finite number" in r.stderr \
+        and r.stderr.count("\n") == 1, r.output

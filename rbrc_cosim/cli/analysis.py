@@ -6,7 +6,7 @@ import click
 
 from rbrc_cosim.cli.app import bar, cli
 from rbrc_cosim.cli.format import benchmark_text, emit, validation_text
-from rbrc_cosim.cli.options import (OUTPUT, controller_options, dask_options,
+from rbrc_cosim.cli.options import (OUTPUT, Range, controller_options, dask_options,
                                     fmu_timeout_option, gain_options, json_option,
                                     problem_option, seed_option)
 
@@ -16,7 +16,7 @@ from rbrc_cosim.cli.options import (OUTPUT, controller_options, dask_options,
 @gain_options
 @click.option("--samples", type=click.IntRange(1, 10**7), default=1000, show_default=True)
 @click.option("--duration", type=float, help="counted interval T (default: the problem's)")
-@click.option("--warmup", type=click.FloatRange(0, 1e6), default=20.0, show_default=True,
+@click.option("--warmup", type=Range(0, 1e6), default=20.0, show_default=True,
               help="seconds simulated before T, so the response is stationary")
 @click.option("--theta", default="prior", show_default=True,
               help="θ of each sample: prior, actual, or a posterior file (.nc)")
@@ -97,7 +97,7 @@ def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
               show_default=True, help="prior draws, each co-simulated and identified")
 @click.option("--likelihood", type=click.Choice(["measured", "ambient"]), default="measured",
               show_default=True)
-@click.option("--duration", type=click.FloatRange(0, 1e5, min_open=True),
+@click.option("--duration", type=Range(0, 1e5, min_open=True),
               help="seconds of each replication's record (default: the problem's)")
 @click.option("--walkers", type=click.IntRange(2, 10_000), default=32, show_default=True)
 @click.option("--steps", type=click.IntRange(10, 10**7), default=2000, show_default=True)

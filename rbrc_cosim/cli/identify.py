@@ -8,7 +8,8 @@ import click
 
 from rbrc_cosim.cli.app import cli
 from rbrc_cosim.cli.format import emit, identification_text
-from rbrc_cosim.cli.options import OUTPUT, json_option, problem_option, seed_option
+from rbrc_cosim.cli.options import (OUTPUT, Range, json_option, problem_option,
+                                    seed_option)
 
 
 @cli.command()
@@ -24,7 +25,7 @@ from rbrc_cosim.cli.options import OUTPUT, json_option, problem_option, seed_opt
 @click.option("--columns", type=click.Path(),
               help="column mapping (TOML) of a lab's own CSV or netCDF files (default: "
                    "NAME.columns.toml beside each)")
-@click.option("--transient", type=click.FloatRange(0, 1e6), default=0.0, show_default=True,
+@click.option("--transient", type=Range(0, 1e6), default=0.0, show_default=True,
               help="seconds at the start of a lab's record left out of the likelihood (a "
                    "record that does not start at rest)")
 @seed_option()

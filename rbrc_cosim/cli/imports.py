@@ -7,6 +7,7 @@ import json
 import click
 
 from rbrc_cosim.cli.app import Group, cli
+from rbrc_cosim.cli.options import Range
 
 
 @cli.group("import", cls=Group)
@@ -29,7 +30,7 @@ def import_():
               help="the shaking direction (the end of a DOF label)")
 @click.option("--modes", type=click.IntRange(1, 50), default=6, show_default=True,
               help="frequencies to compare with OpenSees' eigen")
-@click.option("--timeout", type=click.FloatRange(0.1, 86400), default=60.0, show_default=True,
+@click.option("--timeout", type=Range(0.1, 86400), default=60.0, show_default=True,
               help="seconds the script may take")
 @click.option("--out", required=True, metavar="PREFIX",
               help="writes PREFIX.npz (the matrices) and PREFIX.toml (the problem)")

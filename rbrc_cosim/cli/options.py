@@ -16,6 +16,18 @@ if TYPE_CHECKING:       # the heavy layers load when a command runs, not when rb
     from rbrc_cosim.model.problem import Problem
 
 
+class Range(click.FloatRange):
+    """A number within bounds, and finite: click's FloatRange lets NaN through (every
+    comparison with it is false), so ``--timeout nan`` was taken as a timeout."""
+
+    def convert(self, value, param, ctx):
+        import math
+        x = super().convert(value, param, ctx)
+        if not math.isfinite(x):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return x
+
+
 def problem_option(source: str, noise_std: float | None = None,
                    fmu_timeout: float | None = None) -> Problem:
     """The problem named by a command's PROBLEM argument, with --noise-std and
@@ -31,7 +43,7 @@ def problem_option(source: str, noise_std: float | None = None,
 
 def fmu_timeout_option(f):
     """--fmu-timeout: how long an isolated (foreign) FMU's call may take."""
-    return click.option("--fmu-timeout", type=click.FloatRange(0.001, 86400.0),
+    return click.option("--fmu-timeout", type=Range(0.001, 86400.0),
                         help="seconds any call of an FMU that is not ours may take before "
                         "its process is stopped (default: [cosim] fmu_timeout, 10 s per "
                         "step call, 60 s per set-up call)")(f)
@@ -153,6 +165,6 @@ def json_option(f):
 
 
 def noise_option(f):
-    return click.option("--noise-std", type=click.FloatRange(0.0, 1e3),
+    return click.option("--noise-std", type=Range(0.0, 1e3),
                         help="override every sensor's noise std (its own units: m, m/s, "
                         "m/s²)")(f)
