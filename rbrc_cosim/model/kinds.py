@@ -27,10 +27,11 @@ class Rows:
     control force f_c = fc_P v + fc_D u."""
 
     def __init__(self, n: int, n_dof: int, ix: int, iv: int, dtype, accel, fc_P, fc_D,
-                 m_amd, attach: int, psi=None):
+                 m_amd, attach: int, psi=None, forces=None):
         self.n, self.n_dof, self.ix, self.iv, self.dtype = n, n_dof, ix, iv, dtype
         self._accel = accel
         self.fc_P, self.fc_D, self.m_amd = fc_P, fc_D, m_amd
+        self.forces = forces or {}    # actuator name -> (P, D) of its force
         self.attach = attach          # the DOF the AMD acts on
         self.psi = psi                # physical DOFs from the coordinates (None: the same)
 
@@ -41,7 +42,7 @@ class Rows:
             P[0, offset + dof] = 1.0
         else:
             P[0, offset:offset + self.psi.shape[1]] = self.psi[dof]
-        return P, np.zeros((1, 1), self.dtype)
+        return P, np.zeros((1, self.fc_D.shape[-1]), self.dtype)
 
     def state(self, state: State, dof: int):
         """(P, D) of a DOF's displacement, velocity or absolute acceleration."""
@@ -74,9 +75,10 @@ class Columns:
     the AMD's mass."""
 
     def __init__(self, outputs: np.ndarray, names: list[str], force: np.ndarray,
-                 m_amd: float):
+                 m_amd: float, forces: dict | None = None):
         self._col = {name: outputs[:, i] for i, name in enumerate(names)}
         self.force, self.m_amd = force, m_amd
+        self.forces = forces or {}    # actuator name -> its force per step
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self._col[name]
@@ -96,8 +98,11 @@ class QuantityKind:
     needs_storey: bool
     row: Callable[[Rows, "Quantity"], tuple]          # design model: (P, D)
     extract: Callable[[Columns, "Quantity"], np.ndarray]  # co-simulation: values per step
+    needs_actuator: bool = False                      # names one of the problem's actuators
 
     def describe(self, q: "Quantity") -> str:
+        if self.needs_actuator:
+            return f"{self.name} {q.actuator}"
         where = (f" {q.storey}" if q.storey else f" {q.dof}" + (f"−{q.below}" if q.below
                  else "") if q.dof else " (combination)" if q.combination else "")
         return self.name + where
@@ -119,6 +124,8 @@ QUANTITY_KINDS: dict[str, QuantityKind] = {k.name: k for k in (
                  lambda c, q: c.force / c.m_amd),
     QuantityKind("actuator-acceleration", "m/s2", True, False,
                  lambda r, q: r.state("a", r.n_dof - 1), lambda c, q: c["amd_a"]),
+    QuantityKind("actuator-force", "N", False, False, lambda r, q: r.forces[q.actuator],
+                 lambda c, q: c.forces[q.actuator], needs_actuator=True),
 )}
 
 

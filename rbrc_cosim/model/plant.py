@@ -104,8 +104,9 @@ def structure_model(problem: Problem, values: ParameterValues, with_amd: bool = 
     Phi = st.basis if reduced and isinstance(st, LinearStructure) else None
     M, C, K, r = _structure(problem, values, Phi is not None)
     n = M.shape[0]
+    braces = _brace_columns(problem, n, Phi) if with_amd else np.zeros((n, 0))
     if not (with_amd and problem.amd is not None):
-        return StructureModel(M, C, K, np.zeros((n, 0)), r, Phi)
+        return StructureModel(M, C, K, braces, r, Phi)
     r_phys = influence(problem)
     a = problem.amd_dof
     r = np.concatenate([r, r_phys[[a]]])     # the AMD is shaken as the DOF it acts on
@@ -124,9 +125,21 @@ def structure_model(problem: Problem, values: ParameterValues, with_amd: bool = 
         mat[n, n] += val
         mat[n, a] -= val
         mat[a, n] -= val
-    Tc = np.zeros((n + 1, 1))
+    Tc = np.zeros((n + 1, 1 + braces.shape[1]))
     Tc[a, 0], Tc[n, 0] = -1.0, 1.0
+    Tc[:n, 1:] = braces
     return StructureModel(Ma, Ca, Ka, Tc, r)
+
+
+def _brace_columns(problem: Problem, n: int, Phi) -> np.ndarray:
+    """T_c's columns of the [[actuators]]: each one's location vector on the structure's
+    DOFs (in modal coordinates Φᵀt when reduced)."""
+    nphys = n if Phi is None else Phi.shape[0]
+    T = np.zeros((nphys, len(problem.actuators)))
+    for j, a in enumerate(problem.actuators):
+        for dof, c in a.vector:
+            T[dof, j] += c
+    return T if Phi is None else Phi.T @ T
 
 
 def _reduced_with_amd(problem, values, M, C, K, r, Phi, ms) -> StructureModel:
@@ -146,8 +159,10 @@ def _reduced_with_amd(problem, values, M, C, K, r, Phi, ms) -> StructureModel:
         mat[m, m] += val
         mat[m, :m] -= val * t
         mat[:m, m] -= val * t
-    Tc = np.zeros((m + 1, 1))
+    braces = _brace_columns(problem, Phi.shape[0], Phi)
+    Tc = np.zeros((m + 1, 1 + braces.shape[1]))
     Tc[:m, 0], Tc[m, 0] = -t, 1.0
+    Tc[:m, 1:] = braces
     psi = np.zeros((Phi.shape[0] + 1, m + 1))
     psi[:-1, :m], psi[-1, m] = Phi, 1.0
     return StructureModel(Ma, Ca, Ka, Tc, r, psi)
@@ -222,7 +237,9 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
     M, C, K, Tc, psi = sm.M, sm.C, sm.K, sm.Tc, sm.psi
     nd = M.shape[0]
     n_phys = nd if psi is None else psi.shape[0]     # physical DOFs, the AMD's included
-    has_amd = Tc.shape[1] == 1
+    nu = Tc.shape[1]                                 # actuators: the AMD's, then braces'
+    ncol = max(nu, 1)          # u's width: without actuators, one command acting on nothing
+    has_amd = nu > 0 and problem.amd is not None
     Awf, Bwf, Cwf, Dwf = excitation_filter(problem, values)
     nwf = Awf.shape[0]
     Minv = np.linalg.inv(M)
@@ -236,7 +253,7 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
     dtype = np.result_type(M, C, K, Awf, Bwf, Cwf, Dwf, float, *cut)
     A = np.zeros((n, n), dtype)
     B = np.zeros((n, 1), dtype)
-    Bc = np.zeros((n, 1), dtype)
+    Bc = np.zeros((n, ncol), dtype)
     ix, iv, if0 = nwf, nwf + nd, nwf + 2 * nd   # offsets of x, ẋ, y_f
     A[:nwf, :nwf] = Awf
     B[:nwf] = Bwf
@@ -246,9 +263,12 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
     A[ix:ix + nd, iv:iv + nd] = np.eye(nd)
     A[iv:iv + nd, ix:ix + nd] = -Minv @ K
     A[iv:iv + nd, iv:iv + nd] = -Minv @ C
-    # control force: f_c = κ u (ideal) or the actuator state (eqs. 5-7)
-    fc_P = np.zeros((1, n), dtype)   # f_c = fc_P v + fc_D u
-    fc_D = np.zeros((1, 1), dtype)
+    # control forces f = F_P v + F_D u, one per actuator: the AMD's f_c = κ u (ideal) or
+    # its actuator's state (eqs. 5-7), then each brace's κ_j u_j; they act through T_c
+    F_P = np.zeros((ncol, n), dtype)
+    F_D = np.zeros((ncol, ncol), dtype)
+    for j, a in enumerate(problem.actuators if nu else (), start=int(has_amd)):
+        F_D[j, j] = a.force_per_command
     if has_amd:
         if hydraulic:
             act = problem.actuator
@@ -263,11 +283,13 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
             else:
                 A[if0, iv:iv + nd] -= Bf * psi[problem.amd_dof]
             Bc[if0, 0] = Bfu
-            fc_P[0, if0] = 1.0
-            A[iv:iv + nd, if0] = (Minv @ Tc)[:, 0]
+            F_P[0, if0] = 1.0
         else:
-            fc_D[0, 0] = problem.actuator.force_per_command
-            Bc[iv:iv + nd] = Minv @ Tc * problem.actuator.force_per_command
+            F_D[0, 0] = problem.actuator.force_per_command
+    if nu:
+        A[iv:iv + nd] += Minv @ Tc @ F_P
+        Bc[iv:iv + nd] += Minv @ Tc @ F_D
+    fc_P, fc_D = F_P[:1], F_D[:1]      # the AMD's force, if it has one (f_c of eq. 1)
     plant = Plant(A, B, Bc, nd, nwf, has_amd)
 
     # a physical DOF's row of a coordinate matrix: the row itself, or ψ_dof times it
@@ -279,14 +301,17 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
         P = np.zeros((1, n), dtype)
         P[0, ix:ix + nd] = -of(Minv @ K, dof)
         P[0, iv:iv + nd] = -of(Minv @ C, dof)
-        D = np.zeros((1, 1), dtype)
-        if has_amd:
-            P = P + of(Minv @ Tc, dof)[0] * fc_P
-            D = D + of(Minv @ Tc, dof)[0] * fc_D
+        D = np.zeros((1, ncol), dtype)
+        if nu:
+            t = of(Minv @ Tc, dof)
+            P, D = P + t @ F_P, D + t @ F_D
         return P, D
 
+    forces = {name: (F_P[[j]], F_D[[j]]) for j, name in
+              enumerate(problem.actuator_names if nu else [])}
     rows = Rows(n, n_phys, ix, iv, dtype, abs_accel, fc_P, fc_D,
-                amd_mass(problem, values) if has_amd else None, problem.amd_dof, psi)
+                amd_mass(problem, values) if has_amd else None, problem.amd_dof, psi,
+                forces)
     # sensors (eq. 4 for the filtered ones: H_i or H_d, a FilterStage on the reading)
     k = if0 + int(hydraulic)
     for s in problem.sensors:
@@ -300,7 +325,7 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
         plant.rows[s.name] = (P, D)
     for q in problem.quantities:
         kind = QUANTITY_KINDS[q.kind]
-        if has_amd or not kind.needs_amd:
+        if (has_amd or not kind.needs_amd) and (nu or not kind.needs_actuator):
             plant.rows[q.name] = kind.row(rows, q)
     return plant
 
@@ -312,10 +337,10 @@ def append_stage(A: np.ndarray, Bc: np.ndarray, P: np.ndarray, D: np.ndarray, k:
     As, bs, cs = stage.matrices()
     A[k:k + 2, k:k + 2] = As
     A[k:k + 2] += np.outer(bs, P[0])              # the stage's input: P v + D u
-    Bc[k:k + 2, 0] += bs * D[0, 0]
+    Bc[k:k + 2] += np.outer(bs, D[0])
     P = np.zeros((1, A.shape[-1]), dtype=np.result_type(A.dtype, As.dtype))
     P[0, k:k + 2] = cs
-    return P, np.zeros((1, 1), D.dtype)
+    return P, np.zeros_like(D)
 
 
 def modal_properties(M, C, K):

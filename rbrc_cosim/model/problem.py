@@ -249,6 +249,42 @@ class HydraulicActuator(_Strict):
     area: Value           # A (m^2)
 
 
+class ForceActuator(_Strict):
+    """An actuator acting on the structure itself (an active brace, a tendon), beside the
+    AMD: its force f = κ u pushes the DOFs of its location vector by their coefficients.
+    A brace between two floors is ``location = {"2.ux" = 1, "1.ux" = -1}``; one DOF is
+    ``dof = "3.ux"``. Each is one column of T_c in eq. (1) and one row of the gains G_p."""
+
+    name: str
+    dof: str | None = Field(None, description="the DOF label it pushes (+1)")
+    location: dict[str, float] | None = Field(None, description="DOF label -> coefficient "
+                                              "of its force (a brace: +1 and -1)")
+    force_per_command: float = Field(1.0, gt=0.0, allow_inf_nan=False,
+                                     description="κ: its force per unit command (N)")
+    _vector: tuple = PrivateAttr(())    # ((design-model DOF index, coefficient), ...)
+
+    @property
+    def vector(self) -> tuple[tuple[int, float], ...]:
+        return self._vector
+
+    @model_validator(mode="after")
+    def _where(self):
+        if (self.dof is None) == (self.location is None):
+            raise ValueError(f"actuator '{self.name}': give its `dof` or its `location` "
+                             "(one of them)")
+        if self.location is not None and not self.location:
+            raise ValueError(f"actuator '{self.name}': `location` maps DOF labels to "
+                             "coefficients; it is empty")
+        if self.location is not None and any(not math.isfinite(c) or c == 0
+                                             for c in self.location.values()):
+            raise ValueError(f"actuator '{self.name}': a `location` coefficient must be a "
+                             f"finite nonzero number, got {self.location}")
+        return self
+
+
+MAX_ACTUATORS = 16      # actuators of one problem (the AMD's included)
+
+
 class WhiteNoise(_Strict):
     kind: Literal["white-noise"]
     S0: Value  # spectral intensity of the ground acceleration (m^2 s^-3)
@@ -292,6 +328,8 @@ class Quantity(_Strict):
                               "ground)")
     combination: dict[str, float] | None = Field(None, description="Σ c·(DOF) instead of "
                                                  "`dof` and `below`: a corner drift")
+    actuator: str | None = Field(None, description="an actuator-force's actuator: \"amd\" "
+                                 "or an [[actuators]] name")
     threshold: float
     # the DOFs the quantity combines, (index in the design model, coefficient): set when
     # the problem is checked, from `storey` or from the labels
@@ -329,6 +367,12 @@ class ControllerConfig(_Strict):
     kind: Literal["output-feedback", "state-space"] = "output-feedback"
     sensors: list[str]
     lags: list[int] = []
+    actuators: list[str] | None = Field(None, description="the actuators it commands, "
+                                        "\"amd\" and [[actuators]] names (default: all)")
+    pattern: list[list[int]] | None = Field(
+        None, description="which entries of each G_p are free: 1 free, 0 fixed at zero, "
+        "actuators × sensors (default: all free); a block-diagonal pattern is a "
+        "decentralised controller")
     paper_gains: list[float] | None = None
     paper_parameters: dict[str, float] = {}   # design parameters that go with paper_gains
     A: Matrix | None = None
@@ -360,14 +404,16 @@ class ControllerConfig(_Strict):
                 raise ValueError(f"{', '.join(given) or 'time'}: only a `kind = "
                                  "\"state-space\"` controller takes matrices")
             return self
+        if self.pattern is not None:
+            raise ValueError("`pattern` is for an output-feedback controller's gains")
         if self.lags or self.paper_gains is not None or self.paper_parameters:
             raise ValueError("a state-space controller takes no `lags`, `paper_gains` or "
                              "`paper_parameters` (its matrices are its gains)")
         if not self.sensors:
             raise ValueError("a state-space controller needs `sensors` (its inputs z)")
         if self.D is None:
-            raise ValueError("a state-space controller needs `D` (1 × sensors: the direct "
-                             "feedthrough; zeros if none)")
+            raise ValueError("a state-space controller needs `D` (actuators × sensors: the "
+                             "direct feedthrough; zeros if none)")
         return self
 
     @property
@@ -436,6 +482,7 @@ class Problem(_Strict):
     amd: AMD | None = None
     actuator: Annotated[Union[IdealActuator, HydraulicActuator],
                         Field(discriminator="kind")] = IdealActuator(kind="ideal")
+    actuators: list[ForceActuator] = Field([], max_length=MAX_ACTUATORS - 1)
     excitation: Annotated[Union[WhiteNoise, KanaiTajimi], Field(discriminator="kind")]
     parameters: dict[str, Parameter] = {}
     sensors: list[Sensor] = []
@@ -530,11 +577,19 @@ class Problem(_Strict):
                 q._weights = _quantity_weights(self, q, linear, n)
             if kind.needs_amd and self.amd is None:
                 raise ValueError(f"quantity '{q.name}' ({q.kind}) needs an [amd]")
+            if kind.needs_actuator != (q.actuator is not None):
+                raise ValueError(f"quantity '{q.name}': `actuator` goes with kind "
+                                 "\"actuator-force\", which needs it")
+            if kind.needs_actuator and q.actuator not in self.actuator_names:
+                raise ValueError(f"quantity '{q.name}': unknown actuator '{q.actuator}' "
+                                 f"(actuators: {self.actuator_names})")
+        self._locate_actuators(linear)
         for cname, c in self.controllers.items():
+            _check_commands(self, cname, c)
             if c.kind == "state-space":
                 from rbrc_cosim.model.state_space import controller_matrices
                 c._matrices = controller_matrices(c, f"controllers.{cname}", self.folder,
-                                                  self.dt)
+                                                  self.dt, len(self.commanded(cname)))
             for s in c.sensors:
                 if s not in sensor_names:
                     raise ValueError(f"controller '{cname}': unknown sensor '{s}' "
@@ -546,15 +601,42 @@ class Problem(_Strict):
                 if k not in self.parameters or self.parameters[k].design is None:
                     raise ValueError(f"controller '{cname}': `paper_parameters` sets '{k}', "
                                      "which is not a design parameter")
-            if c.paper_gains is not None and len(c.paper_gains) != len(c.sensors) * len(c.lags):
+            free = sum(map(sum, free_pattern(self, cname))) * len(c.lags)
+            if c.paper_gains is not None and len(c.paper_gains) != free:
                 raise ValueError(f"controller '{cname}': `paper_gains` has "
-                                 f"{len(c.paper_gains)} values, the configuration "
-                                 f"{len(c.sensors) * len(c.lags)}")
-        if self.controllers and self.amd is None:
-            raise ValueError("controllers need an [amd] to act through")
+                                 f"{len(c.paper_gains)} values, the configuration {free}")
+        if self.controllers and not self.actuator_names:
+            raise ValueError("controllers need an actuator to act through: an [amd] or "
+                             "[[actuators]]")
         if self.plant is not None:
             self._check_plant(params, sensor_names, names)
         return self
+
+    def _locate_actuators(self, linear: bool) -> None:
+        """Each [[actuators]] entry's location vector on the design model's DOFs."""
+        names = [a.name for a in self.actuators]
+        if self.actuators and not linear:
+            raise ValueError("[[actuators]] need a [structure] of kind \"linear\" (their "
+                             "locations are DOF labels); a shear building has its [amd]")
+        if len(set(names)) != len(names) or "amd" in names:
+            raise ValueError(f"actuator names must be unique and not \"amd\" (the AMD's "
+                             f"own), got {names}")
+        for a in self.actuators:
+            where = f"actuator '{a.name}'"
+            loc = a.location if a.location is not None else {a.dof: 1.0}
+            vec = [(self.structure.index(k, where), float(c)) for k, c in loc.items()]
+            a._vector = tuple(vec)
+
+    @property
+    def actuator_names(self) -> list[str]:
+        """The actuators a controller can command, in the order of u: \"amd\" (if there
+        is an [amd]), then the [[actuators]] in file order."""
+        return (["amd"] if self.amd is not None else []) + [a.name for a in self.actuators]
+
+    def commanded(self, controller: str) -> list[str]:
+        """The actuators ``controller`` commands (its `actuators`, default all)."""
+        c = self.controller_config(controller)
+        return list(c.actuators) if c.actuators is not None else self.actuator_names
 
     def _check_plant(self, params: set, sensor_names: list, quantity_names: list) -> None:
         pl = self.plant
@@ -645,6 +727,35 @@ MAX_STEPS = 1e8         # control steps in T (a co-simulation record of that man
 # physical constraints on values that may be parameters
 _POSITIVE = {"stiffness_per_mass", "damping_per_mass", "mass_ratio", "S0", "omega_g",
              "zeta_g", "bulk_modulus", "volume", "area", "cutoff", "scale", "ratios"}
+
+
+def _check_commands(problem: Problem, cname: str, c: ControllerConfig) -> None:
+    """A controller's `actuators` name actuators of the problem, and its `pattern` is
+    actuators × sensors of 0 and 1."""
+    have = problem.actuator_names
+    if c.actuators is not None:
+        bad = [a for a in c.actuators if a not in have]
+        if bad or not c.actuators or len(set(c.actuators)) != len(c.actuators):
+            raise ValueError(f"controller '{cname}': `actuators` = {c.actuators}; give "
+                             f"distinct names among {have}")
+    if c.pattern is None:
+        return
+    rows, cols = len(c.actuators or have), len(c.sensors)
+    if len(c.pattern) != rows or any(len(r) != cols for r in c.pattern):
+        raise ValueError(f"controller '{cname}': `pattern` must be {rows}×{cols} (actuators "
+                         "× sensors)")
+    if any(v not in (0, 1) for r in c.pattern for v in r) or not any(map(any, c.pattern)):
+        raise ValueError(f"controller '{cname}': `pattern` holds 0 (fixed at zero) and 1 "
+                         f"(free), at least one 1; got {c.pattern}")
+
+
+def free_pattern(problem: Problem, controller: str) -> list[list[int]]:
+    """Which entries of each G_p are free, actuators (those the controller commands) ×
+    sensors: its `pattern`, or all."""
+    c = problem.controller_config(controller)
+    if c.pattern is not None:
+        return [list(r) for r in c.pattern]
+    return [[1] * len(c.sensors) for _ in problem.commanded(controller)]
 
 
 def _locate_sensor(problem: Problem, s: Sensor, linear: bool, n: int) -> None:

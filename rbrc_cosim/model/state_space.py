@@ -27,7 +27,7 @@ class ControllerMatrices:
     A: np.ndarray      # (n_c, n_c)
     B: np.ndarray      # (n_c, n_o)
     C: np.ndarray      # (1, n_c)
-    D: np.ndarray      # (1, n_o)
+    D: np.ndarray      # (n_u, n_o): one row per actuator the controller drives
 
     @property
     def order(self) -> int:
@@ -84,11 +84,12 @@ def stable_or_error(A: np.ndarray, what: str, kind: str = "A_c") -> None:
                              "required")
 
 
-def controller_matrices(cfg, where: str, folder: str, dt: float) -> ControllerMatrices:
+def controller_matrices(cfg, where: str, folder: str, dt: float,
+                        nu: int = 1) -> ControllerMatrices:
     """Read, check and (if continuous) discretise a state-space controller's matrices.
 
     Refused, each with the field named: a non-square A_c, sizes that do not match the
-    sensors or the one command, non-finite entries, an order above MAX_ORDER, and a
+    sensors or the ``nu`` commands (one per actuator it drives), non-finite entries, an order above MAX_ORDER, and a
     controller unstable on its own (spectral radius of the discrete A_c ≥ 1)."""
     npz = None
     if cfg.file is not None:
@@ -98,12 +99,12 @@ def controller_matrices(cfg, where: str, folder: str, dt: float) -> ControllerMa
     get = lambda name: _array(getattr(cfg, name), f"{where}.{name}", folder, npz,  # noqa: E731
                               cfg.file)
     D = get("D")
-    _shape(D, 1, no, f"{where}.D", f"the controller reads {no} sensor(s) and drives one "
-           "command")
+    drives = f"drives {nu} actuator(s)"
+    _shape(D, nu, no, f"{where}.D", f"the controller reads {no} sensor(s) and {drives}")
     if cfg.A is None:
         if cfg.B is not None or cfg.C is not None:
             raise ValueError(f"`{where}`: `B` and `C` need an `A` (the controller's states)")
-        A, B, C = np.zeros((0, 0)), np.zeros((0, no)), np.zeros((1, 0))
+        A, B, C = np.zeros((0, 0)), np.zeros((0, no)), np.zeros((nu, 0))
     else:
         if cfg.B is None or cfg.C is None:
             raise ValueError(f"`{where}`: a controller with states (`A`) needs `B` and `C`")
@@ -116,7 +117,7 @@ def controller_matrices(cfg, where: str, folder: str, dt: float) -> ControllerMa
         B, C = get("B"), get("C")
         _shape(B, n, no, f"{where}.B", f"A is {n}×{n} and the controller reads {no} "
                "sensor(s)")
-        _shape(C, 1, n, f"{where}.C", f"A is {n}×{n} and the controller drives one command")
+        _shape(C, nu, n, f"{where}.C", f"A is {n}×{n} and the controller {drives}")
     if cfg.time == "continuous" and A.size:
         A, B = held(A, B, dt)
     stable_or_error(A, f"`{where}`", "e^{A_c Δt}" if cfg.time == "continuous" else "A_c")

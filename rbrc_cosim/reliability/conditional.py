@@ -422,32 +422,38 @@ def _directional(Lam, LPS, d_var, d_rate, dPhi, dQ, dvar, drate):
             + dvar @ d_var + drate @ d_rate)
 
 
+def _per_gain(X: np.ndarray, Y: np.ndarray, dK: np.ndarray) -> np.ndarray:
+    """Σ_u X[i, u] (Y[i] · dK_j[u]) for every row i and gain j: (rows, n_free)."""
+    return np.einsum("iu,ic,juc->ij", X, Y, dK, optimize=True)
+
+
 def _gain_gradient(layout: Layout, cl: ClosedLoop, adj: Adjoint):
     """d ln P / dg_j for all free gains at once, by differentiating eqs. (15)-(21) by hand:
-    Φ, B̄_u and the quantity rows are affine in the gains (u = K_U U + K_n n)."""
+    Φ, B̄_u and the quantity rows are affine in the gains (u = K_U U + K_n n, K_U and K_n
+    with a row per actuator)."""
     if layout.n_free == 0:
         return np.zeros(0)
     Sigma, Lam, LPS, d_var, d_rate = adj.Sigma, adj.Lam, adj.LPS, adj.d_var, adj.d_rate
     n = cl.L0.shape[1]
-    dKU, dKn = layout.gain_directions(cl.L0, n)
+    dKU, dKn = layout.gain_directions(cl.L0, n)          # (j, u, nU), (j, u, n_o)
     Bce, Bn, Sn, a, b, D = cl.Bce, cl.Bn, cl.Sn, cl.a, cl.b, cl.D
-    t_phi = dKU @ (LPS.T @ Bce)[:, 0]                              # ⟨2ΛΦΣ, ∂Φ⟩
-    t_q = 2.0 * dKn @ (Sn * (Bn.T @ Lam @ Bce)[:, 0])              # tr(Λ ∂Q)
+    t_phi = np.einsum("juc,cu->j", dKU, LPS.T @ Bce)                 # ⟨2ΛΦΣ, ∂Φ⟩
+    t_q = 2.0 * np.einsum("juo,uo->j", dKn, (Bce.T @ Lam @ Bn) * Sn)  # tr(Λ ∂Q)
     aS = a @ Sigma
     bS = b * Sn
-    ds = 2.0 * D[:, None] * (aS @ dKU.T + bS @ dKn.T)
+    ds = 2.0 * (_per_gain(D, aS, dKU) + _per_gain(D, bS, dKn))
     arS = cl.ar @ Sigma
-    dr = 2.0 * cl.PBc[:, None] * (arS @ dKU.T + (cl.br * Sn) @ dKn.T)
+    dr = 2.0 * (_per_gain(cl.PBc, arS, dKU) + _per_gain(cl.PBc, cl.br * Sn, dKn))
     if cl.diff.any():
         d = cl.diff
-        ad, Dd, aSd, bSd = a[d], D[d, None], aS[d], bS[d]
-        aB = (ad @ Bce)                                              # (nd, 1)
-        dlag = (Dd * ((aSd @ cl.Phi.T) @ dKU.T)                      # da Φ Σ aᵀ
-                + aB * (aSd @ dKU.T)                                 # a dΦ Σ aᵀ
-                + Dd * ((ad @ cl.Phi @ Sigma) @ dKU.T)               # a Φ Σ daᵀ
-                + Dd * ((bSd @ Bn.T) @ dKU.T)                        # da Bn Sn bᵀ
-                + aB * (bSd @ dKn.T)                                 # a dBn Sn bᵀ
-                + Dd * (((ad @ Bn) * Sn) @ dKn.T))                   # a Bn Sn dbᵀ
+        ad, Dd, aSd, bSd = a[d], D[d], aS[d], bS[d]
+        aB = ad @ Bce                                                # (nd, n_u)
+        dlag = (_per_gain(Dd, aSd @ cl.Phi.T, dKU)                   # da Φ Σ aᵀ
+                + _per_gain(aB, aSd, dKU)                            # a dΦ Σ aᵀ
+                + _per_gain(Dd, ad @ cl.Phi @ Sigma, dKU)            # a Φ Σ daᵀ
+                + _per_gain(Dd, bSd @ Bn.T, dKU)                     # da Bn Sn bᵀ
+                + _per_gain(aB, bSd, dKn)                            # a dBn Sn bᵀ
+                + _per_gain(Dd, (ad @ Bn) * Sn, dKn))                # a Bn Sn dbᵀ
         dr[d] = 2.0 * (ds[d] - dlag) / cl.dt**2
     return t_phi + t_q + d_var @ ds + d_rate @ dr
 

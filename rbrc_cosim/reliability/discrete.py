@@ -99,17 +99,28 @@ def zoh_complex_step(plant: Plant, dt: float) -> Discrete:
 class Layout:
     """Which entries of G_0..G_Np are free (eq. 12); the rest are fixed at zero.
 
-    Free gains are ordered lag-major: for each free lag p, one gain per sensor.
+    Each G_p is n_u × n_o: a row per actuator of the problem (``outputs``, the order of u),
+    a column per sensor. The controller commands ``actuators`` (rows of u not among them
+    stay zero) and, in each of its free lags, the entries of ``pattern`` (its actuators ×
+    sensors; None: all). Free gains are ordered lag-major, then actuator, then sensor: with
+    one actuator, one gain per sensor for each free lag.
     """
 
     sensors: tuple[str, ...]
     lags: tuple[int, ...]
+    actuators: tuple[str, ...] = ("amd",)
+    outputs: tuple[str, ...] = ("amd",)
+    pattern: tuple[tuple[int, ...], ...] | None = None
 
     @classmethod
     def of(cls, problem: Problem, name: str) -> "Layout":
         """The layout of the problem's controller configuration ``name``."""
+        from rbrc_cosim.model.problem import free_pattern
         c = problem.controller_config(name)
-        return cls(tuple(c.sensors), tuple(c.lags))
+        pattern = tuple(tuple(r) for r in free_pattern(problem, name))
+        full = all(all(r) for r in pattern)
+        return cls(tuple(c.sensors), tuple(c.lags), tuple(problem.commanded(name)),
+                   tuple(problem.actuator_names), None if full else pattern)
 
     @property
     def n_p(self) -> int:
@@ -120,38 +131,58 @@ class Layout:
         return len(self.sensors)
 
     @property
+    def n_u(self) -> int:
+        return len(self.outputs)
+
+    def free_entries(self) -> list[tuple[int, int]]:
+        """(row of u, sensor) of each free entry of a free lag's G_p, in gain order."""
+        rows = [self.outputs.index(a) for a in self.actuators]
+        return [(u, i) for r, u in enumerate(rows) for i in range(self.n_o)
+                if self.pattern is None or self.pattern[r][i]]
+
+    @property
     def n_free(self) -> int:
-        return len(self.sensors) * len(self.lags)
+        return len(self.free_entries()) * len(self.lags)
 
     def gain_matrices(self, gains) -> np.ndarray:
-        """G with shape (N_p+1, N_u=1, N_o); fixed entries are zero."""
+        """G with shape (N_p+1, N_u, N_o); fixed entries are zero."""
         gains = np.asarray(gains)
         if gains.shape != (self.n_free,):
             raise ProblemError(f"expected {self.n_free} gains "
-                               f"({len(self.lags)} lags × {self.n_o} sensors), got {gains.size}")
-        G = np.zeros((self.n_p + 1, 1, self.n_o), dtype=np.result_type(gains, float))
+                               f"({len(self.lags)} lags × {len(self.free_entries())} free "
+                               f"entries of actuators × sensors), got {gains.size}")
+        G = np.zeros((self.n_p + 1, self.n_u, self.n_o), dtype=np.result_type(gains, float))
+        entries = self.free_entries()
+        m = len(entries)
         for j, p in enumerate(self.lags):
-            G[p, 0, :] = gains[j * self.n_o:(j + 1) * self.n_o]
+            for k, (u, i) in enumerate(entries):
+                G[p, u, i] = gains[j * m + k]
         return G
 
     def gain_directions(self, L0: np.ndarray, n: int):
-        """dK_U/dg_j and dK_n/dg_j for every free gain g_j, where u = K_U U + K_n n."""
+        """dK_U/dg_j (n_free, n_u, nU) and dK_n/dg_j (n_free, n_u, n_o) for every free
+        gain g_j, where u = K_U U + K_n n."""
         nU = n + self.n_p * self.n_o
-        dKU = np.zeros((self.n_free, nU), dtype=L0.dtype)
-        dKn = np.zeros((self.n_free, self.n_o))
+        dKU = np.zeros((self.n_free, self.n_u, nU), dtype=L0.dtype)
+        dKn = np.zeros((self.n_free, self.n_u, self.n_o))
         j = 0
         for p in self.lags:
-            for i in range(self.n_o):
+            for u, i in self.free_entries():
                 if p == 0:
-                    dKU[j, :n] = L0[i]
-                    dKn[j, i] = 1.0
+                    dKU[j, u, :n] = L0[i]
+                    dKn[j, u, i] = 1.0
                 else:
-                    dKU[j, n + (p - 1) * self.n_o + i] = 1.0
+                    dKU[j, u, n + (p - 1) * self.n_o + i] = 1.0
                 j += 1
         return dKU, dKn
 
     def labels(self) -> list[str]:
-        return [f"G_{p}({s})" for p in self.lags for s in self.sensors]
+        """G_p(sensor), or G_p(actuator, sensor) when the problem has several actuators."""
+        if self.n_u == 1:
+            return [f"G_{p}({self.sensors[i]})" for p in self.lags
+                    for _, i in self.free_entries()]
+        return [f"G_{p}({self.outputs[u]}, {self.sensors[i]})" for p in self.lags
+                for u, i in self.free_entries()]
 
     dynamic = False
 
@@ -187,7 +218,7 @@ def controller_law(problem: Problem, name: str):
     c = problem.controller_config(name)
     if c.kind == "state-space":
         from rbrc_cosim.reliability.dynamic import StateSpaceLaw
-        return StateSpaceLaw.of(c)
+        return StateSpaceLaw.of(problem, name)
     return Layout.of(problem, name)
 
 
@@ -215,8 +246,8 @@ class ClosedLoop:
     # for the analytic gain gradient
     L0: np.ndarray | None = None
     Bce: np.ndarray | None = None   # [B̄_c; 0]: u enters U[k+1] through it
-    D: np.ndarray | None = None     # q = P v + D u
-    PBc: np.ndarray | None = None   # q̇ = P A v + PBc u (0 where diff)
+    D: np.ndarray | None = None     # q = P v + D u, (n_q, n_u)
+    PBc: np.ndarray | None = None   # q̇ = P A v + PBc u (0 where diff), (n_q, n_u)
 
     _BATCHED = ("Phi", "Q", "Bn", "a", "b", "ar", "br", "L0", "Bce", "D", "PBc")
 
@@ -228,10 +259,10 @@ class ClosedLoop:
 
 def feedback_gain(G: np.ndarray, L0: np.ndarray, dtype=None) -> np.ndarray:
     """K_U of eq. (12) closed around U[k] = [v[k], z[k-1], …, z[k-N_p]] (eq. 14):
-    u[k] = K_U U[k] + G_0 n[k], with z[k] = L₀ v[k] + n[k]. ``G`` is (N_p + 1, 1, N_o),
+    u[k] = K_U U[k] + G_0 n[k], with z[k] = L₀ v[k] + n[k]. ``G`` is (N_p + 1, N_u, N_o),
     ``L0`` (…, N_o, n) with any leading batch axes."""
-    npl, no, n = G.shape[0] - 1, G.shape[-1], L0.shape[-1]
-    KU = np.zeros(L0.shape[:-2] + (1, n + npl * no), dtype or np.result_type(G, L0))
+    npl, nu, no, n = G.shape[0] - 1, G.shape[1], G.shape[-1], L0.shape[-1]
+    KU = np.zeros(L0.shape[:-2] + (nu, n + npl * no), dtype or np.result_type(G, L0))
     KU[..., :n] = G[0] @ L0
     for p in range(1, npl + 1):
         KU[..., n + (p - 1) * no:n + p * no] = G[p]
@@ -261,6 +292,13 @@ def close_loop(problem: Problem, plant: Plant, disc: Discrete, layout: Layout, g
           else np.zeros(batch + (0, n)))
     KU, Kn, S, Sn_rows = layout.feedback(L0, gains,
                                          np.result_type(disc.Ad, disc.Bd, disc.Bcd, L0))
+    nu = plant.Bc.shape[-1]
+    if KU.shape[-2] != nu:
+        if layout.feeds_back:
+            raise ProblemError(f"the controller commands {KU.shape[-2]} actuator(s); the "
+                               f"plant has {nu}")
+        KU = np.zeros(KU.shape[:-2] + (nu, KU.shape[-1]), KU.dtype)   # no feedback
+        Kn = np.zeros((nu, Kn.shape[-1]))
     dtype = np.result_type(disc.Ad, disc.Bcd, KU, S)
     nU = KU.shape[-1]               # u[k] = K_U U[k] + K_n n[k], U = [v; x_c] (eqs. 14-19)
     Phi = np.zeros(batch + (nU, nU), dtype)
@@ -283,19 +321,20 @@ def close_loop(problem: Problem, plant: Plant, disc: Discrete, layout: Layout, g
                            "probability needs at least one performance quantity with a "
                            "threshold (a problem without them serves to identify)")
     P = np.concatenate([plant.rows[k][0] for k in names], -2)     # q = P v + D u
-    D = np.concatenate([plant.rows[k][1] for k in names], -2)[..., 0]
+    D = np.concatenate([plant.rows[k][1] for k in names], -2)      # (…, n_q, n_u)
     PB = np.abs(P @ plant.B).reshape(-1, len(names), plant.B.shape[-1])
     scale = 1 + np.abs(P).reshape(-1, len(names), n).sum(-1, keepdims=True)
-    diff = np.any(D.reshape(-1, len(names)) != 0, 0) | np.any(PB > 1e-12 * scale, (0, 2))
+    diff = (np.any(np.moveaxis(D, -2, 0).reshape(len(names), -1) != 0, 1)
+            | np.any(PB > 1e-12 * scale, (0, 2)))
     a = np.zeros(batch + (len(names), nU), dtype=np.result_type(dtype, P))
     a[..., :n] = P
-    a += D[..., None] * KU
-    b = D[..., None] * Kn
-    PBc = np.where(diff, 0.0, (P @ plant.Bc)[..., 0])   # exact rate: q̇ = P(A v + B_c u)
+    a += D @ KU
+    b = D @ Kn
+    PBc = np.where(diff[:, None], 0.0, P @ plant.Bc)   # exact rate: q̇ = P(A v + B_c u)
     ar = np.zeros_like(a)
     ar[..., :n] = np.where(diff[:, None], 0.0, P @ plant.A)
-    ar += PBc[..., None] * KU
-    br = PBc[..., None] * Kn
-    Bce = np.zeros(batch + (nU, 1), dtype)
+    ar += PBc @ KU
+    br = PBc @ Kn
+    Bce = np.zeros(batch + (nU, nu), dtype)
     Bce[..., :n, :] = disc.Bcd
     return ClosedLoop(Phi, Q, Bn, Sn, a, b, ar, br, diff, disc.dt, names, L0, Bce, D, PBc)

@@ -31,6 +31,8 @@ class StateSpaceLaw:
 
     sensors: tuple[str, ...]
     matrices: ControllerMatrices
+    actuators: tuple[str, ...] = ("amd",)   # the rows of C_c, D_c
+    outputs: tuple[str, ...] = ("amd",)     # the problem's actuators: the rows of u
 
     dynamic = True
     lags: tuple[int, ...] = ()
@@ -38,8 +40,21 @@ class StateSpaceLaw:
     n_p = 0
 
     @classmethod
-    def of(cls, config) -> "StateSpaceLaw":
-        return cls(tuple(config.sensors), config.matrices)
+    def of(cls, problem, name: str) -> "StateSpaceLaw":
+        config = problem.controller_config(name)
+        return cls(tuple(config.sensors), config.matrices, tuple(problem.commanded(name)),
+                   tuple(problem.actuator_names))
+
+    @property
+    def n_u(self) -> int:
+        return len(self.outputs)
+
+    def output_rows(self) -> np.ndarray:
+        """E (n_u × the controller's outputs): u = E (C_c x_c + D_c z)."""
+        E = np.zeros((self.n_u, len(self.actuators)))
+        for j, a in enumerate(self.actuators):
+            E[self.outputs.index(a), j] = 1.0
+        return E
 
     @property
     def n_o(self) -> int:
@@ -63,10 +78,11 @@ class StateSpaceLaw:
         n, nc = L0.shape[-1], m.order
         batch = L0.shape[:-2]
         dtype = np.result_type(dtype, L0)
-        KU = np.zeros(batch + (1, n + nc), dtype)
-        KU[..., :n] = m.D @ L0
-        KU[..., n:] = m.C
+        E = self.output_rows()
+        KU = np.zeros(batch + (self.n_u, n + nc), dtype)
+        KU[..., :n] = E @ m.D @ L0
+        KU[..., n:] = E @ m.C
         S = np.zeros(batch + (nc, n + nc), dtype)
         S[..., :n] = m.B @ L0
         S[..., n:] = m.A
-        return KU, m.D, S, m.B
+        return KU, E @ m.D, S, m.B

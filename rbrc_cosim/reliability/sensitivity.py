@@ -35,8 +35,8 @@ def theta_gradient(plant, disc, cl, adj, layout, gains, jacobian: np.ndarray,
     no, npl = G.shape[-1], G.shape[0] - 1
     Phi, Bn, Sn, a, b, ar, br = cl.Phi, cl.Bn, cl.Sn, cl.a, cl.b, cl.ar, cl.br
     D, PBc, diff = cl.D, cl.PBc, cl.diff
-    KU = feedback_gain(G, cl.L0)[0]                     # (nU,): u = K_U U + K_n n
-    Kn = G[0, 0]                                        # (N_o,)
+    KU = feedback_gain(G, cl.L0)                        # (n_u, nU): u = K_U U + K_n n
+    Kn = G[0]                                           # (n_u, N_o)
     # moments at fixed Σ (eqs. 21, 23) backwards; a diff row's rate is 2(σ² - lag1)/Δt²
     c = np.where(diff, 2.0 * d_rate / dt**2, 0.0)
     w_var = d_var + c
@@ -57,24 +57,25 @@ def theta_gradient(plant, disc, cl, adj, layout, gains, jacobian: np.ndarray,
         g_Bn -= (ad * cd).T @ (bd * Sn)
     # the quantity rows: a = [P, 0] + D K_U, b = D K_n, ar = [P A, 0] + (P B_c) K_U
     g_P = g_a[:, :n].copy()
-    g_D = g_a @ KU + g_b @ Kn
-    g_PBc = np.where(diff, 0.0, g_ar @ KU + g_br @ Kn)
-    g_KU = D @ g_a + PBc @ g_ar
+    g_D = g_a @ KU.T + g_b @ Kn.T                       # (n_q, n_u)
+    g_PBc = np.where(diff[:, None], 0.0, g_ar @ KU.T + g_br @ Kn.T)
+    g_KU = D.T @ g_a + PBc.T @ g_ar                     # (n_u, nU)
     g_PA = np.where(diff[:, None], 0.0, g_ar[:, :n])
     P = np.concatenate([plant.rows[k][0] for k in cl.names], 0)
-    g_P += g_PA @ plant.A.T + np.outer(g_PBc, plant.Bc[:, 0])
+    g_P += g_PA @ plant.A.T + g_PBc @ plant.Bc.T
     g_A = P.T @ g_PA
-    g_Bc = np.outer(P.T @ g_PBc, 1.0)
+    g_Bc = P.T @ g_PBc
     # Φ (eqs. 15-19): [[Ad + B̄c K_U[:n], B̄c K_U[n:]], [L0, 0], [0, shift]]; B̄_u n
-    g_KU = g_KU + disc.Bcd[:, 0] @ g_Phi[:n, :]
+    g_KU = g_KU + disc.Bcd.T @ g_Phi[:n, :]
     g_Ad = g_Phi[:n, :n]
-    g_Bcd = np.outer(g_Phi[:n, :] @ KU + g_Bn[:n] @ Kn, 1.0)
-    g_L0 = np.outer(Kn, g_KU[:n])                        # K_U[:n] = G_0 L0
+    g_Bcd = g_Phi[:n, :] @ KU.T + g_Bn[:n] @ Kn.T
+    g_L0 = Kn.T @ g_KU[:, :n]                            # K_U[:, :n] = G_0 L0
     if npl:
         g_L0 += g_Phi[n:n + no, :n]
     g_Bd = 2.0 * (2.0 * np.pi / dt) * (Lam[:n, :n] @ disc.Bd)   # tr(Λ Σ_w Bw Bwᵀ)
     # back through the block exponential (eq. 10): ⟨W, L(X, Ẋ)⟩ = ⟨L(Xᵀ, W), Ẋ⟩
-    m = n + nw + 1
+    nu = plant.Bc.shape[-1]
+    m = n + nw + nu
     X = np.zeros((m, m))
     X[:n, :n], X[:n, n:n + nw], X[:n, n + nw:] = plant.A, plant.B, plant.Bc
     W = np.zeros((m, m))
@@ -86,10 +87,10 @@ def theta_gradient(plant, disc, cl, adj, layout, gains, jacobian: np.ndarray,
     # onto the affine plant's flat layout: A, B, Bc, then (P, D) of each row, keys sorted
     rows = {name: [g_P[i], g_D[i]] for i, name in enumerate(cl.names)}
     for i, s in enumerate(layout.sensors):
-        gp, gd = rows.get(s, [np.zeros(n), 0.0])
+        gp, gd = rows.get(s, [np.zeros(n), np.zeros(nu)])
         rows[s] = [gp + g_L0[i], gd]
     parts = [g_A.ravel(), g_B.ravel(), g_Bc.ravel()]
     for k in keys:
-        gp, gd = rows.get(k, (np.zeros(n), 0.0))
+        gp, gd = rows.get(k, (np.zeros(n), np.zeros(nu)))
         parts += [np.ravel(gp), np.ravel(gd)]
     return np.concatenate(parts) @ jacobian
