@@ -603,8 +603,11 @@ class Problem(_Strict):
                                      "which is not a design parameter")
             free = sum(map(sum, free_pattern(self, cname))) * len(c.lags)
             if c.paper_gains is not None and len(c.paper_gains) != free:
+                more = (f" (it commands {', '.join(self.commanded(cname))}: name its "
+                        "`actuators`)" if len(self.commanded(cname)) > 1 else "")
                 raise ValueError(f"controller '{cname}': `paper_gains` has "
-                                 f"{len(c.paper_gains)} values, the configuration {free}")
+                                 f"{len(c.paper_gains)} values, the configuration {free}"
+                                 + more)
         if self.controllers and not self.actuator_names:
             raise ValueError("controllers need an actuator to act through: an [amd] or "
                              "[[actuators]]")

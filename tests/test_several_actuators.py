@@ -1,0 +1,246 @@
+"""Several actuators (issue 23): MIMO output feedback u[k] = Σ_p G_p z[k−p] with G_p
+n_u × n_o, fixed-zero patterns, [[actuators]] on a linear structure beside the AMD.
+
+Checked by routes that share no code with the design model's assembly: the Lyapunov σ
+against a long simulation of the closed loop stepped by hand with the G_p matrices; the
+analytic gain gradient against the complex step and central differences; the one-pass θ
+gradient against the complex step; a controller that commands only the AMD against the
+same problem without braces; the decentralised pattern's zeros."""
+
+import re
+
+import numpy as np
+import pytest
+
+from rbrc_cosim import load_problem
+from rbrc_cosim.model.parameters import parameter_values
+from rbrc_cosim.model.plant import build_plant
+from rbrc_cosim.model.problem import builtin_text
+from rbrc_cosim.reliability.conditional import ConditionalModel, Gradient
+from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
+from rbrc_cosim.reliability.response import lyapunov
+
+N = 4
+BRACES = '''
+[[actuators]]
+name = "brace_1"
+dof = "1.ux"
+force_per_command = 2.0
+
+[[actuators]]
+name = "brace_3"
+location = { "3.ux" = 1.0, "2.ux" = -1.0 }
+force_per_command = 1.5
+'''
+CONTROLLERS = '''
+[controllers.MIMO]
+sensors = ["x_1", "x_4"]
+lags = [0, 1]
+
+[controllers.DEC]
+sensors = ["x_1", "x_3", "x_4"]
+actuators = ["brace_1", "brace_3", "amd"]
+pattern = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+lags = [0]
+
+[controllers.AMD_ONLY]
+sensors = ["x_4"]
+actuators = ["amd"]
+lags = [0]
+
+[[quantities]]
+name = "force_1"
+kind = "actuator-force"
+actuator = "brace_1"
+threshold = 40.0
+'''
+
+
+def storey_pattern(n, i):
+    P = np.zeros((n, n))
+    P[i, i] += 1
+    if i > 0:
+        P[i - 1, i - 1] += 1
+        P[i, i - 1] -= 1
+        P[i - 1, i] -= 1
+    return P
+
+
+def linear_text(folder):
+    np.savez(folder / "ex1.npz", M=np.eye(N), dofs=np.array([f"{i + 1}.ux" for i in range(N)]),
+             **{f"K_{i + 1}": storey_pattern(N, i) for i in range(N)},
+             **{f"C_{i + 1}": storey_pattern(N, i) for i in range(N)})
+    terms = lambda m, p: ", ".join(f'{{matrix = "{m}_{i}", scale = "{p}_{i}"}}'  # noqa: E731
+                                   for i in range(1, N + 1))
+    section = (f'[structure]\nkind = "linear"\nfile = "ex1.npz"\nstiffness = [{terms("K", "k")}]\n'
+               f'damping = {{kind = "matrices", terms = [{terms("C", "c")}]}}\n')
+    text = re.sub(r"paper_gains = .*\n", "", builtin_text("four-storey"))
+    return re.sub(r"\[structure\]\n(.*\n)*?(?=\n\[amd\])", section, text)
+
+
+@pytest.fixture(scope="module")
+def braced(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("braced")
+    (folder / "p.toml").write_text(linear_text(folder) + BRACES + CONTROLLERS)
+    return load_problem(folder / "p.toml")
+
+
+@pytest.fixture(scope="module")
+def unbraced(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("unbraced")
+    (folder / "p.toml").write_text(linear_text(folder) + CONTROLLERS.split("[[quantities]]")[0]
+                                   .replace('actuators = ["brace_1", "brace_3", "amd"]\n'
+                                            'pattern = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n', ""))
+    return load_problem(folder / "p.toml")
+
+
+GAINS = {"MIMO": np.array([20.0, -5.0, -10.0, 2.0, 3.0, -5.0,          # lag 0: amd, b1, b3
+                           -5.0, 1.0, 5.0, -1.0, -1.0, 2.0]),           # lag 1
+         "DEC": np.array([-25.0, -15.0, 35.0])}
+
+
+def test_the_problem_has_three_actuators_and_the_layouts_their_shapes(braced):
+    assert braced.actuator_names == ["amd", "brace_1", "brace_3"]
+    lay = Layout.of(braced, "MIMO")
+    assert lay.n_u == 3 and lay.n_free == 2 * 3 * 2
+    G = lay.gain_matrices(GAINS["MIMO"])
+    assert G.shape == (2, 3, 2) and G[1, 2, 1] == 2.0 and G[0, 1, 0] == -10.0
+    dec = Layout.of(braced, "DEC")
+    assert dec.n_free == 3
+    G = dec.gain_matrices(GAINS["DEC"])[0]
+    # rows: amd, brace_1, brace_3; the pattern's actuators are brace_1, brace_3, amd
+    expect = np.zeros((3, 3))
+    expect[1, 0], expect[2, 1], expect[0, 2] = -25.0, -15.0, 35.0
+    assert np.array_equal(G, expect)
+    assert dec.labels() == ["G_0(brace_1, x_1)", "G_0(brace_3, x_3)", "G_0(amd, x_4)"]
+
+
+def test_brace_forces_enter_the_model_as_their_location_vectors(braced):
+    """B_c's velocity block is M⁻¹ T_c κ (M = I here, the AMD's DOF last)."""
+    plant = build_plant(braced, parameter_values(braced, "actual"))
+    nd = plant.n_dof
+    iv = plant.n_wf + nd
+    Bc = plant.Bc[iv:iv + nd]
+    ms = 0.01 * N
+    assert np.allclose(Bc[:, 1], [2.0, 0, 0, 0, 0])
+    assert np.allclose(Bc[:, 2], [0, -1.5, 1.5, 0, 0])
+    assert np.allclose(Bc[:, 0], [0, 0, 0, -1.0, 1.0 / ms])
+    P, D = plant.rows["force_1"]
+    assert not P.any() and np.allclose(D, [[0.0, 2.0, 0.0]])
+
+
+def _simulated_sigma(problem, layout, gains, names, steps, seed=0):
+    """σ of the quantities from stepping the discrete plant (eq. 10) under the law u[k] =
+    Σ_p G_p z[k−p] written out with the gain matrices: no Φ, no Lyapunov equation."""
+    values = parameter_values(problem, "actual")
+    plant = build_plant(problem, values)
+    d = zoh(plant, problem.dt)
+    G = layout.gain_matrices(gains)
+    L0 = np.vstack([plant.rows[s][0] for s in layout.sensors])
+    sd = np.array([problem.sensor(s).noise_std for s in layout.sensors])
+    P = np.vstack([plant.rows[k][0] for k in names])
+    Dq = np.vstack([plant.rows[k][1] for k in names])
+    rng = np.random.default_rng(seed)
+    sw = np.sqrt(2 * np.pi / problem.dt)
+    v = np.zeros(plant.n)
+    hist = [np.zeros(layout.n_o) for _ in range(G.shape[0])]
+    out = np.empty((steps, len(names)))
+    for k in range(steps):
+        z = L0 @ v + sd * rng.standard_normal(layout.n_o)
+        hist = [z] + hist[:-1]
+        u = sum(G[p] @ hist[p] for p in range(G.shape[0]))
+        out[k] = P @ v + Dq @ u
+        v = d.Ad @ v + d.Bd[:, 0] * sw * rng.standard_normal() + d.Bcd @ u
+    burn = 2000
+    x = out[burn:]
+    batches = x[: len(x) // 50 * 50].reshape(50, -1, len(names))
+    s_batch = np.sqrt((batches**2).mean(1))
+    return np.sqrt((x**2).mean(0)), s_batch.std(0, ddof=1) / np.sqrt(50)
+
+
+@pytest.mark.parametrize("name", ["MIMO", "DEC"])
+def test_lyapunov_sigma_matches_a_long_simulation_of_the_mimo_loop(braced, name):
+    layout = Layout.of(braced, name)
+    gains = GAINS[name]
+    names = ["drift_1", "drift_3", "stroke", "force_1"]
+    plant = build_plant(braced, parameter_values(braced, "actual"))
+    cl = close_loop(braced, plant, zoh(plant, braced.dt), layout, gains, names)
+    assert np.max(np.abs(np.linalg.eigvals(cl.Phi))) < 1
+    Sigma = lyapunov(cl.Phi, cl.Q)
+    sigma = np.sqrt(np.einsum("ij,jk,ik->i", cl.a, Sigma, cl.a) + (cl.b**2 * cl.Sn).sum(1))
+    sim, se = _simulated_sigma(braced, layout, gains, names, 60_000)
+    assert np.all(np.abs(sim - sigma) < 4 * se + 1e-12), (sim, sigma, se)
+    assert np.all(se < 0.05 * sigma)      # the check can tell a wrong column from a right one
+
+
+@pytest.mark.parametrize("name", ["MIMO", "DEC"])
+def test_mimo_gain_gradient_against_the_complex_step_and_differences(braced, name):
+    cm = ConditionalModel(braced, Layout.of(braced, name))
+    theta = cm.actual_theta()
+    g = GAINS[name]
+    a = cm.evaluate(theta, g, Gradient.GAINS).grad_gains
+    c = cm.evaluate(theta, g, Gradient.GAINS, gain_method="complex").grad_gains
+    assert np.allclose(a, c, rtol=1e-7, atol=1e-9 * np.abs(c).max())
+    h = 1e-4 * np.maximum(1.0, np.abs(g))
+    fd = np.array([(cm.evaluate(theta, g + h[j] * e).log_pf
+                    - cm.evaluate(theta, g - h[j] * e).log_pf) / (2 * h[j])
+                   for j, e in enumerate(np.eye(len(g)))])
+    assert np.allclose(a, fd, rtol=1e-4, atol=1e-6 * np.abs(fd).max())
+
+
+def test_mimo_theta_gradient_one_pass_against_the_complex_step(braced):
+    lay = Layout.of(braced, "MIMO")
+    one = ConditionalModel(braced, lay)
+    cs = ConditionalModel(braced, lay)
+    cs.theta_route = "complex"
+    theta = one.actual_theta()
+    a = one.evaluate(theta, GAINS["MIMO"], Gradient.THETA).grad_theta
+    b = cs.evaluate(theta, GAINS["MIMO"], Gradient.THETA).grad_theta
+    assert np.allclose(a, b, rtol=1e-6, atol=1e-9 * np.abs(b).max())
+
+
+def test_commanding_only_the_amd_is_the_problem_without_braces(braced, unbraced):
+    """The braces of an AMD-only controller exert no force: the same σ as without them."""
+    names = ["drift_1", "drift_4", "stroke"]
+    out = []
+    for problem in (braced, unbraced):
+        plant = build_plant(problem, parameter_values(problem, "actual"))
+        cl = close_loop(problem, plant, zoh(plant, problem.dt),
+                        Layout.of(problem, "AMD_ONLY"), [-40.0], names)
+        S = lyapunov(cl.Phi, cl.Q)
+        out.append(np.einsum("ij,jk,ik->i", cl.a, S, cl.a) + (cl.b**2 * cl.Sn).sum(1))
+    assert np.allclose(out[0], out[1], rtol=1e-10, atol=0)
+
+
+BAD = [
+    ('[[actuators]]\nname = "b"\n', "give its `dof` or its `location`"),
+    ('[[actuators]]\nname = "b"\ndof = "9.ux"\n', "no DOF '9.ux'"),
+    ('[[actuators]]\nname = "amd"\ndof = "1.ux"\n', "not \"amd\""),
+    ('[[actuators]]\nname = "b"\nlocation = { "1.ux" = 0.0 }\n', "finite nonzero"),
+    ('[controllers.X]\nsensors = ["x_1"]\nlags = [0]\nactuators = ["nope"]\n',
+     "give distinct names among"),
+    ('[controllers.X]\nsensors = ["x_1"]\nlags = [0]\npattern = [[1, 1]]\n', "must be 1×1"),
+    ('[controllers.X]\nsensors = ["x_1"]\nlags = [0]\npattern = [[2]]\n', "holds 0"),
+    ('[[quantities]]\nname = "f"\nkind = "actuator-force"\nactuator = "nope"\nthreshold = 1\n',
+     "unknown actuator 'nope'"),
+    ('[[quantities]]\nname = "f"\nkind = "actuator-force"\nthreshold = 1\n', "`actuator`"),
+]
+
+
+@pytest.mark.parametrize("extra,message", BAD)
+def test_bad_actuators_are_one_clear_error(tmp_path, extra, message):
+    from click.testing import CliRunner
+
+    from rbrc_cosim.cli import cli
+    path = tmp_path / "p.toml"
+    path.write_text(linear_text(tmp_path) + extra)
+    r = CliRunner().invoke(cli, ["evaluate", str(path), "-c", "C2"])
+    assert r.exit_code == 2 and message in r.output, r.output
+    assert "Traceback" not in r.output and len(r.output.strip().splitlines()) == 1
+
+
+def test_braces_on_a_shear_building_are_refused():
+    from rbrc_cosim.errors import ProblemError
+    from rbrc_cosim.model.problem import parse_problem
+    with pytest.raises(ProblemError, match="need a \\[structure\\] of kind \"linear\""):
+        parse_problem(builtin_text("four-storey") + '[[actuators]]\nname = "b"\ndof = "1.ux"\n')
