@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from rbrc_cosim.designer.optimiser import design
-from rbrc_cosim.designer.record import design_dataset, recorded_gains
+from rbrc_cosim.designer.record import design_dataset, read_controller, recorded_gains
 from rbrc_cosim.io.records import open_dataset, save_dataset
 from rbrc_cosim.reliability.discrete import Layout
 
@@ -53,9 +53,11 @@ def test_design_record_round_trip(tmp_path, c4_design):
     path = save_dataset(ds, tmp_path / "d.nc")
     back = open_dataset(path)
     assert back["gains"].dims == ("lag", "input", "sensor")
-    problem, controller, gains = recorded_gains(back)
+    problem, controller, G = recorded_gains(back)
     assert (problem, controller) == ("four-storey", "C4")
-    np.testing.assert_array_equal(gains, c4_design.gains)
+    np.testing.assert_array_equal(G, c4_design.layout.gain_matrices(c4_design.gains))
+    back_ctl = read_controller(path, c4_design.problem)
+    np.testing.assert_array_equal(back_ctl.gains, c4_design.gains)
     assert float(back["pf_robust"]) == c4_design.pf
     assert list(back["parameter"].values) == c4_design.problem.uncertain
     assert not list(tmp_path.glob(".*tmp"))     # no temporary file left behind

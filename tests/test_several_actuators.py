@@ -244,3 +244,55 @@ def test_braces_on_a_shear_building_are_refused():
     from rbrc_cosim.model.problem import parse_problem
     with pytest.raises(ProblemError, match="need a \\[structure\\] of kind \"linear\""):
         parse_problem(builtin_text("four-storey") + '[[actuators]]\nname = "b"\ndof = "1.ux"\n')
+
+
+def _exact_closed_loop(problem, layout, gains, ag, noise, names):
+    """The exact ZOH of the design model under u[k] = Σ_p G_p z[k−p], G_p n_u × n_o, with
+    the co-simulation's ground motion and noise: what the FMUs must reproduce."""
+    values = parameter_values(problem, "actual")
+    plant = build_plant(problem, values)
+    d = zoh(plant, problem.dt)
+    s0 = np.sqrt(problem.excitation.S0)
+    G = layout.gain_matrices(gains)
+    L0 = np.vstack([plant.rows[s][0] for s in layout.sensors])
+    zn = np.stack([noise[s] for s in layout.sensors], 1)
+    P = np.vstack([plant.rows[k][0] for k in names])
+    Dq = np.vstack([plant.rows[k][1] for k in names])
+    v = np.zeros(plant.n)
+    hist = [np.zeros(layout.n_o)] * G.shape[0]
+    out, cmds = [], []
+    for k in range(len(ag)):
+        z = L0 @ v + zn[k]
+        hist = [z] + hist[:-1]
+        u = sum(G[p] @ hist[p] for p in range(G.shape[0]))
+        out.append(P @ v + Dq @ u)
+        cmds.append(u)
+        v = d.Ad @ v + d.Bd[:, 0] / s0 * ag[k] + d.Bcd @ u
+    return np.array(out), np.array(cmds)
+
+
+@pytest.mark.parametrize("name", ["MIMO", "DEC"])
+def test_the_fmus_reproduce_the_exact_mimo_loop(braced, name):
+    """Ideal actuators, one communication step: the co-simulation (LinearStateSpace FMU
+    with a command input per brace, the AMD's actuator, the C master's n_u commands) is
+    the exact discretisation, to rounding."""
+    from rbrc_cosim.cosim.loop import run_case
+    from rbrc_cosim.cosim.run import performance_quantities
+    from rbrc_cosim.cosim.wiring import plant_for
+    from rbrc_cosim.designer.controller import Controller
+    layout = Layout.of(braced, name)
+    rng = np.random.default_rng(3)
+    K = 2000
+    ag = rng.standard_normal(K) * np.sqrt(2 * np.pi * 0.01 / braced.dt)
+    noise = {s.name: s.noise_std * rng.standard_normal(K) for s in braced.sensors}
+    plant = plant_for(braced, parameter_values(braced, "actual"), "controlled")
+    ctl = Controller(name, layout, GAINS[name])
+    run = run_case(braced, plant, ctl, ag, noise)
+    assert not run.diverged and run.command.shape == (K, 3)
+    names = ["drift_1", "drift_3", "stroke", "force_1"]
+    q = performance_quantities(braced, run, plant)
+    got = np.column_stack([q[k] for k in names])
+    ref, cmds = _exact_closed_loop(braced, layout, GAINS[name], ag, noise, names)
+    assert np.allclose(run.command, cmds, rtol=0, atol=1e-9 * np.abs(cmds).max())
+    scale = np.sqrt((ref**2).mean(0))
+    assert np.all(np.sqrt(((got - ref) ** 2).mean(0)) < 1e-9 * scale), (got[:3], ref[:3])

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rbrc_cosim.designer.controller import Controller
+from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.problem import Cosim
 
 
@@ -36,16 +37,21 @@ class ControlLaw:
     """u[k] from the readings z[k] and the controller's state: the history of readings
     (eq. 12), or a state-space controller's own."""
 
-    def __init__(self, opts: Cosim, controller: Controller | None):
+    def __init__(self, opts: Cosim, controller: Controller | None, n_u: int = 1):
         fed = controller is not None and controller.feeds_back
         self.n_o = len(controller.sensors) if fed else 0
+        self.n_u = n_u                      # the commands: one per actuator of the problem
         self.dynamic = bool(fed and controller.layout.dynamic)
         if self.dynamic:      # x_c[k+1] = A x_c + B z, u = C x_c + D z
             self.A, self.B, self.C, self.D = (np.ascontiguousarray(X, dtype=float)
                                               for X in controller.state_space())
-            self.G = np.zeros((1, self.n_o))
+            self.G = np.zeros((1, n_u, self.n_o))
         else:
-            self.G = np.array(controller.G if fed else np.zeros((1, 0)), dtype=float)
+            self.G = np.array(controller.G if fed else np.zeros((1, n_u, 0)), dtype=float)
+        rows = self.C.shape[0] if self.dynamic else self.G.shape[1]
+        if rows != n_u:
+            raise ProblemError(f"controller '{controller.name}' commands {rows} "
+                               f"actuator(s); the problem has {n_u}")
         self.zq = Converter.of(opts.measurement_bits, opts.measurement_range) if fed else None
         self.uq = Converter.of(opts.command_bits, opts.command_range)
         self.limit = opts.command_limit

@@ -20,6 +20,7 @@ import shutil
 from pathlib import Path
 
 from rbrc_cosim.designer.controller import Controller
+from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.fmu.build import build_fmu
 from rbrc_cosim.fmu.specs import FmuSpec, Variable
 from rbrc_cosim.io.atomic import atomic_path
@@ -32,7 +33,7 @@ def _law_parameters(controller: Controller) -> tuple[list[Variable], tuple]:
     defines that size them."""
     sensors = list(controller.sensors)
     if not controller.layout.dynamic:
-        G = controller.G                                    # (N_p + 1, N_o)
+        G = controller.G[:, 0, :]                           # (N_p + 1, N_o): one command
         return [Variable(f"G[{p},{j + 1}]", "", f"gain of lag {p} on sensor {s} (eq. 12)",
                          float(G[p, j])) for p in range(G.shape[0])
                 for j, s in enumerate(sensors)], (("NLAG", G.shape[0]),)
@@ -57,6 +58,11 @@ def controller_spec(problem: Problem, controller: Controller) -> FmuSpec:
     if not controller.feeds_back:
         raise ValueError(f"controller '{controller.name}' feeds back no sensor: there is "
                          "nothing to export (the passive configuration has no controller)")
+    if controller.layout.n_u > 1:
+        raise ProblemError(f"controller '{controller.name}': the problem has "
+                           f"{controller.layout.n_u} actuators; the controller FMU has one "
+                           "command output, so a controller of several actuators cannot be "
+                           "exported yet")
     opts = problem.cosim
     gains, sizes = _law_parameters(controller)
     options = [("measurement_bits", "", "A/D converter bits (0: no quantiser)",

@@ -71,6 +71,10 @@ def builtin_plan(problem: Problem, plant: FmuPlant, controller: Controller | Non
             sv = names.index("stroke_velocity")
             links.append(Link(0, 1, structure, sv))
             conns.append((("structure", plant.outputs[sv]), ("actuator", "xdot_a")))
+    for j in range(len(plant.braces)):      # a brace's command is a structure input
+        comps[structure].inputs.append(plant.inputs[1 + int(plant.has_amd) + j])
+        links.append(Link(structure, len(comps[structure].inputs) - 1, -2,
+                          int(plant.has_amd) + j))
     read = {f"structure.{v}": (structure, i) for i, v in enumerate(plant.outputs)}
     if plant.has_amd:
         read["actuator.force"] = (0, 0)

@@ -62,7 +62,7 @@ class SystemRun:
 
     values: dict[str, np.ndarray]
     sensor_values: dict[str, np.ndarray]      # the left-limit readings the loop measured
-    command: np.ndarray
+    command: np.ndarray                        # (steps,), or (steps, actuators) for several
     diverged: bool = False
     steps_done: int = 0
     message: str = ""
@@ -81,7 +81,8 @@ class _Unit:
         self.buf = np.zeros((2, max(len(outputs), 1)))
         self.n_out = len(outputs)
         self.ground: list[int] = []          # inputs fed the ground acceleration
-        self.command: list[int] = []         # inputs fed the command
+        self.command: list[int] = []         # inputs fed a command
+        self.command_of: list[int] = []      # … and which actuator's
         self.links: list[tuple] = []         # (input, source unit, output, factor, offset)
 
     def read(self, parity: int) -> None:
@@ -107,6 +108,7 @@ def _instantiate(plan: SystemPlan) -> list[_Unit]:
             u.ground.append(lk.input)
         elif lk.source == -2:
             u.command.append(lk.input)
+            u.command_of.append(max(lk.output, 0))
         else:
             u.links.append((lk.input, lk.source, lk.output, lk.factor, lk.offset))
     return units
@@ -183,7 +185,7 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
                                f"by fractions of Δt, but '{fixed[0]}' declares "
                                "canHandleVariableCommunicationStepSize=\"false\": use a "
                                "whole number of Δt as the delay")
-    law = ControlLaw(opts, controller)
+    law = ControlLaw(opts, controller, max(1, len(problem.actuator_names)))
     fed = list(controller.sensors) if law.n_o else []
     keep = []                                   # every array the C loop points into
 
@@ -218,6 +220,7 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
         cu.buf[0], cu.buf[1] = addr(u.buf[0]), addr(u.buf[1])
         cu.ground, cu.n_ground = addr(_i32(u.ground)), len(u.ground)
         cu.command, cu.n_command = addr(_i32(u.command)), len(u.command)
+        cu.command_of = addr(_i32(u.command_of))
         cu.links, cu.n_links = ctypes.addressof(links), len(u.links)
         cu.record = addr(records[i]) if u.n_out else None
         cu.n_in, cu.n_out = u.inp.n, u.n_out
@@ -231,9 +234,10 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
     r.units = ctypes.addressof(c_units)
     r.eval_order, r.n_eval = addr(_i32(evaluating)), len(evaluating)
     r.step_order, r.n_step = addr(_i32(plan.step_order)), len(plan.step_order)
-    G = np.ascontiguousarray(law.G if law.n_o else np.zeros((1, 1)))
-    r.G, r.n_lags, r.n_o = addr(G), len(G), law.n_o
-    r.hist, r.z = addr(np.zeros(G.size)), addr(np.zeros(max(law.n_o, 1)))
+    G = np.ascontiguousarray(law.G if law.n_o else np.zeros((1, law.n_u, 1)))
+    r.G, r.n_lags, r.n_o, r.n_u = addr(G), len(G), law.n_o, law.n_u
+    r.hist = addr(np.zeros(len(G) * max(law.n_o, 1)))
+    r.z, r.u = addr(np.zeros(max(law.n_o, 1))), addr(np.zeros(law.n_u))
     if law.dynamic:
         r.dynamic, r.n_c = True, law.A.shape[0]
         r.Ac, r.Bc, r.Cc, r.Dc = (addr(X) for X in (law.A, law.B, law.C, law.D))
@@ -247,7 +251,7 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
     r.noise = addr(np.ascontiguousarray(np.stack([noise[s] for s in fed], 1) if fed
                                         else np.zeros((K, 1)), dtype=float))
     measured = np.zeros((K, max(len(fed), 1)))
-    cmd = np.zeros(K)
+    cmd = np.zeros((K, law.n_u))
     r.measured, r.cmd, r.K, r.dt = addr(measured), addr(cmd), K, dt
     r.n_segments = len(segments)
     for j, (h_seg, lag) in enumerate(segments):
@@ -276,7 +280,8 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
     names = list(plan.read)
     values = {n: records[c][:done, o] for n, (c, o) in zip(names, (plan.read[n] for n in names))}
     sensors = {s: measured[:done, j] for j, s in enumerate(fed)}
-    run = SystemRun(values, sensors, cmd[:done].copy(), bool(message), done, message)
+    command = cmd[:done, 0].copy() if law.n_u == 1 else cmd[:done].copy()
+    run = SystemRun(values, sensors, command, bool(message), done, message)
     run.quantities = {name: q.scale * (values[q.variable]
                                        - (values[q.minus] if q.minus else 0.0))
                       for name, q in plan.quantities.items()}

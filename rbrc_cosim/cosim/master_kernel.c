@@ -52,7 +52,8 @@ typedef struct {
     double *iv;               /* n_in input values */
     double *buf[2];           /* n_out output values at t and at t + h, by parity */
     const int32_t *ground;    /* inputs fed the ground acceleration */
-    const int32_t *command;   /* inputs fed the command */
+    const int32_t *command;   /* inputs fed a command */
+    const int32_t *command_of; /* which actuator's command each of them is fed */
     const link_t *links;
     double *record;           /* K x n_out, row-major; NULL without outputs */
     int32_t n_in, n_out, n_ground, n_command, n_links;
@@ -69,7 +70,7 @@ typedef struct {
     unit_t *units;
     const int32_t *eval_order;    /* the units of step a, in evaluation order */
     const int32_t *step_order;    /* Gauss-Seidel order */
-    const double *G;              /* n_lags x n_o gains */
+    const double *G;              /* n_lags x n_u x n_o gains */
     double *hist;                 /* n_lags x n_o readings, newest first */
     double *z;                    /* n_o scratch */
     const int32_t *sensor_unit, *sensor_out;
@@ -77,14 +78,15 @@ typedef struct {
     const double *ag;             /* K ground accelerations */
     const double *noise;          /* K x n_o sensor noise */
     double *measured;             /* K x n_o readings (left limit, before the noise) */
-    double *cmd;                  /* K commands */
+    double *cmd;                  /* K x n_u commands */
+    double *u;                    /* n_u scratch: this step's commands */
     int64_t K;
     double dt;
     double seg_h[2];
     int32_t seg_lag[2];
     int32_t n_segments, d_whole, substeps;
     int32_t n_units, n_eval, n_step;
-    int32_t n_o, n_lags, n_floors;
+    int32_t n_o, n_lags, n_floors, n_u;
     int32_t zq_on, uq_on, limit_on;
     double zq_lsb, zq_range, uq_lsb, uq_range, limit, divergence_limit;
     /* results */
@@ -94,7 +96,7 @@ typedef struct {
     double err_t;
     trace_t *trace;               /* NULL, or where an isolated run reports its calls */
     /* a state-space controller (dynamic = 1): x_c[k+1] = A x_c + B z, u = C x_c + D z */
-    const double *Ac, *Bc, *Cc, *Dc;   /* n_c x n_c, n_c x n_o, n_c, n_o (row-major) */
+    const double *Ac, *Bc, *Cc, *Dc;   /* n_c x n_c, n_c x n_o, n_u x n_c, n_u x n_o */
     double *xc, *xn;                   /* n_c: the state, and scratch */
     int32_t n_c, dynamic;
 } run_t;
@@ -107,15 +109,21 @@ static double quantise(double x, double lsb, double range)
     return y;
 }
 
+enum { MAX_U = 16 };                 /* actuators (MAX_ACTUATORS of the problem schema) */
+static const double ZERO[MAX_U];     /* the commands before the first one is applied */
+
 /* a state-space controller's u[k] = C x_c[k] + D z[k], then x_c[k+1] = A x_c[k] + B z[k] */
-static double state_space_law(run_t *r)
+static void state_space_law(run_t *r)
 {
     int n_o = r->n_o, n_c = r->n_c;
-    double u = 0.0;
     for (int j = 0; j < n_o; j++)
         r->hist[j] = r->zq_on ? quantise(r->z[j], r->zq_lsb, r->zq_range) : r->z[j];
-    for (int i = 0; i < n_c; i++) u += r->Cc[i] * r->xc[i];
-    for (int j = 0; j < n_o; j++) u += r->Dc[j] * r->hist[j];
+    for (int a = 0; a < r->n_u; a++) {
+        double u = 0.0;
+        for (int i = 0; i < n_c; i++) u += r->Cc[a * n_c + i] * r->xc[i];
+        for (int j = 0; j < n_o; j++) u += r->Dc[a * n_o + j] * r->hist[j];
+        r->u[a] = u;
+    }
     for (int i = 0; i < n_c; i++) {
         double x = 0.0;
         for (int l = 0; l < n_c; l++) x += r->Ac[i * n_c + l] * r->xc[l];
@@ -123,31 +131,38 @@ static double state_space_law(run_t *r)
         r->xn[i] = x;
     }
     if (n_c) memcpy(r->xc, r->xn, sizeof(double) * (size_t)n_c);
-    return u;
 }
 
-/* u[k] = sum_p G_p z[k-p] (eq. 12), or a state-space controller's; saturated and D/A
-   quantised */
-static double control_law(run_t *r)
+/* u[k] = sum_p G_p z[k-p] (eq. 12), or a state-space controller's, into r->u; each
+   command saturated and D/A quantised */
+static void control_law(run_t *r)
 {
-    double u = 0.0;
+    int n_u = r->n_u;
+    for (int a = 0; a < n_u; a++) r->u[a] = 0.0;
     if (r->dynamic) {
-        u = state_space_law(r);
+        state_space_law(r);
     } else if (r->n_o) {
         int n_o = r->n_o;
         memmove(r->hist + n_o, r->hist, sizeof(double) * (size_t)(n_o * (r->n_lags - 1)));
         for (int j = 0; j < n_o; j++)
             r->hist[j] = r->zq_on ? quantise(r->z[j], r->zq_lsb, r->zq_range) : r->z[j];
-        for (int p = 0; p < r->n_lags; p++)
-            for (int j = 0; j < n_o; j++)
-                u += r->G[p * n_o + j] * r->hist[p * n_o + j];
+        for (int a = 0; a < n_u; a++) {
+            double u = 0.0;
+            for (int p = 0; p < r->n_lags; p++)
+                for (int j = 0; j < n_o; j++)
+                    u += r->G[(p * n_u + a) * n_o + j] * r->hist[p * n_o + j];
+            r->u[a] = u;
+        }
     }
-    if (r->limit_on) {
-        if (u < -r->limit) u = -r->limit;
-        if (u > r->limit) u = r->limit;
+    for (int a = 0; a < n_u; a++) {
+        double u = r->u[a];
+        if (r->limit_on) {
+            if (u < -r->limit) u = -r->limit;
+            if (u > r->limit) u = r->limit;
+        }
+        if (r->uq_on) u = quantise(u, r->uq_lsb, r->uq_range);
+        r->u[a] = u;
     }
-    if (r->uq_on) u = quantise(u, r->uq_lsb, r->uq_range);
-    return u;
 }
 
 static void enter(run_t *r, int unit, int call, double t)
@@ -198,6 +213,7 @@ int rbrc_master_run(run_t *r)
     r->done = 0;
     r->diverged_at = -1;
     r->err_status = 0;
+    if (r->n_u < 1 || r->n_u > MAX_U) return 2;
     for (int64_t k = 0; k < r->K; k++) {
         /* 1-2: measure (left limit) and command */
         for (int j = 0; j < r->n_o; j++) {
@@ -205,14 +221,14 @@ int rbrc_master_run(run_t *r)
             r->measured[k * r->n_o + j] = x;
             r->z[j] = x + r->noise[k * r->n_o + j];
         }
-        double u_k = control_law(r);
-        r->cmd[k] = u_k;
+        control_law(r);
+        memcpy(r->cmd + k * r->n_u, r->u, sizeof(double) * (size_t)r->n_u);
         double g = r->ag[k];
         double t_seg = (double)k * r->dt;
         int first = 1;
         for (int s = 0; s < r->n_segments; s++) {
             int64_t lagged = k - r->d_whole - r->seg_lag[s];
-            double u_now = lagged >= 0 ? r->cmd[lagged] : 0.0;
+            const double *u_now = lagged >= 0 ? r->cmd + lagged * r->n_u : ZERO;
             double h = r->seg_h[s] / r->substeps;
             for (int i_sub = 0; i_sub < r->substeps; i_sub++) {
                 double t = t_seg + i_sub * h;
@@ -222,7 +238,8 @@ int rbrc_master_run(run_t *r)
                     int i = r->eval_order[e];
                     unit_t *u = &r->units[i];
                     for (int j = 0; j < u->n_ground; j++) u->iv[u->ground[j]] = g;
-                    for (int j = 0; j < u->n_command; j++) u->iv[u->command[j]] = u_now;
+                    for (int j = 0; j < u->n_command; j++)
+                        u->iv[u->command[j]] = u_now[u->command_of[j]];
                     for (int j = 0; j < u->n_links; j++) {
                         const link_t *l = &u->links[j];
                         u->iv[l->input] = l->factor * r->units[l->source].buf[p][l->output]
@@ -249,7 +266,8 @@ int rbrc_master_run(run_t *r)
                     unit_t *u = &r->units[i];
                     if (!u->inputs_set) {
                         for (int j = 0; j < u->n_ground; j++) u->iv[u->ground[j]] = g;
-                        for (int j = 0; j < u->n_command; j++) u->iv[u->command[j]] = u_now;
+                        for (int j = 0; j < u->n_command; j++)
+                        u->iv[u->command[j]] = u_now[u->command_of[j]];
                         for (int j = 0; j < u->n_links; j++) {
                             const link_t *l = &u->links[j];
                             const unit_t *src = &r->units[l->source];

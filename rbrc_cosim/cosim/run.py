@@ -157,9 +157,23 @@ def performance_quantities(problem: Problem, r: CaseRun | SystemRun,
     case has no AMD for are left out."""
     if isinstance(r, SystemRun):
         return r.quantities
-    cols = Columns(r.outputs, r.output_names, r.force, plant.m_amd)
+    cols = Columns(r.outputs, r.output_names, r.force, plant.m_amd,
+                   actuator_forces(problem, r, plant))
     return {q.name: QUANTITY_KINDS[q.kind].extract(cols, q) for q in problem.quantities
-            if plant.has_amd or not QUANTITY_KINDS[q.kind].needs_amd}
+            if (plant.has_amd or not QUANTITY_KINDS[q.kind].needs_amd)
+            and (q.actuator is None or q.actuator in cols.forces)}
+
+
+def actuator_forces(problem: Problem, r: CaseRun, plant: FmuPlant) -> dict[str, np.ndarray]:
+    """Each actuator's force in one case's run: the AMD's from its actuator, a brace's
+    κ_j u_j from its command (it has no dynamics); none in the uncontrolled case."""
+    out = {"amd": r.force} if plant.has_amd else {}
+    if plant.braces:
+        u = r.command.reshape(len(r.command), -1)
+        first = int(plant.has_amd)
+        for j, (a, kappa) in enumerate(zip(problem.actuators, plant.braces)):
+            out[a.name] = kappa * u[:, first + j]
+    return out
 
 
 def run_dataset(problem: Problem, controller: Controller, values: ParameterValues,
@@ -179,6 +193,8 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
     acc = np.full((nc, K, n), np.nan)
     meas = np.full((nc, K, len(sensors)), np.nan)
     cmd = np.full((nc, K), np.nan)
+    acts = problem.actuator_names
+    cmds = np.full((nc, K, len(acts)), np.nan)        # several actuators: each command
     force = np.full((nc, K), np.nan)
     qty = {q.name: np.full((nc, K), np.nan) for q in problem.quantities}
     diverged = np.zeros(nc, dtype=np.int8)
@@ -213,8 +229,12 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
                 meas[ci, :m, j] = r.filtered[s] + noise[s][:m]
             elif out in col and not staged:
                 meas[ci, :m, j] = col[out] + noise[s][:m]
-        if plant.has_amd:
+        if r.command.ndim == 2:
+            cmds[ci, :m] = r.command
+            cmd[ci, :m] = r.command[:, 0]
+        elif plant.has_amd:
             cmd[ci, :m] = r.command
+        if plant.has_amd:
             force[ci, :m] = r.force
         for name, series in performance_quantities(problem, r, plant).items():
             qty[name][ci, :m] = series
@@ -225,7 +245,8 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
         if hysteretic else {}
     K -= tail                                    # the record's own rows from here on
     time = time[:K]
-    disp, acc, meas, cmd, force = (x[:, :K] for x in (disp, acc, meas, cmd, force))
+    disp, acc, meas, cmd, cmds, force = (x[:, :K] for x in (disp, acc, meas, cmd, cmds,
+                                                            force))
     qty = {k: v[:, :K] for k, v in qty.items()}
     data = {
         "ground_acceleration": (("time",), gm.values,
@@ -243,12 +264,18 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
                                {"long_name": "absolute floor acceleration", "units": "m/s2"}),
         "diverged": (("case",), diverged, {"long_name": "1 where the run diverged"}),
     }
+    if len(acts) > 1:
+        data["actuator_command"] = (("case", "time", "actuator"), cmds,
+                                    {"long_name": "each actuator's command u[k] = Σ G_p z[k-p]"
+                                     " (`command` is the first's)"})
     for q in problem.quantities:
         data[q.name] = (("case", "time"), qty[q.name],
                         {"long_name": QUANTITY_KINDS[q.kind].describe(q),
                          "units": QUANTITY_KINDS[q.kind].unit, "threshold": q.threshold})
     coords = {"case": cases, "time": ("time", time, {"units": "s"}),
               "floor": np.arange(1, n + 1), "sensor": sensors}
+    if len(acts) > 1:
+        coords["actuator"] = acts
     labels = getattr(problem.structure, "model", None)
     if labels is not None:                     # a linear structure: its DOFs by label
         coords["dof"] = ("floor", list(labels.kept_labels))

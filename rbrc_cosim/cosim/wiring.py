@@ -55,22 +55,30 @@ class FmuPlant:
     filters: dict = field(default_factory=dict)   # sensor name -> its filter's ω0 (rad/s)
     filter_fmu: str | None = None                  # the LinearStateSpace FMU they run on
     yield_drift: tuple[float, ...] = ()            # δ_y per storey of Bouc–Wen storeys
+    braces: tuple[float, ...] = ()                 # κ_j of each [[actuators]] entry, whose
+                                                   # command is a structure input
 
 
-def structure_state_space(M, C, K, Tc, n_floors: int, r=None, attach: int | None = None):
+def structure_state_space(M, C, K, Tc, n_floors: int, r=None, attach: int | None = None,
+                          has_amd: bool | None = None, brace_gains=()):
     """A, B, C, D and output names of eq. (1) in the ShearBuilding FMU's conventions
-    (inputs ag, fc; outputs x_i, v_i, a_i, then amd_x, amd_v, amd_a, stroke,
-    stroke_velocity), for a structure given by its matrices (a LinearStateSpace FMU):
-    ``r`` the ground's influence on each DOF (default 1), ``attach`` the DOF the AMD acts
-    on (default the last floor)."""
+    (inputs ag, fc, then one command per brace; outputs x_i, v_i, a_i, then amd_x, amd_v,
+    amd_a, stroke, stroke_velocity), for a structure given by its matrices (a
+    LinearStateSpace FMU): ``r`` the ground's influence on each DOF (default 1),
+    ``attach`` the DOF the AMD acts on (default the last floor). T_c's columns: the AMD's
+    (if ``has_amd``, default when it has one column), then the braces', whose inputs are
+    their commands (``brace_gains``: κ_j, folded into B)."""
     nd = M.shape[0]
-    has_amd = Tc.shape[1] == 1
+    has_amd = Tc.shape[1] == 1 if has_amd is None else has_amd
+    nb = Tc.shape[1] - int(has_amd)
     Minv = np.linalg.inv(M)
     A = np.block([[np.zeros((nd, nd)), np.eye(nd)], [-Minv @ K, -Minv @ C]])
-    B = np.zeros((2 * nd, 1 + has_amd))
+    B = np.zeros((2 * nd, 1 + Tc.shape[1]))
     B[nd:, 0] = -1.0 if r is None else -np.asarray(r, dtype=float)
-    if has_amd:
-        B[nd:, 1] = (Minv @ Tc)[:, 0]
+    if Tc.shape[1]:
+        B[nd:, 1:] = Minv @ Tc
+    if nb:
+        B[nd:, 1 + int(has_amd):] *= np.asarray(brace_gains, dtype=float)
     rows, names = [], []
 
     def out(name, c, d):
@@ -161,6 +169,7 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
     fmus = fmus or {}
     n = problem.structure.storeys
     with_amd = case != "uncontrolled" and problem.amd is not None
+    actuated = case != "uncontrolled" and bool(problem.actuator_names)   # AMD or braces
     yield_drift = ()
     if isinstance(problem.structure, ShearBuilding) and problem.structure.hysteresis:
         sspec = bouc_wen_building_spec(n)
@@ -179,15 +188,16 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
         fmu_in = ("ag", "fc") if with_amd else ("ag",)
         fmu_out = names
     else:
-        s = structure_model(problem, values, with_amd)       # the whole model, unreduced
-        A, B, Cm, Dm, names = structure_state_space(s.M, s.C, s.K, s.Tc, n, s.r,
-                                                    problem.amd_dof)
+        s = structure_model(problem, values, actuated)       # the whole model, unreduced
+        A, B, Cm, Dm, names = structure_state_space(
+            s.M, s.C, s.K, s.Tc, n, s.r, problem.amd_dof, with_amd,
+            [a.force_per_command for a in problem.actuators])
         sspec = linear_state_space_spec(A.shape[0], B.shape[1], Cm.shape[0])
         params = _matrix_parameters(A, B, Cm, Dm)
         names = tuple(names)
         fmu_in = tuple(v.name for v in sspec.inputs)
         fmu_out = tuple(v.name for v in sspec.outputs)
-    spath = fmus.get("structure" if with_amd else "structure_uncontrolled") or build_fmu(sspec)
+    spath = fmus.get("structure" if actuated else "structure_uncontrolled") or build_fmu(sspec)
     unpack(spath, sspec)
     plant = FmuPlant(str(spath), params, None, {}, False, n, with_amd, structure_spec=sspec,
                      inputs=fmu_in, outputs=fmu_out, output_names=names,
@@ -201,6 +211,8 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
         plant.filter_fmu = str(build_fmu(fspec))
         plant.sha256[fspec.model_name] = sha256(plant.filter_fmu)
         plant.paths[fspec.model_name] = str(Path(plant.filter_fmu).resolve())
+    if case != "uncontrolled":
+        plant.braces = tuple(a.force_per_command for a in problem.actuators)
     if not with_amd:
         return plant
     plant.m_amd = amd_mass(problem, values)

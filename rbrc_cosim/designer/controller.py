@@ -91,24 +91,27 @@ class Controller:
 
     @property
     def G(self) -> np.ndarray:
-        """G_0 … G_Np as an (N_p + 1, N_o) array (one command); fixed entries zero."""
+        """G_0 … G_Np as an (N_p + 1, N_u, N_o) array (a row per actuator of the
+        problem); fixed entries zero."""
         if self.layout.dynamic:
             raise TypeError(f"controller '{self.name}' is a state-space controller: it has "
                             "matrices, not gains G_p")
-        return self.layout.gain_matrices(self.gains)[:, 0, :]
+        return self.layout.gain_matrices(self.gains)
 
     def state_space(self):
-        """The controller as (A_c, B_c, C_c, D_c), discrete, one command: a state-space
-        controller's matrices, or eq. (12) with the readings' history as its state."""
+        """The controller as (A_c, B_c, C_c, D_c), discrete, a row of C_c and D_c per
+        actuator of the problem: a state-space controller's matrices, or eq. (12) with the
+        readings' history as its state."""
         if self.layout.dynamic:
-            m = self.layout.matrices
-            return m.A, m.B, m.C, m.D
+            m, E = self.layout.matrices, self.layout.output_rows()
+            return m.A, m.B, E @ m.C, E @ m.D
         G, no = self.G, self.layout.n_o
         nc = (G.shape[0] - 1) * no               # x_c = [z[k-1], …, z[k-N_p]] (eq. 14)
         A, B = np.zeros((nc, nc)), np.zeros((nc, no))
         A[no:, :nc - no] = np.eye(nc - no)
         B[:no] = np.eye(no)[:nc]
-        return A, B, G[1:].reshape(1, -1), G[:1]
+        C = np.concatenate(list(G[1:]), axis=1) if nc else np.zeros((G.shape[1], 0))
+        return A, B, C, G[0]
 
     @property
     def describes(self) -> str:

@@ -65,7 +65,7 @@ def design_dataset(d) -> xr.Dataset:
                               np.array([h.gains for h in hist]).reshape(len(hist), layout.n_free),
                               {"long_name": "free gains at each objective evaluation"}),
         },
-        coords={"lag": np.arange(layout.n_p + 1), "input": ["u"],
+        coords={"lag": np.arange(layout.n_p + 1), "input": _inputs(layout),
                 "design_parameter": list(d.design_values),
                 "sensor": list(layout.sensors), "parameter": names,
                 "parameter_2": names, "gain": layout.labels(),
@@ -76,10 +76,16 @@ def design_dataset(d) -> xr.Dataset:
     )
 
 
+def _inputs(law) -> list[str]:
+    """The rows of u: "u" for one actuator, else the actuators' names."""
+    return ["u"] if law.n_u == 1 else list(law.outputs)
+
+
 def state_space_dataset(d) -> xr.Dataset:
     """The design record of a state-space controller (an LQG or H2 design, or a
     configuration's given matrices): A_c, B_c, C_c, D_c, P(F|Θ) and how it was made."""
-    m = d.controller.layout.matrices
+    law = d.controller.layout
+    m = law.matrices
     names = d.problem.uncertain
     weights = getattr(d, "weights", None)
     extra = {}
@@ -89,10 +95,13 @@ def state_space_dataset(d) -> xr.Dataset:
     return xr.Dataset(
         {"A_c": (("state", "state_2"), m.A, {"long_name": "controller state matrix (discrete)"}),
          "B_c": (("state", "sensor"), m.B, {"long_name": "controller input matrix"}),
-         "C_c": (("input", "state"), m.C, {"long_name": "controller output matrix"}),
-         "D_c": (("input", "sensor"), m.D, {"long_name": "controller feedthrough"}),
+         "C_c": (("input", "state"), law.output_rows() @ m.C,
+                 {"long_name": "controller output matrix"}),
+         "D_c": (("input", "sensor"), law.output_rows() @ m.D,
+                 {"long_name": "controller feedthrough"}),
          **_robust_variables(d.problem, d.robust), **extra},
-        coords={"state": np.arange(m.order), "state_2": np.arange(m.order), "input": ["u"],
+        coords={"state": np.arange(m.order), "state_2": np.arange(m.order),
+                "input": _inputs(law),
                 "sensor": list(d.controller.sensors), "parameter": names,
                 "parameter_2": names, "quantity": [q.name for q in d.problem.quantities]},
         attrs=provenance(kind="design", law="state-space", problem=d.problem.name,
@@ -119,13 +128,16 @@ def _recorded_state_space(ds: xr.Dataset, problem: Problem):
     mats = [np.ascontiguousarray(ds[k].values, dtype=float) for k in ("A_c", "B_c", "C_c",
                                                                       "D_c")]
     n, no = mats[0].shape[0], len(sensors)
-    if (mats[0].shape != (n, n) or mats[1].shape != (n, no) or mats[2].shape != (1, n)
-            or mats[3].shape != (1, no) or not all(np.isfinite(X).all() for X in mats)):
+    outputs = tuple(problem.actuator_names)
+    nu = len(outputs)
+    if (mats[0].shape != (n, n) or mats[1].shape != (n, no) or mats[2].shape != (nu, n)
+            or mats[3].shape != (nu, no) or not all(np.isfinite(X).all() for X in mats)):
         raise ProblemError("the design record's controller matrices have inconsistent "
-                           "shapes or non-finite entries")
+                           f"shapes (for {nu} actuator(s) and {no} sensor(s)) or non-finite "
+                           "entries")
     for X in mats:
         X.setflags(write=False)
-    return StateSpaceLaw(tuple(sensors), ControllerMatrices(*mats))
+    return StateSpaceLaw(tuple(sensors), ControllerMatrices(*mats), outputs, outputs)
 
 
 def design_values(ds: xr.Dataset) -> dict[str, float]:
@@ -136,18 +148,14 @@ def design_values(ds: xr.Dataset) -> dict[str, float]:
 
 
 def recorded_gains(ds: xr.Dataset) -> tuple[str, str, np.ndarray]:
-    """(problem, controller, free gains lag-major) from a design record."""
+    """(problem, controller, G_p as (lags, actuators, sensors)) from a design record."""
     if ds.attrs.get("kind") != "design":
         kind = ds.attrs.get("kind")
         raise ProblemError("not a design record" + (f" (a {kind} record)" if kind else ""))
     for k in ("gains", "free"):
         if k not in ds:
             raise ProblemError(f"the design record has no variable `{k}`")
-    G = ds["gains"].values
-    free = ds["free"].values.astype(bool)
-    lags = [p for p in range(G.shape[0]) if free[p].any()]
-    gains = np.concatenate([G[p, 0, :] for p in lags]) if lags else np.zeros(0)
-    return ds.attrs["problem"], ds.attrs["controller"], gains
+    return ds.attrs["problem"], ds.attrs["controller"], ds["gains"].values
 
 
 def read_controller(path: str | Path, problem: Problem, name: str | None = None) -> Controller:
@@ -172,10 +180,18 @@ def read_controller(path: str | Path, problem: Problem, name: str | None = None)
         _check_record(path, problem, pname, cname, name)
         return Controller(cname, _recorded_state_space(ds, problem), np.zeros(0), {},
                           "record", f"{ds.attrs.get('method', '')} design {path}".strip())
-    pname, cname, gains = recorded_gains(ds)
+    pname, cname, G = recorded_gains(ds)
     _check_record(path, problem, pname, cname, name)
-    return Controller(cname, Layout.of(problem, cname), gains, design_values(ds), "record",
-                      f"design {path}")
+    layout = Layout.of(problem, cname)
+    free = ds["free"].values.astype(bool)
+    want = layout.gain_matrices(np.ones(layout.n_free)).astype(bool)
+    if free.shape != want.shape or not np.array_equal(free, want):
+        raise ProblemError(f"the design record '{path}' has free gains of shape "
+                           f"{free.shape} (lags × actuators × sensors) that are not those of "
+                           f"controller '{cname}' in the problem ({want.shape}): was the "
+                           "controller's configuration changed?")
+    gains = np.array([G[p, u, i] for p in layout.lags for u, i in layout.free_entries()])
+    return Controller(cname, layout, gains, design_values(ds), "record", f"design {path}")
 
 
 def _check_record(path, problem: Problem, pname: str, cname: str, name: str | None) -> None:
