@@ -124,3 +124,54 @@ def torsional_script(path: Path) -> Path:
 
 def torsional_groups() -> dict[str, str]:
     return {f"k_{f}": f"{8 * (f - 1) + 1}-{8 * (f - 1) + 4}" for f in range(1, 6)}
+
+
+# two active braces in storey 1 of the torsional frame, along x at its two long sides
+# (y = 0 and y = LY): a force along x there pushes the diaphragm's master node (199.ux)
+# and twists it (199.rz) by -(y - y_m), y_m = 0.55 LY = 2.2 m
+BRACES = """
+[[actuators]]
+name = "brace_s"
+location = { "199.ux" = 1.0, "199.rz" = 2.2 }
+force_per_command = 1000.0
+
+[[actuators]]
+name = "brace_n"
+location = { "199.ux" = 1.0, "199.rz" = -1.8 }
+force_per_command = 1000.0
+
+[[quantities]]
+name = "corner_s_1"
+kind = "drift"
+combination = { "199.ux" = 1.0, "199.rz" = 2.2 }
+threshold = 0.02
+
+[[quantities]]
+name = "corner_n_1"
+kind = "drift"
+combination = { "199.ux" = 1.0, "199.rz" = -1.8 }
+threshold = 0.02
+
+[[quantities]]
+name = "force_s"
+kind = "actuator-force"
+actuator = "brace_s"
+threshold = 2.0e5
+
+[[quantities]]
+name = "force_n"
+kind = "actuator-force"
+actuator = "brace_n"
+threshold = 2.0e5
+
+[controllers.CEN]
+sensors = ["x_199_ux", "x_199_rz"]
+actuators = ["brace_s", "brace_n"]
+lags = [0]
+
+[controllers.DEC]
+sensors = ["x_199_ux", "x_199_rz"]
+actuators = ["brace_s", "brace_n"]
+pattern = [[1, 0], [0, 1]]
+lags = [0]
+"""

@@ -296,3 +296,53 @@ def test_the_fmus_reproduce_the_exact_mimo_loop(braced, name):
     assert np.allclose(run.command, cmds, rtol=0, atol=1e-9 * np.abs(cmds).max())
     scale = np.sqrt((ref**2).mean(0))
     assert np.all(np.sqrt(((got - ref) ** 2).mean(0)) < 1e-9 * scale), (got[:3], ref[:3])
+
+
+def test_loop_stability_of_a_mimo_loop_is_its_closed_loop_matrix(braced):
+    """Without delay the loop-stability matrix (commands as states) has the spectral radius
+    of Φ (eq. 15); a delay of one step changes it."""
+    from rbrc_cosim.analysis.loop_stability import loop_stability
+    from rbrc_cosim.designer.controller import Controller
+    layout = Layout.of(braced, "MIMO")
+    ctl = Controller("MIMO", layout, GAINS["MIMO"])
+    plant = build_plant(braced, parameter_values(braced, "nominal"), sensors=set(layout.sensors))
+    cl = close_loop(braced, plant, zoh(plant, braced.dt), layout, GAINS["MIMO"], ["drift_1"])
+    rho = np.max(np.abs(np.linalg.eigvals(cl.Phi)))
+    got = loop_stability(braced, ctl, delay=0.0)
+    assert abs(got.spectral_radius - rho) < 1e-10
+    assert abs(loop_stability(braced, ctl, delay=1.0).spectral_radius - rho) > 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["CEN", "DEC"])
+def test_two_braces_on_the_torsional_frame_against_monte_carlo(tmp_path, name):
+    """Issue 23's check: two actuators on the imported 3D torsional frame, a centralised
+    and a decentralised pattern, each designed, then eq. (28)'s P(F|Θ) against 400
+    co-simulations over the prior (3 s.e.), the exact discrete first passage against the
+    same (the MIMO model itself), and eq. (28) against Rice's P(F|θ) averaged over the
+    draws (the Laplace expansion of the same integrand, 5 %)."""
+    pytest.importorskip("openseespy")
+    from click.testing import CliRunner
+
+    from rbrc_cosim.analysis.validation import report, validate
+    from rbrc_cosim.cli import cli
+    from rbrc_cosim.designer.optimiser import design
+    from tests.opensees_frame import BRACES, torsional_groups, torsional_script
+    path = torsional_script(tmp_path / "frame3d.py")
+    groups = [f"--group={k}={v}" for k, v in torsional_groups().items()]
+    r = CliRunner().invoke(cli, ["import", "opensees", str(path), *groups, "--sensor",
+                                 "199.ux", "--sensor", "199.rz", "--drift", "199.ux",
+                                 "--out", str(tmp_path / "f3")])
+    assert r.exit_code == 0, r.output
+    text = (tmp_path / "f3.toml").read_text().replace("S0 = 0.01 ", "S0 = 0.002 ")
+    (tmp_path / "f3.toml").write_text(text + BRACES)
+    p = load_problem(tmp_path / "f3.toml")
+    d = design(p, name, starts=1, seed=0)
+    assert np.all(np.abs(d.gains) > 50.0)            # the braces are used
+    out = report(validate(p, d.controller, samples=400, seed=1, workers=2))
+    mc, se = out["pf_monte_carlo"], out["pf_monte_carlo_se"]
+    assert abs(out["pf_asymptotic"] - mc) <= max(3 * se, 0.05 * mc), out
+    both = np.hypot(se, out["pf_discrete_se"])
+    assert abs(out["pf_discrete"] - mc) <= 3 * both, out
+    assert abs(out["pf_asymptotic"] - out["pf_rice"]) <= 0.05 * out["pf_rice"] + \
+        3 * out["pf_rice_se"], out

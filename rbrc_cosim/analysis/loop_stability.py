@@ -45,7 +45,7 @@ def evaluation_plant(problem: Problem, values: ParameterValues, sensors) -> Plan
     A[:n0, :n0] = plant.A
     B = np.zeros((n, plant.B.shape[1]))
     B[:n0] = plant.B
-    Bc = np.zeros((n, 1))
+    Bc = np.zeros((n, plant.Bc.shape[1]))
     Bc[:n0] = plant.Bc
     pad = lambda P: np.pad(P, ((0, 0), (0, n - P.shape[1])))  # noqa: E731
     rows = {k: (pad(P), D) for k, (P, D) in plant.rows.items()}
@@ -80,8 +80,8 @@ def delayed_zoh(plant: Plant, dt: float, delay: float) -> DelayedZOH:
 
 
 def closed_loop_matrix(plant: Plant, disc: DelayedZOH, layout, gains) -> np.ndarray:
-    """X[k+1] = Φ X[k] for X[k] = [v[k], x_c[k], u[k-1] … u[k-d-1]] and the controller's
-    u[k] = K_U [v[k], x_c[k]] (x_c: the readings' history z[k-1] … z[k-N_p] of eq. 12, or a
+    """X[k+1] = Φ X[k] for X[k] = [v[k], x_c[k], u[k-1] … u[k-d-1]] (each u the commands
+    of every actuator) and the controller's u[k] = K_U [v[k], x_c[k]] (x_c: the readings' history z[k-1] … z[k-N_p] of eq. 12, or a
     state-space controller's state), z[k] = L₀ v[k] (the readings; noise and excitation
     left out)."""
     n, no, d = plant.n, layout.n_o, disc.d
@@ -90,20 +90,26 @@ def closed_loop_matrix(plant: Plant, disc: DelayedZOH, layout, gains) -> np.ndar
     # the law's own rows: its state's update from [v[k], x_c[k]] (the history's shift of
     # eq. 15, or [B_c L₀, A_c])
     KU, _, own, _ = layout.feedback(L0, np.asarray(gains, float), float)
+    nu = disc.G_now.shape[1]                          # a command per actuator
+    if KU.shape[0] != nu:                             # no feedback: zero commands
+        KU = np.zeros((nu, KU.shape[1]))
     iu = KU.shape[-1]
-    N = iu + d + 1
-    K = np.zeros(N)                                   # u[k] = K X[k]
-    K[:iu] = KU[0]
+    N = iu + (d + 1) * nu
+
+    def slot(j):                                      # where X[k] holds u[k-1-j]
+        return slice(iu + j * nu, iu + (j + 1) * nu)
+
     Phi = np.zeros((N, N))
     Phi[n:iu, :iu] = own
     Phi[:n, :n] = disc.Ad
-    Phi[:n, iu + d] += disc.G_prev[:, 0]              # u[k-d-1]
+    Phi[:n, slot(d)] += disc.G_prev                   # u[k-d-1]
     if d == 0:
-        Phi[:n] += np.outer(disc.G_now[:, 0], K)      # u[k], computed now
+        Phi[:n, :iu] += disc.G_now @ KU               # u[k], computed now
     else:
-        Phi[:n, iu + d - 1] += disc.G_now[:, 0]       # u[k-d]
-    Phi[iu] = K
-    Phi[iu + 1:, iu:N - 1] = np.eye(d)
+        Phi[:n, slot(d - 1)] += disc.G_now            # u[k-d]
+    Phi[slot(0), :iu] = KU
+    for j in range(d):
+        Phi[slot(j + 1), slot(j)] = np.eye(nu)
     return Phi
 
 

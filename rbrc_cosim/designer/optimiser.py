@@ -113,13 +113,25 @@ def _curvature(res):
     return H if lam.min() > 1e-8 * lam.max() else None
 
 
-def gain_scale(problem: Problem, model: ConditionalModel) -> float:
-    """A typical gain magnitude: the first modal ω² of the nominal structure, times 0.1
-    (a force per unit mass that is a tenth of the stiffness force per unit displacement)."""
+def gain_scale(problem: Problem, model: ConditionalModel) -> np.ndarray:
+    """A typical magnitude of each free gain: the first modal ω² of the nominal structure,
+    times 0.1 (a force per unit mass that is a tenth of the stiffness force per unit
+    displacement). A brace's gains (an [[actuators]] entry's row of G_p) are that force on
+    the mean shaken mass m̄ = rᵀMr / (DOFs the ground shakes) per unit of its command,
+    0.1 ω₁² m̄ / κ_j: a frame of 40 t floors and κ = 1 kN needs gains a thousand times
+    larger than Example 1's, and BFGS started at that scale finds them."""
     plant = model.plant(model.nominal_theta())
     lam = np.linalg.eigvals(np.real(plant.A))
     w1 = np.min(np.abs(lam[np.abs(lam) > 1e-9]))
-    return 0.1 * w1**2
+    layout = model.layout
+    scale = np.full(layout.n_free, 0.1 * w1**2)
+    if problem.actuators and not layout.dynamic:
+        lin = problem.structure.model
+        mbar = lin.shaken_mass / max(1, int(np.count_nonzero(lin.r)))
+        kappa = {a.name: a.force_per_command for a in problem.actuators}
+        rows = [layout.outputs[u] for _ in layout.lags for u, _ in layout.free_entries()]
+        scale *= np.array([mbar / kappa[a] if a in kappa else 1.0 for a in rows])
+    return scale
 
 
 def robust_model(problem: Problem, layout: Layout, by_mode: bool = True,
@@ -232,7 +244,7 @@ class _GainSearch:
     """The state of one :func:`optimise_gains` call: the objective in scaled gains
     x = G / scale, its history, and every fresh judgement made."""
 
-    def __init__(self, model: RobustModel, scale: float, theta0, draws, gtol: float,
+    def __init__(self, model: RobustModel, scale: np.ndarray, theta0, draws, gtol: float,
                  progress: Progress | None):
         self.model, self.scale, self.theta0, self.draws = model, scale, theta0, draws
         self.gtol, self.progress = gtol, progress
