@@ -346,3 +346,64 @@ def test_two_braces_on_the_torsional_frame_against_monte_carlo(tmp_path, name):
     assert abs(out["pf_discrete"] - mc) <= 3 * both, out
     assert abs(out["pf_asymptotic"] - out["pf_rice"]) <= 0.05 * out["pf_rice"] + \
         3 * out["pf_rice_se"], out
+
+
+def test_an_exported_mimo_controller_equals_rbrc_simulate(braced, tmp_path):
+    """The controller FMU with a command per actuator (u_amd, u_brace_1, u_brace_3), in a
+    Gauss–Seidel loop written here on fmpy's FMU2Slave with the structure FMU, against our
+    master's run, noise-free."""
+    from fmpy.fmi2 import FMU2Slave
+
+    from rbrc_cosim.cosim.binding import unpack
+    from rbrc_cosim.cosim.controller_fmu import controller_spec, export_controller
+    from rbrc_cosim.cosim.run import simulate
+    from rbrc_cosim.cosim.wiring import plant_for
+    from rbrc_cosim.designer.controller import Controller
+    p = braced.with_noise_std(0.0)
+    ctl = Controller("MIMO", Layout.of(p, "MIMO"), GAINS["MIMO"])
+    a = np.random.default_rng(3).standard_normal(600)
+    a[:2] = 0.0
+    csv = tmp_path / "ag.csv"
+    csv.write_text("time_s,acceleration_m_s2\n" + "\n".join(
+        f"{k * 0.01:.2f},{float(y)!r}" for k, y in enumerate(a)))
+    ds = simulate(p, ctl, str(csv), structure="actual", cases=("controlled",))
+    ag = ds["ground_acceleration"].values
+    ref = ds["floor_displacement"].sel(case="controlled").values
+    cmd = ds["actuator_command"].sel(case="controlled").values
+    plant = plant_for(p, parameter_values(p, "actual"), "controlled")
+    assert plant.actuator_params["D[1,1]"] == 1.0          # the AMD's f_c = 1 · u
+    fmu = tmp_path / "mimo.fmu"
+    export_controller(p, ctl, fmu)
+    s_u = unpack(plant.structure, plant.structure_spec)
+    c_u = unpack(fmu, controller_spec(p, ctl))
+
+    def slave(u, name):
+        s = FMU2Slave(guid=u.guid, unzipDirectory=u.unzipdir, modelIdentifier=u.identifier,
+                      instanceName=name)
+        s.instantiate()
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        return s
+
+    S, C = slave(s_u, "structure"), slave(c_u, "controller")
+    S.setReal([s_u.vr[k] for k in plant.structure_params],
+              [float(v) for v in plant.structure_params.values()])
+    S.exitInitializationMode()
+    C.exitInitializationMode()
+    out_of = dict(zip(plant.output_names, plant.outputs))
+    xs = [s_u.vr[out_of[f"x_{i}"]] for i in range(1, N + 1)]
+    ins = [s_u.vr[v] for v in plant.inputs]                  # ag, f_c, brace_1, brace_3
+    us_vr = [c_u.vr[f"u_{n}"] for n in p.actuator_names]
+    out, us = np.empty_like(ref), np.empty((len(ag), 3))
+    for k in range(len(ag)):
+        out[k] = S.getReal(xs)
+        C.setReal([c_u.vr["x_1"], c_u.vr["x_4"]], [out[k][0], out[k][3]])
+        us[k] = C.getReal(us_vr)
+        S.setReal(ins, [ag[k], *us[k]])
+        S.doStep(k * p.dt, p.dt)
+        C.doStep(k * p.dt, p.dt)
+    S.terminate(), C.terminate()
+    S.freeInstance(), C.freeInstance()
+    assert np.abs(us[:, 1:]).max() > 0
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+    np.testing.assert_allclose(us, cmd, rtol=0, atol=1e-9 * np.abs(cmd).max())

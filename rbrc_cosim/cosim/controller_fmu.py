@@ -20,7 +20,6 @@ import shutil
 from pathlib import Path
 
 from rbrc_cosim.designer.controller import Controller
-from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.fmu.build import build_fmu
 from rbrc_cosim.fmu.specs import FmuSpec, Variable
 from rbrc_cosim.io.atomic import atomic_path
@@ -28,26 +27,36 @@ from rbrc_cosim.model.kinds import SENSOR_KINDS
 from rbrc_cosim.model.problem import Problem
 
 
-def _law_parameters(controller: Controller) -> tuple[list[Variable], tuple]:
+def _law_parameters(controller: Controller, names: list[str]) -> tuple[list[Variable], tuple]:
     """The law's parameters (gains G_p, or a state-space controller's A, B, C, D) and the
-    defines that size them."""
+    defines that size them; ``names``: the commands' (one: ``[""]``, no index)."""
     sensors = list(controller.sensors)
+    nu = len(names)
+    row = (lambda a: "") if nu == 1 else (lambda a: f"{a + 1},")  # noqa: E731
+    to = (lambda a: "") if nu == 1 else (lambda a: f" to {names[a]}")  # noqa: E731
     if not controller.layout.dynamic:
-        G = controller.G[:, 0, :]                           # (N_p + 1, N_o): one command
-        return [Variable(f"G[{p},{j + 1}]", "", f"gain of lag {p} on sensor {s} (eq. 12)",
-                         float(G[p, j])) for p in range(G.shape[0])
-                for j, s in enumerate(sensors)], (("NLAG", G.shape[0]),)
+        G = controller.G                                    # (N_p + 1, N_u, N_o)
+        return [Variable(f"G[{p},{row(a)}{j + 1}]", "",
+                         f"gain of lag {p} on sensor {s}{to(a)} (eq. 12)", float(G[p, a, j]))
+                for p in range(G.shape[0]) for a in range(nu)
+                for j, s in enumerate(sensors)], (("NLAG", G.shape[0]), ("NU", nu))
     A, B, C, D = controller.state_space()
     nx = A.shape[0]
     out = [Variable(f"A[{i + 1},{k + 1}]", "", "state matrix A_c (x[k+1] = A x + B z)",
                     float(A[i, k])) for i in range(nx) for k in range(nx)]
     out += [Variable(f"B[{i + 1},{j + 1}]", "", f"input matrix B_c, sensor {s}",
                      float(B[i, j])) for i in range(nx) for j, s in enumerate(sensors)]
-    out += [Variable(f"C[1,{i + 1}]", "", "output matrix C_c (u = C x + D z)", float(C[0, i]))
-            for i in range(nx)]
-    out += [Variable(f"D[1,{j + 1}]", "", f"feedthrough D_c, sensor {s}", float(D[0, j]))
-            for j, s in enumerate(sensors)]
-    return out, (("NXC", nx), ("NLAG", 1))
+    out += [Variable(f"C[{a + 1},{i + 1}]", "", f"output matrix C_c (u = C x + D z){to(a)}",
+                     float(C[a, i])) for a in range(nu) for i in range(nx)]
+    out += [Variable(f"D[{a + 1},{j + 1}]", "", f"feedthrough D_c, sensor {s}{to(a)}",
+                     float(D[a, j])) for a in range(nu) for j, s in enumerate(sensors)]
+    return out, (("NXC", nx), ("NLAG", 1), ("NU", nu))
+
+
+def command_names(problem: Problem) -> list[str]:
+    """The controller FMU's outputs: ``u`` for one actuator, else ``u_<actuator>``."""
+    acts = problem.actuator_names
+    return ["u"] if len(acts) <= 1 else [f"u_{a}" for a in acts]
 
 
 def controller_spec(problem: Problem, controller: Controller) -> FmuSpec:
@@ -58,13 +67,9 @@ def controller_spec(problem: Problem, controller: Controller) -> FmuSpec:
     if not controller.feeds_back:
         raise ValueError(f"controller '{controller.name}' feeds back no sensor: there is "
                          "nothing to export (the passive configuration has no controller)")
-    if controller.layout.n_u > 1:
-        raise ProblemError(f"controller '{controller.name}': the problem has "
-                           f"{controller.layout.n_u} actuators; the controller FMU has one "
-                           "command output, so a controller of several actuators cannot be "
-                           "exported yet")
     opts = problem.cosim
-    gains, sizes = _law_parameters(controller)
+    outs = command_names(problem)
+    gains, sizes = _law_parameters(controller, outs)
     options = [("measurement_bits", "", "A/D converter bits (0: no quantiser)",
                 opts.measurement_bits or 0),
                ("measurement_range", "", "A/D range ± (sensor units)",
@@ -81,8 +86,10 @@ def controller_spec(problem: Problem, controller: Controller) -> FmuSpec:
     inputs = [Variable(s, SENSOR_KINDS[problem.sensor(s).kind].unit, f"reading of sensor {s}")
               for s in sensors]
     law = "C x[k] + D z[k]" if controller.layout.dynamic else "Σ_p G_p z[k-p]"
-    outputs = [Variable("u", "", f"command u[k] = {law}, held over each Δt",
-                        depends=tuple(sensors), variability="discrete")]
+    outputs = [Variable(u, "", f"command u[k] = {law}, held over each Δt"
+                        + (f" ({a})" if len(outs) > 1 else ""),
+                        depends=tuple(sensors), variability="discrete")
+               for u, a in zip(outs, problem.actuator_names or ["amd"])]
     ident = "Controller_" + re.sub(r"[^A-Za-z0-9_]", "_", f"{problem.name}_{controller.name}")
     init = lambda xs: "{" + ", ".join(repr(float(x)) for x in xs) + "}"  # noqa: E731
     defines = (("NZ", len(sensors)), *sizes,
