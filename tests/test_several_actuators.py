@@ -407,3 +407,15 @@ def test_an_exported_mimo_controller_equals_rbrc_simulate(braced, tmp_path):
     assert np.abs(us[:, 1:]).max() > 0
     np.testing.assert_allclose(out, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
     np.testing.assert_allclose(us, cmd, rtol=0, atol=1e-9 * np.abs(cmd).max())
+
+
+def test_lqg_with_several_actuators_is_one_clear_error(tmp_path):
+    from click.testing import CliRunner
+
+    from rbrc_cosim.cli import cli
+    path = tmp_path / "p.toml"
+    path.write_text(linear_text(tmp_path) + BRACES + CONTROLLERS)
+    r = CliRunner().invoke(cli, ["design", str(path), "-c", "MIMO", "--method", "lqg",
+                                 "--out", str(tmp_path / "l.nc")])
+    assert r.exit_code == 2 and "drives one actuator" in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "l.nc").exists()

@@ -112,6 +112,11 @@ def design_model(problem: Problem, sensors, theta=None) -> DesignModel:
     sensors = tuple(sensors)
     if not sensors:
         raise ProblemError("an LQG or H2 design needs sensors: the configuration reads none")
+    if len(problem.actuator_names) > 1:
+        raise ProblemError("an LQG or H2 design here drives one actuator; this problem has "
+                           f"{len(problem.actuator_names)} ({', '.join(problem.actuator_names)})"
+                           ": design it by P(F) (the default method) or give the "
+                           "controller's matrices as kind = \"state-space\"")
     cm = ConditionalModel(problem, Layout(sensors, (0,)))
     plant = cm.plant(cm.nominal_theta() if theta is None else np.asarray(theta, float))
     d = zoh(plant, problem.dt)

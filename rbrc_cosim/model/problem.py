@@ -643,6 +643,9 @@ class Problem(_Strict):
 
     def _check_plant(self, params: set, sensor_names: list, quantity_names: list) -> None:
         pl = self.plant
+        if self.actuators:
+            raise ValueError("a [plant] system takes one command; [[actuators]] (several "
+                             "commands) need the built-in plant")
         for where, ref in pl.references():
             if ref not in params:
                 raise ValueError(f"`{where}` refers to parameter '{ref}', which [parameters] "
