@@ -18,6 +18,7 @@ import functools
 import numpy as np
 from scipy import fft as sp_fft
 
+from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.fmu.kernels import compiled_library
 from rbrc_cosim.model.problem import Problem, WhiteNoise
 from rbrc_cosim.reliability.conditional import ConditionalModel
@@ -147,6 +148,10 @@ class _Model:
     """The discrete model (eq. 10) for a batch of θ, with the sensors' rows L₀."""
 
     def __init__(self, problem: Problem, data: Data):
+        if len(problem.directions) > 1 or len(problem.actuator_names) > 1:
+            raise ProblemError("identification here takes one shaking direction and at most "
+                               f"one actuator; problem '{problem.name}' has directions "
+                               f"{problem.directions} and actuators {problem.actuator_names}")
         self.problem = problem
         self.data = data
         self.cond = ConditionalModel(problem, Layout((), ()), all_sensors=True)

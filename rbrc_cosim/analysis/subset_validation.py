@@ -63,7 +63,8 @@ class CosimRatio:
 
     @property
     def dim(self) -> int:
-        return self.n_theta + self.steps[1] * (1 + len(self.problem.sensors))
+        return self.n_theta + self.steps[1] * (len(self.problem.directions)
+                                               + len(self.problem.sensors))
 
     def __call__(self, u: np.ndarray) -> float:
         p = self.problem
@@ -71,9 +72,12 @@ class CosimRatio:
         nt = self.n_theta
         theta = self.prior.from_standard(u[None, :nt])[0] if nt else self.actual
         values = self.cond.values_at(theta)
-        kind = "kanai-tajimi" if isinstance(p.excitation, KanaiTajimi) else "white"
-        ag = shaped(p, values, kind, u[nt:nt + n])
-        noise = {s.name: s.noise_std * u[nt + n * (j + 1):nt + n * (j + 2)]
+        nd = len(p.directions)        # a block of u per shaking direction, then per sensor
+        ag = np.column_stack([
+            shaped(p, values, "kanai-tajimi" if isinstance(p.excitation_for(d), KanaiTajimi)
+                   else "white", u[nt + n * i:nt + n * (i + 1)], d)
+            for i, d in enumerate(p.directions)])
+        noise = {s.name: s.noise_std * u[nt + n * (j + nd):nt + n * (j + nd + 1)]
                  for j, s in enumerate(p.sensors)}
         run, plant = run_plant(p, values, "controlled",
                                self.controller if self.controller.feeds_back else None,

@@ -77,7 +77,8 @@ def run_sample(spec: EnsembleSpec, index: int, cond: ConditionalModel | None = N
     noise = {s.name: s.noise_std * rng.standard_normal(n_steps) for s in problem.sensors}
     gains = controller.gains
     run, plant = run_plant(problem, full, "controlled",
-                           controller if controller.feeds_back else None, gm.values, noise)
+                           controller if controller.feeds_back else None, gm.all_directions,
+                           noise)
     q = performance_quantities(problem, run, plant)
     first = np.full(len(problem.quantities), np.nan)
     peak = np.full(len(problem.quantities), np.nan)

@@ -39,6 +39,14 @@ class GroundMotion:
     values: np.ndarray      # m/s², one value per control step, held over Δt
     provenance: str = ""
     resampling: str = ""    # how a record was brought to Δt
+    others: np.ndarray | None = None   # (steps, directions − 1): the further shaking
+    note: str = ""                     # directions' samples; how they were made
+
+    @property
+    def all_directions(self) -> np.ndarray:
+        """(steps, directions): the first direction's values, then the others'."""
+        return (self.values[:, None] if self.others is None
+                else np.column_stack([self.values, self.others]))
 
 
 def read_record(name: str) -> tuple[np.ndarray, np.ndarray, str]:
@@ -155,23 +163,36 @@ def ground_motion(problem: Problem, values: ParameterValues, kind: str, n_steps:
         if n > MAX_STEPS:
             raise ParameterError("time_scale", f"the record would last {n:.3g} steps of Δt "
                                  f"at this time scale; at most {MAX_STEPS:.0e} are supported")
+        still = problem.directions[1:]
         return GroundMotion(kind, dt, amplitude * resample(t, a, dt, n, time_scale), prov,
-                            resampling_note(t, dt, time_scale))
+                            resampling_note(t, dt, time_scale),
+                            np.zeros((n, len(still))) if still else None,
+                            f"the record shakes direction {problem.directions[0]} only; "
+                            f"{', '.join(still)} stay still" if still else "")
     n = n_steps if n_steps is not None else int(round(problem.duration / dt))
-    return GroundMotion(kind, dt, amplitude * shaped(problem, values, kind,
-                                                     rng.standard_normal(n)))
+    directions = problem.directions
+    first = amplitude * shaped(problem, values, kind, rng.standard_normal(n), directions[0])
+    others = None
+    if len(directions) > 1:      # each further direction: its own, independent sample
+        others = np.column_stack([amplitude * shaped(problem, values, kind,
+                                                     rng.standard_normal(n), d)
+                                  for d in directions[1:]])
+    return GroundMotion(kind, dt, first, others=others)
 
 
-def shaped(problem: Problem, values: ParameterValues, kind: str, e: np.ndarray) -> np.ndarray:
+def shaped(problem: Problem, values: ParameterValues, kind: str, e: np.ndarray,
+           direction: str | None = None) -> np.ndarray:
     """The stochastic excitation ``kind`` (white or kanai-tajimi) driven by the standard
     normal sequence e (one value per Δt): w = e·√(2π/Δt) is white noise of unit spectral
-    intensity, held over each Δt, through the problem's excitation filter."""
+    intensity, held over each Δt, through the excitation filter of the problem (of its
+    shaking ``direction``, if given)."""
     dt = problem.dt
     w = np.asarray(e, dtype=float) * math.sqrt(2 * math.pi / dt)
+    ex = problem.excitation_for(direction) if direction is not None else problem.excitation
     if kind == "white":
-        _, _, _, Dwf = excitation_filter(_as_white(problem), values)
+        _, _, _, Dwf = excitation_filter(_as_white(problem, ex), values, ex)
         return float(Dwf[0, 0]) * w
-    Awf, Bwf, Cwf, _ = excitation_filter(_as_kanai_tajimi(problem), values)
+    Awf, Bwf, Cwf, _ = excitation_filter(_as_kanai_tajimi(problem, ex), values, ex)
     Ad, (Bd,) = hold(Awf, (Bwf,), dt)
     Bd = Bd[:, 0]
     x = np.zeros(Awf.shape[0])
@@ -182,15 +203,15 @@ def shaped(problem: Problem, values: ParameterValues, kind: str, e: np.ndarray) 
     return out
 
 
-def _as_white(problem: Problem) -> Problem:
-    if isinstance(problem.excitation, WhiteNoise):
+def _as_white(problem: Problem, ex=None) -> Problem:
+    if isinstance(problem.excitation if ex is None else ex, WhiteNoise):
         return problem
     raise ParameterError("excitation", "the white excitation needs a white-noise excitation "
                          "model in the problem ([excitation] kind = \"white-noise\")")
 
 
-def _as_kanai_tajimi(problem: Problem) -> Problem:
-    if isinstance(problem.excitation, KanaiTajimi):
+def _as_kanai_tajimi(problem: Problem, ex=None) -> Problem:
+    if isinstance(problem.excitation if ex is None else ex, KanaiTajimi):
         return problem
     raise ParameterError("excitation", "the kanai-tajimi excitation needs a Kanai–Tajimi "
                          "excitation model in the problem ([excitation] kind = "

@@ -39,7 +39,8 @@ class Link(ctypes.Structure):
 class Unit(ctypes.Structure):
     _fields_ = [("component", _p), ("set_real", _p), ("get_real", _p), ("do_step", _p),
                 ("in_vr", _p), ("out_vr", _p), ("iv", _p), ("buf", _p * 2),
-                ("ground", _p), ("command", _p), ("command_of", _p), ("links", _p),
+                ("ground", _p), ("ground_of", _p), ("command", _p), ("command_of", _p),
+                ("links", _p),
                 ("record", _p),
                 ("n_in", _i32), ("n_out", _i32), ("n_ground", _i32), ("n_command", _i32),
                 ("n_links", _i32), ("inputs_set", _i32), ("late", _i32), ("reeval", _i32),
@@ -54,7 +55,7 @@ class Run(ctypes.Structure):
                 ("seg_h", _f64 * 2), ("seg_lag", _i32 * 2), ("n_segments", _i32),
                 ("d_whole", _i32), ("substeps", _i32), ("n_units", _i32), ("n_eval", _i32),
                 ("n_step", _i32), ("n_o", _i32), ("n_lags", _i32), ("n_floors", _i32),
-                ("n_u", _i32),
+                ("n_u", _i32), ("n_g", _i32),
                 ("zq_on", _i32), ("uq_on", _i32), ("limit_on", _i32), ("zq_lsb", _f64),
                 ("zq_range", _f64), ("uq_lsb", _f64), ("uq_range", _f64), ("limit", _f64),
                 ("divergence_limit", _f64), ("done", _i64), ("diverged_at", _i64),

@@ -59,20 +59,21 @@ def builtin_plan(problem: Problem, plant: FmuPlant, controller: Controller | Non
         comps.append(PlannedComponent("actuator", unpack(plant.actuator, spec),
                                       plant.actuator_params, ins, [out]))
     structure = len(comps)
+    ng = plant.n_ground                     # an ag input per shaking direction
     comps.append(PlannedComponent("structure", unpack(plant.structure, plant.structure_spec),
-                                  plant.structure_params, list(plant.inputs[:1]),
+                                  plant.structure_params, list(plant.inputs[:ng]),
                                   list(plant.outputs)))
-    links.append(Link(structure, 0, -1))
+    links += [Link(structure, d, -1, d) for d in range(ng)]
     if plant.has_amd:
-        comps[structure].inputs.append(plant.inputs[1])
-        links += [Link(0, 0, -2), Link(structure, 1, 0, 0)]
-        conns.append((("actuator", comps[0].outputs[0]), ("structure", plant.inputs[1])))
+        comps[structure].inputs.append(plant.inputs[ng])
+        links += [Link(0, 0, -2), Link(structure, ng, 0, 0)]
+        conns.append((("actuator", comps[0].outputs[0]), ("structure", plant.inputs[ng])))
         if plant.hydraulic:
             sv = names.index("stroke_velocity")
             links.append(Link(0, 1, structure, sv))
             conns.append((("structure", plant.outputs[sv]), ("actuator", "xdot_a")))
     for j in range(len(plant.braces)):      # a brace's command is a structure input
-        comps[structure].inputs.append(plant.inputs[1 + int(plant.has_amd) + j])
+        comps[structure].inputs.append(plant.inputs[ng + int(plant.has_amd) + j])
         links.append(Link(structure, len(comps[structure].inputs) - 1, -2,
                           int(plant.has_amd) + j))
     read = {f"structure.{v}": (structure, i) for i, v in enumerate(plant.outputs)}

@@ -80,7 +80,8 @@ class _Unit:
         self.iv = np.zeros(max(len(inputs), 1))
         self.buf = np.zeros((2, max(len(outputs), 1)))
         self.n_out = len(outputs)
-        self.ground: list[int] = []          # inputs fed the ground acceleration
+        self.ground: list[int] = []          # inputs fed a ground acceleration
+        self.ground_of: list[int] = []       # … and which direction's
         self.command: list[int] = []         # inputs fed a command
         self.command_of: list[int] = []      # … and which actuator's
         self.links: list[tuple] = []         # (input, source unit, output, factor, offset)
@@ -106,6 +107,7 @@ def _instantiate(plan: SystemPlan) -> list[_Unit]:
         u = units[lk.component]
         if lk.source == -1:
             u.ground.append(lk.input)
+            u.ground_of.append(max(lk.output, 0))
         elif lk.source == -2:
             u.command.append(lk.input)
             u.command_of.append(max(lk.output, 0))
@@ -219,6 +221,7 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
         cu.iv = addr(u.iv)
         cu.buf[0], cu.buf[1] = addr(u.buf[0]), addr(u.buf[1])
         cu.ground, cu.n_ground = addr(_i32(u.ground)), len(u.ground)
+        cu.ground_of = addr(_i32(u.ground_of))
         cu.command, cu.n_command = addr(_i32(u.command)), len(u.command)
         cu.command_of = addr(_i32(u.command_of))
         cu.links, cu.n_links = ctypes.addressof(links), len(u.links)
@@ -247,7 +250,9 @@ def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
     fl = [plan.read[e] for e in plan.floors]
     r.floor_unit, r.floor_out = addr(_i32([c for c, _ in fl])), addr(_i32([o for _, o in fl]))
     r.n_floors = len(fl)
-    r.ag = addr(np.ascontiguousarray(ag, dtype=float))
+    ag = np.asarray(ag, dtype=float)
+    ag = ag.reshape(len(ag), -1)               # a column per shaking direction
+    r.ag, r.n_g = addr(np.ascontiguousarray(ag)), ag.shape[1]
     r.noise = addr(np.ascontiguousarray(np.stack([noise[s] for s in fed], 1) if fed
                                         else np.zeros((K, 1)), dtype=float))
     measured = np.zeros((K, max(len(fed), 1)))

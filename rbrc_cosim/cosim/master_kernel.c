@@ -51,7 +51,8 @@ typedef struct {
     const unsigned int *out_vr;
     double *iv;               /* n_in input values */
     double *buf[2];           /* n_out output values at t and at t + h, by parity */
-    const int32_t *ground;    /* inputs fed the ground acceleration */
+    const int32_t *ground;    /* inputs fed a ground acceleration */
+    const int32_t *ground_of; /* … and which direction's */
     const int32_t *command;   /* inputs fed a command */
     const int32_t *command_of; /* which actuator's command each of them is fed */
     const link_t *links;
@@ -75,7 +76,7 @@ typedef struct {
     double *z;                    /* n_o scratch */
     const int32_t *sensor_unit, *sensor_out;
     const int32_t *floor_unit, *floor_out;
-    const double *ag;             /* K ground accelerations */
+    const double *ag;             /* K x n_g ground accelerations (a column per direction) */
     const double *noise;          /* K x n_o sensor noise */
     double *measured;             /* K x n_o readings (left limit, before the noise) */
     double *cmd;                  /* K x n_u commands */
@@ -86,7 +87,7 @@ typedef struct {
     int32_t seg_lag[2];
     int32_t n_segments, d_whole, substeps;
     int32_t n_units, n_eval, n_step;
-    int32_t n_o, n_lags, n_floors, n_u;
+    int32_t n_o, n_lags, n_floors, n_u, n_g;
     int32_t zq_on, uq_on, limit_on;
     double zq_lsb, zq_range, uq_lsb, uq_range, limit, divergence_limit;
     /* results */
@@ -213,7 +214,7 @@ int rbrc_master_run(run_t *r)
     r->done = 0;
     r->diverged_at = -1;
     r->err_status = 0;
-    if (r->n_u < 1 || r->n_u > MAX_U) return 2;
+    if (r->n_u < 1 || r->n_u > MAX_U || r->n_g < 1) return 2;
     for (int64_t k = 0; k < r->K; k++) {
         /* 1-2: measure (left limit) and command */
         for (int j = 0; j < r->n_o; j++) {
@@ -223,7 +224,7 @@ int rbrc_master_run(run_t *r)
         }
         control_law(r);
         memcpy(r->cmd + k * r->n_u, r->u, sizeof(double) * (size_t)r->n_u);
-        double g = r->ag[k];
+        const double *g = r->ag + k * r->n_g;
         double t_seg = (double)k * r->dt;
         int first = 1;
         for (int s = 0; s < r->n_segments; s++) {
@@ -237,7 +238,8 @@ int rbrc_master_run(run_t *r)
                 for (int e = 0; e < r->n_eval; e++) {
                     int i = r->eval_order[e];
                     unit_t *u = &r->units[i];
-                    for (int j = 0; j < u->n_ground; j++) u->iv[u->ground[j]] = g;
+                    for (int j = 0; j < u->n_ground; j++)
+                        u->iv[u->ground[j]] = g[u->ground_of[j]];
                     for (int j = 0; j < u->n_command; j++)
                         u->iv[u->command[j]] = u_now[u->command_of[j]];
                     for (int j = 0; j < u->n_links; j++) {
@@ -265,7 +267,8 @@ int rbrc_master_run(run_t *r)
                     int i = r->step_order[o];
                     unit_t *u = &r->units[i];
                     if (!u->inputs_set) {
-                        for (int j = 0; j < u->n_ground; j++) u->iv[u->ground[j]] = g;
+                        for (int j = 0; j < u->n_ground; j++)
+                        u->iv[u->ground[j]] = g[u->ground_of[j]];
                         for (int j = 0; j < u->n_command; j++)
                         u->iv[u->command[j]] = u_now[u->command_of[j]];
                         for (int j = 0; j < u->n_links; j++) {

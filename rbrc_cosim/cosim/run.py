@@ -80,7 +80,9 @@ def simulate(problem: Problem, controller: Controller, excitation: str | GroundM
     rng_ex = np.random.default_rng(ss_ex)
     n_steps = None if duration is None else int(round(duration / problem.dt))
     if isinstance(excitation, GroundMotion):       # a sample made elsewhere (fragility)
-        gm = replace(excitation, values=amplitude * excitation.values[:n_steps])
+        gm = replace(excitation, values=amplitude * excitation.values[:n_steps],
+                     others=None if excitation.others is None
+                     else amplitude * excitation.others[:n_steps])
     else:
         gm = ground_motion(problem, values, excitation, n_steps, rng_ex, amplitude,
                            time_scale)
@@ -89,14 +91,16 @@ def simulate(problem: Problem, controller: Controller, excitation: str | GroundM
     # has decayed, for its permanent set (residual drift); the record keeps the K rows
     tail = free_vibration_tail(problem, values)
     n_tail = int(round(tail / problem.dt))
-    ag = np.concatenate([gm.values, np.zeros(n_tail)]) if n_tail else gm.values
+    ag = gm.all_directions                       # (steps, shaking directions)
+    if n_tail:
+        ag = np.vstack([ag, np.zeros((n_tail, ag.shape[1]))])
     # one stream per sensor, each a sequence in time: a longer run extends a shorter one
     streams = ss_noise.spawn(len(problem.sensors))
     noise = {s.name: s.noise_std * np.random.default_rng(c).standard_normal(K + n_tail)
              for s, c in zip(problem.sensors, streams)}
     runs: dict[str, tuple[CaseRun | SystemRun, FmuPlant | SystemPlan]] = {}
     shas: dict[str, dict[str, str]] = {"sha256": {}, "path": {}}
-    skipped = []
+    skipped = [gm.note] if gm.note else []
     for c in cases:
         if problem.plant is not None and c == "uncontrolled":
             skipped.append("the uncontrolled case is not run: a [plant] system has no "
@@ -250,7 +254,9 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
     qty = {k: v[:, :K] for k, v in qty.items()}
     data = {
         "ground_acceleration": (("time",), gm.values,
-                                {"long_name": f"ground acceleration ({gm.name})", "units": "m/s2"}),
+                                {"long_name": f"ground acceleration ({gm.name})"
+                                 + (f", direction {problem.directions[0]}"
+                                    if gm.others is not None else ""), "units": "m/s2"}),
         "command": (("case", "time"), cmd, {"long_name": "command u[k] = Σ G_p z[k-p]",
                                             "units": "per floor mass"}),
         "control_force": (("case", "time"), force, {"long_name": "actuator force f_c",
@@ -264,6 +270,11 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
                                {"long_name": "absolute floor acceleration", "units": "m/s2"}),
         "diverged": (("case",), diverged, {"long_name": "1 where the run diverged"}),
     }
+    if gm.others is not None:
+        data["ground_acceleration_direction"] = (
+            ("time", "direction"), gm.all_directions[:K],
+            {"long_name": f"ground acceleration of each shaking direction ({gm.name})",
+             "units": "m/s2"})
     if len(acts) > 1:
         data["actuator_command"] = (("case", "time", "actuator"), cmds,
                                     {"long_name": "each actuator's command u[k] = Σ G_p z[k-p]"
@@ -276,6 +287,8 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
               "floor": np.arange(1, n + 1), "sensor": sensors}
     if len(acts) > 1:
         coords["actuator"] = acts
+    if gm.others is not None:
+        coords["direction"] = problem.directions
     labels = getattr(problem.structure, "model", None)
     if labels is not None:                     # a linear structure: its DOFs by label
         coords["dof"] = ("floor", list(labels.kept_labels))

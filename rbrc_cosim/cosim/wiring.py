@@ -57,6 +57,7 @@ class FmuPlant:
     yield_drift: tuple[float, ...] = ()            # δ_y per storey of Bouc–Wen storeys
     braces: tuple[float, ...] = ()                 # κ_j of each [[actuators]] entry, whose
                                                    # command is a structure input
+    n_ground: int = 1                              # ag inputs: one per shaking direction
 
 
 def structure_state_space(M, C, K, Tc, n_floors: int, r=None, attach: int | None = None,
@@ -71,14 +72,16 @@ def structure_state_space(M, C, K, Tc, n_floors: int, r=None, attach: int | None
     nd = M.shape[0]
     has_amd = Tc.shape[1] == 1 if has_amd is None else has_amd
     nb = Tc.shape[1] - int(has_amd)
+    R = np.ones((nd, 1)) if r is None else np.asarray(r, dtype=float).reshape(nd, -1)
+    ng = R.shape[1]                       # an ag input per shaking direction
     Minv = np.linalg.inv(M)
     A = np.block([[np.zeros((nd, nd)), np.eye(nd)], [-Minv @ K, -Minv @ C]])
-    B = np.zeros((2 * nd, 1 + Tc.shape[1]))
-    B[nd:, 0] = -1.0 if r is None else -np.asarray(r, dtype=float)
+    B = np.zeros((2 * nd, ng + Tc.shape[1]))
+    B[nd:, :ng] = -R
     if Tc.shape[1]:
-        B[nd:, 1:] = Minv @ Tc
+        B[nd:, ng:] = Minv @ Tc
     if nb:
-        B[nd:, 1 + int(has_amd):] *= np.asarray(brace_gains, dtype=float)
+        B[nd:, ng + int(has_amd):] *= np.asarray(brace_gains, dtype=float)
     rows, names = [], []
 
     def out(name, c, d):
@@ -94,14 +97,14 @@ def structure_state_space(M, C, K, Tc, n_floors: int, r=None, attach: int | None
                 c[nd + i] = 1.0
             else:
                 c, d = A[nd + i].copy(), B[nd + i].copy()
-                d[0] = 0.0                          # absolute: ẍ + ẍ_g
+                d[:ng] = 0.0                        # absolute: ẍ + Σ r_d ẍ_g,d
             out(f"{kind}_{i + 1}", c, d)
     if has_amd:
         s = nd - 1
         for name, c in (("amd_x", np.eye(2 * nd)[s]), ("amd_v", np.eye(2 * nd)[nd + s])):
             out(name, c, np.zeros(B.shape[1]))
         d = B[nd + s].copy()
-        d[0] = 0.0
+        d[:ng] = 0.0
         out("amd_a", A[nd + s].copy(), d)
         a = s - 1 if attach is None else attach
         c = np.zeros(2 * nd)
@@ -190,7 +193,7 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
     else:
         s = structure_model(problem, values, actuated)       # the whole model, unreduced
         A, B, Cm, Dm, names = structure_state_space(
-            s.M, s.C, s.K, s.Tc, n, s.r, problem.amd_dof, with_amd,
+            s.M, s.C, s.K, s.Tc, n, s.influences, problem.amd_dof, with_amd,
             [a.force_per_command for a in problem.actuators])
         sspec = linear_state_space_spec(A.shape[0], B.shape[1], Cm.shape[0])
         params = _matrix_parameters(A, B, Cm, Dm)
@@ -211,6 +214,7 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
         plant.filter_fmu = str(build_fmu(fspec))
         plant.sha256[fspec.model_name] = sha256(plant.filter_fmu)
         plant.paths[fspec.model_name] = str(Path(plant.filter_fmu).resolve())
+    plant.n_ground = len(problem.directions)
     if case != "uncontrolled":
         plant.braces = tuple(a.force_per_command for a in problem.actuators)
     if not with_amd:

@@ -108,9 +108,10 @@ class LinearModel:
     labels: tuple[str, ...]           # every DOF of the file
     kept: tuple[int, ...]             # DOFs with mass, in file order
     M: object                         # np.ndarray on the kept DOFs
-    r: object                         # the influence vector on the kept DOFs
+    r: object                         # the influence vector on the kept DOFs (1st direction)
     K: tuple                          # (((rows, columns, values), scale), ...)
     C: tuple = ()                     # the same, for damping of kind "matrices"
+    R: object = None                  # kept DOFs × directions: every direction's r
 
     @property
     def kept_labels(self) -> tuple[str, ...]:
@@ -133,15 +134,26 @@ class LinearStructure(_Strict):
     mass: MatrixRef = "M"
     stiffness: list[Term] = Field(min_length=1)
     damping: Annotated[Union[Rayleigh, ModalDamping, DampingTerms], Field(discriminator="kind")]
-    ground: str = Field("ux", description="the shaking direction: r = 1 on the DOFs whose "
-                        "label ends in .GROUND")
+    ground: Union[str, list[str]] = Field(
+        "ux", description="the shaking direction: r = 1 on the DOFs whose label ends in "
+        ".GROUND; or a list of directions (bidirectional: [\"ux\", \"uy\"]), each with "
+        "its own influence vector and excitation")
     influence: VectorRef | None = Field(None, description="r itself, instead of `ground`")
     reduction: Reduction | None = None
     _model: LinearModel | None = PrivateAttr(None)
     _basis: object = PrivateAttr(None)      # Φ (DOFs with mass × modes), mass-normalised
 
+    @property
+    def directions(self) -> list[str]:
+        """The shaking directions, in order (one unless `ground` lists several)."""
+        return list(self.ground) if isinstance(self.ground, list) else [self.ground]
+
     @model_validator(mode="after")
     def _inline_sizes(self):
+        if isinstance(self.ground, list) and (not 1 <= len(self.ground) <= 3
+                                              or len(set(self.ground)) != len(self.ground)):
+            raise ValueError(f"`structure.ground` = {self.ground}: one to three distinct "
+                             "directions")
         if isinstance(self.dofs, list) and len(set(self.dofs)) != len(self.dofs):
             dup = sorted({d for d in self.dofs if self.dofs.count(d) > 1})
             raise ValueError(f"`dofs` must be unique labels; repeated: {dup}")
@@ -265,12 +277,17 @@ class LinearStructure(_Strict):
                                      f"without mass ('{labels[free[0]]}'...); give damping "
                                      "on DOFs with mass, or Rayleigh damping")
         if self.influence is not None:
-            r = arrays.vector(self.influence, "structure.influence", n)
+            if isinstance(self.ground, list):
+                raise ValueError("`structure.influence` gives one direction's r; with it, "
+                                 "`structure.ground` names no list of directions")
+            R = arrays.vector(self.influence, "structure.influence", n)[:, None]
         else:
-            r = np.array([1.0 if x.rsplit(".", 1)[-1] == self.ground else 0.0 for x in labels])
-            if not r.any():
-                raise ValueError(f"`structure.ground` = '{self.ground}': no DOF label ends in "
-                                 f".{self.ground} (labels: {list(labels[:6])}...)")
+            R = np.zeros((n, len(self.directions)))
+            for d, g in enumerate(self.directions):
+                R[:, d] = [1.0 if x.rsplit(".", 1)[-1] == g else 0.0 for x in labels]
+                if not R[:, d].any():
+                    raise ValueError(f"`structure.ground` = '{g}': no DOF label ends in "
+                                     f".{g} (labels: {list(labels[:6])}...)")
         arrays.all_used()
         order = list(kept) + free
         position = np.empty(n, dtype=np.intp)
@@ -280,9 +297,10 @@ class LinearStructure(_Strict):
             i, j = np.nonzero(X)
             return position[i], position[j], X[i, j]
 
-        self._model = LinearModel(tuple(labels), kept, Mk, r[list(kept)],
+        Rk = R[list(kept)]
+        self._model = LinearModel(tuple(labels), kept, Mk, Rk[:, 0],
                                   tuple((nonzeros(X), s) for X, s in K),
-                                  tuple((nonzeros(X), s) for X, s in C))
+                                  tuple((nonzeros(X), s) for X, s in C), Rk)
 
 
 def _symmetric(X, where: str) -> None:
@@ -417,6 +435,17 @@ def linear_mck(st: LinearStructure, resolve, reduced: bool = False):
     import numpy as np
     Mr = Phi.T @ M @ Phi
     return Mr, Phi.T @ C @ Phi, Phi.T @ K @ Phi, np.linalg.solve(Mr, Phi.T @ (M @ r))
+
+
+def influence_matrix(st: LinearStructure, reduced: bool = False):
+    """R: every shaking direction's influence vector as a column (kept DOFs × directions),
+    or in the reduction's modal coordinates its participation (ΦᵀMΦ)⁻¹ΦᵀM R."""
+    R, M = st.model.R, st.model.M
+    Phi = st.basis
+    if not reduced or Phi is None:
+        return R
+    import numpy as np
+    return np.linalg.solve(Phi.T @ M @ Phi, Phi.T @ (M @ R))
 
 
 def _condensed(st: LinearStructure, resolve):

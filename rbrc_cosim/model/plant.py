@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rbrc_cosim.model.kinds import QUANTITY_KINDS, Rows, measured_state
-from rbrc_cosim.model.linear import LinearStructure, linear_mck
+from rbrc_cosim.model.linear import LinearStructure, influence_matrix, linear_mck
 from rbrc_cosim.model.parameters import ParameterValues, resolve
 from rbrc_cosim.model.problem import (
     HydraulicActuator,
@@ -87,6 +87,12 @@ class StructureModel:
     Tc: np.ndarray
     r: np.ndarray
     psi: np.ndarray | None = None
+    R: np.ndarray | None = None     # every shaking direction's r (columns); None: r alone
+
+    @property
+    def influences(self) -> np.ndarray:
+        """R, DOFs × directions."""
+        return self.r[:, None] if self.R is None else self.R
 
 
 def structure_mck(problem: Problem, values: ParameterValues, with_amd: bool = True):
@@ -103,16 +109,20 @@ def structure_model(problem: Problem, values: ParameterValues, with_amd: bool = 
     st = problem.structure
     Phi = st.basis if reduced and isinstance(st, LinearStructure) else None
     M, C, K, r = _structure(problem, values, Phi is not None)
+    R = influence_matrix(st, Phi is not None) if isinstance(st, LinearStructure) else None
     n = M.shape[0]
     braces = _brace_columns(problem, n, Phi) if with_amd else np.zeros((n, 0))
     if not (with_amd and problem.amd is not None):
-        return StructureModel(M, C, K, braces, r, Phi)
-    r_phys = influence(problem)
+        return StructureModel(M, C, K, braces, r, Phi, R)
     a = problem.amd_dof
-    r = np.concatenate([r, r_phys[[a]]])     # the AMD is shaken as the DOF it acts on
+    r = np.concatenate([r, influence(problem)[[a]]])  # the AMD is shaken as its DOF is
+    if R is not None:
+        R = np.vstack([R, st.model.R[[a]]])
     ms = amd_mass(problem, values)
     if Phi is not None:
-        return _reduced_with_amd(problem, values, M, C, K, r, Phi, ms)
+        out = _reduced_with_amd(problem, values, M, C, K, r, Phi, ms)
+        out.R = R
+        return out
     amd = problem.amd
     ks = resolve(amd.stiffness_per_mass, values) * ms
     cs = resolve(amd.damping_per_mass, values) * ms
@@ -128,7 +138,7 @@ def structure_model(problem: Problem, values: ParameterValues, with_amd: bool = 
     Tc = np.zeros((n + 1, 1 + braces.shape[1]))
     Tc[a, 0], Tc[n, 0] = -1.0, 1.0
     Tc[:n, 1:] = braces
-    return StructureModel(Ma, Ca, Ka, Tc, r)
+    return StructureModel(Ma, Ca, Ka, Tc, r, None, R)
 
 
 def _brace_columns(problem: Problem, n: int, Phi) -> np.ndarray:
@@ -208,9 +218,10 @@ def kanai_tajimi_S0(omega_g, zeta_g):
     return 0.03 * zeta_g / (math.pi * omega_g * (4 * zeta_g**2 + 1)) * G**2
 
 
-def excitation_filter(problem: Problem, values: ParameterValues):
-    """Eq. (2): A_wf, B_wf, C_wf, and the direct term D_wf for white noise (f = D_wf w)."""
-    ex = problem.excitation
+def excitation_filter(problem: Problem, values: ParameterValues, ex=None):
+    """Eq. (2): A_wf, B_wf, C_wf, and the direct term D_wf for white noise (f = D_wf w), of
+    the problem's excitation (or of ``ex``, one direction's)."""
+    ex = problem.excitation if ex is None else ex
     if ex.kind == "white-noise":
         S0 = resolve(ex.S0, values)
         return (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
@@ -224,6 +235,21 @@ def excitation_filter(problem: Problem, values: ParameterValues):
     B = np.array([[0], [np.sqrt(S0)]], dtype=np.result_type(np.asarray(S0), float))
     C = np.array([[-wg**2, -2 * zg * wg]], dtype=dtype)
     return A, B, C, np.zeros((1, 1))
+
+
+def _stacked(filters):
+    """Several directions' excitation filters as one: A_wf block-diagonal, a column of
+    B_wf and D_wf and a row of C_wf per direction (independent unit white noises)."""
+    if len(filters) == 1:
+        return filters[0]
+    from scipy.linalg import block_diag
+    A = block_diag(*[f[0] for f in filters]) if any(f[0].size for f in filters) else \
+        np.zeros((0, 0))
+    B = block_diag(*[f[1] for f in filters])
+    C = block_diag(*[f[2] for f in filters])
+    D = block_diag(*[f[3] for f in filters])
+    n = sum(f[0].shape[0] for f in filters)
+    return (A.reshape(n, n), B.reshape(n, len(filters)), C.reshape(len(filters), n), D)
 
 
 def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True,
@@ -240,10 +266,12 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
     nu = Tc.shape[1]                                 # actuators: the AMD's, then braces'
     ncol = max(nu, 1)          # u's width: without actuators, one command acting on nothing
     has_amd = nu > 0 and problem.amd is not None
-    Awf, Bwf, Cwf, Dwf = excitation_filter(problem, values)
+    filters = [excitation_filter(problem, values, problem.excitation_for(d))
+               for d in problem.directions]          # one per shaking direction
+    Awf, Bwf, Cwf, Dwf = _stacked(filters)
     nwf = Awf.shape[0]
     Minv = np.linalg.inv(M)
-    ones = sm.r[:, None]
+    ones = sm.influences
     hydraulic = has_amd and isinstance(problem.actuator, HydraulicActuator)
     keep = (lambda s: True) if sensors is None else (lambda s: s.name in sensors)  # noqa: E731
     filtered = [s for s in problem.sensors if s.cutoff is not None and keep(s)]
@@ -252,7 +280,7 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
     cut = [np.asarray(resolve(s.cutoff, values)) for s in filtered]
     dtype = np.result_type(M, C, K, Awf, Bwf, Cwf, Dwf, float, *cut)
     A = np.zeros((n, n), dtype)
-    B = np.zeros((n, 1), dtype)
+    B = np.zeros((n, len(filters)), dtype)
     Bc = np.zeros((n, ncol), dtype)
     ix, iv, if0 = nwf, nwf + nd, nwf + 2 * nd   # offsets of x, ẋ, y_f
     A[:nwf, :nwf] = Awf

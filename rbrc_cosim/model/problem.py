@@ -484,6 +484,10 @@ class Problem(_Strict):
                         Field(discriminator="kind")] = IdealActuator(kind="ideal")
     actuators: list[ForceActuator] = Field([], max_length=MAX_ACTUATORS - 1)
     excitation: Annotated[Union[WhiteNoise, KanaiTajimi], Field(discriminator="kind")]
+    excitations: dict[str, Annotated[Union[WhiteNoise, KanaiTajimi],
+                                     Field(discriminator="kind")]] = Field(
+        {}, description="a shaking direction's own excitation (a [structure] `ground` list),"
+        " by direction; a direction without one has `[excitation]`")
     parameters: dict[str, Parameter] = {}
     sensors: list[Sensor] = []
     quantities: list[Quantity] = []   # none: a problem only to identify from
@@ -584,6 +588,10 @@ class Problem(_Strict):
                 raise ValueError(f"quantity '{q.name}': unknown actuator '{q.actuator}' "
                                  f"(actuators: {self.actuator_names})")
         self._locate_actuators(linear)
+        extra = sorted(set(self.excitations) - set(self.directions))
+        if extra:
+            raise ValueError(f"[excitations] names {extra}, which are not shaking directions "
+                             f"of the structure ({self.directions}: `structure.ground`)")
         for cname, c in self.controllers.items():
             _check_commands(self, cname, c)
             if c.kind == "state-space":
@@ -629,6 +637,16 @@ class Problem(_Strict):
             loc = a.location if a.location is not None else {a.dof: 1.0}
             vec = [(self.structure.index(k, where), float(c)) for k, c in loc.items()]
             a._vector = tuple(vec)
+
+    @property
+    def directions(self) -> list[str]:
+        """The ground's shaking directions: a linear structure's `ground`, else one."""
+        st = self.structure
+        return st.directions if isinstance(st, LinearStructure) else ["x"]
+
+    def excitation_for(self, direction: str):
+        """The excitation model of one shaking direction."""
+        return self.excitations.get(direction, self.excitation)
 
     @property
     def actuator_names(self) -> list[str]:
@@ -838,8 +856,9 @@ def _values(problem: Problem):
     for i, sen in enumerate(problem.sensors):
         if sen.cutoff is not None:
             yield f"sensors[{i}].cutoff", sen.cutoff
-    for section in ("amd", "actuator", "excitation"):
-        obj = getattr(problem, section)
+    sections = [(s, getattr(problem, s)) for s in ("amd", "actuator", "excitation")]
+    sections += [(f"excitations.{d}", e) for d, e in problem.excitations.items()]
+    for section, obj in sections:
         if obj is None:
             continue
         for k, v in obj:

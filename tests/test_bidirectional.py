@@ -1,0 +1,218 @@
+"""Bidirectional ground motion (issue 23): `[structure] ground = ["ux", "uy"]`, each
+direction with its own influence vector and excitation (`[excitations.uy]`, else
+`[excitation]`), independent of each other.
+
+Checked by routes that do not share the stacked model's assembly: σ² under both
+directions against the sum of σ² of the two one-direction problems (independent inputs
+superpose); the Lyapunov σ against a hand-stepped simulation; the co-simulation (an ag
+input per direction in the FMU, the C master's per-direction ground feed) against the
+exact ZOH; bad input one line."""
+
+import numpy as np
+import pytest
+
+from rbrc_cosim.model.parameters import parameter_values
+from rbrc_cosim.model.plant import build_plant
+from rbrc_cosim.model.problem import parse_problem
+from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
+from rbrc_cosim.reliability.response import lyapunov
+
+
+def matrices():
+    """Two floors, each with ux and uy (1 t), storeys coupled through an eccentric
+    stiffness: K = [[Kx, Kc], [Kc, Ky]] in the order 1.ux, 1.uy, 2.ux, 2.uy."""
+    kx, ky, kc = 4.0e5, 2.5e5, 0.6e5
+    chain = np.array([[2.0, -1.0], [-1.0, 1.0]])
+    K = np.zeros((4, 4))
+    for a, b, k in ((0, 0, kx), (1, 1, ky), (0, 1, kc), (1, 0, kc)):
+        K[np.ix_([a, 2 + a], [b, 2 + b])] += k * chain
+    return 1000.0 * np.eye(4), K
+
+
+def text(ground='["ux", "uy"]', extra=""):
+    M, K = matrices()
+    rows = lambda X: "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in r) + "]"  # noqa
+                                     for r in X) + "]"
+    return f'''
+dt = 0.01
+duration = 10.0
+[structure]
+kind = "linear"
+dofs = ["1.ux", "1.uy", "2.ux", "2.uy"]
+mass = {rows(M)}
+stiffness = [{{ matrix = {rows(K)}, scale = "k" }}]
+damping = {{ kind = "rayleigh", mass = 0.3, stiffness = 0.002 }}
+ground = {ground}
+[[actuators]]
+name = "brace_x"
+dof = "1.ux"
+force_per_command = 100.0
+[[actuators]]
+name = "brace_y"
+dof = "1.uy"
+force_per_command = 100.0
+[excitation]
+kind = "white-noise"
+S0 = 0.004
+[excitations.uy]
+kind = "kanai-tajimi"
+omega_g = 15.0
+zeta_g = 0.6
+S0 = 0.002
+[parameters.k]
+nominal = 1.0
+actual = 1.05
+prior = {{ kind = "lognormal", cov = 0.1 }}
+[[sensors]]
+name = "x2"
+kind = "displacement"
+dof = "2.ux"
+noise_std = 1.0e-4
+[[sensors]]
+name = "y2"
+kind = "displacement"
+dof = "2.uy"
+noise_std = 1.0e-4
+[[quantities]]
+name = "drift_x1"
+kind = "drift"
+dof = "1.ux"
+threshold = 0.02
+[[quantities]]
+name = "drift_y2"
+kind = "drift"
+dof = "2.uy"
+below = "1.uy"
+threshold = 0.02
+[[quantities]]
+name = "acc_x2"
+kind = "floor-acceleration"
+dof = "2.ux"
+threshold = 10.0
+[controllers.XY]
+sensors = ["x2", "y2"]
+lags = [0]
+''' + extra
+
+
+GAINS = np.array([-200.0, 30.0, -20.0, -150.0])    # brace_x ← x2, y2; brace_y ← x2, y2
+
+
+def sigma2(problem, names, gains=GAINS):
+    plant = build_plant(problem, parameter_values(problem, "actual"))
+    cl = close_loop(problem, plant, zoh(plant, problem.dt), Layout.of(problem, "XY"), gains,
+                    names)
+    S = lyapunov(cl.Phi, cl.Q)
+    return np.einsum("ij,jk,ik->i", cl.a, S, cl.a) + (cl.b**2 * cl.Sn).sum(1), cl
+
+
+NAMES = ["drift_x1", "drift_y2"]
+
+
+KT_Y = '[excitations.uy]\nkind = "kanai-tajimi"\nomega_g = 15.0\nzeta_g = 0.6\nS0 = 0.002\n'
+WHITE_Y = '[excitations.uy]\nkind = "white-noise"\nS0 = 0.002\n'
+WHITE_X = '[excitation]\nkind = "white-noise"\nS0 = 0.004\n'
+
+
+def test_two_directions_superpose_the_one_direction_problems():
+    """Independent ground motions: σ² under both = σ²(ux alone) + σ²(uy alone), where the
+    uy-alone problem takes its Kanai–Tajimi excitation as its only [excitation] (no sensor
+    noise here: it would be counted in both)."""
+    both, _ = sigma2(parse_problem(text()).with_noise_std(0.0), NAMES)
+    x, _ = sigma2(parse_problem(text('"ux"').replace(KT_Y, "")).with_noise_std(0.0), NAMES)
+    only_y = text('"uy"').replace(WHITE_X, "").replace("[excitations.uy]", "[excitation]")
+    y, _ = sigma2(parse_problem(only_y).with_noise_std(0.0), NAMES)
+    assert np.allclose(both, x + y, rtol=1e-9, atol=0), (both, x, y)
+    assert np.all(x > 0.05 * both) and np.all(y > 0.05 * both)   # both directions matter
+
+
+def test_lyapunov_sigma_against_a_hand_stepped_simulation():
+    p = parse_problem(text())
+    s2, cl = sigma2(p, NAMES)
+    rng = np.random.default_rng(0)
+    K, burn = 60_000, 2000
+    x = np.zeros(cl.Phi.shape[0])
+    lam, V = np.linalg.eigh(cl.Q)
+    L = V * np.sqrt(np.maximum(lam, 0.0))             # L Lᵀ = Q (Q is only semidefinite)
+    out = np.empty((K, len(NAMES)))
+    for k in range(K):
+        out[k] = cl.a @ x
+        x = cl.Phi @ x + L @ rng.standard_normal(len(x))
+    v = out[burn:] ** 2
+    batches = v[: len(v) // 50 * 50].reshape(50, -1, len(NAMES)).mean(1)
+    se = batches.std(0, ddof=1) / np.sqrt(50)
+    noise = (cl.b**2 * cl.Sn).sum(1)
+    assert np.all(np.abs(batches.mean(0) + noise - s2) < 4 * se), (batches.mean(0), s2, se)
+
+
+def test_the_cosimulation_is_the_exact_zoh_of_both_directions():
+    from rbrc_cosim.cosim.loop import run_case
+    from rbrc_cosim.cosim.run import performance_quantities
+    from rbrc_cosim.cosim.wiring import plant_for
+    from rbrc_cosim.designer.controller import Controller
+    p = parse_problem(text().replace(KT_Y, WHITE_Y))
+    layout = Layout.of(p, "XY")
+    values = parameter_values(p, "actual")
+    rng = np.random.default_rng(4)
+    n = 1500
+    ag = rng.standard_normal((n, 2)) * np.sqrt(2 * np.pi * np.array([0.004, 0.002]) / p.dt)
+    noise = {s.name: s.noise_std * rng.standard_normal(n) for s in p.sensors}
+    plant = plant_for(p, values, "controlled")
+    assert plant.n_ground == 2
+    run = run_case(p, plant, Controller("XY", layout, GAINS), ag, noise)
+    q = performance_quantities(p, run, plant)
+    # the exact ZOH of the design model, driven by the same ag (per unit w: B/√S0)
+    dm = build_plant(p, values)
+    d = zoh(dm, p.dt)
+    Bag = d.Bd / np.sqrt([0.004, 0.002])
+    G = layout.gain_matrices(GAINS)[0]
+    L0 = np.vstack([dm.rows[s][0] for s in layout.sensors])
+    zn = np.column_stack([noise[s] for s in layout.sensors])
+    names = NAMES + ["acc_x2"]
+    P = np.vstack([dm.rows[k][0] for k in names])
+    Dq = np.vstack([dm.rows[k][1] for k in names])
+    v = np.zeros(dm.n)
+    ref = np.empty((n, len(names)))
+    for k in range(n):
+        u = G @ (L0 @ v + zn[k])
+        ref[k] = P @ v + Dq @ u
+        v = d.Ad @ v + Bag @ ag[k] + d.Bcd @ u
+    got = np.column_stack([q[k] for k in names])
+    scale = np.sqrt((ref**2).mean(0))
+    assert np.all(np.sqrt(((got - ref) ** 2).mean(0)) < 1e-9 * scale)
+
+
+def test_simulate_records_each_direction(tmp_path):
+    from rbrc_cosim.cosim.run import simulate
+    from rbrc_cosim.designer.controller import Controller
+    p = parse_problem(text())
+    ds = simulate(p, Controller("XY", Layout.of(p, "XY"), GAINS), "kanai-tajimi",
+                  duration=2.0, cases=("controlled",)) if False else None
+    p = parse_problem(text().replace(KT_Y, WHITE_Y))
+    ds = simulate(p, Controller("XY", Layout.of(p, "XY"), GAINS), "white", duration=2.0)
+    ag = ds["ground_acceleration_direction"]
+    assert ag.dims == ("time", "direction") and list(ds["direction"].values) == ["ux", "uy"]
+    assert np.array_equal(ag.sel(direction="ux").values, ds["ground_acceleration"].values)
+    ratio = ag.std("time").values
+    assert 1.1 < ratio[0] / ratio[1] < 1.8          # √(S0_x / S0_y) = 1.41
+    rec = simulate(p, Controller("XY", Layout.of(p, "XY"), GAINS), "elcentro", duration=2.0)
+    assert not rec["ground_acceleration_direction"].sel(direction="uy").values.any()
+    assert "uy stay still" in " ".join(rec.attrs["notes"] if isinstance(rec.attrs["notes"],
+                                                                         list)
+                                       else [rec.attrs["notes"]])
+
+
+@pytest.mark.parametrize("change,message", [
+    (('[excitations.uy]', '[excitations.uz]'), "not shaking directions"),
+    (('ground = ["ux", "uy"]', 'ground = ["ux", "ux"]'), "distinct directions"),
+    (('ground = ["ux", "uy"]', 'ground = ["ux", "uq"]'), "no DOF label ends in .uq"),
+])
+def test_bad_directions_are_one_clear_error(tmp_path, change, message):
+    from click.testing import CliRunner
+
+    from rbrc_cosim.cli import cli
+    path = tmp_path / "p.toml"
+    path.write_text(text().replace(*change))
+    r = CliRunner().invoke(cli, ["evaluate", str(path), "-c", "XY", "--gains", "0,0,0,0"])
+    assert r.exit_code == 2 and message in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1
