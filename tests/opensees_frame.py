@@ -128,17 +128,15 @@ def torsional_groups() -> dict[str, str]:
 
 # two active braces in storey 1 of the torsional frame, along x at its two long sides
 # (y = 0 and y = LY): a force along x there pushes the diaphragm's master node (199.ux)
-# and twists it (199.rz) by -(y - y_m), y_m = 0.55 LY = 2.2 m
-BRACES = """
-[[actuators]]
-name = "brace_s"
-location = { "199.ux" = 1.0, "199.rz" = 2.2 }
-force_per_command = 1000.0
-
-[[actuators]]
-name = "brace_n"
-location = { "199.ux" = 1.0, "199.rz" = -1.8 }
-force_per_command = 1000.0
+# and twists it (199.rz) by -(y - y_m), y_m = 0.55 LY = 2.2 m (`rbrc import opensees
+# --actuator`); what the problem adds for them: corner drifts, their forces, two controllers
+BRACES = ["brace_s=199.ux+199.rz*2.2", "brace_n=199.ux+199.rz*-1.8"]
+BRACED = """
+[[quantities]]
+name = "drift_y1"
+kind = "drift"
+dof = "199.uy"
+threshold = 0.02
 
 [[quantities]]
 name = "corner_s_1"
@@ -152,18 +150,6 @@ kind = "drift"
 combination = { "199.ux" = 1.0, "199.rz" = -1.8 }
 threshold = 0.02
 
-[[quantities]]
-name = "force_s"
-kind = "actuator-force"
-actuator = "brace_s"
-threshold = 2.0e5
-
-[[quantities]]
-name = "force_n"
-kind = "actuator-force"
-actuator = "brace_n"
-threshold = 2.0e5
-
 [controllers.CEN]
 sensors = ["x_199_ux", "x_199_rz"]
 actuators = ["brace_s", "brace_n"]
@@ -175,3 +161,20 @@ actuators = ["brace_s", "brace_n"]
 pattern = [[1, 0], [0, 1]]
 lags = [0]
 """
+
+
+def braced_torsional_problem(folder: Path, runner, cli):
+    """The torsional frame imported with the two braces, shaken along x and y
+    (S0 = 0.002 m² s⁻³ each, brace forces bounded at 200 kN)."""
+    path = torsional_script(folder / "frame3d.py")
+    groups = [f"--group={k}={v}" for k, v in torsional_groups().items()]
+    r = runner.invoke(cli, ["import", "opensees", str(path), *groups, "--sensor", "199.ux",
+                            "--sensor", "199.rz", "--drift", "199.ux", "--drift", "299.ux:199.ux",
+                            "--ground", "ux,uy",
+                            *[f"--actuator={b}" for b in BRACES], "--out",
+                            str(folder / "f3")])
+    assert r.exit_code == 0, r.output
+    text = (folder / "f3.toml").read_text().replace("S0 = 0.01 ", "S0 = 0.002 ").replace(
+        "threshold = 1.0e6 ", "threshold = 2.0e5 ")
+    (folder / "f3.toml").write_text(text + BRACED)
+    return folder / "f3.toml"

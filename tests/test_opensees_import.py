@@ -222,3 +222,37 @@ def test_a_label_that_names_no_dof_leaves_no_file(tmp_path):
                                  "--sensor", "201.uz", "--out", str(tmp_path / "b")])
     assert r.exit_code == 2 and "201.uz" in r.stderr and r.stderr.count("\n") == 1, r.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.py"]
+
+
+def test_braces_and_two_directions_import_as_the_problem_file_says(tmp_path):
+    """`--actuator NAME=LABEL*COEF+…` writes [[actuators]] with its location and a force
+    quantity; `--ground ux,uy` two directions, the second with its own excitation."""
+    from rbrc_cosim import load_problem
+    from tests.opensees_frame import braced_torsional_problem
+    p = load_problem(braced_torsional_problem(tmp_path, CliRunner(), cli))
+    assert p.directions == ["ux", "uy"] and set(p.excitations) == {"uy"}
+    assert p.actuator_names == ["amd", "brace_s", "brace_n"]
+    assert p.actuators[0].location == {"199.ux": 1.0, "199.rz": 2.2}
+    assert {q.actuator for q in p.quantities if q.kind == "actuator-force"} == {
+        "brace_s", "brace_n"}
+    # the influence of uy is 1 on the diaphragms' uy and nothing else
+    R = p.structure.model.R
+    labels = p.structure.model.kept_labels
+    assert np.array_equal(R[:, 1], [1.0 if lab.endswith(".uy") else 0.0 for lab in labels])
+
+
+@pytest.mark.parametrize("option,needle", [
+    ("--actuator=b=199.ux*zero", "finite nonzero coefficient"),
+    ("--actuator=b=999.ux", "no DOF '999.ux'"),
+    ("--actuator=199.ux", "NAME=LABEL"),
+    ("--ground=ux,ux", "distinct directions"),
+    ("--ground=ux,uq", "no DOF label ends in .uq"),
+])
+def test_a_bad_actuator_or_direction_is_one_line_and_no_file(tmp_path, option, needle):
+    from tests.opensees_frame import torsional_groups, torsional_script
+    path = torsional_script(tmp_path / "f.py")
+    groups = [f"--group={k}={v}" for k, v in torsional_groups().items()]
+    r = CliRunner().invoke(cli, ["import", "opensees", str(path), *groups, option,
+                                 "--out", str(tmp_path / "b")])
+    assert r.exit_code == 2 and needle in r.stderr and r.stderr.count("\n") == 1, r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.py"]

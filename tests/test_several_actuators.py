@@ -316,27 +316,20 @@ def test_loop_stability_of_a_mimo_loop_is_its_closed_loop_matrix(braced):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["CEN", "DEC"])
 def test_two_braces_on_the_torsional_frame_against_monte_carlo(tmp_path, name):
-    """Issue 23's check: two actuators on the imported 3D torsional frame, a centralised
-    and a decentralised pattern, each designed, then eq. (28)'s P(F|Θ) against 400
-    co-simulations over the prior (3 s.e.), the exact discrete first passage against the
-    same (the MIMO model itself), and eq. (28) against Rice's P(F|θ) averaged over the
-    draws (the Laplace expansion of the same integrand, 5 %)."""
+    """Issue 23's check: two actuators on the imported 3D torsional frame, shaken along x
+    and y, a centralised and a decentralised pattern, each designed, then eq. (28)'s
+    P(F|Θ) against 400 co-simulations over the prior (3 s.e. or 5 %), the exact discrete
+    first passage against the same (the MIMO model itself), and eq. (28) against Rice's
+    P(F|θ) averaged over the draws (the Laplace expansion of the same integrand, 5 %)."""
     pytest.importorskip("openseespy")
     from click.testing import CliRunner
 
     from rbrc_cosim.analysis.validation import report, validate
     from rbrc_cosim.cli import cli
     from rbrc_cosim.designer.optimiser import design
-    from tests.opensees_frame import BRACES, torsional_groups, torsional_script
-    path = torsional_script(tmp_path / "frame3d.py")
-    groups = [f"--group={k}={v}" for k, v in torsional_groups().items()]
-    r = CliRunner().invoke(cli, ["import", "opensees", str(path), *groups, "--sensor",
-                                 "199.ux", "--sensor", "199.rz", "--drift", "199.ux",
-                                 "--out", str(tmp_path / "f3")])
-    assert r.exit_code == 0, r.output
-    text = (tmp_path / "f3.toml").read_text().replace("S0 = 0.01 ", "S0 = 0.002 ")
-    (tmp_path / "f3.toml").write_text(text + BRACES)
-    p = load_problem(tmp_path / "f3.toml")
+    from tests.opensees_frame import braced_torsional_problem
+    p = load_problem(braced_torsional_problem(tmp_path, CliRunner(), cli))
+    assert p.directions == ["ux", "uy"] and p.actuator_names == ["amd", "brace_s", "brace_n"]
     d = design(p, name, starts=1, seed=0)
     assert np.all(np.abs(d.gains) > 50.0)            # the braces are used
     out = report(validate(p, d.controller, samples=400, seed=1, workers=2))

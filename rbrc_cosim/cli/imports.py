@@ -27,7 +27,10 @@ def import_():
               help="a drift quantity between two DOF labels (default: up the first line of "
               "nodes); repeat")
 @click.option("--ground", default="ux", show_default=True,
-              help="the shaking direction (the end of a DOF label)")
+              help="the shaking direction (the end of a DOF label), or several, "
+              "comma-separated (ux,uy: bidirectional)")
+@click.option("--actuator", "actuators", multiple=True, metavar="NAME=LABEL[*COEF]+…",
+              help="an active brace's location (b=2.ux+1.ux*-1), beside the AMD; repeat")
 @click.option("--modes", type=click.IntRange(1, 50), default=6, show_default=True,
               help="frequencies to compare with OpenSees' eigen")
 @click.option("--timeout", type=Range(0.1, 86400), default=60.0, show_default=True,
@@ -35,8 +38,8 @@ def import_():
 @click.option("--out", required=True, metavar="PREFIX",
               help="writes PREFIX.npz (the matrices) and PREFIX.toml (the problem)")
 @click.option("--json", "as_json", is_flag=True, help="print JSON")
-def import_opensees_cmd(script, groups, amd, sensors, drifts, ground, modes, timeout, out,
-                        as_json):
+def import_opensees_cmd(script, groups, amd, sensors, drifts, ground, actuators, modes,
+                        timeout, out, as_json):
     """Import an openseespy model (run in a process of its own): M and K as OpenSees
     assembles them, a K_j per element group, DOF labels from its nodes."""
     from rbrc_cosim.errors import ProblemError
@@ -55,8 +58,13 @@ def import_opensees_cmd(script, groups, amd, sensors, drifts, ground, modes, tim
         why = writable_problem(out + suffix)
         if why:
             raise ProblemError(f"--out: {why}")
+    directions = [g.strip() for g in ground.split(",")]
+    if any(not g for g in directions) or len(set(directions)) != len(directions):
+        raise ParameterError("ground", f"distinct directions, comma-separated (ux,uy), got "
+                             f"'{ground}'")
     r = import_opensees(script, out, mapping, amd=amd, sensors=sensors, drifts=drifts,
-                        ground=ground, modes=modes, timeout=timeout)
+                        ground=directions if len(directions) > 1 else directions[0],
+                        modes=modes, timeout=timeout, actuators=actuators)
     if as_json:
         click.echo(json.dumps(r.to_dict(), indent=2))
         return

@@ -131,9 +131,32 @@ def _default_drifts(dofs, heights, kept, ground) -> list[tuple[str, str | None]]
     return [(top, order[k - 1] if k else None) for k, top in enumerate(order)]
 
 
+def parse_actuator(text: str) -> tuple[str, dict[str, float]]:
+    """``NAME=LABEL[*COEF]+LABEL[*COEF]…`` (a brace between floors 2 and 1:
+    ``b=2.ux+1.ux*-1``) as (name, location)."""
+    name, sep, terms = text.partition("=")
+    name = name.strip()
+    if not sep or not name.isidentifier() or not terms.strip():
+        raise ParameterError("actuator", f"write an actuator as NAME=LABEL[*COEF]+… "
+                             f"(b=2.ux+1.ux*-1), got '{text}'")
+    loc: dict[str, float] = {}
+    for term in terms.split("+"):
+        label, _, coef = term.strip().partition("*")
+        try:
+            c = float(coef) if coef else 1.0
+        except ValueError:
+            c = float("nan")
+        if not label or not math.isfinite(c) or c == 0 or label in loc:
+            raise ParameterError("actuator", f"'{term}' in '{text}': a DOF label once, with "
+                                 "a finite nonzero coefficient after *")
+        loc[label.strip()] = c
+    return name, loc
+
+
 def problem_toml(name: str, script: Path, npz_name: str, groups: list[str], amd: str,
                  omega1: float, rayleigh: tuple[float, float], sensors: list[str],
-                 drifts: list[tuple[str, str | None]], ground: str) -> str:
+                 drifts: list[tuple[str, str | None]], ground: str | list[str],
+                 actuators: list[tuple[str, dict[str, float]]] = ()) -> str:
     from rbrc_cosim.model.plant import optimal_passive_amd
     mu = 0.01
     ks, cs = optimal_passive_amd(omega1, mu)
@@ -154,7 +177,9 @@ def problem_toml(name: str, script: Path, npz_name: str, groups: list[str], amd:
         "# ASSUMED: Rayleigh damping, 5 % at the first and third modes",
         f'damping = {{ kind = "rayleigh", mass = {rayleigh[0]:.6g}, stiffness = '
         f'{rayleigh[1]:.6g} }}',
-        f'ground = "{ground}"   # the shaking direction: r = 1 on every DOF labelled *.{ground}',
+        (f'ground = "{ground}"   # the shaking direction: r = 1 on every DOF labelled *.{ground}'
+         if isinstance(ground, str) else "ground = [" + ", ".join(f'"{g}"' for g in ground)
+         + "]   # the shaking directions, each with its own excitation"),
         "",
         "[amd]",
         f'dof = "{amd}"',
@@ -170,6 +195,14 @@ def problem_toml(name: str, script: Path, npz_name: str, groups: list[str], amd:
         'kind = "white-noise"',
         "S0 = 0.01                    # ASSUMED: m^2 s^-3",
     ]
+    for g in ([] if isinstance(ground, str) else ground[1:]):
+        lines += ["", f"[excitations.{g}]   # ASSUMED: independent of the first direction's",
+                  'kind = "white-noise"', "S0 = 0.01                    # ASSUMED: m^2 s^-3"]
+    for a, loc in actuators:
+        where = ", ".join(f'"{k}" = {v!r}' for k, v in loc.items())
+        lines += ["", "[[actuators]]   # a force f = κ u on its location's DOFs",
+                  f'name = "{a}"', f"location = {{ {where} }}",
+                  "force_per_command = 1000.0   # ASSUMED: κ, N per unit command"]
     for g in groups:
         lines += ["", f"[parameters.{g}]   # the scale of group {g}'s stiffness",
                   "nominal = 1.0", "actual = 1.0",
@@ -181,6 +214,9 @@ def problem_toml(name: str, script: Path, npz_name: str, groups: list[str], amd:
         lines += ["", "[[quantities]]", f'name = "drift_{k}"', 'kind = "drift"',
                   f'dof = "{top}"'] + ([f'below = "{below}"'] if below else []) + [
                   "threshold = 0.02            # ASSUMED (m)"]
+    for a, _ in actuators:
+        lines += ["", "[[quantities]]", f'name = "force_{a}"', 'kind = "actuator-force"',
+                  f'actuator = "{a}"', "threshold = 1.0e6            # ASSUMED (N)"]
     lines += ["", "[[quantities]]", 'name = "stroke"', 'kind = "stroke"',
               "threshold = 1.0              # ASSUMED (m)", "",
               "[controllers.passive]", "sensors = []", "lags = []"]
@@ -197,8 +233,9 @@ def _name(label: str) -> str:
 
 def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str], *,
                     amd: str | None = None, sensors: tuple[str, ...] = (),
-                    drifts: tuple[str, ...] = (), ground: str = "ux", modes: int = 6,
-                    timeout: float = 60.0) -> Imported:
+                    drifts: tuple[str, ...] = (), ground: str | list[str] = "ux",
+                    modes: int = 6, timeout: float = 60.0,
+                    actuators: tuple[str, ...] = ()) -> Imported:
     """Run the script, write OUT.npz and OUT.toml, read them back and compare the
     frequencies (see the module's documentation)."""
     import numpy as np
@@ -222,7 +259,9 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
         if not np.any(arrays[f"K_{g}"]):
             raise ProblemError(f"group '{g}' adds no stiffness (its elements: {groups[g]})")
     kept = [i for i in range(len(dofs)) if np.any(arrays["M"][i])]
-    up = _default_drifts(dofs, arrays["heights"], kept, ground)
+    directions = [ground] if isinstance(ground, str) else list(ground)
+    braces = [parse_actuator(a) for a in actuators]
+    up = _default_drifts(dofs, arrays["heights"], kept, directions[0])
     if amd is None:
         if not up:
             raise ProblemError(f"no DOF with mass in the shaking direction '{ground}' "
@@ -233,7 +272,8 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
     omega_os = np.sqrt(np.maximum(arrays["omega2"], 0.0))
     text = problem_toml(out.name, script, npz_path.name, list(groups), amd,
                         float(omega_os[0]), _rayleigh(list(omega_os)), list(sensors),
-                        drift_pairs, ground)
+                        drift_pairs, ground if len(directions) > 1 else directions[0],
+                        braces)
     # the problem is read back from a folder of its own before either file is put in
     # place: a label that names no DOF leaves nothing behind
     with tempfile.TemporaryDirectory(prefix="rbrc-opensees-") as tmp:
@@ -244,7 +284,7 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
             problem = load_problem(staged / toml_path.name)
         except ProblemError as e:
             raise ProblemError(f"the imported problem does not load (check --amd, --sensor, "
-                               f"--drift): {e}") from None
+                               f"--drift, --ground, --actuator): {e}") from None
         for name, target in ((npz_path.name, npz_path), (toml_path.name, toml_path)):
             with atomic_path(target) as final:
                 shutil.copyfile(staged / name, final)
