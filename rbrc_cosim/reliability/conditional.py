@@ -423,8 +423,17 @@ def _directional(Lam, LPS, d_var, d_rate, dPhi, dQ, dvar, drate):
 
 
 def _per_gain(X: np.ndarray, Y: np.ndarray, dK: np.ndarray) -> np.ndarray:
-    """Σ_u X[i, u] (Y[i] · dK_j[u]) for every row i and gain j: (rows, n_free)."""
-    return np.einsum("iu,ic,juc->ij", X, Y, dK, optimize=True)
+    """Σ_u X[i, u] (Y[i] · dK_j[u]) for every row i and gain j: (rows, n_free), one
+    product per actuator u (a few; einsum's path search costs more than the sums)."""
+    out = X[:, :1] * (Y @ dK[:, 0].T)
+    for u in range(1, dK.shape[1]):
+        out = out + X[:, u:u + 1] * (Y @ dK[:, u].T)
+    return out
+
+
+def _contract(dK: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """Σ_{u,c} dK_j[u, c] M[c, u] for every gain j."""
+    return dK.reshape(len(dK), -1) @ M.T.reshape(-1)
 
 
 def _gain_gradient(layout: Layout, cl: ClosedLoop, adj: Adjoint):
@@ -437,8 +446,8 @@ def _gain_gradient(layout: Layout, cl: ClosedLoop, adj: Adjoint):
     n = cl.L0.shape[1]
     dKU, dKn = layout.gain_directions(cl.L0, n)          # (j, u, nU), (j, u, n_o)
     Bce, Bn, Sn, a, b, D = cl.Bce, cl.Bn, cl.Sn, cl.a, cl.b, cl.D
-    t_phi = np.einsum("juc,cu->j", dKU, LPS.T @ Bce)                 # ⟨2ΛΦΣ, ∂Φ⟩
-    t_q = 2.0 * np.einsum("juo,uo->j", dKn, (Bce.T @ Lam @ Bn) * Sn)  # tr(Λ ∂Q)
+    t_phi = _contract(dKU, LPS.T @ Bce)                               # ⟨2ΛΦΣ, ∂Φ⟩
+    t_q = 2.0 * _contract(dKn, ((Bce.T @ Lam @ Bn) * Sn).T)           # tr(Λ ∂Q)
     aS = a @ Sigma
     bS = b * Sn
     ds = 2.0 * (_per_gain(D, aS, dKU) + _per_gain(D, bS, dKn))
