@@ -419,3 +419,83 @@ def test_lqg_with_several_actuators_is_one_clear_error(tmp_path):
                                  "--out", str(tmp_path / "l.nc")])
     assert r.exit_code == 2 and "drives one actuator" in r.output, r.output
     assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "l.nc").exists()
+
+
+PUMPED = BRACES.replace('force_per_command = 1.5\n', 'dynamics = { kind = "hydraulic", '
+                        'bulk_modulus = 2.0, k_a = 50.0, k_q = 500.0, volume = 1.0, '
+                        'area = 0.1 }\n') + '''
+[[quantities]]
+name = "force_3"
+kind = "actuator-force"
+actuator = "brace_3"
+threshold = 40.0
+'''
+
+
+@pytest.fixture(scope="module")
+def pumped(tmp_path_factory):
+    """brace_3 with its own hydraulic actuator (eqs. 6-7 along its location vector: A_f =
+    −200 s⁻¹, 1 N per unit command at rest)."""
+    folder = tmp_path_factory.mktemp("pumped")
+    (folder / "p.toml").write_text(linear_text(folder) + PUMPED + CONTROLLERS)
+    return load_problem(folder / "p.toml")
+
+
+def test_a_hydraulic_brace_is_eq7_along_its_location(pumped):
+    """Its state f obeys ḟ = A_f f + B_f (ẋ_3 − ẋ_2) + B_fu u_3 and pushes T_c's column."""
+    plant = build_plant(pumped, parameter_values(pumped, "actual"))
+    nd, iv = plant.n_dof, plant.n_wf + plant.n_dof
+    k = plant.n_wf + 2 * nd                       # the first actuator state
+    Af, Bf, Bfu = -2 * 2.0 * 50 / 1.0, -2 * 2.0 * 0.1**2 / 1.0, 2 * 2.0 * 0.1 * 500 / 1.0
+    assert plant.A[k, k] == Af and plant.Bc[k, 2] == Bfu
+    assert np.allclose(plant.A[k, iv:iv + nd], Bf * np.array([0, -1.0, 1.0, 0, 0]))
+    assert np.allclose(plant.A[iv:iv + nd, k], [0, -1.0, 1.0, 0, 0])     # M = I
+    assert not plant.Bc[iv:iv + nd, 2].any()     # no direct force from the command
+    P, D = plant.rows["force_3"]
+    assert P[0, k] == 1.0 and not D.any()
+
+
+@pytest.mark.parametrize("name", ["MIMO", "DEC"])
+def test_hydraulic_brace_sigma_and_gradient(pumped, name):
+    layout = Layout.of(pumped, name)
+    names = ["drift_1", "drift_3", "force_3"]
+    plant = build_plant(pumped, parameter_values(pumped, "actual"))
+    cl = close_loop(pumped, plant, zoh(plant, pumped.dt), layout, GAINS[name], names)
+    S = lyapunov(cl.Phi, cl.Q)
+    sigma = np.sqrt(np.einsum("ij,jk,ik->i", cl.a, S, cl.a) + (cl.b**2 * cl.Sn).sum(1))
+    sim, se = _simulated_sigma(pumped, layout, GAINS[name], names, 60_000)
+    assert np.all(np.abs(sim - sigma) < 4 * se + 1e-12), (sim, sigma, se)
+    cm = ConditionalModel(pumped, layout)
+    theta = cm.actual_theta()
+    a = cm.evaluate(theta, GAINS[name], Gradient.GAINS).grad_gains
+    c = cm.evaluate(theta, GAINS[name], Gradient.GAINS, gain_method="complex").grad_gains
+    assert np.allclose(a, c, rtol=1e-7, atol=1e-9 * np.abs(c).max())
+
+
+def test_the_cosimulated_hydraulic_brace_converges_to_the_exact_zoh(pumped):
+    """The brace's HydraulicActuator FMU, fed its command and the structure's velocity
+    along its location, against the exact ZOH of the design model: the coupling's error
+    is second order in the communication step (1e-3 at the default substeps)."""
+    from rbrc_cosim.cosim.loop import run_case
+    from rbrc_cosim.cosim.run import performance_quantities
+    from rbrc_cosim.cosim.wiring import default_substeps, plant_for
+    from rbrc_cosim.designer.controller import Controller
+    layout = Layout.of(pumped, "MIMO")
+    rng = np.random.default_rng(3)
+    K = 2000
+    ag = rng.standard_normal(K) * np.sqrt(2 * np.pi * 0.01 / pumped.dt)
+    noise = {s.name: s.noise_std * rng.standard_normal(K) for s in pumped.sensors}
+    plant = plant_for(pumped, parameter_values(pumped, "actual"), "controlled")
+    assert default_substeps(pumped, plant) >= 40            # 20 per 1/|A_f| = 5 ms
+    names = ["drift_1", "drift_3", "force_3"]
+    ref, _ = _exact_closed_loop(pumped, layout, GAINS["MIMO"], ag, noise, names)
+    errs = []
+    for sub in (None, 2 * default_substeps(pumped, plant)):
+        run = run_case(pumped, plant, Controller("MIMO", layout, GAINS["MIMO"]), ag, noise,
+                       substeps=sub)
+        q = performance_quantities(pumped, run, plant)
+        got = np.column_stack([q[k] for k in names])
+        errs.append(np.sqrt(((got - ref) ** 2).mean(0) / (ref**2).mean(0)))
+    assert np.all(errs[0] < 1e-3), errs
+    assert np.all(errs[1][:2] < 0.4 * errs[0][:2]), errs   # drifts: second order (¼)
+    assert errs[1][2] < 0.6 * errs[0][2], errs             # the force itself: about ½

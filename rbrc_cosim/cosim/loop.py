@@ -42,6 +42,7 @@ class CaseRun:
     diverged: bool = False
     steps_done: int = 0
     message: str = ""
+    brace_forces: dict = field(default_factory=dict)   # a brace with dynamics -> its force
 
 
 def builtin_plan(problem: Problem, plant: FmuPlant, controller: Controller | None,
@@ -58,6 +59,14 @@ def builtin_plan(problem: Problem, plant: FmuPlant, controller: Controller | Non
         ins, out = (["u", "xdot_a"], "fc") if plant.hydraulic else (["u_1"], "y_1")
         comps.append(PlannedComponent("actuator", unpack(plant.actuator, spec),
                                       plant.actuator_params, ins, [out]))
+    pumped = {}                             # a brace with dynamics: its actuator's index
+    for j, p in enumerate(plant.pumps):
+        if p is not None:
+            pumped[j] = len(comps)
+            comps.append(PlannedComponent(f"actuator-{problem.actuators[j].name}",
+                                          unpack(plant.pump_fmu, hydraulic_actuator_spec()),
+                                          p, ["u", "xdot_a"], ["fc"]))
+            links.append(Link(len(comps) - 1, 0, -2, int(plant.has_amd) + j))
     structure = len(comps)
     ng = plant.n_ground                     # an ag input per shaking direction
     comps.append(PlannedComponent("structure", unpack(plant.structure, plant.structure_spec),
@@ -72,13 +81,24 @@ def builtin_plan(problem: Problem, plant: FmuPlant, controller: Controller | Non
             sv = names.index("stroke_velocity")
             links.append(Link(0, 1, structure, sv))
             conns.append((("structure", plant.outputs[sv]), ("actuator", "xdot_a")))
-    for j in range(len(plant.braces)):      # a brace's command is a structure input
-        comps[structure].inputs.append(plant.inputs[ng + int(plant.has_amd) + j])
-        links.append(Link(structure, len(comps[structure].inputs) - 1, -2,
-                          int(plant.has_amd) + j))
+    for j in range(len(plant.braces)):      # a brace's command (or force) is an input
+        fmu_input = plant.inputs[ng + int(plant.has_amd) + j]
+        comps[structure].inputs.append(fmu_input)
+        at = len(comps[structure].inputs) - 1
+        if j not in pumped:
+            links.append(Link(structure, at, -2, int(plant.has_amd) + j))
+            continue
+        a = pumped[j]
+        links.append(Link(structure, at, a, 0))
+        conns.append(((comps[a].name, "fc"), ("structure", fmu_input)))
+        v = names.index(f"brace_v_{j + 1}")
+        links.append(Link(a, 1, structure, v))
+        conns.append((("structure", plant.outputs[v]), (comps[a].name, "xdot_a")))
     read = {f"structure.{v}": (structure, i) for i, v in enumerate(plant.outputs)}
     if plant.has_amd:
         read["actuator.force"] = (0, 0)
+    for j, a in pumped.items():
+        read[f"{comps[a].name}.force"] = (a, 0)
     fed_back = set(controller.sensors) if controller is not None else set()
     wanted = None if sensors is None else set(sensors) | fed_back
     fspec = linear_state_space_spec(2, 1, 1)
@@ -120,7 +140,9 @@ def run_case(problem: Problem, plant: FmuPlant, controller: Controller | None,
     m = run.steps_done
     outputs = np.column_stack([run.values[f"structure.{v}"] for v in plant.outputs])
     force = run.values["actuator.force"] if plant.has_amd else np.zeros(m)
+    pumped = {a.name: run.values[f"actuator-{a.name}.force"]
+              for a, p in zip(problem.actuators, plant.pumps) if p is not None}
     filtered = {s: run.values[e] for s, e in plan.sensors.items() if not e.startswith(
         "structure.")}
     return CaseRun(outputs, list(plant.output_names), run.command, force, filtered,
-                   run.diverged, m, run.message)
+                   run.diverged, m, run.message, pumped)

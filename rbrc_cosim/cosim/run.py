@@ -176,7 +176,7 @@ def actuator_forces(problem: Problem, r: CaseRun, plant: FmuPlant) -> dict[str, 
         u = r.command.reshape(len(r.command), -1)
         first = int(plant.has_amd)
         for j, (a, kappa) in enumerate(zip(problem.actuators, plant.braces)):
-            out[a.name] = kappa * u[:, first + j]
+            out[a.name] = r.brace_forces.get(a.name, kappa * u[:, first + j])
     return out
 
 

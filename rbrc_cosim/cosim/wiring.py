@@ -58,17 +58,21 @@ class FmuPlant:
     braces: tuple[float, ...] = ()                 # κ_j of each [[actuators]] entry, whose
                                                    # command is a structure input
     n_ground: int = 1                              # ag inputs: one per shaking direction
+    pumps: tuple = ()                              # a brace's HydraulicActuator parameters
+    pump_fmu: str | None = None                    # (None: an ideal brace) and its FMU
 
 
 def structure_state_space(M, C, K, Tc, n_floors: int, r=None, attach: int | None = None,
-                          has_amd: bool | None = None, brace_gains=()):
+                          has_amd: bool | None = None, brace_gains=(), pumped=()):
     """A, B, C, D and output names of eq. (1) in the ShearBuilding FMU's conventions
     (inputs ag, fc, then one command per brace; outputs x_i, v_i, a_i, then amd_x, amd_v,
     amd_a, stroke, stroke_velocity), for a structure given by its matrices (a
     LinearStateSpace FMU): ``r`` the ground's influence on each DOF (default 1),
     ``attach`` the DOF the AMD acts on (default the last floor). T_c's columns: the AMD's
     (if ``has_amd``, default when it has one column), then the braces', whose inputs are
-    their commands (``brace_gains``: κ_j, folded into B)."""
+    their commands (``brace_gains``: κ_j, folded into B), or for a brace with actuator
+    dynamics (``pumped[j]``) its force, with an output ``brace_v_<j+1>``: the velocity
+    along its location (its actuator's ẋ_a)."""
     nd = M.shape[0]
     has_amd = Tc.shape[1] == 1 if has_amd is None else has_amd
     nb = Tc.shape[1] - int(has_amd)
@@ -113,6 +117,11 @@ def structure_state_space(M, C, K, Tc, n_floors: int, r=None, attach: int | None
         c = np.zeros(2 * nd)
         c[nd + s], c[nd + a] = 1.0, -1.0
         out("stroke_velocity", c, np.zeros(B.shape[1]))
+    for j, pump in enumerate(pumped):
+        if pump:
+            c = np.zeros(2 * nd)
+            c[nd:] = Tc[:, int(has_amd) + j]
+            out(f"brace_v_{j + 1}", c, np.zeros(B.shape[1]))
     Cm = np.array([r[0] for r in rows])
     Dm = np.array([r[1] for r in rows])
     return A, B, Cm, Dm, names
@@ -194,7 +203,8 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
         s = structure_model(problem, values, actuated)       # the whole model, unreduced
         A, B, Cm, Dm, names = structure_state_space(
             s.M, s.C, s.K, s.Tc, n, s.influences, problem.amd_dof, with_amd,
-            [a.force_per_command for a in problem.actuators])
+            [a.force_per_command if a.dynamics is None else 1.0 for a in problem.actuators],
+            [a.dynamics is not None for a in problem.actuators] if actuated else ())
         sspec = linear_state_space_spec(A.shape[0], B.shape[1], Cm.shape[0])
         params = _matrix_parameters(A, B, Cm, Dm)
         names = tuple(names)
@@ -217,15 +227,21 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
     plant.n_ground = len(problem.directions)
     if case != "uncontrolled":
         plant.braces = tuple(a.force_per_command for a in problem.actuators)
+        plant.pumps = tuple(None if a.dynamics is None else
+                            hydraulic_parameters(a.dynamics, values) for a in problem.actuators)
+        if any(plant.pumps):
+            hspec = hydraulic_actuator_spec()
+            plant.pump_fmu = str(fmus.get("actuator_hydraulic") or build_fmu(hspec))
+            unpack(plant.pump_fmu, hspec)
+            plant.sha256[hspec.model_name] = sha256(plant.pump_fmu)
+            plant.paths[hspec.model_name] = str(Path(plant.pump_fmu).resolve())
     if not with_amd:
         return plant
     plant.m_amd = amd_mass(problem, values)
     act = problem.actuator
     if isinstance(act, HydraulicActuator):
         aspec = hydraulic_actuator_spec()
-        params = {"beta": resolve(act.bulk_modulus, values), "k_a": resolve(act.k_a, values),
-                  "k_q": resolve(act.k_q, values), "V": resolve(act.volume, values),
-                  "A": resolve(act.area, values)}
+        params = hydraulic_parameters(act, values)
         plant.hydraulic = True
     else:
         aspec = linear_state_space_spec(1, 1, 1)   # a static gain: f_c = κ u
@@ -238,6 +254,18 @@ def plant_for(problem: Problem, values: ParameterValues, case: str,
     return plant
 
 
+def hydraulic_parameters(act: HydraulicActuator, values: ParameterValues) -> dict:
+    """The HydraulicActuator FMU's parameters (eqs. 6-7)."""
+    return {"beta": resolve(act.bulk_modulus, values), "k_a": resolve(act.k_a, values),
+            "k_q": resolve(act.k_q, values), "V": resolve(act.volume, values),
+            "A": resolve(act.area, values)}
+
+
+def _hydraulic_substeps(p: dict, dt: float) -> int:
+    tau = p["V"] / (2.0 * p["beta"] * p["k_a"]) if p["k_a"] > 0 else math.inf
+    return int(max(1, math.ceil(20.0 * dt / tau))) if math.isfinite(tau) else 10
+
+
 def default_substeps(problem: Problem, plant: FmuPlant) -> int:
     """Communication steps per Δt: 1 for a static actuator and no sensor filters (exact);
     with a hydraulic actuator, enough that a step is at most 1/20 of its time constant
@@ -247,9 +275,10 @@ def default_substeps(problem: Problem, plant: FmuPlant) -> int:
     dt = problem.dt
     n = 1
     if plant.hydraulic:
-        p = plant.actuator_params
-        tau = p["V"] / (2.0 * p["beta"] * p["k_a"]) if p["k_a"] > 0 else math.inf
-        n = int(max(1, math.ceil(20.0 * dt / tau))) if math.isfinite(tau) else 10
+        n = _hydraulic_substeps(plant.actuator_params, dt)
+    for p in plant.pumps:
+        if p is not None:
+            n = max(n, _hydraulic_substeps(p, dt))
     for sensor in problem.sensors:
         for stage in sensor_stages(problem, sensor, plant.filters):
             n = max(n, math.ceil(20.0 * dt * stage.frequency))

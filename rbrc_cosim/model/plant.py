@@ -275,7 +275,9 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
     hydraulic = has_amd and isinstance(problem.actuator, HydraulicActuator)
     keep = (lambda s: True) if sensors is None else (lambda s: s.name in sensors)  # noqa: E731
     filtered = [s for s in problem.sensors if s.cutoff is not None and keep(s)]
-    nyf = int(hydraulic) + 2 * len(filtered)
+    pumps = [j for j, a in enumerate(problem.actuators if nu else (), start=int(has_amd))
+             if a.dynamics is not None]            # braces with actuator dynamics
+    nyf = int(hydraulic) + len(pumps) + 2 * len(filtered)
     n = nwf + 2 * nd + nyf
     cut = [np.asarray(resolve(s.cutoff, values)) for s in filtered]
     dtype = np.result_type(M, C, K, Awf, Bwf, Cwf, Dwf, float, *cut)
@@ -296,14 +298,17 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
     F_P = np.zeros((ncol, n), dtype)
     F_D = np.zeros((ncol, ncol), dtype)
     for j, a in enumerate(problem.actuators if nu else (), start=int(has_amd)):
-        F_D[j, j] = a.force_per_command
+        F_D[j, j] = a.force_per_command if a.dynamics is None else 0.0
+    for k, j in enumerate(pumps, start=if0 + int(hydraulic)):   # eq. (7) along T_c's column
+        Af, Bf, Bfu = hydraulic_coefficients(problem.actuators[j - int(has_amd)].dynamics,
+                                             values)
+        A[k, k] = Af
+        A[k, iv:iv + nd] += Bf * Tc[:, j]             # ẋ_a: the velocity along its location
+        Bc[k, j] = Bfu
+        F_P[j, k] = 1.0
     if has_amd:
         if hydraulic:
-            act = problem.actuator
-            beta, V = resolve(act.bulk_modulus, values), resolve(act.volume, values)
-            ka, kq, area = (resolve(act.k_a, values), resolve(act.k_q, values),
-                            resolve(act.area, values))
-            Af, Bf, Bfu = -2 * beta * ka / V, -2 * beta * area**2 / V, 2 * beta * area * kq / V
+            Af, Bf, Bfu = hydraulic_coefficients(problem.actuator, values)
             A[if0, if0] = Af
             A[if0, iv + nd - 1] += Bf      # ẋ_a = ẋ_AMD - ẋ_roof
             if psi is None:
@@ -341,7 +346,7 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
                 amd_mass(problem, values) if has_amd else None, problem.amd_dof, psi,
                 forces)
     # sensors (eq. 4 for the filtered ones: H_i or H_d, a FilterStage on the reading)
-    k = if0 + int(hydraulic)
+    k = if0 + int(hydraulic) + len(pumps)
     for s in problem.sensors:
         dof = s.floor - 1
         if dof >= n_phys or not keep(s):
@@ -356,6 +361,13 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
         if (has_amd or not kind.needs_amd) and (nu or not kind.needs_actuator):
             plant.rows[q.name] = kind.row(rows, q)
     return plant
+
+
+def hydraulic_coefficients(act: HydraulicActuator, values: ParameterValues):
+    """Eq. (7)'s A_f, B_f, B_fu: ḟ = A_f f + B_f ẋ_a + B_fu u."""
+    beta, V = resolve(act.bulk_modulus, values), resolve(act.volume, values)
+    ka, kq, area = resolve(act.k_a, values), resolve(act.k_q, values), resolve(act.area, values)
+    return -2 * beta * ka / V, -2 * beta * area**2 / V, 2 * beta * area * kq / V
 
 
 def append_stage(A: np.ndarray, Bc: np.ndarray, P: np.ndarray, D: np.ndarray, k: int,

@@ -260,7 +260,11 @@ class ForceActuator(_Strict):
     location: dict[str, float] | None = Field(None, description="DOF label -> coefficient "
                                               "of its force (a brace: +1 and -1)")
     force_per_command: float = Field(1.0, gt=0.0, allow_inf_nan=False,
-                                     description="κ: its force per unit command (N)")
+                                     description="κ: its force per unit command (N), "
+                                     "without `dynamics`")
+    dynamics: HydraulicActuator | None = Field(
+        None, description="its own actuator dynamics: eqs. (6)-(7) with ẋ_a the velocity "
+        "along its location vector (none: an ideal force κ u)")
     _vector: tuple = PrivateAttr(())    # ((design-model DOF index, coefficient), ...)
 
     @property
@@ -858,6 +862,8 @@ def _values(problem: Problem):
             yield f"sensors[{i}].cutoff", sen.cutoff
     sections = [(s, getattr(problem, s)) for s in ("amd", "actuator", "excitation")]
     sections += [(f"excitations.{d}", e) for d, e in problem.excitations.items()]
+    sections += [(f"actuators[{i}].dynamics", a.dynamics)
+                 for i, a in enumerate(problem.actuators)]
     for section, obj in sections:
         if obj is None:
             continue
