@@ -409,16 +409,33 @@ def test_an_exported_mimo_controller_equals_rbrc_simulate(braced, tmp_path):
     np.testing.assert_allclose(us, cmd, rtol=0, atol=1e-9 * np.abs(cmd).max())
 
 
-def test_lqg_with_several_actuators_is_one_clear_error(tmp_path):
-    from click.testing import CliRunner
-
-    from rbrc_cosim.cli import cli
-    path = tmp_path / "p.toml"
-    path.write_text(linear_text(tmp_path) + BRACES + CONTROLLERS)
-    r = CliRunner().invoke(cli, ["design", str(path), "-c", "MIMO", "--method", "lqg",
-                                 "--out", str(tmp_path / "l.nc")])
-    assert r.exit_code == 2 and "drives one actuator" in r.output, r.output
-    assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "l.nc").exists()
+def test_a_mimo_lqg_separates_into_regulator_and_estimator(braced):
+    """python-control's LQR with three commands (AMD and both braces) and the Kalman
+    filter: the closed loop's eigenvalues are eig(Ā − B̄_c K) ∪ eig(Ā − L L₀); and an
+    LQG that commands only the braces leaves the AMD's row of C_c, D_c zero."""
+    pytest.importorskip("control")
+    from rbrc_cosim.designer.lqg import (Weights, classical_controller, design_model, kalman,
+                                         lqr_gain)
+    w = Weights.of(braced, command=1e-2)     # smaller ρ: an LQG unstable on its own
+    m = design_model(braced, ["x_1", "x_4"])
+    assert m.Bcd.shape[1] == 3
+    ctl = classical_controller(braced, "MIMO", "lqg", w, m)
+    cm = ConditionalModel(braced, ctl.layout)
+    Phi = cm.closed_loop(cm.nominal_theta(), ctl.gains).Phi
+    K = lqr_gain(m, w)
+    L, _ = kalman(m)
+    assert K.shape == (3, m.Ad.shape[0])
+    expected = np.concatenate([np.linalg.eigvals(m.Ad - m.Bcd @ K),
+                               np.linalg.eigvals(m.Ad - L @ m.L0)])
+    got = np.linalg.eigvals(Phi)
+    assert np.abs(expected[:, None] - got[None, :]).min(1).max() < 1e-7
+    braces = classical_controller(braced, "DEC", "lqg", w)   # brace_1, brace_3, amd: all
+    assert braces.state_space()[2].shape[0] == 3
+    only = Layout.of(braced, "AMD_ONLY")
+    ctl1 = classical_controller(braced, "AMD_ONLY", "lqg", w)
+    _, _, C, D = ctl1.state_space()
+    assert only.outputs == ("amd", "brace_1", "brace_3")
+    assert np.abs(C[0]).max() > 0 and not C[1:].any() and not D[1:].any()
 
 
 PUMPED = BRACES.replace('force_per_command = 1.5\n', 'dynamics = { kind = "hydraulic", '
@@ -499,3 +516,15 @@ def test_the_cosimulated_hydraulic_brace_converges_to_the_exact_zoh(pumped):
     assert np.all(errs[0] < 1e-3), errs
     assert np.all(errs[1][:2] < 0.4 * errs[0][:2]), errs   # drifts: second order (¼)
     assert errs[1][2] < 0.6 * errs[0][2], errs             # the force itself: about ½
+
+
+def test_an_h2_design_commanding_only_the_amd_is_the_unbraced_ones(braced, unbraced):
+    """h2syn with the braces' columns left out of the design model: the same controller,
+    and the same P(F|Θ), as the problem without braces; and an H2 of three commands."""
+    pytest.importorskip("slycot")
+    from rbrc_cosim.designer.lqg import Weights, design_classical
+    a = design_classical(braced, "AMD_ONLY", "h2", Weights.of(braced, command=1e-6))
+    b = design_classical(unbraced, "AMD_ONLY", "h2", Weights.of(unbraced, command=1e-6))
+    assert abs(a.pf - b.pf) <= 1e-6 * b.pf, (a.pf, b.pf)
+    three = design_classical(braced, "DEC", "h2", Weights.of(braced, command=1e-2))
+    assert three.controller.state_space()[3].shape == (3, 3) and 0 < three.pf < 1e-3

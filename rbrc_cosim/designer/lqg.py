@@ -102,21 +102,18 @@ class DesignModel:
     thresholds: np.ndarray
     plant: object
     dt: float
+    columns: tuple[int, ...] = (0,)    # the commanded actuators' columns of u
 
 
-def design_model(problem: Problem, sensors, theta=None) -> DesignModel:
+def design_model(problem: Problem, sensors, theta=None, actuators=None) -> DesignModel:
     """The model the controller is designed on: the problem's design model (the
-    controller's sensors only) at ``theta`` (default nominal), its ZOH at Δt."""
+    controller's sensors only) at ``theta`` (default nominal), its ZOH at Δt; the commands
+    of ``actuators`` (default every actuator of the problem) as its inputs."""
     from rbrc_cosim.reliability.conditional import ConditionalModel
     from rbrc_cosim.reliability.discrete import Layout, zoh
     sensors = tuple(sensors)
     if not sensors:
         raise ProblemError("an LQG or H2 design needs sensors: the configuration reads none")
-    if len(problem.actuator_names) > 1:
-        raise ProblemError("an LQG or H2 design here drives one actuator; this problem has "
-                           f"{len(problem.actuator_names)} ({', '.join(problem.actuator_names)})"
-                           ": design it by P(F) (the default method) or give the "
-                           "controller's matrices as kind = \"state-space\"")
     cm = ConditionalModel(problem, Layout(sensors, (0,)))
     plant = cm.plant(cm.nominal_theta() if theta is None else np.asarray(theta, float))
     d = zoh(plant, problem.dt)
@@ -126,23 +123,26 @@ def design_model(problem: Problem, sensors, theta=None) -> DesignModel:
                                "`cutoff` for an LQG design")
     L0 = np.concatenate([plant.rows[s][0] for s in sensors], 0)
     names = [q.name for q in problem.quantities]
+    every = problem.actuator_names or ["amd"]
+    cols = tuple(every.index(a) for a in (actuators or every))
     P = np.concatenate([plant.rows[k][0] for k in names], 0)
-    D = np.concatenate([plant.rows[k][1] for k in names], 0)
+    D = np.concatenate([plant.rows[k][1] for k in names], 0)[:, cols]
     Sn = np.array([problem.sensor(s).noise_std ** 2 for s in sensors])
     if np.any(Sn <= 0):
         quiet = [s for s, v in zip(sensors, Sn) if v <= 0]
         raise ProblemError(f"a Kalman filter needs sensor noise: {', '.join(quiet)} has "
                            "noise_std = 0 (give it the sensor's real noise)")
-    return DesignModel(d.Ad, d.Bd, d.Bcd, L0, P, D, 2 * np.pi / problem.dt, Sn,
-                       np.array([q.threshold for q in problem.quantities]), plant, problem.dt)
+    return DesignModel(d.Ad, d.Bd, d.Bcd[:, cols], L0, P, D, 2 * np.pi / problem.dt, Sn,
+                       np.array([q.threshold for q in problem.quantities]), plant, problem.dt,
+                       cols)
 
 
 def _cost(m: DesignModel, w: Weights):
     W = np.diag(np.asarray(w.quantity) / m.thresholds**2)
     Q = m.P.T @ W @ m.P
     N = m.P.T @ W @ m.D
-    R = m.D.T @ W @ m.D + w.command
-    if not R[0, 0] > 0:
+    R = m.D.T @ W @ m.D + w.command * np.eye(m.D.shape[1])
+    if not np.linalg.eigvalsh(0.5 * (R + R.T)).min() > 0:
         raise ParameterError("command-weight", "the command carries no weight (no weighted "
                              "quantity depends on it): give --command-weight > 0")
     return 0.5 * (Q + Q.T), N, R
@@ -185,28 +185,28 @@ def h2_matrices(problem: Problem, m: DesignModel, w: Weights) -> ControllerMatri
     performance outputs, discretised by ZOH at Δt (module docstring)."""
     control = _control()
     pl = m.plant
-    A, B, Bc = np.real(pl.A), np.real(pl.B), np.real(pl.Bc)
-    n, nw, no = A.shape[0], B.shape[1], m.L0.shape[0]
+    A, B, Bc = np.real(pl.A), np.real(pl.B), np.real(pl.Bc)[:, list(m.columns)]
+    n, nw, no, nu = A.shape[0], B.shape[1], m.L0.shape[0], len(m.columns)
     Wh = np.diag(np.sqrt(np.asarray(w.quantity)) / m.thresholds)
     # H2 needs the command in the performance output (D12 of full column rank): through a
     # weighted force quantity, or ρ
     C1, D12 = Wh @ m.P, Wh @ m.D
     if w.command > 0:
-        C1, D12 = np.vstack([C1, np.zeros((1, n))]), np.vstack([D12, [[np.sqrt(w.command)]]])
-    if not np.abs(D12).max() > 0:
-        raise ParameterError("command-weight", "no weighted quantity depends on the command: "
-                             "an H2 design needs --command-weight > 0")
+        C1 = np.vstack([C1, np.zeros((nu, n))])
+        D12 = np.vstack([D12, np.sqrt(w.command) * np.eye(nu)])
+    if np.linalg.matrix_rank(D12) < nu:
+        raise ParameterError("command-weight", "the weighted quantities do not depend on "
+                             "every command: an H2 design needs --command-weight > 0")
     # continuous noise of intensity S with the sampled variance σ² = 2π S / Δt
     sn = np.sqrt(m.Sn * m.dt / (2 * np.pi))
-    nq = C1.shape[0] - 1
     B1 = np.hstack([B, np.zeros((n, no))])
     D21 = np.hstack([np.zeros((no, nw)), np.diag(sn)])
     Bfull = np.hstack([B1, Bc])
     Cfull = np.vstack([C1, m.L0])
-    Dfull = np.block([[np.zeros((nq + 1, nw + no)), D12], [D21, np.zeros((no, 1))]])
+    Dfull = np.block([[np.zeros((C1.shape[0], nw + no)), D12], [D21, np.zeros((no, nu))]])
     try:
         P = control.ss(A, Bfull, Cfull, Dfull)
-        K = control.h2syn(P, no, 1)
+        K = control.h2syn(P, no, nu)
     except Exception as e:
         raise ProblemError(f"the H2 design failed: {e}") from None
     # h2syn returns u = K y with K's own state: discretise it as the sampler holds z
@@ -262,10 +262,12 @@ def classical_controller(problem: Problem, name: str, method: str, weights: Weig
                          model: DesignModel | None = None) -> Controller:
     """The ``method`` controller on configuration ``name``'s sensors, at nominal θ."""
     sensors = tuple(problem.controller_config(name).sensors)
-    m = model or design_model(problem, sensors)
+    acts = problem.commanded(name) if problem.actuator_names else ["amd"]
+    m = model or design_model(problem, sensors, actuators=acts)
     mats = lqg_matrices(m, weights) if method == "lqg" else h2_matrices(problem, m, weights)
-    return Controller(name, StateSpaceLaw(sensors, mats), np.zeros(0), {}, "designed",
-                      method)
+    law = StateSpaceLaw(sensors, mats, tuple(acts),
+                        tuple(problem.actuator_names or ["amd"]))
+    return Controller(name, law, np.zeros(0), {}, "designed", method)
 
 
 def robust_pf(problem: Problem, controller: Controller):
@@ -338,7 +340,8 @@ def design_classical(problem: Problem, name: str, method: str = "lqg",
     t0 = time.perf_counter()
     weights = weights or Weights.of(problem)
     sensors = tuple(problem.controller_config(name).sensors)
-    m = design_model(problem, sensors)
+    m = design_model(problem, sensors,
+                     actuators=problem.commanded(name) if problem.actuator_names else None)
     ctl = classical_controller(problem, name, method, weights, m)
     if progress:
         progress(1)
