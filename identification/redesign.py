@@ -43,6 +43,11 @@ def redesign(problem: Problem, controller: str, posterior, *, method: str = "ave
     Design
         As :func:`rbrc_cosim.designer.optimiser.design`, over the posterior.
 
+    Raises
+    ------
+    ProblemError
+        A posterior of other parameters than the problem's uncertain ones.
+
     Examples
     --------
     >>> import rbrc_cosim as r

@@ -61,6 +61,17 @@ def select(problems: list[Problem], records, *, likelihood: str = "measured",
     -------
     list of ClassEvidence
         ln p(D|M) ± s.e., P(M|D), the data fit and the information gain of each class.
+
+    Raises
+    ------
+    ProblemError
+        Fewer than two classes, or records that do not fit a class's sensors.
+
+    Examples
+    --------
+    >>> import rbrc_cosim as r
+    >>> a, b = r.load_problem("a.toml"), r.load_problem("b.toml")     # doctest: +SKIP
+    >>> res = r.select([a, b], ["run.nc"])                              # doctest: +SKIP
     """
     from .identify import identify
     if len(problems) < 2:

@@ -16,6 +16,17 @@ from rbrc_cosim.cli import cli
 def test_every_verb_documents_parameters_and_returns(name):
     doc = getattr(r, name).__doc__ or ""
     assert "Parameters" in doc and "Returns" in doc, name
+    assert "Raises\n" in doc and "Examples\n" in doc, name
+
+
+@pytest.mark.parametrize("name", sorted(r.VERBS))
+def test_every_verbs_example_runs(name):
+    """The examples that are not marked +SKIP (the slow ones) run and print what they say."""
+    import doctest
+    finder, runner = doctest.DocTestFinder(recurse=False), doctest.DocTestRunner()
+    for t in finder.find(getattr(r, name), name, globs={}):
+        runner.run(t)
+    assert runner.failures == 0, name
 
 
 def test_importing_the_package_imports_no_numpy():

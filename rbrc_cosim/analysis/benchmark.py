@@ -240,6 +240,18 @@ def benchmark(problem: Problem, controller: Controller, *, seed: int = 0,
     -------
     BenchmarkResult
         J1–J10 co-simulated, J1–J5 stationary, and the paper's where it gives them.
+
+    Raises
+    ------
+    ProblemError
+        A problem without a ``[benchmark]`` section, or without the drift and
+        acceleration quantities J1–J10 need.
+
+    Examples
+    --------
+    >>> import rbrc_cosim as r
+    >>> p = r.load_problem("amd-benchmark")
+    >>> b = r.benchmark(p, r.Controller.of(p, "C2"))                   # doctest: +SKIP
     """
     problem = controller.applied_to(problem)
     if duration is not None and not duration >= problem.dt:

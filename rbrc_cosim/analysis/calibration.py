@@ -141,6 +141,17 @@ def calibrate(problem: Problem, controller: Controller, *, replications: int = 1
     -------
     xarray.Dataset
         Ranks and coverages per replication and parameter, χ² and p per parameter.
+
+    Raises
+    ------
+    ParameterError
+        Fewer than two replications, or an unknown sampler or error model.
+
+    Examples
+    --------
+    >>> import rbrc_cosim as r
+    >>> p = r.load_problem("four-storey")
+    >>> ds = r.calibrate(p, r.Controller.of(p, "C3"), replications=40)  # doctest: +SKIP
     """
     problem = controller.applied_to(problem)
     from rbrc_cosim.analysis.validation import Executor

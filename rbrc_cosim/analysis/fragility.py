@@ -200,6 +200,18 @@ def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
     -------
     xarray.Dataset
         P(failure) per design, intensity and record with its s.e., and lognormal fits.
+
+    Raises
+    ------
+    ParameterError
+        An unknown record, or intensities that are not a list of positive numbers.
+
+    Examples
+    --------
+    >>> import numpy as np, rbrc_cosim as r
+    >>> p = r.load_problem("four-storey-hysteretic")
+    >>> ds = r.fragility(p, [r.Controller.of(p, "C3")], ["C3"],
+    ...                  intensities=np.linspace(0.1, 1.0, 5), records=["elcentro"])  # doctest: +SKIP
     """
     from rbrc_cosim.analysis.validation import Executor
     from rbrc_cosim.cosim.excitation import EXCITATIONS, enveloped_kanai_tajimi, ground_motion

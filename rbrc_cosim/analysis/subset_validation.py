@@ -114,6 +114,18 @@ def validate_subset(problem: Problem, controller: Controller, *, per_level: int 
     xarray.Dataset
         The levels' thresholds and probabilities; attributes ``pf``, ``cov``,
         ``evaluations`` and the designer's ``designer_pf``.
+
+    Raises
+    ------
+    ParameterError
+        θ from a source other than the prior or the actual structure.
+
+    Examples
+    --------
+    >>> import rbrc_cosim as r
+    >>> p = r.load_problem("four-storey")
+    >>> ds = r.validate_subset(p, r.Controller.of(p, "C3"))            # doctest: +SKIP
+    >>> ds.attrs["pf"], ds.attrs["cov"]                                  # doctest: +SKIP
     """
     problem = controller.applied_to(problem)
     from rbrc_cosim.analysis.validation import Executor

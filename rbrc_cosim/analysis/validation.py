@@ -143,6 +143,21 @@ def validate(problem: Problem, controller: Controller, *, samples: int = 1000,
         Per sample the first-passage times, peaks and the designer's P(F|θ); the Monte
         Carlo P(F) with its s.e. beside Rice's, Vanmarcke's, eq. (28)'s and the exact
         discrete first passage.
+
+    Raises
+    ------
+    ParameterError
+        Fewer than one sample, or θ from a source other than the prior, the actual
+        structure or given draws.
+    ProblemError
+        An FMU that fails during a sample (named, with its call).
+
+    Examples
+    --------
+    >>> import rbrc_cosim as r
+    >>> p = r.load_problem("four-storey")
+    >>> ds = r.validate(p, r.Controller.of(p, "C2"), samples=200)       # doctest: +SKIP
+    >>> float(ds["pf_monte_carlo"]), float(ds["pf_asymptotic"])         # doctest: +SKIP
     """
     problem = controller.applied_to(problem)
     if samples < 1:

@@ -117,6 +117,19 @@ def export_controller(problem: Problem, controller: Controller, out: str | Path)
     -------
     Path
         ``out``: an FMI 2.0 co-simulation FMU with its C sources inside.
+
+    Raises
+    ------
+    ProblemError
+        A controller that feeds back no sensor (the passive configuration).
+    OSError
+        ``out`` cannot be written (nothing is left half-written).
+
+    Examples
+    --------
+    >>> import rbrc_cosim as r
+    >>> p = r.load_problem("four-storey")
+    >>> r.export_controller(p, r.Controller.of(p, "C3"), "c3.fmu")     # doctest: +SKIP
     """
     built = build_fmu(controller_spec(problem, controller))
     with atomic_path(out) as tmp:

@@ -59,6 +59,14 @@ def simulate(problem: Problem, controller: Controller, excitation: str | GroundM
         The run record: excitation, command, control force, measurements, floors and
         every performance quantity per case (``docs/findings/cosimulation.md``).
 
+    Raises
+    ------
+    ParameterError
+        An unknown excitation or case, a duration below one Δt or above the supported
+        steps, a non-finite amplitude or time scale.
+    ProblemError
+        An FMU that fails, hangs or gives NaN (named, with its call and time).
+
     Examples
     --------
     >>> import rbrc_cosim as r

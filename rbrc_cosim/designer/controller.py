@@ -27,9 +27,25 @@ GainSource = Literal["given", "paper", "zero", "designed", "record"]
 class Controller:
     """A configuration of the problem with its gains.
 
-    ``gains`` are the free gains, lag-major (for each free lag p, one per sensor);
-    ``design_values`` the design parameters that go with them (applied to the problem by
-    :meth:`applied_to`); ``source`` says where the gains came from.
+    ``gains`` are the free gains, lag-major (for each free lag p, one per free entry of
+    G_p: with one actuator, one per sensor); ``design_values`` the design parameters that
+    go with them (applied to the problem by :meth:`applied_to`); ``source`` says where the
+    gains came from.
+
+    Raises
+    ------
+    ParameterError
+        Gains that do not fit the configuration's free gains, or gains given to a
+        state-space controller.
+
+    Examples
+    --------
+    >>> import rbrc_cosim as r
+    >>> p = r.load_problem("four-storey")
+    >>> r.Controller.of(p, "C3").gains.size            # the paper's: lags 0-2 of x_4
+    3
+    >>> r.Controller.of(p, "C2", [60.0]).source
+    'given'
     """
 
     name: str

@@ -68,11 +68,17 @@ def evaluate(problem: Problem, controller: Controller, which: Which = "nominal"
         σ, σ̇ and the out-crossing rate of every quantity, P(F|θ) (eq. 24), P(F|Θ) (eq.
         28) and the loop's spectral radius; ``.to_dict()`` is ``rbrc evaluate --json``.
 
+    Raises
+    ------
+    ProblemError
+        Gains that do not fit the configuration, or a sensor that reads the command
+        directly (an acceleration with an ideal actuator and no filter).
+
     Examples
     --------
     >>> import rbrc_cosim as r
     >>> p = r.load_problem("four-storey")
-    >>> r.evaluate(p, r.Controller.of(p, "C3")).pf_conditional      # doctest: +SKIP
+    >>> r.evaluate(p, r.Controller.of(p, "C3")).conditional.pf      # doctest: +SKIP
     """
     problem = controller.applied_to(problem)
     rm = robust_model(problem, controller.layout)

@@ -324,6 +324,14 @@ def design_classical(problem: Problem, name: str, method: str = "lqg",
     ClassicalDesign
         The state-space Controller, P(F|Θ) by eq. (28) (and by eq. 25 where tuned).
 
+    Raises
+    ------
+    ProblemError
+        A configuration without sensors, a sensor without noise (no Kalman filter), or
+        python-control's own failure (not stabilisable), in one line.
+    ParameterError
+        Weights that are negative or not finite, or no weight on any command.
+
     Examples
     --------
     >>> import rbrc_cosim as r

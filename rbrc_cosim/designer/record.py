@@ -173,6 +173,18 @@ def read_controller(path: str | Path, problem: Problem, name: str | None = None)
     -------
     Controller
         Its gains and design values (or a state-space controller's matrices).
+
+    Raises
+    ------
+    ProblemError
+        Not a design record, a record for another problem or configuration, or gains
+        whose layout no longer fits the configuration.
+
+    Examples
+    --------
+    >>> import rbrc_cosim as r
+    >>> p = r.load_problem("four-storey")
+    >>> c = r.read_controller("c3.nc", p)                               # doctest: +SKIP
     """
     ds = open_dataset(path)
     if ds.attrs.get("kind") == "design" and ds.attrs.get("law") == "state-space":
