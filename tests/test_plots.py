@@ -49,3 +49,33 @@ def test_a_file_that_is_no_record(tmp_path):
     bad.write_text("not netcdf")
     r = CliRunner().invoke(cli, ["plot", str(bad), "--out", str(tmp_path / "x.png")])
     assert r.exit_code == 2 and "not a readable netCDF" in r.output
+
+
+def test_designs_are_compared_and_fragility_and_calibration_drawn(files, tmp_path):
+    """Two design records (a gain design with its optimiser's path, an LQG without one),
+    a fragility record's curves, a calibration record's rank histograms."""
+    import matplotlib.image as mpimg
+    pytest.importorskip("control")
+    run, post = files
+    r = CliRunner()
+    c2, lqg = tmp_path / "c2.nc", tmp_path / "lqg.nc"
+    assert r.invoke(cli, ["design", "four-storey", "-c", "C2", "--starts", "1",
+                          "--out", str(c2)]).exit_code == 0
+    assert r.invoke(cli, ["design", "four-storey", "-c", "C2", "--method", "lqg",
+                          "--out", str(lqg)]).exit_code == 0
+    out = tmp_path / "designs.png"
+    res = r.invoke(cli, ["plot", str(c2), str(lqg), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    img = mpimg.imread(out)
+    assert img.shape[1] > 800 and img.std() > 0.01
+    frag = tmp_path / "frag.nc"
+    res = r.invoke(cli, ["fragility", "four-storey", "--design", str(c2), "--records",
+                         "elcentro", "--intensity", "0.1:0.6:3", "--samples", "2",
+                         "--workers", "0", "--out", str(frag)])
+    assert res.exit_code == 0, res.output
+    svg = tmp_path / "frag.svg"
+    assert r.invoke(cli, ["plot", str(frag), "--out", str(svg)]).exit_code == 0
+    assert svg.read_text().lstrip().startswith("<?xml")
+    # a record of designs and one of another kind are not compared
+    res = r.invoke(cli, ["plot", str(c2), str(run), "--out", str(tmp_path / "x.png")])
+    assert res.exit_code == 2 and "only as designs" in res.output

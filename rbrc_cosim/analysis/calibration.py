@@ -247,5 +247,5 @@ def rank_histograms(ds: xr.Dataset, path) -> None:
                  "of a uniform bin", fontsize=9)
     fig.tight_layout()
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
+        fig.savefig(tmp, format=Path(path).suffix.lower().lstrip(".") or "png", dpi=110)
     plt.close(fig)

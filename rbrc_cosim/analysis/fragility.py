@@ -21,6 +21,8 @@ information, and a 95 % band on the curve by the delta method.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -351,5 +353,5 @@ def plot(ds: xr.Dataset, path) -> None:
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
+        fig.savefig(tmp, format=Path(path).suffix.lower().lstrip(".") or "png", dpi=110)
     plt.close(fig)

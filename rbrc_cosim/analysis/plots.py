@@ -1,6 +1,7 @@
 """Pictures where people look rather than read (``rbrc plot``, issue 25): a run record's
-time series, and a posterior's pair plot. PNG or SVG by the file's suffix, written
-atomically; matplotlib on its Agg backend (no display)."""
+time series, a posterior's pair plot, and designs compared (P(F|Θ) and the optimiser's
+path); a fragility or calibration record draws its own curves or rank histograms. PNG or
+SVG by the file's suffix, written atomically; matplotlib on its Agg backend (no display)."""
 
 from __future__ import annotations
 
@@ -100,3 +101,55 @@ def plot_posterior(post: xr.Dataset, path: str | Path, actual: dict | None = Non
                  fontsize=9)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def plot_designs(designs: list[xr.Dataset], labels: list[str], path: str | Path) -> Path:
+    """Design records side by side: P(F|Θ) by eq. (28) of each (log scale), and ln P(F|Θ)
+    over the optimiser's evaluations where the record keeps them (a gain design; an LQG or
+    H2 record has none)."""
+    plt = _pyplot()
+    path = Path(path)
+    pf = np.array([float(d["pf_robust"]) for d in designs])
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8))
+    y = np.arange(len(designs))
+    a.barh(y, np.maximum(pf, 1e-300), color=[f"C{k % 10}" for k in y])
+    a.set_xscale("log")
+    a.set_yticks(y, labels, fontsize=8)
+    a.invert_yaxis()
+    a.set_xlabel("P(F|Θ), eq. (28)")
+    for k, v in enumerate(pf):
+        a.text(v, k, f" {v:.3g}", va="center", fontsize=7)
+    drawn = False
+    for k, (d, lab) in enumerate(zip(designs, labels)):
+        if "history_log_pf" in d and d.sizes.get("iteration", 0):
+            h = d["history_log_pf"].values
+            b.plot(np.arange(len(h)), np.minimum.accumulate(h), color=f"C{k % 10}", label=lab)
+            drawn = True
+    if drawn:
+        b.set_xlabel("objective evaluation")
+        b.set_ylabel("best ln P(F|Θ) so far")
+        b.legend(fontsize=7)
+    else:
+        b.axis("off")
+    problems = sorted({str(d.attrs.get("problem", "")) for d in designs})
+    fig.suptitle(f"designs of {', '.join(problems)}", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_record(ds: xr.Dataset, path: str | Path) -> Path:
+    """A fragility record's curves or a calibration record's rank histograms, by its
+    kind, in the format of the file's suffix."""
+    path = Path(path)
+    if path.suffix.lower() not in (".png", ".svg"):
+        raise ParameterError("out", f"give a .png or .svg file, got '{path.name}'")
+    kind = ds.attrs.get("kind")
+    if kind == "fragility":
+        from rbrc_cosim.analysis.fragility import plot
+        plot(ds, path)
+    elif kind == "calibration":
+        from rbrc_cosim.analysis.calibration import rank_histograms
+        rank_histograms(ds, path)
+    else:
+        raise ProblemError(f"a {kind or 'record without a kind'} record has no picture here")
+    return path

@@ -206,24 +206,41 @@ def fragility(problem, controller, gains, design_paths, intensity, records, stoc
 
 
 @cli.command()
-@click.argument("record", type=click.Path())
+@click.argument("records", nargs=-1, required=True, type=click.Path())
 @click.option("--out", required=True, type=OUTPUT, help="the picture (.png or .svg)")
 @click.option("--quantities", help="a run record's quantities to show, comma-separated "
               "(default: all)")
 @click.option("--problem", "problem_name", help="a posterior's problem, to mark the "
               "actual values")
-def plot(record, out, quantities, problem_name):
-    """A picture of a record: a run's time series, or a posterior's pair plot."""
-    from rbrc_cosim.analysis.plots import plot_posterior, plot_run
+def plot(records, out, quantities, problem_name):
+    """A picture of a record: a run's time series, a posterior's pair plot, design records
+    compared (give several), a fragility record's curves, a calibration's rank
+    histograms."""
+    from pathlib import Path
+
+    from rbrc_cosim.analysis.plots import (plot_designs, plot_posterior, plot_record,
+                                           plot_run)
     from rbrc_cosim.io.records import open_dataset
     if not out.lower().endswith((".png", ".svg")):
         raise ParameterError("out", f"give a .png or .svg file, got '{out}'")
-    try:
-        ds = open_dataset(record, group="posterior")
-    except ProblemError:
-        ds = open_dataset(record)
-    kind = ds.attrs.get("kind")
-    if kind == "posterior":
+
+    def read(record):
+        try:
+            return open_dataset(record, group="posterior")
+        except ProblemError:
+            return open_dataset(record)
+
+    data = [read(r) for r in records]
+    kinds = [ds.attrs.get("kind") for ds in data]
+    if len(data) > 1 or kinds[0] == "design":
+        if any(k != "design" for k in kinds):
+            raise ProblemError("several records are compared only as designs; got kinds "
+                               f"{', '.join(str(k) for k in kinds)}")
+        labels = [f"{ds.attrs.get('controller', '?')} ({Path(r).name})"
+                  for ds, r in zip(data, records)]
+        path = plot_designs(data, labels, out)
+    elif kinds[0] == "posterior":
+        ds = data[0]
         actual = None
         if problem_name:
             from rbrc_cosim.model.parameters import parameter_values
@@ -233,10 +250,12 @@ def plot(record, out, quantities, problem_name):
             except ParameterError:
                 actual = None
         path = plot_posterior(ds, out, actual)
-    elif kind == "run":
+    elif kinds[0] == "run":
         names = [q.strip() for q in quantities.split(",")] if quantities else None
-        path = plot_run(ds, out, names)
+        path = plot_run(data[0], out, names)
+    elif kinds[0] in ("fragility", "calibration"):
+        path = plot_record(data[0], out)
     else:
-        raise ProblemError(f"'{record}' is neither a run record nor a posterior "
-                           f"(kind: {kind or 'none'}); rbrc plot draws those two")
+        raise ProblemError(f"'{records[0]}' is not a run, posterior, design, fragility or "
+                           f"calibration record (kind: {kinds[0] or 'none'})")
     click.echo(f"written: {path}")
