@@ -51,3 +51,13 @@ def test_demo_files(demo):
     paths = {str(c.entity_path) for c in reader.stream()}
     assert "/chains/k_1/0" in paths and "/drift_1/controlled" in paths
     assert reader.blueprints()
+    # the chains' own view holds data on every timeline: static trace plots, one strip
+    # per chain, as many points as draws
+    strips = {}
+    for chunk in rr.chunk.RrdReader(str(out / "demo.rrd")).stream():
+        batch = chunk.to_record_batch()
+        col = [n for n in batch.schema.names if n.endswith("LineStrips2D:strips")]
+        if str(chunk.entity_path).startswith("/traces/") and col:
+            strips[str(chunk.entity_path)] = batch.column(col[0]).to_pylist()[0]
+    assert "/traces/k_1" in strips
+    assert len(strips["/traces/k_1"]) >= 1 and len(strips["/traces/k_1"][0]) > 10

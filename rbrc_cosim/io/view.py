@@ -20,12 +20,12 @@ COLORS = {"uncontrolled": [160, 160, 160], "passive": [80, 140, 220], "controlle
 
 
 @contextlib.contextmanager
-def _recording(rec, path: Path, views):
+def _recording(rec, path: Path, views, traces: str | None = None):
     """Log into memory, then write the file with Python's own I/O: a full disk or a file
     size limit is then an OSError naming the file (rerun's file sink, like HDF5's, does
     not survive it cleanly), and the file appears whole or not at all."""
     memory = rec.memory_recording()
-    rec.send_blueprint(_blueprint(views), make_active=False, make_default=True)
+    rec.send_blueprint(_blueprint(views, traces), make_active=False, make_default=True)
     yield
     rec.flush()
     data = memory.drain_as_bytes()
@@ -35,11 +35,16 @@ def _recording(rec, path: Path, views):
             f.write(data)
 
 
-def _blueprint(views: list[tuple[str, str, list[str]]]):
+def _blueprint(views: list[tuple[str, str, list[str]]], traces: str | None = None):
+    """One time-series view per entry of ``views``; with ``traces``, beside them a 2D view
+    of the MCMC chains' trace plots (static: on every timeline)."""
     import rerun.blueprint as rrb
-    return rrb.Blueprint(
-        rrb.Vertical(*[rrb.TimeSeriesView(origin=origin, name=name, contents=contents)
-                       for name, origin, contents in views]),
+    series = rrb.Vertical(*[rrb.TimeSeriesView(origin=origin, name=name, contents=contents)
+                            for name, origin, contents in views])
+    if traces is None:
+        return rrb.Blueprint(series, collapse_panels=True)
+    return rrb.Blueprint(rrb.Horizontal(series, rrb.Spatial2DView(
+        origin=traces, name="posterior chains (draws; θ in posterior sd about its mean)")),
         collapse_panels=True)
 
 
@@ -67,7 +72,7 @@ def write_rrd(path: str | Path, run: xr.Dataset, quantities: list[str],
                       [f"$origin/{c}" for c in shown]))
     if chains is not None:
         views.append(("posterior chains", "/chains", ["$origin/**"]))
-    with _recording(rec, path, views):
+    with _recording(rec, path, views, "/traces" if chains is not None else None):
         t = run["time"].values
         _series(rec, "/ground_acceleration", t, run["ground_acceleration"].values,
                 "ground acceleration")
@@ -83,7 +88,24 @@ def write_rrd(path: str | Path, run: xr.Dataset, quantities: list[str],
                     rec.log(p, rr.SeriesLines(names=f"{name} chain {ci}"), static=True)
                     rec.send_columns(p, indexes=[rr.TimeColumn("draw", sequence=draws)],
                                      columns=rr.Scalars.columns(scalars=x[ci]))
+            _traces(rec, chains)
     return path
+
+
+def _traces(rec, chains: xr.Dataset) -> None:
+    """The chains as static trace plots, one band per parameter: x the draw (in hundreds),
+    y the value in posterior sd about the mean, offset by 8 per parameter. Static data
+    shows on whichever timeline is active: the time series of the chains above live on
+    the ``draw`` timeline, and the run's on ``time``."""
+    import rerun as rr
+    for k, name in enumerate(chains.data_vars):
+        x = np.asarray(chains[name].values, dtype=float)       # (chain, draw)
+        mu, sd = np.nanmean(x), np.nanstd(x) or 1.0
+        draws = np.arange(x.shape[1]) / 100.0
+        strips = [np.column_stack([draws, -8.0 * k - (row - mu) / sd]) for row in x]
+        rec.log(f"/traces/{name}", rr.LineStrips2D(strips, radii=0.01,
+                                                    labels=[f"{name}"] * len(strips)),
+                static=True)
 
 
 def viewer_executable() -> str:
