@@ -72,3 +72,92 @@ def test_validate(ex1):
     ds = r.validate(ex1, ctl, samples=6, duration=2.0, warmup=1.0, workers=0,
                     lyapunov_samples=50)
     same("validate", ValidationReport.of(ds, ex1, ctl, "prior").to_dict())
+
+
+def test_benchmark(ex1):
+    amd = r.load_problem("amd-benchmark")
+    same("benchmark_c1", r.benchmark(amd, r.Controller.of(amd, "C1"), duration=5.0).to_dict())
+
+
+# the verbs without a golden: the same numbers from Python as from the CLI's --json
+
+def cli_json(*argv):
+    import json
+
+    from click.testing import CliRunner
+
+    from rbrc_cosim.cli import cli
+    res = CliRunner().invoke(cli, [*argv, "--json"])
+    assert res.exit_code == 0, res.output
+    return json.loads(res.stdout)
+
+
+def drop(d, *keys):
+    """``d`` as JSON reads it back, without the volatile fields (at any depth)."""
+    import json
+    skip = set(keys) | {"seconds", "out", "png", "rrd"}
+
+    def clean(x):
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items() if k not in skip}
+        if isinstance(x, list):
+            return [clean(v) for v in x]
+        return x
+    return clean(json.loads(json.dumps(finite(d))))
+
+
+def test_design_classical_from_python_equals_the_cli(ex1, tmp_path):
+    pytest.importorskip("control")
+    d = r.design_classical(ex1, "C2", "lqg")
+    got = cli_json("design", "four-storey", "-c", "C2", "--method", "lqg", "--out",
+                   str(tmp_path / "l.nc"))
+    assert drop(d.to_dict()) == drop(got)
+
+
+def test_fragility_from_python_equals_the_cli(ex1, tmp_path):
+    import numpy as np
+
+    from rbrc_cosim.analysis.fragility import report
+    ctl = r.Controller.of(ex1, "C3")
+    ds = r.fragility(ex1, [ctl], ["C3"], intensities=np.array([0.1, 0.35, 0.6]),
+                     records=["elcentro"], samples=2, seed=0)
+    got = cli_json("fragility", "four-storey", "-c", "C3", "--records", "elcentro",
+                   "--intensity", "0.1:0.6:3", "--samples", "2", "--workers", "0",
+                   "--out", str(tmp_path / "f.nc"))
+    assert drop(report(ds)) == drop(got)
+
+
+def test_export_controller_from_python_equals_the_cli(ex1, tmp_path):
+    """The same FMU, byte for byte (the build is reproducible)."""
+    from click.testing import CliRunner
+
+    from rbrc_cosim.cli import cli
+    a = r.export_controller(ex1, r.Controller.of(ex1, "C3"), tmp_path / "a.fmu")
+    res = CliRunner().invoke(cli, ["export", "controller", "four-storey", "-c", "C3",
+                                   "--out", str(tmp_path / "b.fmu")])
+    assert res.exit_code == 0, res.output
+    assert a.read_bytes() == (tmp_path / "b.fmu").read_bytes()
+
+
+@pytest.mark.slow
+def test_select_and_subset_from_python_equal_the_cli(ex1, tmp_path):
+    from rbrc_cosim.analysis.subset_validation import subset_report
+    ds = r.simulate(ex1, r.Controller.of(ex1, "C3"), "white", duration=3.0, seed=2)
+    from rbrc_cosim.io.records import save_dataset
+    run = save_dataset(ds, tmp_path / "run.nc")
+    from rbrc_cosim.model.problem import builtin_text
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a.write_text(builtin_text("four-storey"))
+    b.write_text(builtin_text("four-storey").replace("cov = 0.20", "cov = 0.30"))
+    res = r.select([r.load_problem(a), r.load_problem(b)], [str(run)], samples=200, seed=0)
+    got = cli_json("select", str(run), "--problem", str(a), "--problem", str(b),
+                   "--samples", "200")
+    mine = {"classes": [c.to_dict() for c in res],
+            "most_probable": max(res, key=lambda c: c.probability).name}
+    assert drop(mine) == drop(got)
+    ctl = r.Controller.of(ex1, "C2", [60.0])
+    sub = r.validate_subset(ex1, ctl, per_level=100, duration=2.0, warmup=1.0, seed=0)
+    got = cli_json("validate", "four-storey", "-c", "C2", "--gains", "60", "--method",
+                   "subset", "--per-level", "100", "--duration", "2", "--warmup", "1",
+                   "--workers", "0", "--out", str(tmp_path / "s.nc"))
+    assert drop(subset_report(sub)) == drop(got)
