@@ -79,3 +79,26 @@ def test_identify_takes_simulate_s_dataset(tmp_path):
     a = r.identify(p, ds, steps=40, seed=2)
     b = r.identify(p, path, steps=40, seed=2)
     np.testing.assert_array_equal(a.posterior["k_1"].values, b.posterior["k_1"].values)
+
+
+COMMAND_VERBS = {
+    ("design",): ["design", "design_classical"], ("evaluate",): ["evaluate"],
+    ("simulate",): ["simulate"], ("identify",): ["identify"], ("redesign",): ["redesign"],
+    ("validate",): ["validate", "validate_subset"], ("calibrate",): ["calibrate"],
+    ("fragility",): ["fragility"], ("benchmark",): ["benchmark"], ("select",): ["select"],
+    ("export", "controller"): ["export_controller"],
+}
+
+
+@pytest.mark.parametrize("path", sorted(COMMAND_VERBS), ids=" ".join)
+def test_every_command_calls_its_public_verb(path):
+    """The CLI is a thin layer: each command's own code imports the public verb from the
+    module that ``rbrc_cosim`` takes it from, so there is one implementation."""
+    import inspect
+    cmd = cli
+    for name in path:
+        cmd = cmd.commands[name]
+    src = inspect.getsource(cmd.callback)
+    for verb in COMMAND_VERBS[path]:
+        module = r.VERBS[verb]
+        assert f"from {module} import" in src and verb in src, (path, verb, module)

@@ -49,7 +49,7 @@ def identify(runs, problem_name, likelihood, walkers, steps, burn, case, columns
              error_model, sampler, samples, workers, seed, checkpoint, out, as_json):
     """Bayesian updating of θ from run records or a lab's own files (emcee); several
     records of one structure multiply their likelihoods."""
-    from identification import identify as run_identify
+    from identification.identify import identify as run_identify
     from identification import save_posterior
     prob = problem_option(problem_name)
     from rbrc_cosim.cli.app import bar
