@@ -39,6 +39,8 @@ VERBS = {
     "select": "identification.selection",
     "redesign": "identification.redesign",
     "read_controller": "rbrc_cosim.designer.record",
+    "import_opensees": "rbrc_cosim.model.opensees",
+    "plot": "rbrc_cosim.analysis.plots",
     "Controller": "rbrc_cosim.designer.controller",
 }
 

@@ -86,7 +86,8 @@ COMMAND_VERBS = {
     ("simulate",): ["simulate"], ("identify",): ["identify"], ("redesign",): ["redesign"],
     ("validate",): ["validate", "validate_subset"], ("calibrate",): ["calibrate"],
     ("fragility",): ["fragility"], ("benchmark",): ["benchmark"], ("select",): ["select"],
-    ("export", "controller"): ["export_controller"],
+    ("export", "controller"): ["export_controller"], ("plot",): ["plot"],
+    ("import", "opensees"): ["import_opensees"],
 }
 
 

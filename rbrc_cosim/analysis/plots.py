@@ -153,3 +153,73 @@ def plot_record(ds: xr.Dataset, path: str | Path) -> Path:
     else:
         raise ProblemError(f"a {kind or 'record without a kind'} record has no picture here")
     return path
+
+
+def plot(records, out: str | Path, *, quantities: list[str] | None = None,
+         actual: dict | None = None) -> Path:
+    """A picture of records, by their kind (``rbrc plot``).
+
+    Parameters
+    ----------
+    records : path, Dataset, or a list of them
+        One run record (its time series), one posterior (its pair plot), one fragility or
+        calibration record (its curves or rank histograms), or design records (compared).
+    out : path
+        The picture: .png or .svg.
+    quantities : list of str, optional
+        A run record's quantities to show (default: all).
+    actual : dict, optional
+        The actual parameter values to mark on a posterior's pair plot.
+
+    Returns
+    -------
+    Path
+        ``out``, written atomically.
+
+    Raises
+    ------
+    ParameterError
+        A file suffix other than .png or .svg, or a quantity the run record lacks.
+    ProblemError
+        A record of a kind that has no picture, or several records that are not all
+        designs.
+
+    Examples
+    --------
+    >>> import rbrc_cosim as r
+    >>> p = r.load_problem("four-storey")
+    >>> ds = r.simulate(p, r.Controller.of(p, "C3"), "white", duration=2.0)   # doctest: +SKIP
+    >>> r.plot(ds, "run.png", quantities=["drift_1"])                         # doctest: +SKIP
+    """
+    from rbrc_cosim.io.records import open_dataset
+    if Path(out).suffix.lower() not in (".png", ".svg"):
+        raise ParameterError("out", f"give a .png or .svg file, got '{out}'")
+    items = records if isinstance(records, (list, tuple)) else [records]
+
+    def read(x):
+        if isinstance(x, xr.Dataset):
+            return x
+        try:
+            return open_dataset(x, group="posterior")
+        except ProblemError:
+            return open_dataset(x)
+
+    data = [read(x) for x in items]
+    kinds = [ds.attrs.get("kind") for ds in data]
+    if len(data) > 1 or kinds[0] == "design":
+        if any(k != "design" for k in kinds):
+            raise ProblemError("several records are compared only as designs; got kinds "
+                               f"{', '.join(str(k) for k in kinds)}")
+        labels = [str(ds.attrs.get("controller", "?")) + (
+            f" ({Path(x).name})" if not isinstance(x, xr.Dataset) else "")
+            for ds, x in zip(data, items)]
+        return plot_designs(data, labels, out)
+    if kinds[0] == "posterior":
+        return plot_posterior(data[0], out, actual)
+    if kinds[0] == "run":
+        return plot_run(data[0], out, quantities)
+    if kinds[0] in ("fragility", "calibration"):
+        return plot_record(data[0], out)
+    raise ProblemError(f"'{items[0] if not isinstance(items[0], xr.Dataset) else 'the dataset'}'"
+                       " is not a run, posterior, design, fragility or calibration record "
+                       f"(kind: {kinds[0] or 'none'})")

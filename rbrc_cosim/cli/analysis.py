@@ -9,7 +9,7 @@ from rbrc_cosim.cli.format import benchmark_text, emit, validation_text
 from rbrc_cosim.cli.options import (OUTPUT, Range, controller_options, dask_options,
                                     fmu_timeout_option, gain_options, json_option,
                                     problem_option, seed_option)
-from rbrc_cosim.errors import ParameterError, ProblemError
+from rbrc_cosim.errors import ParameterError
 
 
 @cli.command()
@@ -216,46 +216,14 @@ def plot(records, out, quantities, problem_name):
     """A picture of a record: a run's time series, a posterior's pair plot, design records
     compared (give several), a fragility record's curves, a calibration's rank
     histograms."""
-    from pathlib import Path
-
-    from rbrc_cosim.analysis.plots import (plot_designs, plot_posterior, plot_record,
-                                           plot_run)
-    from rbrc_cosim.io.records import open_dataset
-    if not out.lower().endswith((".png", ".svg")):
-        raise ParameterError("out", f"give a .png or .svg file, got '{out}'")
-
-    def read(record):
+    from rbrc_cosim.analysis.plots import plot as draw
+    actual = None
+    if problem_name:
+        from rbrc_cosim.model.parameters import parameter_values
         try:
-            return open_dataset(record, group="posterior")
-        except ProblemError:
-            return open_dataset(record)
-
-    data = [read(r) for r in records]
-    kinds = [ds.attrs.get("kind") for ds in data]
-    if len(data) > 1 or kinds[0] == "design":
-        if any(k != "design" for k in kinds):
-            raise ProblemError("several records are compared only as designs; got kinds "
-                               f"{', '.join(str(k) for k in kinds)}")
-        labels = [f"{ds.attrs.get('controller', '?')} ({Path(r).name})"
-                  for ds, r in zip(data, records)]
-        path = plot_designs(data, labels, out)
-    elif kinds[0] == "posterior":
-        ds = data[0]
-        actual = None
-        if problem_name:
-            from rbrc_cosim.model.parameters import parameter_values
-            prob = problem_option(problem_name)
-            try:
-                actual = dict(parameter_values(prob, "actual"))
-            except ParameterError:
-                actual = None
-        path = plot_posterior(ds, out, actual)
-    elif kinds[0] == "run":
-        names = [q.strip() for q in quantities.split(",")] if quantities else None
-        path = plot_run(data[0], out, names)
-    elif kinds[0] in ("fragility", "calibration"):
-        path = plot_record(data[0], out)
-    else:
-        raise ProblemError(f"'{records[0]}' is not a run, posterior, design, fragility or "
-                           f"calibration record (kind: {kinds[0] or 'none'})")
+            actual = dict(parameter_values(problem_option(problem_name), "actual"))
+        except ParameterError:
+            actual = None
+    names = [q.strip() for q in quantities.split(",")] if quantities else None
+    path = draw(list(records), out, quantities=names, actual=actual)
     click.echo(f"written: {path}")

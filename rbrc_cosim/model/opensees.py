@@ -237,7 +237,51 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
                     modes: int = 6, timeout: float = 60.0,
                     actuators: tuple[str, ...] = ()) -> Imported:
     """Run the script, write OUT.npz and OUT.toml, read them back and compare the
-    frequencies (see the module's documentation)."""
+    frequencies (see the module's documentation).
+
+    Parameters
+    ----------
+    script : path
+        An openseespy script that builds the model (run in a process of its own).
+    out : path
+        The prefix of the files written: OUT.npz (the matrices) and OUT.toml (the problem).
+    groups : dict of str to str
+        Parameter name to element tags ("1-3,7") whose stiffness it scales.
+    amd : str, optional
+        The DOF label the AMD acts on (default: the top floor's, in the first direction).
+    sensors : tuple of str
+        DOF labels of displacement sensors.
+    drifts : tuple of str
+        Drift quantities, "TOP" or "TOP:BELOW" DOF labels (default: up the first line).
+    ground : str or list of str
+        The shaking direction(s), the end of a DOF label ("ux", or ["ux", "uy"]).
+    modes : int
+        Frequencies to compare with OpenSees' ``eigen``.
+    timeout : float
+        Seconds the script may take.
+    actuators : tuple of str
+        Active braces, "NAME=LABEL[*COEF]+…" (a brace between floors 2 and 1:
+        "b=2.ux+1.ux*-1").
+
+    Returns
+    -------
+    Imported
+        The files written, the DOF counts, and our frequencies beside OpenSees'.
+
+    Raises
+    ------
+    ProblemError
+        A script that fails, hangs, calls sys.exit or defines no mass; a group that adds no
+        stiffness; a label that names no DOF (no file is then written).
+    ParameterError
+        A bad group, actuator or direction.
+
+    Examples
+    --------
+    >>> import rbrc_cosim as r
+    >>> imp = r.import_opensees("frame.py", "frame", {"k_1": "1-3"})   # doctest: +SKIP
+    >>> p = r.load_problem(imp.toml)                                    # doctest: +SKIP
+    """
     import numpy as np
     from rbrc_cosim.io.atomic import atomic_path
     from rbrc_cosim.model.linear import linear_mck
