@@ -161,3 +161,50 @@ def test_select_and_subset_from_python_equal_the_cli(ex1, tmp_path):
                    "subset", "--per-level", "100", "--duration", "2", "--warmup", "1",
                    "--workers", "0", "--out", str(tmp_path / "s.nc"))
     assert drop(subset_report(sub)) == drop(got)
+
+
+def test_calibrate_from_python_equals_the_cli(tmp_path):
+    from rbrc_cosim.analysis.calibration import report
+    from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
+    path = tmp_path / "b1.toml"
+    path.write_text(shear_building_toml(ShearBuildingSpec(1)))
+    p = r.load_problem(path)
+    ds = r.calibrate(p, r.Controller.of(p, "C0"), replications=3, walkers=8, steps=60,
+                     duration=5.0, seed=4)
+    got = cli_json("calibrate", str(path), "-c", "C0", "--replications", "3", "--workers",
+                   "0", "--walkers", "8", "--steps", "60", "--duration", "5", "--seed", "4",
+                   "--out", str(tmp_path / "sbc.nc"))
+    assert drop(report(ds)) == drop(got)
+
+
+def test_plot_from_python_equals_the_cli(ex1, tmp_path):
+    """The same picture, pixel for pixel."""
+    import matplotlib.image as mpimg
+    import numpy as np
+    from click.testing import CliRunner
+
+    from rbrc_cosim.cli import cli
+    from rbrc_cosim.io.records import save_dataset
+    run = save_dataset(r.simulate(ex1, r.Controller.of(ex1, "C3"), "white", duration=2.0),
+                       tmp_path / "run.nc")
+    r.plot(str(run), tmp_path / "a.png", quantities=["drift_1"])
+    res = CliRunner().invoke(cli, ["plot", str(run), "--quantities", "drift_1", "--out",
+                                   str(tmp_path / "b.png")])
+    assert res.exit_code == 0, res.output
+    a, b = (mpimg.imread(tmp_path / f) for f in ("a.png", "b.png"))
+    assert a.shape == b.shape and np.array_equal(a, b) and a.std() > 0.01
+
+
+def test_import_opensees_from_python_equals_the_cli(tmp_path):
+    pytest.importorskip("openseespy")
+    from click.testing import CliRunner
+
+    from rbrc_cosim.cli import cli
+    from tests.opensees_frame import script
+    path = script(tmp_path / "f.py", storeys=3)
+    imp = r.import_opensees(path, tmp_path / "a", {"k_1": "1-3"}, sensors=("301.ux",))
+    res = CliRunner().invoke(cli, ["import", "opensees", str(path), "--group", "k_1=1-3",
+                                   "--sensor", "301.ux", "--out", str(tmp_path / "b")])
+    assert res.exit_code == 0, res.output
+    a, b = imp.toml.read_text(), (tmp_path / "b.toml").read_text()
+    assert a.replace("a.npz", "b.npz").replace('"a (', '"b (') == b
