@@ -38,8 +38,10 @@ def export_controller(problem, controller, gains, design_path, out, as_json):
     lags = int(dict(spec.defines)["NLAG"])
     states = int(dict(spec.defines).get("NXC", 0))
     law = f"{states} state(s)" if ctl.layout.dynamic else f"{lags} lags"
-    emit({"out": str(out), "model": spec.model_name, "inputs": inputs, "output": "u",
-          "lags": lags, "states": states, "gains": [float(g) for g in ctl.gains],
-          "dt": prob.dt}, as_json,
-         f"written: {out} ({spec.model_name}: inputs {', '.join(inputs)}, output u, "
+    outputs = [v.name for v in spec.outputs]       # u, or u_<actuator> for several
+    emit({"out": str(out), "model": spec.model_name, "inputs": inputs, "output": outputs[0],
+          "outputs": outputs, "lags": lags, "states": states,
+          "gains": [float(g) for g in ctl.gains], "dt": prob.dt}, as_json,
+         f"written: {out} ({spec.model_name}: inputs {', '.join(inputs)}, "
+         f"output{'s' if len(outputs) > 1 else ''} {', '.join(outputs)}, "
          f"{law} at Δt = {prob.dt:g} s)")

@@ -61,10 +61,12 @@ class Controller:
             raise ParameterError("gains", f"controller '{self.name}' is a state-space "
                                  "controller: its matrices are its gains, it takes no --gains")
         if g.shape != (self.layout.n_free,):
+            per_lag = (f"{self.layout.n_o} sensors" if self.layout.n_u == 1 else
+                       f"{len(self.layout.free_entries())} free entries of actuators × "
+                       "sensors")
             raise ParameterError(
                 "gains", f"controller '{self.name}' has {self.layout.n_free} free gains "
-                f"(lag-major: {len(self.layout.lags)} lags × {self.layout.n_o} sensors), "
-                f"got {g.size}")
+                f"(lag-major: {len(self.layout.lags)} lags × {per_lag}), got {g.size}")
         if not np.all(np.isfinite(g)):
             raise ParameterError("gains", f"the gains must be finite numbers, got {g.tolist()}")
         g.setflags(write=False)
