@@ -22,8 +22,8 @@ REQUIRED = ("ground_acceleration", "command", "measurement")
 class Data:
     """Identification data: one row per sample Δt."""
 
-    ground_acceleration: np.ndarray   # (K,)  measured excitation
-    command: np.ndarray               # (K,)  the command u[k] that was applied
+    ground_acceleration: np.ndarray   # (K,)  measured excitation; (K, directions): several
+    command: np.ndarray               # (K,)  the command u[k]; (K, actuators): several
     measurement: np.ndarray           # (K, N_o) z[k]
     sensors: list[str]
     dt: float
@@ -36,6 +36,16 @@ class Data:
     @property
     def n(self) -> int:
         return len(self.ground_acceleration)
+
+    @property
+    def excitation_rows(self) -> np.ndarray:
+        """The ground motion as (directions, K)."""
+        return np.asarray(self.ground_acceleration).reshape(self.n, -1).T
+
+    @property
+    def command_rows(self) -> np.ndarray:
+        """The commands as (actuators, K)."""
+        return np.asarray(self.command).reshape(self.n, -1).T
 
 
 def load_data(path: str | Path, problem: Problem, case: str = "controlled",
@@ -80,12 +90,23 @@ def load_data(path: str | Path, problem: Problem, case: str = "controlled",
     have = ds["sensor"].values.tolist()
     if have != want:
         raise ProblemError(f"'{path}' has sensors {have}, the problem {want}")
-    ag = (ds["ground_acceleration"].values.astype(float) if excitation
-          else np.zeros(ds.sizes["time"]))
+    directions, acts = problem.directions, problem.actuator_names
+    several = "ground_acceleration_direction" if len(directions) > 1 else "ground_acceleration"
+    if excitation and several not in ds:
+        raise ProblemError(f"'{path}' holds one direction's ground motion; problem "
+                           f"'{problem.name}' shakes {directions}")
+    shape = (ds.sizes["time"],) + ((len(directions),) if len(directions) > 1 else ())
+    ag = ds[several].values.astype(float) if excitation else np.zeros(shape)
     # a structure without an actuator is never commanded: its record's command (NaN in
     # the uncontrolled case, or absent) is not read
-    u = (ds["command"].values.astype(float) if problem.amd is not None
-         else np.zeros(ds.sizes["time"]))
+    if len(acts) > 1:
+        if "actuator_command" not in ds:
+            raise ProblemError(f"'{path}' holds no `actuator_command`: problem "
+                               f"'{problem.name}' has the actuators {acts}")
+        u = ds["actuator_command"].values.astype(float)
+    else:
+        u = (ds["command"].values.astype(float) if acts
+             else np.zeros(ds.sizes["time"]))
     z = ds["measurement"].values.astype(float)
     for name, x in (("ground_acceleration", ag), ("command", u), ("measurement", z)):
         bad = ~np.isfinite(x)

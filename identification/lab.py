@@ -202,6 +202,10 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
     from scipy.signal import resample_poly
 
     path = Path(path)
+    if len(problem.directions) > 1 or len(problem.actuator_names) > 1:
+        raise ProblemError(f"'{path}': a lab file maps one ground motion and one command; "
+                           f"problem '{problem.name}' has directions {problem.directions} "
+                           f"and actuators {problem.actuator_names} (use a run record)")
     mpath = Path(columns) if columns is not None else columns_file(path)
     if not mpath.exists():
         raise ProblemError(f"'{path}' is not a run record and has no column mapping "

@@ -148,10 +148,6 @@ class _Model:
     """The discrete model (eq. 10) for a batch of θ, with the sensors' rows L₀."""
 
     def __init__(self, problem: Problem, data: Data):
-        if len(problem.directions) > 1 or len(problem.actuator_names) > 1:
-            raise ProblemError("identification here takes one shaking direction and at most "
-                               f"one actuator; problem '{problem.name}' has directions "
-                               f"{problem.directions} and actuators {problem.actuator_names}")
         self.problem = problem
         self.data = data
         self.cond = ConditionalModel(problem, Layout((), ()), all_sensors=True)
@@ -172,17 +168,19 @@ class MeasuredExcitation(_Model):
     def __init__(self, problem: Problem, data: Data, order: int = 0):
         super().__init__(problem, data)
         self.order = order
-        if not isinstance(problem.excitation, WhiteNoise):
+        if not all(isinstance(problem.excitation_for(d), WhiteNoise)
+                   for d in problem.directions):
             raise ValueError("the measured-excitation likelihood replays the measured ground "
-                             "acceleration through a white-noise excitation model's input")
+                             "acceleration through a white-noise excitation model's input "
+                             "(every shaking direction's)")
 
     def predict(self, thetas: np.ndarray) -> np.ndarray:
         """Predicted outputs (W, K, N_o) for a batch of θ (W, N_θ)."""
         thetas = np.atleast_2d(thetas)
         d, L0 = self.matrices(thetas)
-        b_ag = d.Bd / np.sqrt(self._S0(thetas))[:, None, None]   # per unit ground acceleration
+        b_ag = d.Bd / np.sqrt(self._S0(thetas))[:, None, :]   # per unit ground acceleration
         B = np.concatenate([b_ag, d.Bcd], axis=-1)
-        inputs = np.vstack([self.data.ground_acceleration, self.data.command])
+        inputs = np.vstack([self.data.excitation_rows, self.data.command_rows])
         return lti_response(d.Ad, B, L0, inputs)
 
     def predict_by_recursion(self, thetas: np.ndarray) -> np.ndarray:
@@ -190,12 +188,11 @@ class MeasuredExcitation(_Model):
         thetas = np.atleast_2d(thetas)
         d, L0 = self.matrices(thetas)
         W, n = thetas.shape[0], d.Ad.shape[-1]
-        plant_B_scale = np.sqrt(self._S0(thetas))[:, None]
-        b_ag = d.Bd[..., 0] / plant_B_scale          # per unit ground acceleration
-        b_u = d.Bcd[..., 0]
-        ag, u = self.data.ground_acceleration, self.data.command
-        K = len(ag)
-        forcing = b_ag[:, None, :] * ag[None, :, None] + b_u[:, None, :] * u[None, :, None]
+        b_ag = d.Bd / np.sqrt(self._S0(thetas))[:, None, :]   # per unit ground acceleration
+        ag, u = self.data.excitation_rows, self.data.command_rows   # (directions, K), (n_u, K)
+        K = ag.shape[1]
+        forcing = (np.einsum("wnd,dk->wkn", b_ag, ag)
+                   + np.einsum("wnu,uk->wkn", d.Bcd[..., :u.shape[0]], u))
         Ad = d.Ad
         v = np.zeros((W, n, 1))
         states = np.empty((W, K, n))
@@ -206,10 +203,13 @@ class MeasuredExcitation(_Model):
         return np.einsum("wkn,won->wko", states, L0)
 
     def _S0(self, thetas):
-        s0 = self.problem.excitation.S0
-        if isinstance(s0, str):
-            return np.array([self.cond.values_at(t)[s0] for t in thetas])
-        return np.full(len(thetas), float(s0))
+        """S0 of each shaking direction at each θ: (W, directions)."""
+        out = np.empty((len(thetas), len(self.problem.directions)))
+        for j, d in enumerate(self.problem.directions):
+            s0 = self.problem.excitation_for(d).S0
+            out[:, j] = ([self.cond.values_at(t)[s0] for t in thetas] if isinstance(s0, str)
+                         else float(s0))
+        return out
 
     def __call__(self, thetas: np.ndarray) -> np.ndarray:
         # in the stepper's own layout (K, N_o, W): contiguous, no copy of the prediction
@@ -256,7 +256,7 @@ class Ambient(_Model):
         thetas = np.atleast_2d(thetas)
         d, L0 = self.matrices(thetas)
         No = L0.shape[-2]
-        z, u = self.data.measurement, self.data.command
+        z = self.data.measurement
         K = len(z)
         Sw = 2 * np.pi / self.problem.dt
         stable = np.max(np.abs(np.linalg.eigvals(d.Ad)), axis=-1) < 1.0
@@ -270,7 +270,7 @@ class Ambient(_Model):
         # innovations e[k] = z[k] - L0 x̂[k], x̂[k+1] = (A - K L0) x̂[k] + K z[k] + B_c u[k]
         Af = d.Ad - gains @ L0
         Bf = np.concatenate([gains, d.Bcd], axis=-1)
-        zhat = lti_response(Af, Bf, L0, np.vstack([z.T, u[None]]))
+        zhat = lti_response(Af, Bf, L0, np.vstack([z.T, self.data.command_rows]))
         e = z[None] - zhat                                   # (W, K, No)
         q = np.sum((e @ Sinv) * e, axis=(1, 2))             # Σ_k e[k]ᵀ S⁻¹ e[k]
         ll = -0.5 * (q + K * logdet + K * No * np.log(2 * np.pi))

@@ -216,3 +216,26 @@ def test_bad_directions_are_one_clear_error(tmp_path, change, message):
     r = CliRunner().invoke(cli, ["evaluate", str(path), "-c", "XY", "--gains", "0,0,0,0"])
     assert r.exit_code == 2 and message in r.output, r.output
     assert len(r.output.strip().splitlines()) == 1
+
+
+def test_the_parameters_are_identified_from_a_record_of_both_directions():
+    """A co-simulated record under both directions' ground motions and both braces'
+    commands: the measured-excitation likelihood replays every input (its prediction by
+    the stepper equals the one by recursion), and the posterior of k covers its actual
+    value."""
+    import rbrc_cosim as r
+    from identification.data import load_data
+    from identification.likelihood import MeasuredExcitation
+    p = parse_problem(text().replace(KT_Y, WHITE_Y))
+    ds = r.simulate(p, r.Controller("XY", Layout.of(p, "XY"), GAINS), "white", duration=20.0,
+                    seed=5)
+    data = load_data(ds, p)
+    assert data.excitation_rows.shape == (2, 2000) and data.command_rows.shape == (2, 2000)
+    lik = MeasuredExcitation(p, data)
+    thetas = np.array([[1.0], [1.05]])
+    np.testing.assert_allclose(lik.predict(thetas), lik.predict_by_recursion(thetas),
+                               rtol=1e-9, atol=1e-12)
+    post = r.identify(p, ds, walkers=8, steps=150, seed=0)
+    k = post.posterior["k"].values.ravel()
+    assert abs(k.mean() - 1.05) < 3 * k.std() + 1e-4, (k.mean(), k.std())
+    assert k.std() < 0.01                   # it learnt something: the prior's sd is 0.1
