@@ -18,7 +18,6 @@ import functools
 import numpy as np
 from scipy import fft as sp_fft
 
-from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.fmu.kernels import compiled_library
 from rbrc_cosim.model.problem import Problem, WhiteNoise
 from rbrc_cosim.reliability.conditional import ConditionalModel
