@@ -120,3 +120,32 @@ def problem_text(fr: Frame, file: str = "frame.npz", damping: str | None = None,
               "", "[controllers.passive]", "sensors = []", "lags = []",
               "", "[controllers.C1]", 'sensors = ["roof"]', "lags = [0]", extra]
     return "\n".join(lines) + "\n"
+
+
+def storey_pattern(n: int, i: int) -> np.ndarray:
+    """Storey i's stiffness pattern in a chain of n floors (floor 0 is the ground)."""
+    P = np.zeros((n, n))
+    P[i, i] += 1
+    if i > 0:
+        P[i - 1, i - 1] += 1
+        P[i, i - 1] -= 1
+        P[i - 1, i] -= 1
+    return P
+
+
+def example1_linear_text(folder: Path, text: str, n: int = 4) -> str:
+    """The problem ``text`` (Example 1's) with its shear building written as a linear
+    structure: K₀ = 0, one K_j per storey scaled by k_j, one C_j by c_j (ex1.npz in
+    ``folder``)."""
+    import re
+    np.savez(folder / "ex1.npz", M=np.eye(n), dofs=np.array([f"{i + 1}.ux" for i in range(n)]),
+             **{f"K_{i + 1}": storey_pattern(n, i) for i in range(n)},
+             **{f"C_{i + 1}": storey_pattern(n, i) for i in range(n)})
+    terms = lambda m, p: ", ".join(f'{{matrix = "{m}_{i}", scale = "{p}_{i}"}}'  # noqa: E731
+                                   for i in range(1, n + 1))
+    section = (f'[structure]\nkind = "linear"\nfile = "ex1.npz"\nstiffness = '
+               f'[{terms("K", "k")}]\ndamping = {{kind = "matrices", terms = '
+               f'[{terms("C", "c")}]}}\n')
+    out = re.sub(r"\[structure\]\n(.*\n)*?(?=\n\[amd\])", section, text)
+    assert 'kind = "linear"' in out
+    return out

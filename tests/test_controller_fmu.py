@@ -50,10 +50,20 @@ def c3(four_storey):
     return Controller.of(four_storey, "C3")
 
 
+def fmpy_slave(u, name):
+    """fmpy's FMU2Slave of the unpacked FMU ``u``, instantiated and in initialisation mode."""
+    from fmpy.fmi2 import FMU2Slave
+    s = FMU2Slave(guid=u.guid, unzipDirectory=u.unzipdir, modelIdentifier=u.identifier,
+                  instanceName=name)
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    return s
+
+
 def gauss_seidel(p, controller, tmp_path):
     """`rbrc simulate`'s record and a Gauss–Seidel loop on fmpy's FMU2Slave (structure,
     then the exported controller), noise-free: (floors, commands) of each."""
-    from fmpy.fmi2 import FMU2Slave
     ds = simulate(p, controller, excitation_csv(tmp_path / "ag.csv"), structure="actual",
                   cases=("controlled",))
     ag = ds["ground_acceleration"].values
@@ -65,15 +75,7 @@ def gauss_seidel(p, controller, tmp_path):
     s_u = unpack(plant.structure, plant.structure_spec)
     c_u = unpack(fmu, controller_spec(p, controller))
 
-    def slave(u, name):
-        s = FMU2Slave(guid=u.guid, unzipDirectory=u.unzipdir, modelIdentifier=u.identifier,
-                      instanceName=name)
-        s.instantiate()
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
-        return s
-
-    S, C = slave(s_u, "structure"), slave(c_u, "controller")
+    S, C = fmpy_slave(s_u, "structure"), fmpy_slave(c_u, "controller")
     S.setReal([s_u.vr[k] for k in plant.structure_params],
               [float(v) for v in plant.structure_params.values()])
     S.exitInitializationMode()

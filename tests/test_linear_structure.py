@@ -18,33 +18,14 @@ from rbrc_cosim.designer.evaluation import evaluate
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.plant import build_plant, modal_properties, structure_mck
 from rbrc_cosim.model.problem import builtin_text
-from tests.frames import frame, problem_text
-
-
-def storey_pattern(n, i):
-    P = np.zeros((n, n))
-    P[i, i] += 1
-    if i > 0:
-        P[i - 1, i - 1] += 1
-        P[i, i - 1] -= 1
-        P[i - 1, i] -= 1
-    return P
+from tests.frames import example1_linear_text, frame, problem_text, storey_pattern
 
 
 @pytest.fixture(scope="module")
 def example1_linear(tmp_path_factory):
     """Example 1 with K₀ = 0, one K_j per storey scaled by k_j, one C_j by c_j."""
     folder = tmp_path_factory.mktemp("ex1")
-    n = 4
-    np.savez(folder / "ex1.npz", M=np.eye(n), dofs=np.array([f"{i + 1}.ux" for i in range(n)]),
-             **{f"K_{i + 1}": storey_pattern(n, i) for i in range(n)},
-             **{f"C_{i + 1}": storey_pattern(n, i) for i in range(n)})
-    terms = lambda m, p: ", ".join(f'{{matrix = "{m}_{i}", scale = "{p}_{i}"}}'  # noqa: E731
-                                   for i in range(1, n + 1))
-    section = (f'[structure]\nkind = "linear"\nfile = "ex1.npz"\nstiffness = [{terms("K", "k")}]\n'
-               f'damping = {{kind = "matrices", terms = [{terms("C", "c")}]}}\n')
-    text = re.sub(r"\[structure\]\n(.*\n)*?(?=\n\[amd\])", section, builtin_text("four-storey"))
-    assert 'kind = "linear"' in text
+    text = example1_linear_text(folder, builtin_text("four-storey"))
     (folder / "ex1.toml").write_text(text)
     return load_problem(folder / "ex1.toml")
 

@@ -19,6 +19,7 @@ from rbrc_cosim.model.problem import builtin_text
 from rbrc_cosim.reliability.conditional import ConditionalModel, Gradient
 from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
 from rbrc_cosim.reliability.response import lyapunov
+from tests.frames import example1_linear_text
 
 N = 4
 BRACES = '''
@@ -56,26 +57,11 @@ threshold = 40.0
 '''
 
 
-def storey_pattern(n, i):
-    P = np.zeros((n, n))
-    P[i, i] += 1
-    if i > 0:
-        P[i - 1, i - 1] += 1
-        P[i, i - 1] -= 1
-        P[i - 1, i] -= 1
-    return P
-
-
 def linear_text(folder):
-    np.savez(folder / "ex1.npz", M=np.eye(N), dofs=np.array([f"{i + 1}.ux" for i in range(N)]),
-             **{f"K_{i + 1}": storey_pattern(N, i) for i in range(N)},
-             **{f"C_{i + 1}": storey_pattern(N, i) for i in range(N)})
-    terms = lambda m, p: ", ".join(f'{{matrix = "{m}_{i}", scale = "{p}_{i}"}}'  # noqa: E731
-                                   for i in range(1, N + 1))
-    section = (f'[structure]\nkind = "linear"\nfile = "ex1.npz"\nstiffness = [{terms("K", "k")}]\n'
-               f'damping = {{kind = "matrices", terms = [{terms("C", "c")}]}}\n')
-    text = re.sub(r"paper_gains = .*\n", "", builtin_text("four-storey"))
-    return re.sub(r"\[structure\]\n(.*\n)*?(?=\n\[amd\])", section, text)
+    """Example 1 as a linear structure, without the paper's gains (its controllers then
+    command every actuator)."""
+    return example1_linear_text(folder, re.sub(r"paper_gains = .*\n", "",
+                                               builtin_text("four-storey")), N)
 
 
 @pytest.fixture(scope="module")
@@ -352,8 +338,6 @@ def test_an_exported_mimo_controller_equals_rbrc_simulate(braced, tmp_path):
     """The controller FMU with a command per actuator (u_amd, u_brace_1, u_brace_3), in a
     Gauss–Seidel loop written here on fmpy's FMU2Slave with the structure FMU, against our
     master's run, noise-free."""
-    from fmpy.fmi2 import FMU2Slave
-
     from rbrc_cosim.cosim.binding import unpack
     from rbrc_cosim.cosim.controller_fmu import controller_spec, export_controller
     from rbrc_cosim.cosim.run import simulate
@@ -377,15 +361,8 @@ def test_an_exported_mimo_controller_equals_rbrc_simulate(braced, tmp_path):
     s_u = unpack(plant.structure, plant.structure_spec)
     c_u = unpack(fmu, controller_spec(p, ctl))
 
-    def slave(u, name):
-        s = FMU2Slave(guid=u.guid, unzipDirectory=u.unzipdir, modelIdentifier=u.identifier,
-                      instanceName=name)
-        s.instantiate()
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
-        return s
-
-    S, C = slave(s_u, "structure"), slave(c_u, "controller")
+    from tests.test_controller_fmu import fmpy_slave
+    S, C = fmpy_slave(s_u, "structure"), fmpy_slave(c_u, "controller")
     S.setReal([s_u.vr[k] for k in plant.structure_params],
               [float(v) for v in plant.structure_params.values()])
     S.exitInitializationMode()

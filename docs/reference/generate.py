@@ -271,8 +271,7 @@ def on_files(files, config):
 
 
 def on_page_markdown(markdown, page, config, files):
-    """A page's link to the README (../README.md) goes to its page in the site."""
+    """A page's link to the README (up out of docs/) goes to its page in the site."""
     depth = page.file.src_uri.count("/")
-    return markdown.replace("](../README.md", "](" + "../" * depth + "readme.md") \
-        if depth == 0 else markdown.replace("](../../README.md", "](" + "../" * depth
-                                            + "readme.md")
+    return markdown.replace("](" + "../" * (depth + 1) + "README.md",
+                            "](" + "../" * depth + "readme.md")

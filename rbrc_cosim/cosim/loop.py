@@ -45,6 +45,11 @@ class CaseRun:
     brace_forces: dict = field(default_factory=dict)   # a brace with dynamics -> its force
 
 
+def brace_actuator(name: str) -> str:
+    """The system component that is brace ``name``'s own actuator (it has dynamics)."""
+    return f"actuator-{name}"
+
+
 def builtin_plan(problem: Problem, plant: FmuPlant, controller: Controller | None,
                  sensors: set[str] | None, substeps: int) -> SystemPlan:
     """The case's FMUs as a system (module docstring): filter stages on every reading that
@@ -63,7 +68,7 @@ def builtin_plan(problem: Problem, plant: FmuPlant, controller: Controller | Non
     for j, p in enumerate(plant.pumps):
         if p is not None:
             pumped[j] = len(comps)
-            comps.append(PlannedComponent(f"actuator-{problem.actuators[j].name}",
+            comps.append(PlannedComponent(brace_actuator(problem.actuators[j].name),
                                           unpack(plant.pump_fmu, hydraulic_actuator_spec()),
                                           p, ["u", "xdot_a"], ["fc"]))
             links.append(Link(len(comps) - 1, 0, -2, int(plant.has_amd) + j))
@@ -140,7 +145,7 @@ def run_case(problem: Problem, plant: FmuPlant, controller: Controller | None,
     m = run.steps_done
     outputs = np.column_stack([run.values[f"structure.{v}"] for v in plant.outputs])
     force = run.values["actuator.force"] if plant.has_amd else np.zeros(m)
-    pumped = {a.name: run.values[f"actuator-{a.name}.force"]
+    pumped = {a.name: run.values[f"{brace_actuator(a.name)}.force"]
               for a, p in zip(problem.actuators, plant.pumps) if p is not None}
     filtered = {s: run.values[e] for s, e in plan.sensors.items() if not e.startswith(
         "structure.")}

@@ -178,7 +178,8 @@ def performance_quantities(problem: Problem, r: CaseRun | SystemRun,
 
 def actuator_forces(problem: Problem, r: CaseRun, plant: FmuPlant) -> dict[str, np.ndarray]:
     """Each actuator's force in one case's run: the AMD's from its actuator, a brace's
-    κ_j u_j from its command (it has no dynamics); none in the uncontrolled case."""
+    from its own actuator's FMU if it has dynamics, else κ_j u_j from its command; none in
+    the uncontrolled case."""
     out = {"amd": r.force} if plant.has_amd else {}
     if plant.braces:
         u = r.command.reshape(len(r.command), -1)

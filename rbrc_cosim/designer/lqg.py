@@ -123,7 +123,7 @@ def design_model(problem: Problem, sensors, theta=None, actuators=None) -> Desig
                                "`cutoff` for an LQG design")
     L0 = np.concatenate([plant.rows[s][0] for s in sensors], 0)
     names = [q.name for q in problem.quantities]
-    every = problem.actuator_names or ["amd"]
+    every = problem.actuator_names      # a problem with controllers has an actuator
     cols = tuple(every.index(a) for a in (actuators or every))
     P = np.concatenate([plant.rows[k][0] for k in names], 0)
     D = np.concatenate([plant.rows[k][1] for k in names], 0)[:, cols]
@@ -262,11 +262,10 @@ def classical_controller(problem: Problem, name: str, method: str, weights: Weig
                          model: DesignModel | None = None) -> Controller:
     """The ``method`` controller on configuration ``name``'s sensors, at nominal θ."""
     sensors = tuple(problem.controller_config(name).sensors)
-    acts = problem.commanded(name) if problem.actuator_names else ["amd"]
+    acts = problem.commanded(name)
     m = model or design_model(problem, sensors, actuators=acts)
     mats = lqg_matrices(m, weights) if method == "lqg" else h2_matrices(problem, m, weights)
-    law = StateSpaceLaw(sensors, mats, tuple(acts),
-                        tuple(problem.actuator_names or ["amd"]))
+    law = StateSpaceLaw(sensors, mats, tuple(acts), tuple(problem.actuator_names))
     return Controller(name, law, np.zeros(0), {}, "designed", method)
 
 
@@ -348,8 +347,7 @@ def design_classical(problem: Problem, name: str, method: str = "lqg",
     t0 = time.perf_counter()
     weights = weights or Weights.of(problem)
     sensors = tuple(problem.controller_config(name).sensors)
-    m = design_model(problem, sensors,
-                     actuators=problem.commanded(name) if problem.actuator_names else None)
+    m = design_model(problem, sensors, actuators=problem.commanded(name))
     ctl = classical_controller(problem, name, method, weights, m)
     if progress:
         progress(1)

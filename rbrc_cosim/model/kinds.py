@@ -23,14 +23,14 @@ State = Literal["x", "v", "a"]   # displacement, velocity, absolute acceleration
 
 class Rows:
     """The output rows of one plant under assembly (state v = [w_f, x, ẋ, y_f], eq. 8):
-    a degree of freedom's displacement, velocity and absolute acceleration, and the
-    control force f_c = fc_P v + fc_D u."""
+    a degree of freedom's displacement, velocity and absolute acceleration, and each
+    actuator's force f = P v + D u (the AMD's is f_c of eq. 1)."""
 
-    def __init__(self, n: int, n_dof: int, ix: int, iv: int, dtype, accel, fc_P, fc_D,
+    def __init__(self, n: int, n_dof: int, ix: int, iv: int, dtype, accel, n_u: int,
                  m_amd, attach: int, psi=None, forces=None):
         self.n, self.n_dof, self.ix, self.iv, self.dtype = n, n_dof, ix, iv, dtype
         self._accel = accel
-        self.fc_P, self.fc_D, self.m_amd = fc_P, fc_D, m_amd
+        self.n_u, self.m_amd = n_u, m_amd   # u's width; the AMD's mass
         self.forces = forces or {}    # actuator name -> (P, D) of its force
         self.attach = attach          # the DOF the AMD acts on
         self.psi = psi                # physical DOFs from the coordinates (None: the same)
@@ -42,7 +42,7 @@ class Rows:
             P[0, offset + dof] = 1.0
         else:
             P[0, offset:offset + self.psi.shape[1]] = self.psi[dof]
-        return P, np.zeros((1, self.fc_D.shape[-1]), self.dtype)
+        return P, np.zeros((1, self.n_u), self.dtype)
 
     def state(self, state: State, dof: int):
         """(P, D) of a DOF's displacement, velocity or absolute acceleration."""
@@ -120,7 +120,7 @@ QUANTITY_KINDS: dict[str, QuantityKind] = {k.name: k for k in (
                  lambda r, q: r.relative("x", r.n_dof - 1, r.attach),
                  lambda c, q: c["stroke"]),
     QuantityKind("force-per-actuator-mass", "m/s2", True, False,
-                 lambda r, q: (r.fc_P / r.m_amd, r.fc_D / r.m_amd),
+                 lambda r, q: tuple(X / r.m_amd for X in r.forces["amd"]),
                  lambda c, q: c.force / c.m_amd),
     QuantityKind("actuator-acceleration", "m/s2", True, False,
                  lambda r, q: r.state("a", r.n_dof - 1), lambda c, q: c["amd_a"]),

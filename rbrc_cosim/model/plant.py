@@ -322,7 +322,6 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
     if nu:
         A[iv:iv + nd] += Minv @ Tc @ F_P
         Bc[iv:iv + nd] += Minv @ Tc @ F_D
-    fc_P, fc_D = F_P[:1], F_D[:1]      # the AMD's force, if it has one (f_c of eq. 1)
     plant = Plant(A, B, Bc, nd, nwf, has_amd)
 
     # a physical DOF's row of a coordinate matrix: the row itself, or ψ_dof times it
@@ -342,7 +341,7 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
 
     forces = {name: (F_P[[j]], F_D[[j]]) for j, name in
               enumerate(problem.actuator_names if nu else [])}
-    rows = Rows(n, n_phys, ix, iv, dtype, abs_accel, fc_P, fc_D,
+    rows = Rows(n, n_phys, ix, iv, dtype, abs_accel, ncol,
                 amd_mass(problem, values) if has_amd else None, problem.amd_dof, psi,
                 forces)
     # sensors (eq. 4 for the filtered ones: H_i or H_d, a FilterStage on the reading)
