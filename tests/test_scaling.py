@@ -53,8 +53,15 @@ def test_second_differences_need_the_larger_step():
         m.curvature_step = 1e-3
         noisy = m.laplace_gradient(g).grad_gains
         m.curvature_step = 1e-2
-        e = np.array([0.0, 0.0, 2.0])
-        fd = (m.laplace(g + e).log_pf - m.laplace(g - e).log_pf) / 4.0
+
+        def central(step):
+            e = np.array([0.0, 0.0, step])
+            return (m.laplace(g + e).log_pf - m.laplace(g - e).log_pf) / (2 * step)
+
+        # central differences err by O(step²) (1 % at a step of 2), so Richardson's
+        # extrapolation of steps 1 and 2 is the reference
+        f1, f2 = central(1.0), central(2.0)
+        fd = f1 - (f2 - f1) / 3.0
     assert ok[2] == pytest.approx(fd, rel=0.03)
     assert abs(noisy[2] - fd) > 0.1 * abs(fd)
 

@@ -80,42 +80,45 @@ def log_pf_from_moments(m: Moments, thresholds: np.ndarray, T: float,
     σ_i² and σ̇_i².
 
     Returns a :class:`LogPf`: log P or log P_S, ∂/∂var, ∂/∂var_rate, and log ν (per
-    quantity, -inf where σ = 0).
+    quantity, -inf where σ = 0). The moments may carry a leading batch axis (several θ);
+    then so does every field.
     """
     var, var_rate = np.real(m.var), np.real(m.var_rate)
+    one = var.ndim == 1
+    var, var_rate = np.atleast_2d(var), np.atleast_2d(var_rate)
     live = (var > 0) & (var_rate > 0)
-    log_nu = np.full(var.shape, -np.inf)
-    with np.errstate(divide="ignore"):
-        log_nu[live] = (0.5 * np.log(var_rate[live] / var[live]) - np.log(np.pi)
-                        - thresholds[live] ** 2 / (2 * var[live]))
-    if not live.any():
-        return LogPf(-np.inf, np.zeros_like(var), np.zeros_like(var), log_nu)
-    top = log_nu[live].max()
-    lx = top + np.log(np.exp(log_nu[live] - top).sum()) + np.log(T)   # log(νT)
-    x = np.exp(lx)
-    if x < 1e-8:
-        logp, dlogp_dlx = lx - 0.5 * x, 1.0 - 0.5 * x
-    else:
-        logp = np.log(-np.expm1(-x))
-        dlogp_dlx = x / np.expm1(x) if x < 700.0 else 0.0     # x e^{-x}: nothing, not inf
-    w = np.zeros_like(var)
-    w[live] = np.exp(log_nu[live] + np.log(T) - lx)          # ∂ log(νT) / ∂ log ν_i
-    g = dlogp_dlx * w                                         # ∂ log P / ∂ log ν_i
-    if share is not None:
-        S = np.zeros(len(var), bool)
-        S[list(share)] = True
-        S &= live
-        if not S.any():
-            return LogPf(-np.inf, np.zeros_like(var), np.zeros_like(var), log_nu)
-        top_S = log_nu[S].max()
-        log_nu_S = top_S + np.log(np.exp(log_nu[S] - top_S).sum())
-        logp = logp + log_nu_S + np.log(T) - lx
-        g = g - w
-        g[S] += np.exp(log_nu[S] - log_nu_S)
-    d_var = np.zeros_like(var)
-    d_rate = np.zeros_like(var)
-    d_var[live] = g[live] * (-0.5 / var[live] + thresholds[live] ** 2 / (2 * var[live] ** 2))
-    d_rate[live] = g[live] * 0.5 / var_rate[live]
+    logT = np.log(T)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        log_nu = np.where(live, 0.5 * np.log(var_rate / var) - np.log(np.pi)
+                          - thresholds**2 / (2 * var), -np.inf)
+        any_live = live.any(-1)
+        top = np.where(any_live, np.max(log_nu, -1), 0.0)
+        lx = top + np.log(np.sum(np.exp(log_nu - top[:, None]), -1)) + logT   # log(νT)
+        x = np.exp(lx)
+        small = x < 1e-8
+        logp = np.where(small, lx - 0.5 * x, np.log(-np.expm1(-x)))
+        # x e^{-x} beyond 700: nothing, not inf
+        dlogp_dlx = np.where(small, 1.0 - 0.5 * x,
+                             np.where(x < 700.0, x / np.expm1(np.minimum(x, 700.0)), 0.0))
+        w = np.where(live, np.exp(log_nu + logT - lx[:, None]), 0.0)   # ∂ log(νT)/∂ log ν_i
+        g = dlogp_dlx[:, None] * w                                     # ∂ log P / ∂ log ν_i
+        if share is not None:
+            S = np.zeros(var.shape[-1], bool)
+            S[list(share)] = True
+            S = S & live
+            any_live = any_live & S.any(-1)
+            nu_S = np.where(S, log_nu, -np.inf)
+            top_S = np.where(S.any(-1), np.max(nu_S, -1), 0.0)
+            log_nu_S = top_S + np.log(np.sum(np.exp(nu_S - top_S[:, None]), -1))
+            logp = logp + log_nu_S + logT - lx
+            g = g - w + np.where(S, np.exp(nu_S - log_nu_S[:, None]), 0.0)
+        d_var = np.where(live, g * (-0.5 / var + thresholds**2 / (2 * var**2)), 0.0)
+        d_rate = np.where(live, g * 0.5 / var_rate, 0.0)
+    logp = np.where(any_live, logp, -np.inf)
+    d_var = np.where(any_live[:, None], d_var, 0.0)
+    d_rate = np.where(any_live[:, None], d_rate, 0.0)
+    if one:
+        return LogPf(float(logp[0]), d_var[0], d_rate[0], log_nu[0])
     return LogPf(logp, d_var, d_rate, log_nu)
 
 
@@ -129,6 +132,10 @@ class Adjoint:
     LPS: np.ndarray
     d_var: np.ndarray
     d_rate: np.ndarray
+
+    def row(self, r: int) -> "Adjoint":
+        """Row r of a batched adjoint."""
+        return Adjoint(self.Sigma[r], self.Lam[r], self.LPS[r], self.d_var[r], self.d_rate[r])
 
     def along(self, dPhi, dQ, dvar, drate):
         """d ln P along a perturbation of the closed loop (:func:`_perturbation`)."""
@@ -263,37 +270,36 @@ class ConditionalModel:
         return self._evaluate_rows(thetas, gains, gradient, share)
 
     def _evaluate_rows(self, thetas, gains, gradient: Gradient, share) -> list[Evaluation]:
-        """:meth:`evaluate_many` on one chunk of rows, in this process."""
+        """:meth:`evaluate_many` on one chunk of rows, in this process: the Lyapunov pairs
+        row by row, everything else (moments, adjoint weights, both gradients) for the
+        chunk at once."""
         plant = self.plant(thetas)
         disc = zoh(plant, self.problem.dt)
         cl = close_loop(self.problem, plant, disc, self.layout, gains, self.quantities)
-        one_pass = Gradient.THETA in gradient and self._one_pass
-
-        def row(r: int) -> tuple[Evaluation, Adjoint | None]:
-            cl_r = cl.row(r)
-            ev, adj = self._solve(cl_r, gradient, share)
-            if adj is not None and Gradient.GAINS in gradient:
-                ev.grad_gains = _gain_gradient(self.layout, cl_r, adj)
-            if adj is not None and one_pass:
-                ev.grad_theta = theta_gradient(
-                    _plant_row(plant, r), _disc_row(disc, r), cl_r, adj, self.layout,
-                    gains, self._affine.jacobian, self._affine.keys)
-            return ev, adj
-
-        solved = [row(r) for r in range(len(thetas))]
-        if Gradient.THETA not in gradient or one_pass:
-            return [ev for ev, _ in solved]
-        live = [r for r, (_, adj) in enumerate(solved) if adj is not None]
-        # the θ gradient's complex-step loops: rows × N_θ matrices, assembled a block of
-        # rows at a time so that memory stays bounded as N_θ grows
-        block = max(1, _DIRECTIONS // max(1, len(self.names)))
-        for b in range(0, len(live), block):
-            part = live[b:b + block]
-            cl_theta = self._theta_directions(thetas[part], gains)
-            for i, r in enumerate(part):
-                ev, adj = solved[r]
-                ev.grad_theta = adj.along(*_perturbation(adj.Sigma, cl_theta.row(i)))
-        return [ev for ev, _ in solved]
+        evs, live, adj = self._solve_rows(cl, gradient, share)
+        if adj is None:
+            return evs
+        if Gradient.GAINS in gradient:
+            for r, g in zip(live, _gain_gradient(self.layout, cl.row(live), adj)):
+                evs[r].grad_gains = g
+        if Gradient.THETA in gradient and self._one_pass:
+            grads = theta_gradient(_plant_row(plant, live), _disc_row(disc, live),
+                                   cl.row(live), adj, self.layout, gains,
+                                   self._affine.jacobian, self._affine.keys)
+            for r, g in zip(live, grads):
+                evs[r].grad_theta = g
+        elif Gradient.THETA in gradient:
+            # the θ gradient's complex-step loops: rows × N_θ matrices, assembled a block of
+            # rows at a time so that memory stays bounded as N_θ grows
+            block = max(1, _DIRECTIONS // max(1, len(self.names)))
+            for k in range(0, len(live), block):
+                part = live[k:k + block]
+                cl_theta = self._theta_directions(thetas[part], gains)
+                for i, r in enumerate(part):
+                    adj_r = adj.row(k + i)
+                    evs[r].grad_theta = adj_r.along(*_perturbation(adj_r.Sigma,
+                                                                   cl_theta.row(i)))
+        return evs
 
     def _worth_splitting(self, rows: int) -> bool:
         """Whether ``rows`` closed loops are worth sharing with the worker processes."""
@@ -318,28 +324,52 @@ class ConditionalModel:
                share) -> tuple[Evaluation, Adjoint | None]:
         """The stationary response of one closed loop and log P (eqs. 20-24); for a
         gradient also the :class:`Adjoint`, else None."""
-        solver, rho = LyapunovPair.if_stable(cl.Phi)
-        nq = len(self.quantities)
-        if solver is None:     # no stationary response: P(F) = 1, flat in every direction
-            inf = np.full(nq, np.inf)
-            return Evaluation(False, rho, 0.0, inf, inf, inf,
-                              np.zeros(len(self.names)) if Gradient.THETA in gradient else None,
-                              np.zeros(self.layout.n_free) if Gradient.GAINS in gradient
-                              else None), None
-        Sigma = solver.forward(cl.Q)
-        m = moments(Sigma, cl)
-        logp, d_var, d_rate, log_nu = log_pf_from_moments(m, self.thresholds, self.T, share)
-        ev = Evaluation(True, rho, float(logp), np.sqrt(np.maximum(m.var, 0)),
-                        np.sqrt(np.maximum(m.var_rate, 0)), log_nu)
-        if not gradient:
-            return ev, None
-        if not np.isfinite(logp):        # P underflows to 0: flat, as where P = 1
-            ev.grad_theta = np.zeros(len(self.names)) if Gradient.THETA in gradient else None
-            ev.grad_gains = (np.zeros(self.layout.n_free) if Gradient.GAINS in gradient
-                             else None)
-            return ev, None
-        Lam = solver.adjoint(moment_weights(cl, d_var, d_rate))
-        return ev, Adjoint(Sigma, Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate)
+        evs, live, adj = self._solve_rows(cl.as_batch(), gradient, share)
+        return evs[0], (adj.row(0) if adj is not None else None)
+
+    def _solve_rows(self, cl: ClosedLoop, gradient: Gradient,
+                    share) -> tuple[list[Evaluation], np.ndarray, Adjoint | None]:
+        """:meth:`_solve` for every row of a batched closed loop: the evaluations, the rows
+        ``live`` whose gradient is wanted and not flat, and their :class:`Adjoint`
+        (batched, a row per live row; None where there is none)."""
+        pair, stable, radii = LyapunovPair.stack(cl.Phi)
+        evs: list[Evaluation] = [self._unstable(rho, gradient) for rho in radii]
+        if not len(stable):
+            return evs, stable, None
+        Sigma = pair.forward(cl.Q[stable])
+        m = moments(Sigma, cl.row(stable))
+        lp = log_pf_from_moments(m, self.thresholds, self.T, share)
+        sigma, sigma_rate = np.sqrt(np.maximum(m.var, 0)), np.sqrt(np.maximum(m.var_rate, 0))
+        live = []
+        for i, r in enumerate(stable):
+            ev = Evaluation(True, radii[r], float(lp.log_pf[i]), sigma[i], sigma_rate[i],
+                            lp.log_nu[i])
+            if gradient and not np.isfinite(lp.log_pf[i]):   # P underflows to 0: flat
+                ev = self._flat(ev, gradient)
+            elif gradient:
+                live.append(i)
+            evs[r] = ev
+        if not live:
+            return evs, np.zeros(0, int), None
+        d_var, d_rate = lp.d_var[live], lp.d_rate[live]
+        cl_live = cl.row(stable[live])
+        Sigma = Sigma[live]
+        W = moment_weights(cl_live, d_var, d_rate)
+        Lam = pair.rows(live).adjoint(W)
+        return evs, stable[live], Adjoint(Sigma, Lam, 2.0 * Lam @ cl_live.Phi @ Sigma,
+                                          d_var, d_rate)
+
+    def _unstable(self, rho: float, gradient: Gradient) -> Evaluation:
+        """No stationary response (Φ's spectral radius ``rho`` ≥ 1): P(F) = 1, flat."""
+        inf = np.full(len(self.quantities), np.inf)
+        return self._flat(Evaluation(False, rho, 0.0, inf, inf, inf), gradient)
+
+    def _flat(self, ev: Evaluation, gradient: Gradient) -> Evaluation:
+        """``ev`` with a zero gradient in every direction asked for."""
+        ev.grad_theta = np.zeros(len(self.names)) if Gradient.THETA in gradient else None
+        ev.grad_gains = (np.zeros(self.layout.n_free) if Gradient.GAINS in gradient
+                         else None)
+        return ev
 
     def _theta_directions(self, theta, gains, columns=None) -> ClosedLoop:
         """The closed loop at θ + i h e_j for every parameter j (or those in ``columns``)
@@ -423,31 +453,38 @@ def _directional(Lam, LPS, d_var, d_rate, dPhi, dQ, dvar, drate):
 
 
 def _per_gain(X: np.ndarray, Y: np.ndarray, dK: np.ndarray) -> np.ndarray:
-    """Σ_u X[i, u] (Y[i] · dK_j[u]) for every row i and gain j: (rows, n_free), one
+    """Σ_u X[i, u] (Y[i] · dK_j[u]) for every row i and gain j: (…, rows, n_free), one
     product per actuator u (a few; einsum's path search costs more than the sums)."""
-    out = X[:, :1] * (Y @ dK[:, 0].T)
-    for u in range(1, dK.shape[1]):
-        out = out + X[:, u:u + 1] * (Y @ dK[:, u].T)
+    out = X[..., :1] * (Y @ _T(dK[..., 0, :]))
+    for u in range(1, dK.shape[-2]):
+        out = out + X[..., u:u + 1] * (Y @ _T(dK[..., u, :]))
     return out
 
 
 def _contract(dK: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """Σ_{u,c} dK_j[u, c] M[c, u] for every gain j."""
-    return dK.reshape(len(dK), -1) @ M.T.reshape(-1)
+    """Σ_{u,c} dK_j[u, c] M[c, u] for every gain j (…, n_free)."""
+    flat = dK.reshape(dK.shape[:-2] + (-1,))
+    return (flat @ _T(M).reshape(M.shape[:-2] + (-1, 1)))[..., 0]
+
+
+def _T(X: np.ndarray) -> np.ndarray:
+    return np.swapaxes(X, -1, -2)
 
 
 def _gain_gradient(layout: Layout, cl: ClosedLoop, adj: Adjoint):
-    """d ln P / dg_j for all free gains at once, by differentiating eqs. (15)-(21) by hand:
-    Φ, B̄_u and the quantity rows are affine in the gains (u = K_U U + K_n n, K_U and K_n
-    with a row per actuator)."""
+    """d ln P / dg_j for all free gains at once (…, n_free), by differentiating eqs.
+    (15)-(21) by hand: Φ, B̄_u and the quantity rows are affine in the gains (u = K_U U +
+    K_n n, K_U and K_n with a row per actuator). ``cl`` and ``adj`` may carry a leading
+    batch axis (several θ)."""
+    batch = adj.Sigma.shape[:-2]
     if layout.n_free == 0:
-        return np.zeros(0)
+        return np.zeros(batch + (0,))
     Sigma, Lam, LPS, d_var, d_rate = adj.Sigma, adj.Lam, adj.LPS, adj.d_var, adj.d_rate
-    n = cl.L0.shape[1]
-    dKU, dKn = layout.gain_directions(cl.L0, n)          # (j, u, nU), (j, u, n_o)
+    n = cl.L0.shape[-1]
+    dKU, dKn = layout.gain_directions(cl.L0, n)          # (…, j, u, nU), (j, u, n_o)
     Bce, Bn, Sn, a, b, D = cl.Bce, cl.Bn, cl.Sn, cl.a, cl.b, cl.D
-    t_phi = _contract(dKU, LPS.T @ Bce)                               # ⟨2ΛΦΣ, ∂Φ⟩
-    t_q = 2.0 * _contract(dKn, ((Bce.T @ Lam @ Bn) * Sn).T)           # tr(Λ ∂Q)
+    t_phi = _contract(dKU, _T(LPS) @ Bce)                             # ⟨2ΛΦΣ, ∂Φ⟩
+    t_q = 2.0 * _contract(dKn, _T((_T(Bce) @ Lam @ Bn) * Sn))         # tr(Λ ∂Q)
     aS = a @ Sigma
     bS = b * Sn
     ds = 2.0 * (_per_gain(D, aS, dKU) + _per_gain(D, bS, dKn))
@@ -455,16 +492,17 @@ def _gain_gradient(layout: Layout, cl: ClosedLoop, adj: Adjoint):
     dr = 2.0 * (_per_gain(cl.PBc, arS, dKU) + _per_gain(cl.PBc, cl.br * Sn, dKn))
     if cl.diff.any():
         d = cl.diff
-        ad, Dd, aSd, bSd = a[d], D[d], aS[d], bS[d]
-        aB = ad @ Bce                                                # (nd, n_u)
-        dlag = (_per_gain(Dd, aSd @ cl.Phi.T, dKU)                   # da Φ Σ aᵀ
+        ad, Dd, aSd, bSd = a[..., d, :], D[..., d, :], aS[..., d, :], bS[..., d, :]
+        aB = ad @ Bce                                                # (…, nd, n_u)
+        dlag = (_per_gain(Dd, aSd @ _T(cl.Phi), dKU)                 # da Φ Σ aᵀ
                 + _per_gain(aB, aSd, dKU)                            # a dΦ Σ aᵀ
                 + _per_gain(Dd, ad @ cl.Phi @ Sigma, dKU)            # a Φ Σ daᵀ
-                + _per_gain(Dd, bSd @ Bn.T, dKU)                     # da Bn Sn bᵀ
+                + _per_gain(Dd, bSd @ _T(Bn), dKU)                   # da Bn Sn bᵀ
                 + _per_gain(aB, bSd, dKn)                            # a dBn Sn bᵀ
                 + _per_gain(Dd, (ad @ Bn) * Sn, dKn))                # a Bn Sn dbᵀ
-        dr[d] = 2.0 * (ds[d] - dlag) / cl.dt**2
-    return t_phi + t_q + d_var @ ds + d_rate @ dr
+        dr[..., d, :] = 2.0 * (ds[..., d, :] - dlag) / cl.dt**2
+    return (t_phi + t_q + (d_var[..., None, :] @ ds)[..., 0, :]
+            + (d_rate[..., None, :] @ dr)[..., 0, :])
 
 
 def _affine_plant(problem: Problem, fixed: ParameterValues, names: list[str],

@@ -160,19 +160,19 @@ class Layout:
         return G
 
     def gain_directions(self, L0: np.ndarray, n: int):
-        """dK_U/dg_j (n_free, n_u, nU) and dK_n/dg_j (n_free, n_u, n_o) for every free
-        gain g_j, where u = K_U U + K_n n."""
+        """dK_U/dg_j (…, n_free, n_u, nU) and dK_n/dg_j (n_free, n_u, n_o) for every free
+        gain g_j, where u = K_U U + K_n n; L0's leading batch axes (several θ) lead dK_U's."""
         nU = n + self.n_p * self.n_o
-        dKU = np.zeros((self.n_free, self.n_u, nU), dtype=L0.dtype)
+        dKU = np.zeros(L0.shape[:-2] + (self.n_free, self.n_u, nU), dtype=L0.dtype)
         dKn = np.zeros((self.n_free, self.n_u, self.n_o))
         j = 0
         for p in self.lags:
             for u, i in self.free_entries():
                 if p == 0:
-                    dKU[j, u, :n] = L0[i]
+                    dKU[..., j, u, :n] = L0[..., i, :]
                     dKn[j, u, i] = 1.0
                 else:
-                    dKU[j, u, n + (p - 1) * self.n_o + i] = 1.0
+                    dKU[..., j, u, n + (p - 1) * self.n_o + i] = 1.0
                 j += 1
         return dKU, dKn
 
@@ -251,8 +251,14 @@ class ClosedLoop:
 
     _BATCHED = ("Phi", "Q", "Bn", "a", "b", "ar", "br", "L0", "Bce", "D", "PBc")
 
-    def row(self, r: int) -> "ClosedLoop":
-        """Entry r of a closed loop assembled for several θ at once (leading batch axis)."""
+    def as_batch(self) -> "ClosedLoop":
+        """This closed loop as a batch of one (a leading axis of length 1)."""
+        return replace(self, **{k: getattr(self, k)[None] for k in self._BATCHED
+                                if getattr(self, k) is not None})
+
+    def row(self, r) -> "ClosedLoop":
+        """Entry r of a closed loop assembled for several θ at once (leading batch axis), or
+        the entries of an index array r (still batched)."""
         return replace(self, **{k: getattr(self, k)[r] for k in self._BATCHED
                                 if getattr(self, k) is not None})
 

@@ -38,18 +38,36 @@ class LyapunovPair:
     The bilinear map b = (Φᵀ - I)(Φᵀ + I)⁻¹ turns them into the continuous equations
     bᵀX + Xb = -2(Φ+I)⁻¹Q(Φᵀ+I)⁻¹ and bΛ + Λbᵀ = -2(Φᵀ+I)⁻¹W(Φ+I)⁻¹, which share b = U T Uᵀ
     and are solved by LAPACK's triangular Sylvester solver (Bartels–Stewart).
+
+    :meth:`stack` makes one for a stack of Φ (several θ): the factorisations and solves
+    row by row, the products around them for the stack at once; its ``forward`` and
+    ``adjoint`` then take and give stacks.
     """
 
     def __init__(self, Phi: np.ndarray):
         n = Phi.shape[0]
-        eye = np.eye(n)
-        self.inv_p = np.linalg.inv(Phi + eye)            # (Φ + I)⁻¹
-        b = (Phi.T - eye) @ self.inv_p.T
-        self.T, _, wr, wi, self.U, _, info = lapack.dgees(_no_sort, b)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"dgees failed (info {info})")
-        mu = wr + 1j * wi                   # μ = (λ - 1)/(λ + 1) for the eigenvalues λ of Φ
-        self.spectral_radius = float(np.max(np.abs((1 + mu) / (1 - mu)))) if n else 0.0
+        self._set(np.linalg.inv(Phi + np.eye(n))[None], Phi[None])
+        self.one = True
+        self.spectral_radius = float(self.radii[0])
+
+    def _set(self, inv_p: np.ndarray, Phis: np.ndarray) -> None:
+        """(Φ + I)⁻¹ and the Schur factors of b for every row (raises LinAlgError where
+        dgees fails)."""
+        n = Phis.shape[-1]
+        self.inv_p = inv_p                                     # (Φ + I)⁻¹
+        b = (_T(Phis) - np.eye(n)) @ _T(inv_p)
+        Ts, Us, radii = [], [], []
+        for br in b:
+            T, _, wr, wi, U, _, info = lapack.dgees(_no_sort, br)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"dgees failed (info {info})")
+            mu = wr + 1j * wi               # μ = (λ - 1)/(λ + 1) for the eigenvalues λ of Φ
+            radii.append(float(np.max(np.abs((1 + mu) / (1 - mu)))) if n else 0.0)
+            Ts.append(T)
+            Us.append(U)
+        self.T, self.U = np.stack(Ts), np.stack(Us)
+        self.radii = np.array(radii)
+        self.one = False
 
     @classmethod
     def if_stable(cls, Phi: np.ndarray) -> tuple["LyapunovPair | None", float]:
@@ -61,19 +79,78 @@ class LyapunovPair:
             return None, 1.0
         return (pair if pair.spectral_radius < 1.0 else None), pair.spectral_radius
 
+    @classmethod
+    def stack(cls, Phis: np.ndarray) -> tuple["LyapunovPair | None", np.ndarray, np.ndarray]:
+        """The pair of the stable rows of a stack of Φ, those rows' indices, and every
+        row's spectral radius (1 where Φ has an eigenvalue at -1)."""
+        rows, n = Phis.shape[0], Phis.shape[-1]
+        radii = np.ones(rows)
+        try:
+            inv_p = np.linalg.inv(Phis + np.eye(n))
+            ok = np.arange(rows)
+        except np.linalg.LinAlgError:            # some row has an eigenvalue at -1
+            inv, ok = [], []
+            for r in range(rows):
+                try:
+                    inv.append(np.linalg.inv(Phis[r] + np.eye(n)))
+                    ok.append(r)
+                except np.linalg.LinAlgError:
+                    pass
+            inv_p, ok = np.array(inv).reshape(-1, n, n), np.array(ok, int)
+        pair = cls.__new__(cls)
+        try:
+            pair._set(inv_p, Phis[ok])
+        except np.linalg.LinAlgError:            # rare: row by row, to find which
+            return cls._row_by_row(Phis)
+        radii[ok] = pair.radii
+        keep = np.flatnonzero(pair.radii < 1.0)
+        if not len(keep):
+            return None, keep, radii
+        return pair.rows(keep), ok[keep], radii
+
+    @classmethod
+    def _row_by_row(cls, Phis):
+        found = [cls.if_stable(P) for P in Phis]
+        radii = np.array([rho for _, rho in found])
+        keep = np.array([r for r, (p, _) in enumerate(found) if p is not None], int)
+        if not len(keep):
+            return None, keep, radii
+        pair = cls.__new__(cls)
+        pair.inv_p = np.concatenate([found[r][0].inv_p for r in keep])
+        pair.T = np.concatenate([found[r][0].T for r in keep])
+        pair.U = np.concatenate([found[r][0].U for r in keep])
+        pair.radii, pair.one = radii[keep], False
+        return pair, keep, radii
+
+    def rows(self, idx) -> "LyapunovPair":
+        """The pair of some rows of a stack."""
+        sub = LyapunovPair.__new__(LyapunovPair)
+        sub.inv_p, sub.T, sub.U = self.inv_p[idx], self.T[idx], self.U[idx]
+        sub.radii, sub.one = self.radii[idx], False
+        return sub
+
     def _solve(self, C: np.ndarray, trana: str, tranb: str) -> np.ndarray:
-        Ct = self.U.T @ C @ self.U
-        Y, scale, info = lapack.dtrsyl(self.T, self.T, -Ct, trana=trana, tranb=tranb)
-        if info < 0:
-            raise np.linalg.LinAlgError(f"dtrsyl failed (info {info})")
-        X = self.U @ (Y * (1.0 / scale)) @ self.U.T
-        return 0.5 * (X + X.T)
+        Ct = _T(self.U) @ C @ self.U
+        Y = np.empty_like(Ct)
+        for r in range(len(Ct)):
+            y, scale, info = lapack.dtrsyl(self.T[r], self.T[r], -Ct[r], trana=trana,
+                                           tranb=tranb)
+            if info < 0:
+                raise np.linalg.LinAlgError(f"dtrsyl failed (info {info})")
+            Y[r] = y * (1.0 / scale)
+        X = self.U @ Y @ _T(self.U)
+        return 0.5 * (X + _T(X))
+
+    def _one(self, X: np.ndarray) -> np.ndarray:
+        return X[None] if self.one else X
 
     def forward(self, Q: np.ndarray) -> np.ndarray:
-        return self._solve(2.0 * self.inv_p @ Q @ self.inv_p.T, "T", "N")
+        X = self._solve(2.0 * self.inv_p @ self._one(Q) @ _T(self.inv_p), "T", "N")
+        return X[0] if self.one else X
 
     def adjoint(self, W: np.ndarray) -> np.ndarray:
-        return self._solve(2.0 * self.inv_p.T @ W @ self.inv_p, "N", "T")
+        X = self._solve(2.0 * _T(self.inv_p) @ self._one(W) @ self.inv_p, "N", "T")
+        return X[0] if self.one else X
 
 
 @dataclass
@@ -102,16 +179,22 @@ def moments(Sigma: np.ndarray, cl: ClosedLoop) -> Moments:
 
 
 def moment_weights(cl: ClosedLoop, alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
-    """W = ∂/∂Σ_u of Σ_i α_i σ²_{q_i} + β_i σ²_{q̇_i} (symmetric), for the adjoint equation."""
+    """W = ∂/∂Σ_u of Σ_i α_i σ²_{q_i} + β_i σ²_{q̇_i} (symmetric), for the adjoint equation;
+    ``cl``, α and β may carry a leading batch axis (several θ at once)."""
     a, ar = np.real(cl.a), np.real(cl.ar)
-    W = (a.T * alpha) @ a + (ar.T * np.where(cl.diff, 0.0, beta)) @ ar
+    W = _T(a * alpha[..., None]) @ a + _T(ar * np.where(cl.diff, 0.0, beta)[..., None]) @ ar
     if cl.diff.any():
         d = cl.diff
-        ad, bd = a[d], beta[d] / cl.dt**2
-        aa = (ad.T * bd) @ ad
+        ad = a[..., d, :]
+        aa = _T(ad * (beta[..., d] / cl.dt**2)[..., None]) @ ad
         Phi = np.real(cl.Phi)
-        W = W + 2.0 * aa - (Phi.T @ aa + aa @ Phi)
-    return 0.5 * (W + W.T)
+        W = W + 2.0 * aa - (_T(Phi) @ aa + aa @ Phi)
+    return 0.5 * (W + _T(W))
+
+
+def _T(X: np.ndarray) -> np.ndarray:
+    """X transposed in its last two axes."""
+    return np.swapaxes(X, -1, -2)
 
 
 @dataclass

@@ -48,6 +48,7 @@ from rbrc_cosim.reliability.conditional import ConditionalModel, Evaluation, Gra
 U_MAX = 8.0          # the design point search's box in standard coordinates
 SHARED_POINTS = 16   # above this many uncertain parameters, the design gradient's Hessian
                      # comes from the points of its third derivatives (laplace_gradient)
+RECENT = 8           # integrand values remembered (RobustModel.integrand)
 MERGE_ERROR = 0.01   # a mode whose mass the expansion about u* would miss by more than this
                      # fraction of the result gets a term of its own (module docstring)
 
@@ -132,19 +133,31 @@ class RobustModel:
         # and 3e-2 the second differences agree within 0.5 %
         self.curvature_step = curvature_step
         self.by_mode = by_mode
+        self._recent: dict = {}     # (u, gains, modes) → (gradient, Integrand): integrand's
 
     def theta(self, u) -> np.ndarray:
         return self.prior.from_standard(u)
 
     def integrand(self, u, gains, gradient: Gradient = Gradient.THETA,
                   modes=None) -> Integrand:
-        """l(u), ∇_u l and (if asked) ∇_G l, of P(F|θ) or of the share of ``modes``."""
+        """l(u), ∇_u l and (if asked) ∇_G l, of P(F|θ) or of the share of ``modes``. The
+        last few are remembered: a design point's search, its term and its mode check
+        ask for l at the same u (an evaluation with more gradients serves one with
+        fewer)."""
         u = np.asarray(u, dtype=float)
+        key = (u.tobytes(), np.asarray(gains, dtype=float).tobytes(), modes)
+        hit = self._recent.get(key)
+        if hit is not None and gradient in hit[0]:
+            return hit[1]
         ev = self.cond.evaluate(self.theta(u), gains, gradient, share=modes)
         l = ev.log_pf - 0.5 * u @ u
         gu = (self.prior.grad_standard(u, ev.grad_theta) - u if ev.grad_theta is not None
               else None)
-        return Integrand(l, gu, ev.grad_gains, ev)
+        result = Integrand(l, gu, ev.grad_gains, ev)
+        if len(self._recent) >= RECENT:
+            del self._recent[next(iter(self._recent))]
+        self._recent[key] = (gradient, result)
+        return result
 
     def integrand_many(self, us, gains, gradient: Gradient = Gradient.THETA,
                        modes=None) -> Integrand:
