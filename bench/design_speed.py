@@ -5,19 +5,26 @@ point searches, 3 starts. Baseline (the paper's procedure, §3.2): Nelder–Mead
 over the gains; for every trial gain set a fresh Nelder–Mead search for the design point
 from the prior mean, and the Hessian by finite differences of l(u) values.
 
+One BLAS thread, as the ``rbrc`` command runs (two threads on these small matrices cost
+twice the CPU for no gain).
+
 Usage: python bench/design_speed.py [--baseline C2,C4]
 """
 
 import argparse
 import time
 
-import numpy as np
-from scipy.optimize import minimize
+from rbrc_cosim.parallel import pin_blas_threads
 
-from rbrc_cosim import load_problem
-from rbrc_cosim.designer.optimiser import design, gain_scale, robust_model
-from rbrc_cosim.reliability.conditional import Gradient
-from rbrc_cosim.reliability.discrete import Layout
+pin_blas_threads()    # before numpy loads its BLAS
+
+import numpy as np  # noqa: E402
+from scipy.optimize import minimize  # noqa: E402
+
+from rbrc_cosim import load_problem  # noqa: E402
+from rbrc_cosim.designer.optimiser import design, gain_scale, robust_model  # noqa: E402
+from rbrc_cosim.reliability.conditional import Gradient  # noqa: E402
+from rbrc_cosim.reliability.discrete import Layout  # noqa: E402
 
 
 def baseline_design(problem, controller):
@@ -71,7 +78,7 @@ def main():
         ours[c] = d
         total += d.seconds
         print(f"{c:10s} {d.seconds:8.2f} {d.pf:10.5f}  {np.round(d.gains, 2).tolist()}")
-    print(f"{'all four':10s} {total:8.2f}   (target < 10 s)")
+    print(f"{'all four':10s} {total:8.2f}   (target ≤ 2 s)")
     print()
     print("baseline: the paper's procedure (Nelder–Mead outer, nested Nelder–Mead design "
           "point, finite-difference Hessian)")

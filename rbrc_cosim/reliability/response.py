@@ -104,6 +104,8 @@ class LyapunovPair:
             return cls._row_by_row(Phis)
         radii[ok] = pair.radii
         keep = np.flatnonzero(pair.radii < 1.0)
+        if len(keep) == rows:                    # the usual case
+            return pair, ok, radii
         if not len(keep):
             return None, keep, radii
         return pair.rows(keep), ok[keep], radii
