@@ -8,9 +8,12 @@ superpose); the Lyapunov σ against a hand-stepped simulation; the co-simulation
 input per direction in the FMU, the C master's per-direction ground feed) against the
 exact ZOH; bad input one line."""
 
+import re
+
 import numpy as np
 import pytest
 
+from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.plant import build_plant
 from rbrc_cosim.model.problem import parse_problem
@@ -239,3 +242,65 @@ def test_the_parameters_are_identified_from_a_record_of_both_directions():
     k = post.posterior["k"].values.ravel()
     assert abs(k.mean() - 1.05) < 3 * k.std() + 1e-4, (k.mean(), k.std())
     assert k.std() < 0.01                   # it learnt something: the prior's sd is 0.1
+
+
+def system_text(p) -> str:
+    """The braced two-direction frame's own FMU as a hand-written [plant] system: the
+    structure's state-space FMU with its matrices as parameters, each direction's ground
+    acceleration and each brace's command fed by a table."""
+    from rbrc_cosim.cosim.wiring import plant_for
+    plant = plant_for(p, parameter_values(p, "actual"), "controlled")
+    spec = plant.structure_spec
+    out = dict(zip(plant.output_names, plant.outputs))
+    params = ", ".join(f'"{k}" = {v!r}' for k, v in plant.structure_params.items())
+    ins = plant.inputs
+    return f'''
+[plant]
+ground_acceleration = {{ ux = "frame.{ins[0]}", uy = "frame.{ins[1]}" }}
+command = {{ brace_x = "frame.{ins[2]}", brace_y = "frame.{ins[3]}" }}
+[plant.components.frame]
+fmu = "builtin:{spec.model_name}"
+parameters = {{ {params} }}
+[plant.sensors]
+x2 = "frame.{out['x_3']}"
+y2 = "frame.{out['x_4']}"
+[plant.quantities]
+drift_x1 = "frame.{out['x_1']}"
+drift_y2 = {{ variable = "frame.{out['x_4']}", minus = "frame.{out['x_2']}" }}
+acc_x2 = "frame.{out['a_3']}"
+'''
+
+
+def test_a_plant_system_takes_a_command_per_actuator_and_a_ground_per_direction():
+    """The same frame's FMU written as a [plant] system, commands and ground motions fed
+    by tables: the same run as the built-in plant to 1e-12 (each brace's command, both
+    drifts, the measurements)."""
+    from rbrc_cosim.cosim.run import simulate
+    from rbrc_cosim.designer.controller import Controller
+    p = parse_problem(text().replace(KT_Y, WHITE_Y))
+    sysp = parse_problem(text().replace(KT_Y, WHITE_Y) + system_text(p))
+    c = Controller("XY", Layout.of(p, "XY"), GAINS)
+    ref = simulate(p, c, "white", duration=3.0, seed=2, cases=("controlled",))
+    got = simulate(sysp, c, "white", duration=3.0, seed=2, cases=("controlled",))
+    assert sysp.plant is not None and p.plant is None
+    for v in ("actuator_command", "drift_x1", "drift_y2", "acc_x2", "measurement"):
+        scale = np.abs(ref[v].values).max()
+        assert scale > 0 and np.abs(got[v].values - ref[v].values).max() <= 1e-12 * scale, v
+    assert list(got["actuator"].values) == ["brace_x", "brace_y"]
+
+
+@pytest.mark.parametrize("change,message", [
+    (('command = {', 'command = "frame.u_3"\n#'), "the problem has 2 actuators (brace_x, "
+     "brace_y); give a table"),
+    (('brace_y = "frame', 'brace_z = "frame'), "`plant.command` names ['brace_z'], which "
+     "the problem's actuators do not define (defined: ['brace_x', 'brace_y'])"),
+    (('uy = "frame', 'uz = "frame'), "`plant.ground_acceleration` names ['uz']"),
+    ((', brace_y', ' }\n# brace_y'), "must feed an input of each of the problem's "
+     "actuators; missing: ['brace_y']"),
+])
+def test_bad_plant_tables_are_one_clear_error(change, message):
+    p = parse_problem(text().replace(KT_Y, WHITE_Y))
+    plant = system_text(p)
+    assert change[0] in plant
+    with pytest.raises(ProblemError, match=re.escape(message)):
+        parse_problem(text().replace(KT_Y, WHITE_Y) + plant.replace(*change, 1))

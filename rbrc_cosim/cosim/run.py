@@ -221,7 +221,7 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
         r, plant = runs[c]
         m = r.steps_done
         if isinstance(r, SystemRun):
-            _system_columns(problem, r, plant, noise, ci, (disp, acc, meas, cmd, force))
+            _system_columns(problem, r, plant, noise, ci, (disp, acc, meas, cmd, cmds, force))
             for name, series in r.quantities.items():
                 qty[name][ci, :m] = series
             diverged[ci] = int(r.diverged)
@@ -324,7 +324,7 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
 def _system_columns(problem: Problem, r: SystemRun, plan: SystemPlan, noise: dict, ci: int,
                     arrays) -> None:
     """A system run's floors, measurements, command and force into the record's arrays."""
-    disp, acc, meas, cmd, force = arrays
+    disp, acc, meas, cmd, cmds, force = arrays
     m = r.steps_done
     for i, e in enumerate(plan.floors[:disp.shape[2]]):
         disp[ci, :m, i] = r.values[e]
@@ -333,7 +333,11 @@ def _system_columns(problem: Problem, r: SystemRun, plan: SystemPlan, noise: dic
     for j, s in enumerate(problem.sensors):     # what the loop measured where it did
         seen = r.sensor_values.get(s.name, r.values[plan.sensors[s.name]])
         meas[ci, :m, j] = seen + noise[s.name][:m]
-    cmd[ci, :m] = r.command
+    if r.command.ndim == 2:                      # several actuators: each command
+        cmds[ci, :m] = r.command
+        cmd[ci, :m] = r.command[:, 0]
+    else:
+        cmd[ci, :m] = r.command
     if plan.control_force:
         force[ci, :m] = r.values[plan.control_force]
 

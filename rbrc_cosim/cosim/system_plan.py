@@ -284,14 +284,18 @@ def plan_system(problem: Problem, values: ParameterValues, dt: float) -> SystemP
         feed(ec, ei, f"{sc}.{so}", where)
         src = reads(sc, so, where)
         pending.append((ec, ei, src, factor, offset))
-    for text in system.ground_acceleration:
-        for c, v in expand(text, "plant.ground_acceleration"):
-            feed(c, v, "the ground acceleration", "plant.ground_acceleration")
-            pending.append((c, v, (-1, -1), 1.0, 0.0))
-    for text in system.command:
-        for c, v in expand(text, "plant.command"):
-            feed(c, v, "the command", "plant.command")
-            pending.append((c, v, (-2, -1), 1.0, 0.0))
+    # the ground acceleration of each direction and each actuator's command (source -1
+    # and -2, output: the direction's or the actuator's index)
+    for name, source, by, order in (("ground_acceleration", -1, "the ground acceleration",
+                                     problem.directions),
+                                    ("command", -2, "the command", problem.actuator_names)):
+        for key, texts in system.fed(name).items():
+            where = f"plant.{name}" + (f".{key}" if key is not None else "")
+            for text in texts:
+                for c, v in expand(text, where):
+                    feed(c, v, by if key is None else f"{by} of '{key}'", where)
+                    pending.append((c, v, (source, 0 if key is None else order.index(key)),
+                                    1.0, 0.0))
     read = {}
     for where, text in system.endpoints():
         if where.startswith(("plant.ground_acceleration", "plant.command")):

@@ -665,23 +665,24 @@ class Problem(_Strict):
 
     def _check_plant(self, params: set, sensor_names: list, quantity_names: list) -> None:
         pl = self.plant
-        if self.actuators:
-            raise ValueError("a [plant] system takes one command; [[actuators]] (several "
-                             "commands) need the built-in plant")
+        for name, have, what in (("command", self.actuator_names, "actuator"),
+                                 ("ground_acceleration", self.directions,
+                                  "shaking direction")):
+            fed = pl.fed(name)
+            if None in fed and len(have) > 1:
+                raise ValueError(f"`plant.{name}`: the problem has {len(have)} {what}s "
+                                 f"({', '.join(have)}); give a table, {what} = input(s)")
+            if None not in fed:
+                _same_names(f"plant.{name}", list(fed), have, f"the problem's {what}s",
+                            f"must feed an input of each of the problem's {what}s")
         for where, ref in pl.references():
             if ref not in params:
                 raise ValueError(f"`{where}` refers to parameter '{ref}', which [parameters] "
                                  f"does not define (defined: {sorted(params)})")
         for group, have, given in (("sensors", sensor_names, pl.sensors),
                                    ("quantities", quantity_names, pl.quantities)):
-            extra = sorted(set(given) - set(have))
-            if extra:
-                raise ValueError(f"`plant.{group}` names {extra}, which the problem's "
-                                 f"[[{group}]] do not define (defined: {have})")
-            missing = [k for k in have if k not in given]
-            if missing:
-                raise ValueError(f"`plant.{group}` must say which variable gives each of the "
-                                 f"problem's {group}; missing: {missing}")
+            _same_names(f"plant.{group}", list(given), have, f"the problem's [[{group}]]",
+                        f"must say which variable gives each of the problem's {group}")
 
     # -- convenience -------------------------------------------------------------------
     @property
@@ -955,3 +956,15 @@ def _describe(e: ValidationError) -> str:
         else:
             lines.append(f"field `{loc}`: {msg} (given: {given!r})")
     return "; ".join(lines)
+
+
+def _same_names(where: str, given: list, have: list, defined: str, need: str) -> None:
+    """``given`` (the names a section maps) against ``have`` (what the problem defines):
+    one line for a name it does not define, one for a name left out."""
+    extra = sorted(set(given) - set(have))
+    if extra:
+        raise ValueError(f"`{where}` names {extra}, which {defined} do not define (defined: "
+                         f"{have})")
+    missing = [k for k in have if k not in given]
+    if missing:
+        raise ValueError(f"`{where}` {need}; missing: {missing}")

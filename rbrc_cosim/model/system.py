@@ -104,8 +104,12 @@ class PlantSystem(_Strict):
                             "holds the components, connections and parameter values")
     components: dict[str, Component] = {}
     connections: list[Connection] = []
-    ground_acceleration: list[str] = Field(min_length=1)
-    command: list[str] = Field(min_length=1)
+    ground_acceleration: Union[list[str], dict[str, list[str]]] = Field(
+        description="the input(s) the ground acceleration feeds; with several shaking "
+        "directions a table, direction = input(s)")
+    command: Union[list[str], dict[str, list[str]]] = Field(
+        description="the input(s) the command feeds; with several actuators a table, "
+        "actuator = input(s)")
     control_force: str | None = None
     sensors: dict[str, str] = {}
     quantities: dict[str, Union[str, QuantityVariable]] = {}
@@ -115,7 +119,22 @@ class PlantSystem(_Strict):
     @field_validator("ground_acceleration", "command", mode="before")
     @classmethod
     def _listed(cls, v):
+        if isinstance(v, dict):
+            return {k: [x] if isinstance(x, str) else x for k, x in v.items()}
         return [v] if isinstance(v, str) else v
+
+    @field_validator("ground_acceleration", "command")
+    @classmethod
+    def _some(cls, v):
+        if not v or (isinstance(v, dict) and not all(v.values())):
+            raise ValueError("name at least one input (\"component.variable\")")
+        return v
+
+    def fed(self, name: str) -> dict[str | None, list[str]]:
+        """The inputs ``name`` ("command" or "ground_acceleration") feeds, by actuator or
+        direction (None: the list form, for the only one)."""
+        v = getattr(self, name)
+        return dict(v) if isinstance(v, dict) else {None: list(v)}
 
     @model_validator(mode="after")
     def _shape(self):
@@ -135,8 +154,9 @@ class PlantSystem(_Strict):
     def endpoints(self) -> list[tuple[str, str]]:
         """(where, "component.variable") of everything the section names but the
         connections."""
-        out = [("plant.ground_acceleration", e) for e in self.ground_acceleration]
-        out += [("plant.command", e) for e in self.command]
+        out = [(f"plant.{f}" + (f".{k}" if k is not None else ""), e)
+               for f in ("ground_acceleration", "command")
+               for k, es in self.fed(f).items() for e in es]
         if self.control_force:
             out.append(("plant.control_force", self.control_force))
         out += [(f"plant.sensors.{k}", v) for k, v in self.sensors.items()]
