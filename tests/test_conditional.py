@@ -58,13 +58,17 @@ def test_failure_mode_shares_split_pf_and_their_gradients(four_storey):
     assert ev.pf > 0.3
     assert np.exp(shares).sum() == pytest.approx(ev.pf, rel=1e-12)
     assert cond.evaluate(th, [], share=(0, 1, 2, 3, 4, 5)).log_pf == pytest.approx(ev.log_pf)
-    values, grads = cond.share_gradients(th, [], groups + [(0, 2)])
-    for S, v, gr in zip(groups + [(0, 2)], values, grads):
+    values, grads = cond.share_gradients(th, [], groups + [(0, 2)])      # one pass
+    cond.theta_route = "complex"
+    _, complex_grads = cond.share_gradients(th, [], groups + [(0, 2)])  # N_θ complex steps
+    cond.theta_route = "adjoint"
+    for S, v, gr, gc in zip(groups + [(0, 2)], values, grads, complex_grads):
         e = cond.evaluate(th, [], Gradient.THETA, share=S)
         if not np.isfinite(e.log_pf):
             continue
         assert v == pytest.approx(e.log_pf, rel=1e-12)
         np.testing.assert_allclose(gr, e.grad_theta, rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(gc, gr, rtol=1e-8, atol=1e-14)
         h = 1e-4
         fd = [(cond.evaluate(th + h * k * th, [], share=S).log_pf
                - cond.evaluate(th - h * k * th, [], share=S).log_pf) / (2 * h * th @ k)

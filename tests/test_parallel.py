@@ -11,8 +11,11 @@ from rbrc_cosim.reliability.discrete import Layout
 
 
 def test_shared_rows_equal_one_process(monkeypatch):
+    """Rows of evaluate_many, and the parameters' columns of the complex-step share
+    gradients (the one-pass route has no columns to share), with workers and without."""
     p = parse_problem(shear_building_toml(ShearBuildingSpec(12)), "b12")
     m = robust_model(p, Layout.of(p, "C3"))
+    m.cond.theta_route = "complex"
     g = np.array([3000.0, -5500.0, 2700.0])
     thetas = m.theta(np.random.default_rng(0).normal(0, 0.3, (25, m.n)))
     groups = [(q,) for q in range(len(p.quantities))]

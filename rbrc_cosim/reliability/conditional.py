@@ -393,8 +393,10 @@ class ConditionalModel:
         if solved is None:
             return None
         m = solved[3]
-        values = np.array([log_pf_from_moments(m, self.thresholds, self.T, S)[0]
-                           for S in groups])
+        logs = [log_pf_from_moments(m, self.thresholds, self.T, S) for S in groups]
+        values = np.array([lp.log_pf for lp in logs])
+        if self._one_pass:
+            return values, self._share_one_pass(theta, gains, solved, logs)
         columns = np.arange(len(self.names))
         if self._worth_splitting(len(columns)):
             cols = split_rows(self, "_share_columns", columns, theta, gains, groups)
@@ -402,6 +404,28 @@ class ConditionalModel:
             cols = self._share_columns(columns, theta, gains, groups, solved)
         grads = np.array(cols).T if len(cols) else np.zeros((len(groups), 0))
         return values, grads.reshape(len(groups), len(self.names))
+
+    def _share_one_pass(self, theta, gains, solved, logs) -> np.ndarray:
+        """∇_θ ln P_S of every group (rows) in one reverse pass each, all groups at once:
+        the adjoint of each share's weights, then :func:`theta_gradient` on the closed
+        loop repeated once per group."""
+        cl, solver, Sigma, _ = solved
+        grads = np.zeros((len(logs), len(self.names)))
+        live = [i for i, lp in enumerate(logs) if np.isfinite(lp.log_pf)]
+        if not live:
+            return grads
+        once = np.zeros(len(live), int)
+        cl_g = cl.as_batch().row(once)
+        d_var = np.array([logs[i].d_var for i in live])
+        d_rate = np.array([logs[i].d_rate for i in live])
+        Lam = solver.adjoint(moment_weights(cl_g, d_var, d_rate))
+        Sig = np.broadcast_to(Sigma, Lam.shape)
+        adj = Adjoint(Sig, Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate)
+        plant, disc = self._discrete(theta)
+        grads[live] = theta_gradient(_plant_row(_batch(plant), once),
+                                     _disc_row(_batch(disc), once), cl_g, adj, self.layout,
+                                     gains, self._affine.jacobian, self._affine.keys)
+        return grads
 
     def _stationary(self, theta, gains):
         """(closed loop, Lyapunov pair, Σ_u, moments) at one θ, or None where unstable."""
@@ -428,6 +452,14 @@ class ConditionalModel:
             Lam = solver.adjoint(moment_weights(cl, d_var, d_rate))
             grads[i] = _directional(Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate, *pert)
         return list(grads.T)
+
+
+def _batch(x):
+    """A plant or its ZOH as a batch of one (a leading axis of length 1)."""
+    if isinstance(x, Plant):
+        return Plant(x.A[None], x.B[None], x.Bc[None], x.n_dof, x.n_wf, x.has_amd,
+                     {k: (P[None], D[None]) for k, (P, D) in x.rows.items()})
+    return type(x)(x.Ad[None], x.Bd[None], x.Bcd[None], x.dt)
 
 
 def _plant_row(plant: Plant, r: int) -> Plant:

@@ -47,7 +47,6 @@ class LyapunovPair:
     def __init__(self, Phi: np.ndarray):
         n = Phi.shape[0]
         self._set(np.linalg.inv(Phi + np.eye(n))[None], Phi[None])
-        self.one = True
         self.spectral_radius = float(self.radii[0])
 
     def _set(self, inv_p: np.ndarray, Phis: np.ndarray) -> None:
@@ -67,7 +66,6 @@ class LyapunovPair:
             Us.append(U)
         self.T, self.U = np.stack(Ts), np.stack(Us)
         self.radii = np.array(radii)
-        self.one = False
 
     @classmethod
     def if_stable(cls, Phi: np.ndarray) -> tuple["LyapunovPair | None", float]:
@@ -121,38 +119,45 @@ class LyapunovPair:
         pair.inv_p = np.concatenate([found[r][0].inv_p for r in keep])
         pair.T = np.concatenate([found[r][0].T for r in keep])
         pair.U = np.concatenate([found[r][0].U for r in keep])
-        pair.radii, pair.one = radii[keep], False
+        pair.radii = radii[keep]
         return pair, keep, radii
 
     def rows(self, idx) -> "LyapunovPair":
         """The pair of some rows of a stack."""
         sub = LyapunovPair.__new__(LyapunovPair)
         sub.inv_p, sub.T, sub.U = self.inv_p[idx], self.T[idx], self.U[idx]
-        sub.radii, sub.one = self.radii[idx], False
+        sub.radii = self.radii[idx]
         return sub
 
     def _solve(self, C: np.ndarray, trana: str, tranb: str) -> np.ndarray:
+        """The equations of C (a stack): row r by the factors of row r, or all by one
+        pair's."""
         Ct = _T(self.U) @ C @ self.U
         Y = np.empty_like(Ct)
+        shared = len(self.T) == 1
         for r in range(len(Ct)):
-            y, scale, info = lapack.dtrsyl(self.T[r], self.T[r], -Ct[r], trana=trana,
-                                           tranb=tranb)
+            T = self.T[0 if shared else r]
+            y, scale, info = lapack.dtrsyl(T, T, -Ct[r], trana=trana, tranb=tranb)
             if info < 0:
                 raise np.linalg.LinAlgError(f"dtrsyl failed (info {info})")
             Y[r] = y * (1.0 / scale)
         X = self.U @ Y @ _T(self.U)
         return 0.5 * (X + _T(X))
 
-    def _one(self, X: np.ndarray) -> np.ndarray:
-        return X[None] if self.one else X
-
     def forward(self, Q: np.ndarray) -> np.ndarray:
-        X = self._solve(2.0 * self.inv_p @ self._one(Q) @ _T(self.inv_p), "T", "N")
-        return X[0] if self.one else X
+        """X of X = ΦXΦᵀ + Q: Q one matrix, or a stack (a row per Φ of a stack, or any
+        number for one Φ)."""
+        single = Q.ndim == 2
+        X = self._solve(2.0 * self.inv_p @ (Q[None] if single else Q) @ _T(self.inv_p),
+                        "T", "N")
+        return X[0] if single else X
 
     def adjoint(self, W: np.ndarray) -> np.ndarray:
-        X = self._solve(2.0 * _T(self.inv_p) @ self._one(W) @ self.inv_p, "N", "T")
-        return X[0] if self.one else X
+        """Λ of Λ = ΦᵀΛΦ + W, W as in :meth:`forward`."""
+        single = W.ndim == 2
+        X = self._solve(2.0 * _T(self.inv_p) @ (W[None] if single else W) @ self.inv_p,
+                        "N", "T")
+        return X[0] if single else X
 
 
 @dataclass
