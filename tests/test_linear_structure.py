@@ -340,3 +340,121 @@ def test_an_amd_without_a_dof_goes_on_the_last_shaken_dof(plane_frame):
     p = load_problem(folder / "default-amd.toml")
     assert p.structure.model.kept_labels[-1] == "403.rz"
     assert p.structure.model.kept_labels[p.amd_dof] == "403.ux"
+
+
+KT = '[excitation]\nkind = "kanai-tajimi"\nomega_g = 15.0\nzeta_g = 0.6\nS0 = 0.001\n'
+BRACE = '''
+[[actuators]]
+name = "brace"
+location = { "201.ux" = 1.0, "101.ux" = -1.0 }
+force_per_command = 1.0e4
+[controllers.B]
+sensors = ["roof"]
+lags = [0]
+actuators = ["brace"]
+'''
+
+
+def _braced(fr, folder, red, name, cutoff=True):
+    """The frame with a brace between floors 1 and 2, shaken through a Kanai–Tajimi
+    filter (the static correction needs a filtered ground motion)."""
+    t = problem_text(fr, reduction=red, extra=BRACE)
+    t = t.replace('[excitation]\nkind = "white-noise"\nS0 = 0.001\n', KT)
+    if cutoff:                          # the roof's reading through a filter (see below)
+        t = t.replace("noise_std = 1.0e-4", "noise_std = 1.0e-4\ncutoff = 60.0", 1)
+    (folder / f"{name}.toml").write_text(t)
+    return load_problem(folder / f"{name}.toml")
+
+
+DRIFTS = [f"drift_{j}" for j in range(1, 5)]
+
+
+@pytest.mark.parametrize("modes", [2, 4])
+def test_the_static_correction_makes_static_loads_exact(plane_frame, modes):
+    """A constant brace command and a constant ground acceleration: the reduced design
+    model's steady drifts, with the static correction, against K⁻¹f of the whole
+    (condensed) stiffness solved directly, to 1e-9; without it, 2 or 4 of 12 modes miss the
+    brace's drifts by 10 % or more (a local force excites the truncated modes statically).
+    The ground's load is the floors' masses and the AMD's (through its spring)."""
+    from rbrc_cosim.model.linear import linear_mck
+    fr, folder = plane_frame
+    out = {}
+    for static in (False, True):
+        red = f"{{modes = {modes}" + (", static = true}" if static else "}")
+        p = _braced(fr, folder, red, f"s{modes}{static}")
+        plant = build_plant(p, parameter_values(p))
+        P = np.vstack([plant.rows[k][0] for k in DRIFTS])
+        D = np.vstack([plant.rows[k][1] for k in DRIFTS])
+        u = np.array([0.0, 1.0])                   # the brace's command (the AMD's is 0)
+        out[static] = (P @ -np.linalg.solve(plant.A, plant.Bc @ u) + D @ u,
+                       P @ -np.linalg.solve(plant.A, plant.B[:, 0]))
+    st = p.structure
+    M, _, K, r = linear_mck(st, lambda v: 1.0 if isinstance(v, str) else v)
+    node = [st.index(f"{fr.node_tag(j, 0)}.ux", "test") for j in range(5)[1:]]
+    t = np.zeros(len(K))
+    t[st.index("201.ux", "test")], t[st.index("101.ux", "test")] = 1.0e4, -1.0e4
+    x_u = np.linalg.solve(K, t)
+    # ẍ_g = -√S0 at the filter's DC; the AMD's mass loads its DOF through its spring
+    from rbrc_cosim.model.plant import amd_mass
+    f = M @ r
+    f[p.amd_dof] += amd_mass(p, parameter_values(p))
+    x_w = np.linalg.solve(K, f * np.sqrt(0.001))
+
+    def drifts(x):
+        return np.diff(np.concatenate([[0.0], x[node]]))
+    for got, ref in zip(out[True], (drifts(x_u), drifts(x_w))):
+        assert np.allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    assert np.abs(out[False][0] / drifts(x_u) - 1).max() > 0.1
+
+
+def test_the_static_correction_brings_a_reduced_sigma_to_the_whole_models(plane_frame):
+    """The brace fed back from the roof: σ of the drifts (Lyapunov) with 2 of 12 modes
+    misses the whole model's by 2.3 %, with the static correction by 0.2 %; with every
+    mode the correction vanishes and σ is the whole model's to 1e-9."""
+    from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
+    from rbrc_cosim.reliability.response import lyapunov, moments
+    fr, folder = plane_frame
+
+    def sigma(red, name):
+        p = _braced(fr, folder, red, name)
+        plant = build_plant(p, parameter_values(p))
+        cl = close_loop(p, plant, zoh(plant, p.dt), Layout.of(p, "B"), [-50.0], DRIFTS)
+        return np.sqrt(moments(lyapunov(cl.Phi, cl.Q), cl).var)
+    full = sigma(None, "full")
+    plain = np.abs(sigma("{modes = 2}", "two") / full - 1).max()
+    static = np.abs(sigma("{modes = 2, static = true}", "two_s") / full - 1).max()
+    assert plain > 0.01 and static < plain / 5, (plain, static)
+    assert np.allclose(sigma("{modes = 12, static = true}", "all_s"), full, rtol=1e-9)
+
+
+def test_a_static_correction_is_refused_where_it_cannot_hold(plane_frame):
+    """White-noise ground motion would enter the displacements without a filter, and a
+    displacement sensor fed back at lag 0 would read the command it makes."""
+    from rbrc_cosim.errors import ProblemError
+    from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
+    fr, folder = plane_frame
+    _cli_error(folder, problem_text(fr, reduction="{modes = 4, static = true}"),
+               "structure.reduction.static", "white-noise", "has no finite variance")
+    p = _braced(fr, folder, "{modes = 4, static = true}", "raw", cutoff=False)
+    plant = build_plant(p, parameter_values(p))
+    with pytest.raises(ProblemError, match="a displacement under a reduction's static "
+                                           "correction"):
+        close_loop(p, plant, zoh(plant, p.dt), Layout.of(p, "B"), [-50.0], DRIFTS)
+
+
+def test_the_static_corrections_gradients_against_the_complex_step(plane_frame):
+    """P(F|θ)'s gain and θ gradients through the corrected rows (a direct u term in every
+    drift, filter states in the displacements): analytic and one-pass against the
+    complex step."""
+    from rbrc_cosim.reliability.conditional import ConditionalModel, Gradient
+    from rbrc_cosim.reliability.discrete import Layout
+    fr, folder = plane_frame
+    p = _braced(fr, folder, "{modes = 2, static = true}", "grad")
+    cond = ConditionalModel(p, Layout.of(p, "B"))
+    th = cond.nominal_theta() * np.linspace(0.9, 1.1, len(cond.names))
+    ev = cond.evaluate(th, [-50.0], Gradient.BOTH)
+    cond.theta_route = "complex"
+    ref = cond.evaluate(th, [-50.0], Gradient.BOTH, gain_method="complex")
+    assert np.isfinite(ev.log_pf) and np.abs(ev.grad_theta).max() > 0
+    np.testing.assert_allclose(ev.grad_gains, ref.grad_gains, rtol=1e-7)
+    np.testing.assert_allclose(ev.grad_theta, ref.grad_theta, rtol=1e-6, atol=1e-12)

@@ -27,8 +27,10 @@ class Rows:
     actuator's force f = P v + D u (the AMD's is f_c of eq. 1)."""
 
     def __init__(self, n: int, n_dof: int, ix: int, iv: int, dtype, accel, n_u: int,
-                 m_amd, attach: int, psi=None, forces=None):
+                 m_amd, attach: int, psi=None, forces=None, static=None):
         self.n, self.n_dof, self.ix, self.iv, self.dtype = n, n_dof, ix, iv, dtype
+        self.static = static          # (S_v, S_u): a reduction's static correction of each
+                                      # physical DOF's displacement, S_v v + S_u u
         self._accel = accel
         self.n_u, self.m_amd = n_u, m_amd   # u's width; the AMD's mass
         self.forces = forces or {}    # actuator name -> (P, D) of its force
@@ -46,6 +48,9 @@ class Rows:
 
     def state(self, state: State, dof: int):
         """(P, D) of a DOF's displacement, velocity or absolute acceleration."""
+        if state == "x" and self.static is not None:
+            P, D = self._unit(self.ix, dof)
+            return P + self.static[0][[dof]], D + self.static[1][[dof]]
         if state == "x":
             return self._unit(self.ix, dof)
         if state == "v":

@@ -80,6 +80,11 @@ class Reduction(_Strict):
 
     modes: int | None = Field(None, ge=1)
     band: tuple[float, float] | None = None
+    static: bool = Field(False, description="static correction: the displacements add the "
+                         "truncated modes' quasi-static response to the loads (ground, "
+                         "actuators, the AMD's spring and dashpot), (K⁻¹ − Φ(ΦᵀKΦ)⁻¹Φᵀ)f "
+                         "at the nominal parameters; velocities and accelerations stay "
+                         "those of the retained modes")
 
     @model_validator(mode="after")
     def _one(self):
@@ -142,6 +147,7 @@ class LinearStructure(_Strict):
     reduction: Reduction | None = None
     _model: LinearModel | None = PrivateAttr(None)
     _basis: object = PrivateAttr(None)      # Φ (DOFs with mass × modes), mass-normalised
+    _K0: object = PrivateAttr(None)         # K at the nominal values (the static correction)
 
     @property
     def directions(self) -> list[str]:
@@ -213,6 +219,18 @@ class LinearStructure(_Strict):
                 raise ValueError(f"`structure.reduction.band` = {list(red.band)} Hz holds no "
                                  f"mode (the model's: {hz[0]:.4g} to {hz[-1]:.4g} Hz)")
         self._basis = Phi[:, keep]
+        if red.static:
+            self._K0 = np.real(K)
+
+    def residual(self, F):
+        """The static correction of loads F (DOFs with mass × columns): the truncated
+        modes' quasi-static displacements (K⁻¹ − Φ(ΦᵀKΦ)⁻¹Φᵀ)F, K at the nominal values;
+        None without a correction."""
+        if self._K0 is None:
+            return None
+        import numpy as np
+        K, Phi = self._K0, self._basis
+        return np.linalg.solve(K, F) - Phi @ np.linalg.solve(Phi.T @ K @ Phi, Phi.T @ F)
 
     @property
     def default_amd_dof(self) -> int:

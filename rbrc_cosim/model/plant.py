@@ -341,9 +341,10 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
 
     forces = {name: (F_P[[j]], F_D[[j]]) for j, name in
               enumerate(problem.actuator_names if nu else [])}
+    static = _static_correction(problem, values, sm, Cwf, F_P, F_D, n, ix, iv, has_amd)
     rows = Rows(n, n_phys, ix, iv, dtype, abs_accel, ncol,
                 amd_mass(problem, values) if has_amd else None, problem.amd_dof, psi,
-                forces)
+                forces, static)
     # sensors (eq. 4 for the filtered ones: H_i or H_d, a FilterStage on the reading)
     k = if0 + int(hydraulic) + len(pumps)
     for s in problem.sensors:
@@ -360,6 +361,46 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
         if (has_amd or not kind.needs_amd) and (nu or not kind.needs_actuator):
             plant.rows[q.name] = kind.row(rows, q)
     return plant
+
+
+def _static_correction(problem: Problem, values: ParameterValues, sm: StructureModel, Cwf,
+                       F_P, F_D, n: int, ix: int, iv: int, has_amd: bool):
+    """(S_v, S_u): the static correction of every physical DOF's displacement, x = ψq +
+    S_v v + S_u u, where a reduced linear structure asks for one (else None). The load on
+    the structure's DOFs, f = −M R ẍ_g + Σ_j t_j f_j + (the AMD's spring, dashpot and
+    force at its DOF), is a row of v and u per DOF (ẍ_g = C_wf w_f: a filtered ground
+    motion, refused at load otherwise); S = (K⁻¹ − Φ(ΦᵀKΦ)⁻¹Φᵀ) times it (the AMD's own
+    DOF needs none)."""
+    st = problem.structure
+    if not (isinstance(st, LinearStructure) and sm.psi is not None
+            and st.reduction is not None and st.reduction.static):
+        return None
+    m = st.model
+    nk = len(m.kept)
+    dtype = np.result_type(F_P, F_D, Cwf, float)
+    Lv = np.zeros((nk, n), dtype)
+    Lu = np.zeros((nk, F_D.shape[1]), dtype)
+    Lv[:, :Cwf.shape[1]] = -(m.M @ m.R) @ Cwf           # the ground, each direction's row
+    T = _brace_columns(problem, nk, None)               # each brace on the physical DOFs
+    first = int(has_amd)
+    Lv += T @ F_P[first:first + T.shape[1]]
+    Lu += T @ F_D[first:first + T.shape[1]]
+    if has_amd:                 # on the attachment DOF: k_s(x_a − x) + c_s(ẋ_a − ẋ) − f_c
+        a, q = problem.amd_dof, sm.psi.shape[1] - 1       # the AMD's coordinate is the last
+        ms = amd_mass(problem, values)
+        ks = resolve(problem.amd.stiffness_per_mass, values) * ms
+        cs = resolve(problem.amd.damping_per_mass, values) * ms
+        t = sm.psi[a, :q]
+        Lv[a, ix + q] += ks
+        Lv[a, ix:ix + q] -= ks * t
+        Lv[a, iv + q] += cs
+        Lv[a, iv:iv + q] -= cs * t
+        Lv[a] -= F_P[0]
+        Lu[a] -= F_D[0]
+    S = st.residual(np.hstack([Lv, Lu]))
+    extra = sm.psi.shape[0] - nk                        # the AMD's DOF: no correction
+    S = np.vstack([S, np.zeros((extra, S.shape[1]), S.dtype)])
+    return S[:, :n], S[:, n:]
 
 
 def hydraulic_coefficients(act: HydraulicActuator, values: ParameterValues):

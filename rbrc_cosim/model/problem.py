@@ -529,6 +529,13 @@ class Problem(_Strict):
                     check_positive(st, lambda v: vals[v] if isinstance(v, str) else v, which)
                     if which == "nominal":
                         st.set_basis(lambda v: vals[v] if isinstance(v, str) else v)
+            white = [d for d in self.directions if self.excitation_for(d).kind == "white-noise"]
+            if st.reduction is not None and st.reduction.static and white:
+                raise ValueError(
+                    "`structure.reduction.static`: the correction carries the ground "
+                    "acceleration straight into the displacements, and white-noise ground "
+                    f"motion (direction {', '.join(white)}) has no finite variance there; "
+                    "give the excitation a filter (kind = \"kanai-tajimi\") or drop `static`")
         return self
 
     @model_validator(mode="after")

@@ -292,7 +292,8 @@ def close_loop(problem: Problem, plant: Plant, disc: Discrete, layout: Layout, g
     for s in layout.sensors:
         if np.any(plant.rows[s][1] != 0):
             raise ProblemError(f"sensor '{s}' measures a quantity that depends directly on the "
-                               "current command u (an acceleration with an ideal actuator); "
+                               "current command u (an acceleration with an ideal actuator, or a "
+                               "displacement under a reduction's static correction); "
                                "give it a `cutoff` (low-pass filter) or use a hydraulic actuator")
     L0 = (np.concatenate([plant.rows[s][0] for s in layout.sensors], -2) if no
           else np.zeros(batch + (0, n)))
