@@ -80,3 +80,36 @@ def test_lyapunov_pair_against_scipy(n):
     assert np.abs(L - A.T @ L @ A - W).max() < 1e-10 * np.abs(L).max()
     ref = scipy.linalg.solve_discrete_lyapunov(A, Q, method="bilinear")
     np.testing.assert_allclose(X, ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
+
+
+def test_a_stack_of_loops_keeps_its_stable_rows():
+    """LyapunovPair.stack: a stable Φ, an unstable one and one with an eigenvalue at -1
+    (Φ + I singular: the stack falls back to one row at a time); the stable rows' X
+    against scipy, the radii against the eigenvalues; and one Φ's factors solving a stack
+    of right-hand sides."""
+    import scipy.linalg
+
+    from rbrc_cosim.reliability.response import LyapunovPair
+    rng = np.random.default_rng(3)
+    n = 6
+    base = rng.normal(size=(n, n))
+    base *= 0.9 / np.abs(np.linalg.eigvals(base)).max()
+    unstable = base * 1.5
+    minus_one = np.diag([-1.0, 0.5, 0.2, 0.1, -0.3, 0.4])
+    Q = rng.normal(size=(n, n))
+    Q = Q @ Q.T
+    for Phis, stable in ((np.stack([base, unstable, base.T]), [0, 2]),
+                         (np.stack([unstable, base, minus_one]), [1])):
+        pair, keep, radii = LyapunovPair.stack(Phis)
+        assert keep.tolist() == stable
+        expected = [1.0 if P is minus_one else np.abs(np.linalg.eigvals(P)).max()
+                    for P in Phis]
+        assert np.allclose(radii, expected, rtol=1e-10)
+        X = pair.forward(np.stack([Q] * len(keep)))
+        for x, r in zip(X, keep):
+            ref = scipy.linalg.solve_discrete_lyapunov(Phis[r], Q)
+            assert np.abs(x - ref).max() < 1e-9 * np.abs(ref).max()
+    one = LyapunovPair(base)
+    Ls = one.adjoint(np.stack([Q, 2 * Q, -Q]))
+    assert np.allclose(Ls[1], 2 * Ls[0]) and np.allclose(Ls[2], -Ls[0])
+    assert np.abs(Ls[0] - base.T @ Ls[0] @ base - Q).max() < 1e-10 * np.abs(Ls[0]).max()

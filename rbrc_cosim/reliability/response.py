@@ -81,35 +81,21 @@ class LyapunovPair:
     def stack(cls, Phis: np.ndarray) -> tuple["LyapunovPair | None", np.ndarray, np.ndarray]:
         """The pair of the stable rows of a stack of Φ, those rows' indices, and every
         row's spectral radius (1 where Φ has an eigenvalue at -1)."""
-        rows, n = Phis.shape[0], Phis.shape[-1]
-        radii = np.ones(rows)
-        try:
-            inv_p = np.linalg.inv(Phis + np.eye(n))
-            ok = np.arange(rows)
-        except np.linalg.LinAlgError:            # some row has an eigenvalue at -1
-            inv, ok = [], []
-            for r in range(rows):
-                try:
-                    inv.append(np.linalg.inv(Phis[r] + np.eye(n)))
-                    ok.append(r)
-                except np.linalg.LinAlgError:
-                    pass
-            inv_p, ok = np.array(inv).reshape(-1, n, n), np.array(ok, int)
         pair = cls.__new__(cls)
         try:
-            pair._set(inv_p, Phis[ok])
-        except np.linalg.LinAlgError:            # rare: row by row, to find which
+            pair._set(np.linalg.inv(Phis + np.eye(Phis.shape[-1])), Phis)
+        except np.linalg.LinAlgError:    # a row with an eigenvalue at -1: row by row
             return cls._row_by_row(Phis)
-        radii[ok] = pair.radii
         keep = np.flatnonzero(pair.radii < 1.0)
-        if len(keep) == rows:                    # the usual case
-            return pair, ok, radii
+        if len(keep) == len(Phis):               # the usual case
+            return pair, keep, pair.radii
         if not len(keep):
-            return None, keep, radii
-        return pair.rows(keep), ok[keep], radii
+            return None, keep, pair.radii
+        return pair.rows(keep), keep, pair.radii
 
     @classmethod
     def _row_by_row(cls, Phis):
+        """:meth:`stack` one row at a time (:meth:`if_stable` for each)."""
         found = [cls.if_stable(P) for P in Phis]
         radii = np.array([rho for _, rho in found])
         keep = np.array([r for r, (p, _) in enumerate(found) if p is not None], int)
