@@ -32,6 +32,8 @@ class Data:
     source: str
     valid: np.ndarray | None = None   # (K, N_o): False where a sample is left out (a gap,
                                       # a discarded transient); None: every sample counts
+    at_rest: bool = False             # the record starts at rest (a co-simulation of ours),
+                                      # else in the middle of stationary motion (ambient)
 
     @property
     def n(self) -> int:
@@ -124,7 +126,7 @@ def load_data(path: str | Path, problem: Problem, case: str = "controlled",
         for x in (ag, u, z, np.asarray(times)):
             h.update(np.ascontiguousarray(x).tobytes())
         digest = h.hexdigest()
-    return Data(ag, u, z, want, problem.dt, case, digest, str(path))
+    return Data(ag, u, z, want, problem.dt, case, digest, str(path), at_rest=True)
 
 
 def sensor_attrs(ds) -> dict:

@@ -6,8 +6,15 @@
   marginalised analytically under p(σ²) ∝ 1/σ²:  ln p(D|θ) = -(K/2) Σ_i ln S_i(θ) + const,
   S_i the sum of squared errors of channel i.
 - :class:`Ambient`: the excitation was not measured; it is the problem's stochastic model.
-  The likelihood is the product of the innovations' densities of the steady-state Kalman
-  filter of the same discrete model (measurement noise from the problem's sensors).
+  The likelihood is the product of the innovations' densities of the Kalman filter of the
+  same discrete model (measurement noise from the problem's sensors), started from the
+  record's initial state: at rest (a co-simulated record: x[0] = 0 known, P₀ = 0) or in
+  stationary motion (an ambient record: P₀ the state's stationary covariance). The
+  time-varying filter is stepped until its C P_k Cᵀ is the steady state's; the
+  steady-state filter, in C, takes over from there. Started from the steady-state
+  covariance instead, as it was until 2026-12-18, the likelihood was biased: by about
+  0.3 posterior sd in k₂ on records at rest (the SBC's finding), and by several sd on
+  stationary ones, whose first innovations it took for huge surprises.
 """
 
 from __future__ import annotations
@@ -30,6 +37,8 @@ from .error_models import ar_log_likelihood
 CFLAGS = ("-std=c99", "-O3", "-shared", "-fPIC", "-fvisibility=hidden", "-ffp-contract=off")
 
 
+TRANSIENT_TOL = 1e-6     # the filter's start is stepped until C P_k Cᵀ is the steady
+                         # state's to this fraction of S (transient_filter)
 INTERLEAVE_FROM = 8      # walkers; fewer are stepped one after another (measured faster)
 
 
@@ -141,6 +150,51 @@ def filter_riccati(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray,
         if np.all(done):
             break
     return 0.5 * (Hk + np.swapaxes(Hk, -1, -2))
+
+
+def stationary_covariance(A: np.ndarray, Q: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Σ = A Σ Aᵀ + Q for each stable system of a batch (zero where not ``ok``): the state's
+    covariance in stationary motion, the filter's initial one for an ambient record."""
+    from rbrc_cosim.reliability.response import LyapunovPair
+    out = np.zeros_like(Q)
+    rows = np.flatnonzero(ok)
+    if len(rows):
+        pair, keep, _ = LyapunovPair.stack(A[rows])
+        if pair is not None:
+            out[rows[keep]] = pair.forward(Q[rows[keep]])
+    return out
+
+
+def transient_filter(A, Bc, C, Q, R, P0, P_ss, z, u, tol: float = TRANSIENT_TOL):
+    """The Kalman filter from x̂[0] = 0 with covariance P0, for a batch of systems (leading
+    axis W), stepped while C P_k Cᵀ differs from the steady state's C P Cᵀ by more than
+    ``tol`` of R + C P Cᵀ in any system: (M steps, Σ_k e_kᵀ S_k⁻¹ e_k, Σ_k ln det S_k, x̂[M]).
+
+    S_k = C P_k Cᵀ + R, K_k = A P_k Cᵀ S_k⁻¹, e_k = z_k − C x̂_k,
+    x̂_{k+1} = A x̂_k + K_k e_k + B_c u_k, P_{k+1} = A P_k Aᵀ + Q − K_k S_k K_kᵀ."""
+    T = lambda X: np.swapaxes(X, -1, -2)       # noqa: E731
+    W, n = A.shape[0], A.shape[-1]
+    x = np.zeros((W, n))
+    q, logdet = np.zeros(W), np.zeros(W)
+    P = np.where(np.isfinite(P0), P0, 0.0)
+    CPC_ss = C @ P_ss @ T(C)
+    scale = np.abs(CPC_ss + R).max(axis=(-1, -2))
+    K = len(z)
+    for k in range(K):
+        CP = C @ P
+        CPC = CP @ T(C)
+        if np.all(np.abs(CPC - CPC_ss).max(axis=(-1, -2)) <= tol * scale):
+            return k, q, logdet, x
+        S = CPC + R
+        Sinv = np.linalg.inv(S)
+        gain = A @ T(CP) @ Sinv
+        e = z[k] - (C @ x[..., None])[..., 0]
+        q += np.einsum("wi,wij,wj->w", e, Sinv, e)
+        logdet += np.linalg.slogdet(S)[1]
+        x = (A @ x[..., None] + gain @ e[..., None] + Bc @ u[:, k][:, None])[..., 0]
+        P = A @ P @ T(A) + Q - gain @ S @ T(gain)
+        P = 0.5 * (P + T(P))
+    return K, q, logdet, x
 
 
 class _Model:
@@ -265,12 +319,27 @@ class Ambient(_Model):
         Sinv = np.linalg.inv(S)
         logdet = np.linalg.slogdet(S)[1]
         gains = d.Ad @ P @ np.swapaxes(L0, -1, -2) @ Sinv
-        out = np.where(stable & np.all(np.isfinite(P), axis=(-1, -2)), 0.0, -np.inf)
-        # innovations e[k] = z[k] - L0 x̂[k], x̂[k+1] = (A - K L0) x̂[k] + K z[k] + B_c u[k]
+        ok = stable & np.all(np.isfinite(P), axis=(-1, -2))
+        u = self.data.command_rows
+        # the first steps by the time-varying filter from the record's initial covariance,
+        # until it is the steady-state one (module docstring)
+        P0 = (np.zeros_like(P) if self.data.at_rest
+              else stationary_covariance(d.Ad, Q, ok))
+        M, q0, logdet0, x0 = transient_filter(d.Ad, d.Bcd, L0, Q, self.R, P0, P, z, u)
+        # then e[k] = z[k] - L0 x̂[k], x̂[k+1] = (A - K L0) x̂[k] + K z[k] + B_c u[k] from
+        # x̂[M] (an impulse of n extra inputs at step M puts A_f x̂[M] into x̂[M+1])
+        if M == K:                       # the filter never settled: all of it stepped
+            return np.where(ok & np.isfinite(q0),
+                            -0.5 * (q0 + logdet0 + K * No * np.log(2 * np.pi)), -np.inf)
         Af = d.Ad - gains @ L0
-        Bf = np.concatenate([gains, d.Bcd], axis=-1)
-        zhat = lti_response(Af, Bf, L0, np.vstack([z.T, self.data.command_rows]))
-        e = z[None] - zhat                                   # (W, K, No)
-        q = np.sum((e @ Sinv) * e, axis=(1, 2))             # Σ_k e[k]ᵀ S⁻¹ e[k]
-        ll = -0.5 * (q + K * logdet + K * No * np.log(2 * np.pi))
-        return np.where(np.isfinite(out), ll, -np.inf)
+        n = Af.shape[-1]
+        impulse = np.zeros((n, K - M))
+        impulse[:, 0] = 1.0
+        Bf = np.concatenate([gains, d.Bcd, Af * x0[:, None, :]], axis=-1)
+        inputs = np.vstack([z[M:].T, u[:, M:], impulse])
+        zhat = np.array(lti_response(Af, Bf, L0, inputs))
+        zhat[:, 0] += (L0 @ x0[..., None])[..., 0]           # the free response at step M
+        e = z[None, M:] - zhat                              # (W, K - M, No)
+        q = q0 + np.sum((e @ Sinv) * e, axis=(1, 2))        # Σ_k e[k]ᵀ S_k⁻¹ e[k]
+        ll = -0.5 * (q + logdet0 + (K - M) * logdet + K * No * np.log(2 * np.pi))
+        return np.where(ok & np.isfinite(ll), ll, -np.inf)

@@ -104,6 +104,61 @@ def test_doubling_riccati_against_scipy(four_storey, record):
     np.testing.assert_allclose(P, ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
 
 
+def _kalman_by_hand(lik, th, P0):
+    """ln p(D|θ) of the time-varying Kalman filter stepped over every sample, one system
+    at a time: the route that shares nothing with the batched filter and its switch to
+    the steady state."""
+    d, L0 = lik.matrices(th)
+    Q = 2 * np.pi / lik.problem.dt * d.Bd @ np.swapaxes(d.Bd, -1, -2)
+    z, u = lik.data.measurement, lik.data.command_rows
+    out = []
+    for w in range(len(th)):
+        A, C, Bc = d.Ad[w], L0[w], d.Bcd[w]
+        P, x, ll = P0(A, Q[w]), np.zeros(A.shape[0]), 0.0
+        for k in range(len(z)):
+            S = C @ P @ C.T + lik.R
+            Si = np.linalg.inv(S)
+            G = A @ P @ C.T @ Si
+            e = z[k] - C @ x
+            ll -= 0.5 * (e @ Si @ e + np.linalg.slogdet(S)[1] + len(e) * np.log(2 * np.pi))
+            x = A @ x + G @ e + Bc @ u[:, k]
+            P = A @ P @ A.T + Q[w] - G @ S @ G.T
+        out.append(ll)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("at_rest", [True, False])
+def test_the_ambient_likelihood_is_the_kalman_filter_from_the_records_start(
+        four_storey, record, at_rest):
+    """The innovations likelihood from the record's initial state: at rest (x = 0 known,
+    P₀ = 0: a co-simulated record) or in stationary motion (P₀ the state's stationary
+    covariance: an ambient record), the filter stepped until it is the steady-state one,
+    which takes over; against the time-varying filter over every sample. (The stationary
+    start's first update cancels most of P₀, so both routes round differently there.)"""
+    import dataclasses
+
+    import scipy.linalg
+
+    from rbrc_cosim.model.priors import PriorSet
+    data = dataclasses.replace(load_data(record, four_storey), at_rest=at_rest)
+    data = dataclasses.replace(data, measurement=data.measurement[:600],
+                               command=data.command[:600],
+                               ground_acceleration=data.ground_acceleration[:600])
+    lik = Ambient(four_storey, data)
+    th = PriorSet(four_storey).sample(3, np.random.default_rng(2))
+    P0 = ((lambda A, Q: np.zeros_like(A)) if at_rest
+          else (lambda A, Q: scipy.linalg.solve_discrete_lyapunov(A, Q)))
+    np.testing.assert_allclose(lik(th), _kalman_by_hand(lik, th, P0), rtol=0,
+                               atol=1e-3 if at_rest else 0.05)
+
+
+def test_our_records_start_at_rest_and_a_labs_in_stationary_motion(four_storey, record,
+                                                                   quake_record, tmp_path):
+    from identification.lab import load_lab
+    assert load_data(record, four_storey).at_rest
+    assert not load_lab(_lab_file(quake_record, tmp_path), four_storey).at_rest
+
+
 def test_ambient_likelihood_recovers_stiffnesses_without_the_excitation(four_storey, record, tmp_path):
     ds = open_dataset(record).drop_vars("ground_acceleration")
     path = save_dataset(ds, tmp_path / "ambient.nc")
