@@ -12,9 +12,9 @@
   stationary motion (an ambient record: P₀ the state's stationary covariance). The
   time-varying filter is stepped until its C P_k Cᵀ is the steady state's; the
   steady-state filter, in C, takes over from there. Started from the steady-state
-  covariance instead, as it was until 2026-12-18, the likelihood was biased: by about
-  0.3 posterior sd in k₂ on records at rest (the SBC's finding), and by several sd on
-  stationary ones, whose first innovations it took for huge surprises.
+  covariance instead, as it was until 2026-12-18, the filter took a stationary record's
+  first innovations for huge surprises, and its estimates lay several posterior sd off
+  (``bench/ambient_start.py``); on a record at rest the difference is small.
 """
 
 from __future__ import annotations
