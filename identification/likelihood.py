@@ -165,13 +165,45 @@ def stationary_covariance(A: np.ndarray, Q: np.ndarray, ok: np.ndarray) -> np.nd
     return out
 
 
+@functools.lru_cache(maxsize=1)
+def _transient():
+    lib = compiled_library("identification", "state_space.c", CFLAGS,
+                           "the likelihood's state-space filter")
+    fn = lib.rbrc_kalman_transient
+    f64 = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+    fn.argtypes = ([ctypes.c_int] * 4 + [ctypes.c_long] + [f64] * 7 + [ctypes.c_double]
+                   + [f64] * 6)
+    fn.restype = ctypes.c_long
+    return fn
+
+
 def transient_filter(A, Bc, C, Q, R, P0, P_ss, z, u, tol: float = TRANSIENT_TOL):
     """The Kalman filter from x̂[0] = 0 with covariance P0, for a batch of systems (leading
     axis W), stepped while C P_k Cᵀ differs from the steady state's C P Cᵀ by more than
     ``tol`` of R + C P Cᵀ in any system: (M steps, Σ_k e_kᵀ S_k⁻¹ e_k, Σ_k ln det S_k, x̂[M]).
 
     S_k = C P_k Cᵀ + R, K_k = A P_k Cᵀ S_k⁻¹, e_k = z_k − C x̂_k,
-    x̂_{k+1} = A x̂_k + K_k e_k + B_c u_k, P_{k+1} = A P_k Aᵀ + Q − K_k S_k K_kᵀ."""
+    x̂_{k+1} = A x̂_k + K_k e_k + B_c u_k, P_{k+1} = A P_k Aᵀ + Q − K_k S_k K_kᵀ.
+
+    Stepped in C (``state_space.c``); :func:`transient_filter_numpy` is the tests' second
+    route. Where some S_k is not positive definite (a walker far out), the numpy route
+    answers."""
+    c = lambda X: np.ascontiguousarray(X, dtype=float)       # noqa: E731
+    W, n = A.shape[0], A.shape[-1]
+    no, nu = C.shape[-2], Bc.shape[-1]
+    CPC = C @ P_ss @ np.swapaxes(C, -1, -2)
+    scale = np.abs(CPC + R).max(axis=(-1, -2))
+    P = c(np.where(np.isfinite(P0), P0, 0.0))
+    q, logdet, x = np.zeros(W), np.zeros(W), np.zeros((W, n))
+    M = _transient()(W, n, no, nu, len(z), c(A), c(Bc), c(C), c(Q), c(R), c(CPC), c(scale),
+                     float(tol), c(z), c(u.T), P, q, logdet, x)
+    if M < 0:
+        return transient_filter_numpy(A, Bc, C, Q, R, P0, P_ss, z, u, tol)
+    return int(M), q, logdet, x
+
+
+def transient_filter_numpy(A, Bc, C, Q, R, P0, P_ss, z, u, tol: float = TRANSIENT_TOL):
+    """:func:`transient_filter` in numpy, batched over the systems."""
     T = lambda X: np.swapaxes(X, -1, -2)       # noqa: E731
     W, n = A.shape[0], A.shape[-1]
     x = np.zeros((W, n))
@@ -327,15 +359,14 @@ class Ambient(_Model):
               else stationary_covariance(d.Ad, Q, ok))
         M, q0, logdet0, x0 = transient_filter(d.Ad, d.Bcd, L0, Q, self.R, P0, P, z, u)
         # then e[k] = z[k] - L0 x̂[k], x̂[k+1] = (A - K L0) x̂[k] + K z[k] + B_c u[k] from
-        # x̂[M] (an impulse of n extra inputs at step M puts A_f x̂[M] into x̂[M+1])
+        # x̂[M] (an extra input, an impulse at step M, puts A_f x̂[M] into x̂[M+1])
         if M == K:                       # the filter never settled: all of it stepped
             return np.where(ok & np.isfinite(q0),
                             -0.5 * (q0 + logdet0 + K * No * np.log(2 * np.pi)), -np.inf)
         Af = d.Ad - gains @ L0
-        n = Af.shape[-1]
-        impulse = np.zeros((n, K - M))
-        impulse[:, 0] = 1.0
-        Bf = np.concatenate([gains, d.Bcd, Af * x0[:, None, :]], axis=-1)
+        impulse = np.zeros((1, K - M))
+        impulse[0, 0] = 1.0
+        Bf = np.concatenate([gains, d.Bcd, Af @ x0[..., None]], axis=-1)
         inputs = np.vstack([z[M:].T, u[:, M:], impulse])
         zhat = np.array(lti_response(Af, Bf, L0, inputs))
         zhat[:, 0] += (L0 @ x0[..., None])[..., 0]           # the free response at step M

@@ -164,3 +164,164 @@ CLONES EXPORT int rbrc_lti_response_interleaved(int W, int n, int ni, int no, lo
     free(dead);
     return bad;
 }
+
+/* The Kalman filter's first steps for a batch of systems (the ambient likelihood's start,
+ * identification.likelihood.transient_filter, whose numpy form is the check):
+ *
+ *     S_k = C P_k Cᵀ + R,  e_k = z_k − C x̂_k,  x̂_{k+1} = A x̂_k + A P_k Cᵀ S_k⁻¹ e_k + B_c u_k,
+ *     P_{k+1} = A (P_k − P_k Cᵀ S_k⁻¹ C P_k) Aᵀ + Q,
+ *
+ * from x̂_0 = 0 and P_0, stepped while C P_k Cᵀ differs from ``CPC`` (the steady state's)
+ * by more than tol · scale_w in any system w. Row-major (W, ·, ·) arrays A, Bc (n, nu), C
+ * (no, n), Q, P0 (updated in place to P_M), R (no, no), CPC (W, no, no); z (K, no), u (K,
+ * nu). Accumulates Σ e_kᵀ S_k⁻¹ e_k into q[w] and Σ ln det S_k into logdet[w], leaves x̂_M
+ * in x (W, n); returns M, or −1 where S_k is not positive definite or memory fails. */
+EXPORT long rbrc_kalman_transient(int W, int n, int no, int nu, long K,
+                                  const double *A, const double *Bc, const double *C,
+                                  const double *Q, const double *R, const double *CPC,
+                                  const double *scale, double tol, const double *z,
+                                  const double *u, double *P, double *q, double *logdet,
+                                  double *x)
+{
+    size_t nn = (size_t)n * n, on = (size_t)no * n, oo = (size_t)no * no;
+    double *CP = malloc((size_t)W * on * sizeof(double)), *H = malloc(on * sizeof(double));
+    double *CPCk = malloc((size_t)W * oo * sizeof(double));
+    double *L = malloc(oo * sizeof(double)), *T = malloc(nn * sizeof(double));
+    double *AT = malloc(nn * sizeof(double)), *e = malloc((size_t)no * sizeof(double));
+    double *xn = malloc((size_t)n * sizeof(double)), *g = malloc((size_t)n * sizeof(double));
+    double *y = malloc((size_t)no * sizeof(double));
+    long M = -1;
+    if (!CP || !CPCk || !H || !L || !T || !AT || !e || !xn || !g || !y)
+        goto done;
+    memset(x, 0, (size_t)W * n * sizeof(double));
+    for (long k = 0; k <= K; k++) {
+        /* CP = C P and C P Cᵀ of every system, then whether all have settled */
+        int settled = 1;
+        for (int w = 0; w < W; w++) {
+            const double *Cw = C + w * on, *Pw = P + w * nn, *Sw = CPC + w * oo;
+            double *CPw = CP + w * on, *CPCw = CPCk + w * oo;
+            for (int i = 0; i < no; i++)
+                for (int a = 0; a < n; a++) {
+                    double s = 0.0;
+                    for (int b = 0; b < n; b++)
+                        s += Cw[i * n + b] * Pw[b * n + a];
+                    CPw[i * n + a] = s;
+                }
+            for (int i = 0; i < no; i++)
+                for (int j = 0; j < no; j++) {
+                    double s = 0.0;
+                    for (int a = 0; a < n; a++)
+                        s += CPw[i * n + a] * Cw[j * n + a];
+                    CPCw[i * no + j] = s;
+                    if (fabs(s - Sw[i * no + j]) > tol * scale[w])
+                        settled = 0;
+                }
+        }
+        if (settled || k == K) {
+            M = k;
+            goto done;
+        }
+        for (int w = 0; w < W; w++) {
+            const double *Aw = A + w * nn, *Cw = C + w * on, *Qw = Q + w * nn;
+            const double *Bw = Bc + (size_t)w * n * nu;
+            double *Pw = P + w * nn, *xw = x + (size_t)w * n;
+            const double *zk = z + (size_t)k * no, *uk = u + (size_t)k * nu;
+            const double *CPw = CP + w * on, *CPCw = CPCk + w * oo;
+            /* S = C P Cᵀ + R, factored S = L Lᵀ */
+            for (int i = 0; i < no; i++)
+                for (int j = 0; j <= i; j++) {
+                    double s = R[i * no + j] + CPCw[i * no + j];
+                    for (int m = 0; m < j; m++)
+                        s -= L[i * no + m] * L[j * no + m];
+                    if (i == j) {
+                        if (!(s > 0.0)) {
+                            M = -1;
+                            goto done;
+                        }
+                        L[i * no + i] = sqrt(s);
+                        logdet[w] += 2.0 * log(L[i * no + i]);
+                    } else {
+                        L[i * no + j] = s / L[j * no + j];
+                    }
+                }
+            /* e = z − C x̂; solve S y = e in place (e ← y) with q += eᵀ S⁻¹ e */
+            for (int i = 0; i < no; i++) {
+                double s = zk[i];
+                for (int a = 0; a < n; a++)
+                    s -= Cw[i * n + a] * xw[a];
+                e[i] = s;
+            }
+            for (int i = 0; i < no; i++) {        /* forward: L v = e */
+                double s = e[i];
+                for (int m = 0; m < i; m++)
+                    s -= L[i * no + m] * y[m];
+                y[i] = s / L[i * no + i];
+            }
+            for (int i = 0; i < no; i++)
+                q[w] += y[i] * y[i];               /* eᵀ S⁻¹ e = |L⁻¹ e|² */
+            for (int i = no - 1; i >= 0; i--) {   /* backward: Lᵀ y = v */
+                double s = y[i];
+                for (int m = i + 1; m < no; m++)
+                    s -= L[m * no + i] * y[m];
+                y[i] = s / L[i * no + i];
+            }
+            /* H = S⁻¹ CP, column by column through the same factors */
+            for (int a = 0; a < n; a++) {
+                for (int i = 0; i < no; i++) {
+                    double s = CPw[i * n + a];
+                    for (int m = 0; m < i; m++)
+                        s -= L[i * no + m] * H[m * n + a];
+                    H[i * n + a] = s / L[i * no + i];
+                }
+                for (int i = no - 1; i >= 0; i--) {
+                    double s = H[i * n + a];
+                    for (int m = i + 1; m < no; m++)
+                        s -= L[m * no + i] * H[m * n + a];
+                    H[i * n + a] = s / L[i * no + i];
+                }
+            }
+            /* x̂ ← A (x̂ + Pᵀ Cᵀ S⁻¹ e) + B_c u  (A P Cᵀ S⁻¹ e = A (CP)ᵀ y) */
+            for (int a = 0; a < n; a++) {
+                double s = xw[a];
+                for (int i = 0; i < no; i++)
+                    s += CPw[i * n + a] * y[i];
+                g[a] = s;
+            }
+            for (int a = 0; a < n; a++) {
+                double s = 0.0;
+                for (int b = 0; b < n; b++)
+                    s += Aw[a * n + b] * g[b];
+                for (int j = 0; j < nu; j++)
+                    s += Bw[a * nu + j] * uk[j];
+                xn[a] = s;
+            }
+            memcpy(xw, xn, (size_t)n * sizeof(double));
+            /* T = P − (CP)ᵀ H; P ← A T Aᵀ + Q, symmetrised */
+            for (int a = 0; a < n; a++)
+                for (int b = 0; b < n; b++) {
+                    double s = Pw[a * n + b];
+                    for (int i = 0; i < no; i++)
+                        s -= CPw[i * n + a] * H[i * n + b];
+                    T[a * n + b] = s;
+                }
+            for (int a = 0; a < n; a++)
+                for (int b = 0; b < n; b++) {
+                    double s = 0.0;
+                    for (int c = 0; c < n; c++)
+                        s += Aw[a * n + c] * T[c * n + b];
+                    AT[a * n + b] = s;
+                }
+            for (int a = 0; a < n; a++)
+                for (int b = 0; b <= a; b++) {
+                    double s = 0.0;
+                    for (int c = 0; c < n; c++)
+                        s += AT[a * n + c] * Aw[b * n + c];
+                    Pw[a * n + b] = s + 0.5 * (Qw[a * n + b] + Qw[b * n + a]);
+                    Pw[b * n + a] = Pw[a * n + b];
+                }
+        }
+    }
+done:
+    free(CP); free(CPCk); free(H); free(L); free(T); free(AT); free(e); free(xn); free(g); free(y);
+    return M;
+}

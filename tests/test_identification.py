@@ -152,6 +152,27 @@ def test_the_ambient_likelihood_is_the_kalman_filter_from_the_records_start(
                                atol=1e-3 if at_rest else 0.05)
 
 
+@pytest.mark.parametrize("at_rest", [True, False])
+def test_the_filters_start_in_c_equals_numpy(four_storey, record, at_rest):
+    """The time-varying filter's first steps, stepped in C, against the batched numpy
+    route: the same number of steps, Σ e S⁻¹ e, Σ ln det S and x̂[M]."""
+    from identification.likelihood import (stationary_covariance, transient_filter,
+                                           transient_filter_numpy)
+    from rbrc_cosim.model.priors import PriorSet
+    lik = Ambient(four_storey, load_data(record, four_storey))
+    th = PriorSet(four_storey).sample(5, np.random.default_rng(4))
+    d, L0 = lik.matrices(th)
+    Q = 2 * np.pi / four_storey.dt * d.Bd @ np.swapaxes(d.Bd, -1, -2)
+    P = filter_riccati(d.Ad, L0, Q, lik.R)
+    P0 = np.zeros_like(P) if at_rest else stationary_covariance(d.Ad, Q, np.ones(5, bool))
+    args = (d.Ad, d.Bcd, L0, Q, lik.R, P0, P, lik.data.measurement, lik.data.command_rows)
+    (M, q, ld, x), (M2, q2, ld2, x2) = transient_filter(*args), transient_filter_numpy(*args)
+    assert M == M2 and 50 < M < len(lik.data.measurement)
+    np.testing.assert_allclose(q, q2, rtol=1e-9)
+    np.testing.assert_allclose(ld, ld2, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(x, x2, rtol=0, atol=1e-9 * np.abs(x2).max())
+
+
 def test_our_records_start_at_rest_and_a_labs_in_stationary_motion(four_storey, record,
                                                                    quake_record, tmp_path):
     from identification.lab import load_lab
