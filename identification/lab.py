@@ -3,6 +3,8 @@ channel, mapped onto the problem's excitation, command and sensors by a small TO
 
     # run.columns.toml (beside run.csv, or given with --columns)
     time = "t"                                   # seconds (or: { column = "t_ms", unit = "ms" })
+    start = "rest"          # a shake-table run from a still table; default "stationary"
+                            # (ambient vibration): the ambient likelihood's filter starts so
     [columns]
     ground_acceleration = { column = "table_acc", unit = "g" }
     command = { column = "valve_V", scale = 0.8 }          # command units per volt
@@ -63,10 +65,10 @@ def read_mapping(path: Path, problem: Problem, label: str = "columns") -> dict:
         spec = tomllib.loads(read_text(path, label))
     except tomllib.TOMLDecodeError as e:
         raise ProblemError(f"'{path}': not valid TOML ({e})") from None
-    unknown = set(spec) - {"time", "columns"}
+    unknown = set(spec) - {"time", "start", "columns"}
     if unknown:
         raise ProblemError(f"'{path}': unknown key(s) {sorted(unknown)}; allowed: time, "
-                           "[columns]")
+                           "start, [columns]")
 
     def entry(name, v):
         if isinstance(v, str):
@@ -114,6 +116,20 @@ def read_mapping(path: Path, problem: Problem, label: str = "columns") -> dict:
                                f"'{problem.name}' ({', '.join(sorted(channels))})")
         out[name] = entry(name, v)
     return out
+
+
+STARTS = ("stationary", "rest")
+
+
+def read_start(path: Path) -> bool:
+    """Whether the mapping's record starts at rest (``start = "rest"``: a shake-table run
+    from a still table) rather than in stationary motion (``"stationary"``, the default:
+    ambient vibration). Only the ambient likelihood's filter uses it."""
+    start = tomllib.loads(read_text(path, "columns")).get("start", "stationary")
+    if start not in STARTS:
+        raise ProblemError(f"'{path}': `start` = {start!r}; allowed: "
+                           + ", ".join(f'"{x}"' for x in STARTS))
+    return start == "rest"
 
 
 def _table(path: Path) -> dict[str, np.ndarray]:
@@ -295,4 +311,4 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
     digest = hashlib.sha256(path.read_bytes() + mpath.read_bytes()
                             + repr(transient).encode()).hexdigest()
     return Data(ag[:K], u[:K], np.where(valid, z, 0.0), need, problem.dt, "lab", digest,
-                str(path), valid)
+                str(path), valid, at_rest=read_start(mpath))

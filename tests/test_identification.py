@@ -176,8 +176,18 @@ def test_the_filters_start_in_c_equals_numpy(four_storey, record, at_rest):
 def test_our_records_start_at_rest_and_a_labs_in_stationary_motion(four_storey, record,
                                                                    quake_record, tmp_path):
     from identification.lab import load_lab
+    from rbrc_cosim.errors import ProblemError
     assert load_data(record, four_storey).at_rest
-    assert not load_lab(_lab_file(quake_record, tmp_path), four_storey).at_rest
+    path = _lab_file(quake_record, tmp_path)
+    assert not load_lab(path, four_storey).at_rest
+    mapping = path.with_suffix(".columns.toml")
+    text = mapping.read_text()
+    mapping.write_text('start = "rest"\n' + text)
+    assert load_lab(path, four_storey).at_rest
+    mapping.write_text('start = "moving"\n' + text)
+    with pytest.raises(ProblemError, match='`start` = \'moving\'; allowed: "stationary", '
+                                           '"rest"'):
+        load_lab(path, four_storey)
 
 
 def test_ambient_likelihood_recovers_stiffnesses_without_the_excitation(four_storey, record, tmp_path):
