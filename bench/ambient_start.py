@@ -16,7 +16,11 @@ Prints, per parameter, the MAP's mean error over the records in units of the pos
 (from a central-difference Hessian of the first record), its standard error, and the RMS:
 a calibrated likelihood gives means within about 2 standard errors of 0 and RMS near 1.
 
-    python bench/ambient_start.py [--records 40]
+With ``--prior``, each record's θ is drawn from the prior instead (as the SBC draws it),
+the records start at rest, only the record's start is used, and each error is in that
+record's own posterior sd (the Hessian at its MAP): the SBC's k₂ lean, by MAP estimates.
+
+    python bench/ambient_start.py [--records 40] [--prior]
 """
 import argparse
 import dataclasses
@@ -41,7 +45,7 @@ def steady_start(A, *args, **kwargs):
     return 0, np.zeros(len(A)), np.zeros(len(A)), np.zeros(A.shape[:2])
 
 
-def map_estimate(problem, prior, data, route):
+def map_estimate(problem, prior, data, route, u0=None):
     """u* maximising ln p(D|θ(u)) − |u|²/2, BFGS with forward differences (the points of a
     gradient evaluated together, as a batch of walkers)."""
     own = lk.transient_filter
@@ -50,14 +54,15 @@ def map_estimate(problem, prior, data, route):
     try:
         lik = lk.Ambient(problem, data)
 
-        def f(us):
+        def f(us):                   # beyond |u| = 8 the prior has nothing: flat there
+            us = np.clip(us, -8.0, 8.0)
             return -(lik(prior.from_standard(us)) - 0.5 * np.sum(us**2, -1))
 
         def fg(u, h=1e-6):
             v = f(np.vstack([u] + [u + h * e for e in np.eye(len(u))]))
             return v[0], (v[1:] - v[0]) / h
 
-        u = minimize(fg, np.zeros(len(prior)), jac=True, method="BFGS",
+        u = minimize(fg, np.zeros(len(prior)) if u0 is None else u0, jac=True, method="BFGS",
                      options={"gtol": 1e-4}).x
         return u, f
     finally:
@@ -79,7 +84,10 @@ def posterior_sd(f, u, h=1e-3):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--records", type=int, default=40)
+    ap.add_argument("--prior", action="store_true")
     args = ap.parse_args()
+    if args.prior:
+        return over_the_prior(args.records)
     p = load_problem("four-storey")
     c = Controller.of(p, "C3")
     prior = PriorSet(p)
@@ -113,6 +121,34 @@ def main():
         print(f"{kind:12s} {route:20s} " + " ".join(f"{m:+6.2f}±{s:4.2f}" for m, s in
                                                      zip(mean, se)))
         print(f"{'':12s} {'  RMS':20s} " + " ".join(f"{r:12.2f}" for r in rms))
+
+
+def over_the_prior(records: int):
+    p = load_problem("four-storey")
+    c = Controller.of(p, "C3")
+    prior = PriorSet(p)
+    z, failed = [], 0
+    t0 = time.perf_counter()
+    for i in range(records):
+        rng = np.random.default_rng([7, i])
+        u_true = rng.standard_normal(len(prior))
+        actual = with_actual(c.applied_to(p), prior.from_standard(u_true))
+        rec = simulate(actual, c, "white", duration=p.duration, seed=100 + i,
+                       cases=("controlled",))
+        u, f = map_estimate(p, prior, read_record(rec, p, likelihood="ambient"), ROUTES[1],
+                            u0=u_true)                   # the MAP nearest the truth
+        try:
+            z.append((u - u_true) / posterior_sd(f, u))
+        except np.linalg.LinAlgError:                    # a flat direction: left out
+            failed += 1
+    z = np.array(z)
+    print(f"{records} records at rest, θ from the prior, the record's start, "
+          f"{time.perf_counter() - t0:.0f} s ({failed} left out: a singular Hessian): MAP "
+          "error in each record's posterior sd")
+    print(" ".join(f"{n:>12s}" for n in p.uncertain))
+    print(" ".join(f"{m:+6.2f}±{s:4.2f}" for m, s in zip(z.mean(0),
+                                                        z.std(0, ddof=1) / np.sqrt(len(z)))))
+    print(" ".join(f"{r:12.2f}" for r in np.sqrt((z**2).mean(0))) + "   (RMS)")
 
 
 if __name__ == "__main__":
