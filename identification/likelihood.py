@@ -238,6 +238,18 @@ class _Model:
         self.cond = ConditionalModel(problem, Layout((), ()), all_sensors=True)
         self.names = self.cond.names
 
+    def __call__(self, thetas: np.ndarray) -> np.ndarray:
+        """ln p(D|θ) for each row of ``thetas``; −inf for a θ with an infinite or NaN
+        entry (a standard coordinate far out), which has no model."""
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        finite = np.all(np.isfinite(thetas), axis=-1)
+        if finite.all():
+            return self.log_likelihood(thetas)
+        out = np.full(len(thetas), -np.inf)
+        if finite.any():
+            out[finite] = self.log_likelihood(thetas[finite])
+        return out
+
     def matrices(self, thetas: np.ndarray):
         plant = self.cond.plant(thetas)
         d = zoh(plant, self.problem.dt)
@@ -296,7 +308,7 @@ class MeasuredExcitation(_Model):
                          else float(s0))
         return out
 
-    def __call__(self, thetas: np.ndarray) -> np.ndarray:
+    def log_likelihood(self, thetas: np.ndarray) -> np.ndarray:
         # in the stepper's own layout (K, N_o, W): contiguous, no copy of the prediction
         err = np.moveaxis(self.predict(thetas), 0, -1) - self.data.measurement[:, :, None]
         valid = self.data.valid
@@ -337,8 +349,7 @@ class Ambient(_Model):
         if np.any(np.diag(self.R) <= 0):
             raise ValueError("the ambient likelihood needs every sensor's noise_std > 0")
 
-    def __call__(self, thetas: np.ndarray) -> np.ndarray:
-        thetas = np.atleast_2d(thetas)
+    def log_likelihood(self, thetas: np.ndarray) -> np.ndarray:
         d, L0 = self.matrices(thetas)
         No = L0.shape[-2]
         z = self.data.measurement

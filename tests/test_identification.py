@@ -173,6 +173,18 @@ def test_the_filters_start_in_c_equals_numpy(four_storey, record, at_rest):
     np.testing.assert_allclose(x, x2, rtol=0, atol=1e-9 * np.abs(x2).max())
 
 
+def test_a_non_finite_theta_has_no_likelihood(four_storey, record):
+    """−inf for a θ with an infinite or NaN entry (a standard coordinate far out), the
+    other rows of the batch as on their own."""
+    th = np.array([[four_storey.parameters[n].nominal for n in four_storey.uncertain]] * 3)
+    th[1, 0], th[2, 3] = np.inf, np.nan
+    for lik in (Ambient(four_storey, load_data(record, four_storey)),
+                MeasuredExcitation(four_storey, load_data(record, four_storey))):
+        ll = lik(th)
+        assert ll[0] == lik(th[:1])[0] and np.isfinite(ll[0])
+        assert np.all(ll[1:] == -np.inf)
+
+
 def test_our_records_start_at_rest_and_a_labs_in_stationary_motion(four_storey, record,
                                                                    quake_record, tmp_path):
     from identification.lab import load_lab
