@@ -59,8 +59,11 @@ def columns_file(data_path: Path) -> Path:
     return data_path.with_name(data_path.stem + ".columns.toml")
 
 
-def read_mapping(path: Path, problem: Problem, label: str = "columns") -> dict:
-    """{'time': (column, factor), channel: (column, factor)}, checked against the problem."""
+def read_mapping(path: Path, problem: Problem, label: str = "columns") -> tuple[dict, bool]:
+    """({'time': (column, factor), channel: (column, factor)}, whether the record starts at
+    rest), checked against the problem. ``start = "rest"`` says a shake-table run from a
+    still table; ``"stationary"``, the default, ambient vibration. Only the ambient
+    likelihood's filter uses it."""
     try:
         spec = tomllib.loads(read_text(path, label))
     except tomllib.TOMLDecodeError as e:
@@ -115,21 +118,14 @@ def read_mapping(path: Path, problem: Problem, label: str = "columns") -> dict:
                                f"excitation, the command nor a sensor of problem "
                                f"'{problem.name}' ({', '.join(sorted(channels))})")
         out[name] = entry(name, v)
-    return out
-
-
-STARTS = ("stationary", "rest")
-
-
-def read_start(path: Path) -> bool:
-    """Whether the mapping's record starts at rest (``start = "rest"``: a shake-table run
-    from a still table) rather than in stationary motion (``"stationary"``, the default:
-    ambient vibration). Only the ambient likelihood's filter uses it."""
-    start = tomllib.loads(read_text(path, "columns")).get("start", "stationary")
+    start = spec.get("start", "stationary")
     if start not in STARTS:
         raise ProblemError(f"'{path}': `start` = {start!r}; allowed: "
                            + ", ".join(f'"{x}"' for x in STARTS))
-    return start == "rest"
+    return out, start == "rest"
+
+
+STARTS = ("stationary", "rest")     # where a lab's record starts (read_mapping)
 
 
 def _table(path: Path) -> dict[str, np.ndarray]:
@@ -226,7 +222,7 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
     if not mpath.exists():
         raise ProblemError(f"'{path}' is not a run record and has no column mapping "
                            f"('{mpath}' not found; give one with --columns)")
-    mapping = read_mapping(mpath, problem)
+    mapping, at_rest = read_mapping(mpath, problem)
     table = _table(path)
     missing = [f"{ch} = '{col}'" for ch, (col, _) in mapping.items() if col not in table]
     if missing:
@@ -311,4 +307,4 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
     digest = hashlib.sha256(path.read_bytes() + mpath.read_bytes()
                             + repr(transient).encode()).hexdigest()
     return Data(ag[:K], u[:K], np.where(valid, z, 0.0), need, problem.dt, "lab", digest,
-                str(path), valid, at_rest=read_start(mpath))
+                str(path), valid, at_rest=at_rest)

@@ -379,9 +379,8 @@ class Ambient(_Model):
         impulse[0, 0] = 1.0
         Bf = np.concatenate([gains, d.Bcd, Af @ x0[..., None]], axis=-1)
         inputs = np.vstack([z[M:].T, u[:, M:], impulse])
-        zhat = np.array(lti_response(Af, Bf, L0, inputs))
-        zhat[:, 0] += (L0 @ x0[..., None])[..., 0]           # the free response at step M
-        e = z[None, M:] - zhat                              # (W, K - M, No)
+        e = z[None, M:] - lti_response(Af, Bf, L0, inputs)   # (W, K - M, No)
+        e[:, 0] -= (L0 @ x0[..., None])[..., 0]              # the free response at step M
         q = q0 + np.sum((e @ Sinv) * e, axis=(1, 2))        # Σ_k e[k]ᵀ S_k⁻¹ e[k]
         ll = -0.5 * (q + logdet0 + (K - M) * logdet + K * No * np.log(2 * np.pi))
         return np.where(ok & np.isfinite(ll), ll, -np.inf)

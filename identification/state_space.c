@@ -165,6 +165,35 @@ CLONES EXPORT int rbrc_lti_response_interleaved(int W, int n, int ni, int no, lo
     return bad;
 }
 
+/* Z (r, c) = X (r, m) Y (m, c), or X Yᵀ with Y (c, m) where ``yt``; row-major */
+static void product(const double *X, const double *Y, double *Z, int r, int m, int c, int yt)
+{
+    for (int i = 0; i < r; i++)
+        for (int j = 0; j < c; j++) {
+            double s = 0.0;
+            for (int k = 0; k < m; k++)
+                s += X[i * m + k] * (yt ? Y[j * m + k] : Y[k * c + j]);
+            Z[i * c + j] = s;
+        }
+}
+
+/* v ← L⁻¹ v (``back`` = 0) or L⁻ᵀ v (``back`` = 1) in place, L (no, no) lower triangular,
+   v's entries ``stride`` apart (a column of a row-major matrix) */
+static void triangular(const double *L, int no, double *v, int stride, int back)
+{
+    for (int t = 0; t < no; t++) {
+        int i = back ? no - 1 - t : t;
+        double s = v[i * stride];
+        if (back)
+            for (int m = i + 1; m < no; m++)
+                s -= L[m * no + i] * v[m * stride];
+        else
+            for (int m = 0; m < i; m++)
+                s -= L[i * no + m] * v[m * stride];
+        v[i * stride] = s / L[i * no + i];
+    }
+}
+
 /* The Kalman filter's first steps for a batch of systems (the ambient likelihood's start,
  * identification.likelihood.transient_filter, whose numpy form is the check):
  *
@@ -187,35 +216,23 @@ EXPORT long rbrc_kalman_transient(int W, int n, int no, int nu, long K,
     double *CP = malloc((size_t)W * on * sizeof(double)), *H = malloc(on * sizeof(double));
     double *CPCk = malloc((size_t)W * oo * sizeof(double));
     double *L = malloc(oo * sizeof(double)), *T = malloc(nn * sizeof(double));
-    double *AT = malloc(nn * sizeof(double)), *e = malloc((size_t)no * sizeof(double));
-    double *xn = malloc((size_t)n * sizeof(double)), *g = malloc((size_t)n * sizeof(double));
-    double *y = malloc((size_t)no * sizeof(double));
+    double *AT = malloc(nn * sizeof(double)), *y = malloc((size_t)no * sizeof(double));
+    double *g = malloc((size_t)n * sizeof(double));
     long M = -1;
-    if (!CP || !CPCk || !H || !L || !T || !AT || !e || !xn || !g || !y)
+    if (!CP || !CPCk || !H || !L || !T || !AT || !y || !g)
         goto done;
     memset(x, 0, (size_t)W * n * sizeof(double));
     for (long k = 0; k <= K; k++) {
         /* CP = C P and C P Cᵀ of every system, then whether all have settled */
         int settled = 1;
         for (int w = 0; w < W; w++) {
-            const double *Cw = C + w * on, *Pw = P + w * nn, *Sw = CPC + w * oo;
+            const double *Cw = C + w * on, *Sw = CPC + w * oo;
             double *CPw = CP + w * on, *CPCw = CPCk + w * oo;
-            for (int i = 0; i < no; i++)
-                for (int a = 0; a < n; a++) {
-                    double s = 0.0;
-                    for (int b = 0; b < n; b++)
-                        s += Cw[i * n + b] * Pw[b * n + a];
-                    CPw[i * n + a] = s;
-                }
-            for (int i = 0; i < no; i++)
-                for (int j = 0; j < no; j++) {
-                    double s = 0.0;
-                    for (int a = 0; a < n; a++)
-                        s += CPw[i * n + a] * Cw[j * n + a];
-                    CPCw[i * no + j] = s;
-                    if (fabs(s - Sw[i * no + j]) > tol * scale[w])
-                        settled = 0;
-                }
+            product(Cw, P + w * nn, CPw, no, n, n, 0);
+            product(CPw, Cw, CPCw, no, n, no, 1);
+            for (size_t i = 0; i < oo; i++)
+                if (fabs(CPCw[i] - Sw[i]) > tol * scale[w])
+                    settled = 0;
         }
         if (settled || k == K) {
             M = k;
@@ -244,41 +261,22 @@ EXPORT long rbrc_kalman_transient(int W, int n, int no, int nu, long K,
                         L[i * no + j] = s / L[j * no + j];
                     }
                 }
-            /* e = z − C x̂; solve S y = e in place (e ← y) with q += eᵀ S⁻¹ e */
+            /* y = S⁻¹ e, e = z − C x̂, with q += eᵀ S⁻¹ e = |L⁻¹ e|² */
             for (int i = 0; i < no; i++) {
                 double s = zk[i];
                 for (int a = 0; a < n; a++)
                     s -= Cw[i * n + a] * xw[a];
-                e[i] = s;
+                y[i] = s;
             }
-            for (int i = 0; i < no; i++) {        /* forward: L v = e */
-                double s = e[i];
-                for (int m = 0; m < i; m++)
-                    s -= L[i * no + m] * y[m];
-                y[i] = s / L[i * no + i];
-            }
+            triangular(L, no, y, 1, 0);
             for (int i = 0; i < no; i++)
-                q[w] += y[i] * y[i];               /* eᵀ S⁻¹ e = |L⁻¹ e|² */
-            for (int i = no - 1; i >= 0; i--) {   /* backward: Lᵀ y = v */
-                double s = y[i];
-                for (int m = i + 1; m < no; m++)
-                    s -= L[m * no + i] * y[m];
-                y[i] = s / L[i * no + i];
-            }
+                q[w] += y[i] * y[i];
+            triangular(L, no, y, 1, 1);
             /* H = S⁻¹ CP, column by column through the same factors */
+            memcpy(H, CPw, on * sizeof(double));
             for (int a = 0; a < n; a++) {
-                for (int i = 0; i < no; i++) {
-                    double s = CPw[i * n + a];
-                    for (int m = 0; m < i; m++)
-                        s -= L[i * no + m] * H[m * n + a];
-                    H[i * n + a] = s / L[i * no + i];
-                }
-                for (int i = no - 1; i >= 0; i--) {
-                    double s = H[i * n + a];
-                    for (int m = i + 1; m < no; m++)
-                        s -= L[m * no + i] * H[m * n + a];
-                    H[i * n + a] = s / L[i * no + i];
-                }
+                triangular(L, no, H + a, n, 0);
+                triangular(L, no, H + a, n, 1);
             }
             /* x̂ ← A (x̂ + Pᵀ Cᵀ S⁻¹ e) + B_c u  (A P Cᵀ S⁻¹ e = A (CP)ᵀ y) */
             for (int a = 0; a < n; a++) {
@@ -293,10 +291,9 @@ EXPORT long rbrc_kalman_transient(int W, int n, int no, int nu, long K,
                     s += Aw[a * n + b] * g[b];
                 for (int j = 0; j < nu; j++)
                     s += Bw[a * nu + j] * uk[j];
-                xn[a] = s;
+                xw[a] = s;
             }
-            memcpy(xw, xn, (size_t)n * sizeof(double));
-            /* T = P − (CP)ᵀ H; P ← A T Aᵀ + Q, symmetrised */
+            /* T = P − (CP)ᵀ H; P ← A T Aᵀ + Q, symmetrised (the lower half mirrored) */
             for (int a = 0; a < n; a++)
                 for (int b = 0; b < n; b++) {
                     double s = Pw[a * n + b];
@@ -304,24 +301,15 @@ EXPORT long rbrc_kalman_transient(int W, int n, int no, int nu, long K,
                         s -= CPw[i * n + a] * H[i * n + b];
                     T[a * n + b] = s;
                 }
+            product(Aw, T, AT, n, n, n, 0);
+            product(AT, Aw, T, n, n, n, 1);
             for (int a = 0; a < n; a++)
-                for (int b = 0; b < n; b++) {
-                    double s = 0.0;
-                    for (int c = 0; c < n; c++)
-                        s += Aw[a * n + c] * T[c * n + b];
-                    AT[a * n + b] = s;
-                }
-            for (int a = 0; a < n; a++)
-                for (int b = 0; b <= a; b++) {
-                    double s = 0.0;
-                    for (int c = 0; c < n; c++)
-                        s += AT[a * n + c] * Aw[b * n + c];
-                    Pw[a * n + b] = s + 0.5 * (Qw[a * n + b] + Qw[b * n + a]);
-                    Pw[b * n + a] = Pw[a * n + b];
-                }
+                for (int b = 0; b <= a; b++)
+                    Pw[a * n + b] = Pw[b * n + a] = T[a * n + b]
+                                                    + 0.5 * (Qw[a * n + b] + Qw[b * n + a]);
         }
     }
 done:
-    free(CP); free(CPCk); free(H); free(L); free(T); free(AT); free(e); free(xn); free(g); free(y);
+    free(CP); free(CPCk); free(H); free(L); free(T); free(AT); free(y); free(g);
     return M;
 }
