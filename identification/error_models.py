@@ -16,32 +16,104 @@ posterior far too confident (issue 24: stiffness sds of 0.003 % on a real record
   with y_i the residuals from k = P on, X_i their P lagged values (m_i rows), RSS_i the
   least-squares residual of y_i on X_i. ``ar:0`` is ``white``. The coefficients and the
   innovation variance are thus identified with θ (marginally) rather than fixed.
+- ``fft:LOW-HIGH`` (Hz): the frequency-domain likelihood of this field (the Bayesian FFT
+  approach) over a chosen band. The residuals' discrete Fourier coefficients
+  R_i(f_j) = Σ_k r_i[k] e^{−2πi jk/K} at the N_f frequencies f_j = j/(KΔt) inside the band
+  are independent complex Gaussians CN(0, S_i) with one spectral level per channel (the
+  asymptotic independence of a long record's Fourier coefficients, for any smooth spectrum
+  taken as flat over the band); S_i integrated out under Jeffreys' prior:
+
+      ln p(D|θ) = −N_f Σ_i ln Σ_{f_j in band} |R_i(f_j)|² + const.
+
+  What the model cannot represent outside the band (higher modes, a sensor's own
+  dynamics) then neither counts as data nor pulls θ, and the count of independent
+  data is N_f per channel, not the K strongly correlated samples. Samples left out of the
+  record (gaps, a transient) enter as zero residuals.
 """
 
 from __future__ import annotations
 
+import math
 import re
+from dataclasses import dataclass
 
 import numpy as np
 
 from rbrc_cosim.errors import ParameterError
 
 MAX_AR_ORDER = 50
+MIN_BAND_FREQUENCIES = 10     # Fourier coefficients in an fft band, at least
+CHOICES = "'white', 'ar:P' (P = 1 to 50) or 'fft:LOW-HIGH' (Hz)"
 
 
-def parse_error_model(text: str) -> int:
-    """The AR order P of ``white`` (0) or ``ar:P``."""
+@dataclass(frozen=True)
+class ErrorModel:
+    """A prediction-error model (module docstring): white, AR(``order``), or white over the
+    frequency ``band`` (Hz)."""
+
+    order: int = 0
+    band: tuple[float, float] | None = None
+
+    def __str__(self) -> str:
+        if self.band is not None:
+            return f"fft:{self.band[0]:g}-{self.band[1]:g}"
+        return f"ar:{self.order}" if self.order else "white"
+
+    @property
+    def white(self) -> bool:
+        return not self.order and self.band is None
+
+    def bins(self, K: int, dt: float) -> np.ndarray:
+        """The indices j of the K-sample record's Fourier frequencies j/(KΔt) in the band."""
+        f = np.fft.rfftfreq(K, dt)
+        lo, hi = self.band
+        if hi > f[-1] * (1 + 1e-12):
+            raise ValueError(f"the error model's band {self} reaches above the record's "
+                             f"Nyquist frequency {f[-1]:g} Hz (Δt = {dt:g} s)")
+        j = np.flatnonzero((f >= lo) & (f <= hi))
+        if len(j) < MIN_BAND_FREQUENCIES:
+            raise ValueError(f"the error model's band {self} holds {len(j)} of the record's "
+                             f"Fourier frequencies (spaced {1 / (K * dt):.3g} Hz); at least "
+                             f"{MIN_BAND_FREQUENCIES} are needed: widen the band or give a "
+                             "longer record")
+        return j
+
+
+def parse_error_model(text: str) -> ErrorModel:
+    """``white``, ``ar:P`` or ``fft:LOW-HIGH`` as an :class:`ErrorModel`."""
     if text == "white":
-        return 0
+        return ErrorModel()
+    m = re.fullmatch(r"fft:([^-]+)-(.+)", text or "")
+    if m:
+        try:
+            lo, hi = float(m.group(1)), float(m.group(2))
+        except ValueError:
+            lo = hi = math.nan
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
+            raise ParameterError("error-model", f"an fft band is LOW-HIGH in Hz with "
+                                 f"0 ≤ LOW < HIGH, got '{text}'")
+        return ErrorModel(band=(lo, hi))
     m = re.fullmatch(r"ar:(\d+)", text or "")
     if not m:
-        raise ParameterError("error-model", f"give 'white' or 'ar:P' (P = 1 to "
-                             f"{MAX_AR_ORDER}), got '{text}'")
+        raise ParameterError("error-model", f"give {CHOICES}, got '{text}'")
     p = int(m.group(1))
     if not 1 <= p <= MAX_AR_ORDER:
         raise ParameterError("error-model", f"the AR order must be 1 to {MAX_AR_ORDER}, got "
                              f"{p}")
-    return p
+    return ErrorModel(order=p)
+
+
+def band_log_likelihood(err: np.ndarray, bins: np.ndarray, valid: np.ndarray | None = None
+                        ) -> np.ndarray:
+    """The frequency-domain marginal log likelihood (module docstring) of residuals ``err``
+    (K, N_o, W) at the Fourier indices ``bins``: (W,)."""
+    if valid is not None:
+        err = np.where(valid[:, :, None], err, 0.0)
+    R = np.fft.rfft(err, axis=0)[bins]                       # (N_f, N_o, W)
+    sse = np.einsum("fow,fow->ow", R.real, R.real) + np.einsum("fow,fow->ow", R.imag, R.imag)
+    bad = ~(sse > 0)
+    return np.where(bad.any(0), -np.inf, -len(bins) * np.sum(np.log(np.where(bad, 1.0, sse)),
+                                                             axis=0))
 
 
 def ar_log_likelihood(err: np.ndarray, order: int, valid: np.ndarray | None = None

@@ -136,7 +136,7 @@ def identify(problem: Problem, run_path, *, likelihood: str = "measured", walker
         emcee's ensemble from the MAP point (``walkers`` × ``steps``), or transitional
         MCMC from the prior (``samples`` per stage; also the log evidence).
     error_model : str
-        ``white`` or ``ar:P`` (:mod:`identification.error_models`).
+        ``white``, ``ar:P`` or ``fft:LOW-HIGH`` (:mod:`identification.error_models`).
     seed : int
 
     Returns
@@ -175,9 +175,9 @@ def identify(problem: Problem, run_path, *, likelihood: str = "measured", walker
                          columns=columns, transient=transient, same_name=same_name)
              for p in paths]
     from .error_models import parse_error_model
-    order = parse_error_model(error_model)
+    error = parse_error_model(error_model)
     try:
-        parts = [LIKELIHOODS[likelihood](problem, d, order) for d in datas]
+        parts = [LIKELIHOODS[likelihood](problem, d, error) for d in datas]
     except ValueError as e:
         raise ProblemError(str(e)) from None
     lik = parts[0] if len(parts) == 1 else Product(parts)
@@ -186,7 +186,7 @@ def identify(problem: Problem, run_path, *, likelihood: str = "measured", walker
     source = ";".join("<dataset>" if isinstance(p, xr.Dataset) else str(p) for p in paths)
     prior = PriorSet(problem)
     fingerprint = {"record": checksum, "likelihood": likelihood, "case": case,
-                   **({"error_model": error_model} if order else {}),
+                   **({"error_model": str(error)} if not error.white else {}),
                    "problem": problem.name, "parameters": list(problem.uncertain)}
     if sampler == "tmcmc":
         chains = tmcmc_chains(lik, prior, samples=samples, seed=seed, workers=workers,

@@ -39,14 +39,17 @@ from rbrc_cosim.model.problem import MAX_STEPS, Problem
 from .data import Data
 
 UNITS = {"": 1.0, "m": 1.0, "mm": 1e-3, "cm": 1e-2, "m/s": 1.0, "mm/s": 1e-3,
-         "m/s2": 1.0, "m/s^2": 1.0, "m/s²": 1.0, "mm/s2": 1e-3, "mm/s^2": 1e-3,
+         "cm/s": 1e-2, "m/s2": 1.0, "m/s^2": 1.0, "m/s²": 1.0, "mm/s2": 1e-3,
+         "mm/s^2": 1e-3, "cm/s2": 1e-2, "cm/s^2": 1e-2, "cm/s²": 1e-2, "gal": 1e-2,
          "g": 9.80665, "s": 1.0, "ms": 1e-3, "N": 1.0, "kN": 1e3, "V": 1.0}
 # what each unit measures: a channel's unit must measure what the channel is ("" and V:
 # any, with the channel's scale)
 DIMENSION = {"m": "displacement", "mm": "displacement", "cm": "displacement",
-             "m/s": "velocity", "mm/s": "velocity",
+             "m/s": "velocity", "mm/s": "velocity", "cm/s": "velocity",
              "m/s2": "acceleration", "m/s^2": "acceleration", "m/s²": "acceleration",
              "mm/s2": "acceleration", "mm/s^2": "acceleration", "g": "acceleration",
+             "cm/s2": "acceleration", "cm/s^2": "acceleration", "cm/s²": "acceleration",
+             "gal": "acceleration",
              "s": "time", "ms": "time", "N": "force", "kN": "force"}
 FACTOR_RANGE = (1e-9, 1e9)    # |unit × scale|: beyond, a slip (scale = 1e308 overflowed)
 MAX_UPSAMPLING = 20           # finer than this the resampled record is made, not measured

@@ -31,7 +31,7 @@ from rbrc_cosim.reliability.conditional import ConditionalModel
 from rbrc_cosim.reliability.discrete import Layout, zoh
 
 from .data import Data
-from .error_models import ar_log_likelihood
+from .error_models import ErrorModel, ar_log_likelihood, band_log_likelihood
 
 
 CFLAGS = ("-std=c99", "-O3", "-shared", "-fPIC", "-fvisibility=hidden", "-ffp-contract=off")
@@ -259,12 +259,15 @@ class _Model:
 
 class MeasuredExcitation(_Model):
     """Output-error likelihood with the measured excitation and command as inputs; the
-    prediction error white (``order`` 0) or AR(order) per channel
-    (:mod:`identification.error_models`)."""
+    prediction error white, AR(P) per channel, or white over a frequency band
+    (:mod:`identification.error_models`; an int is an AR order)."""
 
-    def __init__(self, problem: Problem, data: Data, order: int = 0):
+    def __init__(self, problem: Problem, data: Data, error: ErrorModel | int = 0):
         super().__init__(problem, data)
-        self.order = order
+        self.error = error if isinstance(error, ErrorModel) else ErrorModel(order=error)
+        self.order = self.error.order
+        self.bins = (self.error.bins(len(data.measurement), problem.dt)
+                     if self.error.band is not None else None)
         if not all(isinstance(problem.excitation_for(d), WhiteNoise)
                    for d in problem.directions):
             raise ValueError("the measured-excitation likelihood replays the measured ground "
@@ -312,6 +315,8 @@ class MeasuredExcitation(_Model):
         # in the stepper's own layout (K, N_o, W): contiguous, no copy of the prediction
         err = np.moveaxis(self.predict(thetas), 0, -1) - self.data.measurement[:, :, None]
         valid = self.data.valid
+        if self.bins is not None:
+            return band_log_likelihood(err, self.bins, valid)
         if self.order:
             return ar_log_likelihood(err, self.order, valid)
         if valid is None:
@@ -337,11 +342,12 @@ class Product:
 class Ambient(_Model):
     """Innovations likelihood of the steady-state Kalman filter; excitation withheld."""
 
-    def __init__(self, problem: Problem, data: Data, order: int = 0):
+    def __init__(self, problem: Problem, data: Data, error: ErrorModel | int = 0):
         super().__init__(problem, data)
-        if order:
+        error = error if isinstance(error, ErrorModel) else ErrorModel(order=error)
+        if not error.white:
             raise ValueError("the ambient likelihood's innovations are white by construction: "
-                             "an AR error model applies to --likelihood measured")
+                             f"the error model {error} applies to --likelihood measured")
         if data.valid is not None and not data.valid.all():
             raise ValueError("the ambient likelihood needs every sample: the record has gaps "
                              "or a discarded transient (use --likelihood measured)")

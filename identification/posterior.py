@@ -79,3 +79,21 @@ def draws(post: xr.Dataset, names: list[str], n: int | None = None) -> np.ndarra
         return flat
     idx = np.linspace(0, len(flat) - 1, n).round().astype(int)
     return flat[idx]
+
+
+def modal_frequencies(problem: Problem, post: xr.Dataset, modes: int = 3,
+                      n: int = 200) -> np.ndarray:
+    """The identified structure's first ``modes`` undamped frequencies (Hz), those of
+    M⁻¹K(θ) at ``n`` thinned posterior draws: (n, modes). What a record's response peaks
+    are compared with (their damping shifts a peak by a factor √(1 − 2ζ²), under 0.1 % at
+    ζ = 2 %)."""
+    from rbrc_cosim.model.parameters import parameter_values, with_theta
+    from rbrc_cosim.model.plant import structure_mck
+    known = parameter_values(problem)
+    out = []
+    for theta in draws(post, list(problem.uncertain), n):
+        M, _, K, _ = structure_mck(problem, with_theta(problem, known, theta),
+                                   with_amd=False)
+        w2 = np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real)
+        out.append(np.sqrt(np.maximum(w2[:modes], 0.0)) / (2 * np.pi))
+    return np.array(out)

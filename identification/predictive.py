@@ -13,6 +13,15 @@ The check fails, with a warning naming the channel, where a white error model me
 residuals with |ρ(1)| > 0.5 (the posterior treats correlated errors as independent: too
 narrow), where an AR model's innovations keep |ρ(1)| > 0.5 (the order is too low), or where
 fewer than 90 % of the samples lie in the band.
+
+With the frequency-domain error model (``fft:LOW-HIGH``) the same questions are asked of
+the Fourier coefficients inside the band, since outside it the model is not asked to fit:
+the fraction of the measured in-band power the model explains (1 − Σ|R|²/Σ|Z|²); the
+fraction of in-band frequencies whose measured coefficient lies in the 95 % predictive band
+(|Z − mean Ŷ|² ≤ 3.0 (Var_d Ŷ + S), S the residuals' mean power: −ln 0.05 = 3.0 for a
+complex Gaussian's |·|²/variance); and the residual's power in each quarter of the band over
+its mean (the likelihood takes one level for the band; a quarter more than 3 times off it
+fails the check: narrow the band).
 """
 
 from __future__ import annotations
@@ -24,6 +33,8 @@ from .error_models import residual_autocorrelation
 DRAWS = 40
 MAX_RHO = 0.5
 MIN_COVERAGE = 0.90
+MAX_LEVEL_RATIO = 3.0      # a band quarter's residual power over the band's mean, at most
+EXP_95 = -np.log(0.05)     # |X|²/Var of a complex Gaussian: P(|X|² > 3.0 Var) = 0.05
 
 
 def predictive_check(likelihood, theta_draws: np.ndarray) -> dict:
@@ -41,6 +52,8 @@ def predictive_check(likelihood, theta_draws: np.ndarray) -> dict:
     rho = residual_autocorrelation(r)
     inside = (np.abs(z - mean_pred) <= 1.96 * np.sqrt(spread + sigma2)) & valid
     coverage = inside.sum(0) / valid.sum(0)
+    if getattr(likelihood, "bins", None) is not None:
+        return _band_check(likelihood, z, valid, pred, rho)
     order = getattr(likelihood, "order", 0)
     innov = None
     if order:
@@ -67,4 +80,37 @@ def predictive_check(likelihood, theta_draws: np.ndarray) -> dict:
     return {"sensors": list(data.sensors), "error_model": f"ar:{order}" if order else "white",
             "autocorrelation_lag1": rho[:, 0].tolist(), "autocorrelation_lag10":
             rho[:, 1].tolist(), "innovation_autocorrelation_lag1": innov,
+            "coverage_95": coverage.tolist(), "passed": not warnings, "warnings": warnings}
+
+
+def _band_check(likelihood, z, valid, pred, rho) -> dict:
+    """The check of a frequency-domain posterior (module docstring): pred (1 + draws, K,
+    N_o), the posterior mean's first."""
+    bins, data = likelihood.bins, likelihood.data
+    Z = np.fft.rfft(np.where(valid, z, 0.0), axis=0)[bins]              # (N_f, N_o)
+    Y = np.fft.rfft(np.where(valid[None], pred, 0.0), axis=1)[:, bins]  # (1 + D, N_f, N_o)
+    R = Z - Y[0]
+    S = np.mean(np.abs(R) ** 2, 0)
+    explained = 1 - np.sum(np.abs(R) ** 2, 0) / np.sum(np.abs(Z) ** 2, 0)
+    spread = np.var(Y[1:], 0)                  # Var of the complex coefficient over draws
+    inside = np.abs(Z - Y[1:].mean(0)) ** 2 <= EXP_95 * (spread + S)
+    coverage = inside.mean(0)
+    quarters = np.array_split(np.abs(R) ** 2, 4, axis=0)
+    levels = np.stack([q.mean(0) for q in quarters], 1) / S[:, None]     # (N_o, 4)
+    warnings = []
+    for i, s in enumerate(data.sensors):
+        bad = levels[i][(levels[i] > MAX_LEVEL_RATIO) | (levels[i] < 1 / MAX_LEVEL_RATIO)]
+        if bad.size:
+            warnings.append(f"posterior predictive check: the residual spectrum of {s} is "
+                            f"not flat over the band {likelihood.error} (quarter levels "
+                            f"{', '.join(f'{v:.2g}' for v in levels[i])} of its mean); the "
+                            "likelihood takes one level for the band: narrow it")
+        if coverage[i] < MIN_COVERAGE:
+            warnings.append(f"posterior predictive check: {100 * coverage[i]:.0f} % of {s}'s "
+                            "in-band Fourier coefficients lie in the 95 % predictive band")
+    return {"sensors": list(data.sensors), "error_model": str(likelihood.error),
+            "autocorrelation_lag1": rho[:, 0].tolist(), "autocorrelation_lag10":
+            rho[:, 1].tolist(), "innovation_autocorrelation_lag1": None,
+            "band_power_explained": explained.tolist(),
+            "band_level_quarters": levels.tolist(),
             "coverage_95": coverage.tolist(), "passed": not warnings, "warnings": warnings}

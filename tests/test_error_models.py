@@ -19,7 +19,8 @@ import xarray as xr
 from click.testing import CliRunner
 from scipy import integrate
 
-from identification.error_models import ar_log_likelihood, parse_error_model
+from identification.error_models import (ErrorModel, ar_log_likelihood,
+                                         band_log_likelihood, parse_error_model)
 from rbrc_cosim.cli import cli
 from rbrc_cosim.errors import ParameterError
 
@@ -42,8 +43,63 @@ def test_the_ar1_marginal_against_quadrature():
     assert got[0] - got[1] == pytest.approx(brute(r1) - brute(r2), abs=1e-6)
 
 
-@pytest.mark.parametrize("text, message", [("ar:0", "1 to"), ("ar:x", "'white' or 'ar:P'"),
-                                           ("ar:99", "1 to 50"), ("red", "'white' or")])
+def test_the_band_marginal_against_quadrature_and_the_definition_of_the_dft():
+    """ln p = −N_f Σ_i ln Σ_f |R_i(f)|² against ∫ Π_f CN(R_f; 0, S) dS/S by quadrature,
+    the coefficients R_f written out as Σ_k r[k] e^{−2πi jk/K} (no FFT)."""
+    rng = np.random.default_rng(4)
+    K, dt = 64, 0.01
+    r1 = rng.standard_normal(K) * 0.2
+    r2 = np.cumsum(rng.standard_normal(K)) * 0.05            # red
+    em = parse_error_model("fft:10-30")
+    bins = em.bins(K, dt)
+    f = np.arange(K // 2 + 1) / (K * dt)
+    assert np.array_equal(bins, np.flatnonzero((f >= 10) & (f <= 30)))
+
+    def brute(r):
+        k = np.arange(K)
+        R = np.array([np.sum(r * np.exp(-2j * np.pi * j * k / K)) for j in bins])
+        p2 = np.sum(np.abs(R) ** 2)
+        n = len(bins)
+
+        def g(ls):                                          # ∫ S^-n exp(-p2/S) d(ln S)
+            return np.exp(-n * ls - p2 * np.exp(-ls) + n * np.log(p2 / n) + n)
+        v, _ = integrate.quad(g, -30, 30, epsabs=0, epsrel=1e-11, limit=200)
+        return np.log(v) - n * np.log(p2 / n) - n
+
+    got = band_log_likelihood(np.stack([r1, r2], 1)[:, None, :], bins)
+    assert got[0] - got[1] == pytest.approx(brute(r1) - brute(r2), abs=1e-7)
+
+
+def test_the_band_over_every_inner_frequency_is_the_white_likelihood_by_parseval():
+    """Over every frequency but 0 and Nyquist, Σ_f |R(f)|² = (K/2) Σ_k r² (Parseval, for a
+    residual with no mean and no Nyquist component) and N_f = K/2 − 1: the band's ln p is
+    the white one's, −(K/2) ln Σ r², up to a constant and the ratio (K/2 − 1)/(K/2)."""
+    rng = np.random.default_rng(5)
+    K, dt = 200, 0.01
+    err = rng.standard_normal((K, 2, 3)) * np.array([0.1, 2.0])[None, :, None]
+    k = np.arange(K)
+    err -= err.mean(0)
+    nyq = np.cos(np.pi * k)
+    err -= nyq[:, None, None] * np.einsum("k,kow->ow", nyq, err) / K
+    bins = ErrorModel(band=(1e-9, 49.999)).bins(K, dt)
+    assert len(bins) == K // 2 - 1
+    band = band_log_likelihood(err, bins)
+    white = -(K / 2) * np.sum(np.log(np.einsum("kow,kow->ow", err, err)), 0)
+    ratio = (K / 2 - 1) / (K / 2)
+    assert np.allclose(np.diff(band), ratio * np.diff(white), rtol=1e-10)
+
+
+@pytest.mark.parametrize("band, message", [((0.0, 60.0), "above the record's Nyquist"),
+                                           ((10.0, 10.5), "holds 2 of the record's")])
+def test_a_band_the_record_cannot_hold_is_refused(band, message):
+    with pytest.raises(ValueError, match=message):
+        ErrorModel(band=band).bins(200, 0.01)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("ar:0", "1 to"), ("ar:x", "'white', 'ar:P'"), ("ar:99", "1 to 50"),
+    ("red", "'white', 'ar:P' .* or 'fft:LOW-HIGH'"), ("fft:3-1", "0 ≤ LOW < HIGH"),
+    ("fft:a-2", "LOW-HIGH in Hz"), ("fft:-1-2", "LOW-HIGH"), ("fft:1-inf", "0 ≤ LOW")])
 def test_bad_error_models(text, message):
     with pytest.raises(ParameterError, match=message):
         parse_error_model(text)

@@ -108,7 +108,7 @@ def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
               show_default=True)
 @click.option("--samples", type=click.IntRange(10, 10**6), default=1000, show_default=True,
               help="tmcmc: samples per stage")
-@click.option("--error-model", default="white", show_default=True, help="white or ar:P")
+@click.option("--error-model", default="white", show_default=True, help="white, ar:P or fft:LOW-HIGH")
 @seed_option()
 @dask_options
 @click.option("--out", required=True, type=OUTPUT)

@@ -29,9 +29,11 @@ from rbrc_cosim.cli.options import (OUTPUT, Range, json_option, problem_option,
               help="seconds at the start of a lab's record left out of the likelihood (a "
                    "record that does not start at rest)")
 @click.option("--error-model", default="white", show_default=True,
-              help="the prediction error per channel: white, or ar:P (an AR(P) process whose "
+              help="the prediction error per channel: white; ar:P (an AR(P) process whose "
                    "coefficients and variance are integrated out; for a model that fits "
-                   "only approximately)")
+                   "only approximately); or fft:LOW-HIGH (the residuals' Fourier "
+                   "coefficients in that band of Hz, white: what the model cannot "
+                   "represent outside the band is left out)")
 @click.option("--sampler", type=click.Choice(["emcee", "tmcmc"]), default="emcee",
               show_default=True, help="emcee's ensemble from the MAP point, or transitional "
               "MCMC from the prior (separated modes, and the log evidence)")

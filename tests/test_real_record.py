@@ -1,0 +1,58 @@
+"""A real record (issue 24): the Great Western Savings building, Berkeley, in the M4.4 of
+2018-01-04 (USGS NSMP station 1103; ``tests/data/nsmp1103/README.md``).
+
+The 12-storey shear model (one stiffness scale s, modal ζ₁–ζ₃) is identified from the
+basement, 4th-floor and roof accelerations with the frequency-domain error model over
+0.5–8 Hz, at the record's own 200 Hz and resampled by the lab reader to 100 Hz. Claims:
+
+- s agrees between the two rates within one combined posterior sd (the white error model
+  let resampling move a real record's stiffnesses by 1.5–3 sd);
+- the identified first frequency lies within two of the transfer function's frequency
+  steps (0.049 Hz each) of the record's roof/base peak;
+- the predictive check says what the model misses: the shear chain's higher modes do not
+  fit (their damping runs above 1), and the in-band residual spectrum is not flat.
+"""
+import shutil
+
+import numpy as np
+import pytest
+
+from pathlib import Path
+
+from scipy import signal
+
+from identification.identify import identify
+from identification.posterior import modal_frequencies
+from rbrc_cosim.model.problem import load_problem
+
+HERE = Path(__file__).parent / "data" / "nsmp1103"
+
+pytestmark = pytest.mark.slow
+
+
+def test_the_real_record_gives_one_posterior_at_both_rates_and_its_first_mode(tmp_path):
+    here = HERE
+    for name in ("berkeley-2018.csv", "berkeley-2018.columns.toml"):
+        shutil.copy(here / name, tmp_path / name)
+    (tmp_path / "b100.toml").write_text((here / "building.toml").read_text()
+                                        .replace("dt = 0.005", "dt = 0.01", 1))
+    out = {}
+    for rate, path in (("200", here / "building.toml"), ("100", tmp_path / "b100.toml")):
+        p = load_problem(path)
+        ident = identify(p, tmp_path / "berkeley-2018.csv", error_model="fft:0.5-8",
+                         walkers=16, steps=400, seed=0)
+        s = ident.posterior["s"].values.ravel()
+        f1 = modal_frequencies(p, ident.posterior, modes=1, n=100)[:, 0]
+        out[rate] = (s.mean(), s.std(), f1.mean(), ident.predictive[0])
+    (m2, s2, f2, c2), (m1, s1, f1, c1) = out["200"], out["100"]
+    assert abs(m2 - m1) <= np.hypot(s2, s1), out
+    # the record's first peak: |roof/base cross-spectrum over base spectrum| in 0.8-2 Hz
+    t = np.genfromtxt(here / "berkeley-2018.csv", delimiter=",", names=True, skip_header=1)
+    f, pxy = signal.csd(t["base_171"], t["roof_171"], fs=200.0, nperseg=4096)
+    _, pxx = signal.welch(t["base_171"], fs=200.0, nperseg=4096)
+    band = (f > 0.8) & (f < 2.0)
+    peak = f[band][np.argmax(np.abs(pxy / pxx)[band])]
+    for f in (f1, f2):
+        assert abs(f - peak) <= 2 * 200 / 4096, (f, peak)
+    for c in (c1, c2):
+        assert not c["passed"] and any("not flat" in w for w in c["warnings"]), c
