@@ -157,3 +157,15 @@ def test_the_cli_refuses_an_ar_model_for_the_ambient_likelihood(coloured, tmp_pa
     r = CliRunner().invoke(cli, ["identify", str(coloured), "--problem", "four-storey",
                                  "--error-model", "ar:0", "--out", str(tmp_path / "p.nc")])
     assert r.exit_code == 2 and "AR order" in r.output
+
+
+def test_the_cli_refuses_an_fft_band_above_nyquist_or_for_the_ambient_likelihood(coloured,
+                                                                                  tmp_path):
+    for extra, message in ((["--error-model", "fft:1-80"], "above the record's Nyquist"),
+                           (["--error-model", "fft:1-5", "--likelihood", "ambient"],
+                            "fft:1-5 applies to --likelihood measured"),
+                           (["--error-model", "fft:5-1"], "0 ≤ LOW < HIGH")):
+        r = CliRunner().invoke(cli, ["identify", str(coloured), "--problem", "four-storey",
+                                     *extra, "--out", str(tmp_path / "p.nc")])
+        assert r.exit_code == 2 and message in r.output, r.output
+        assert "Traceback" not in r.output and not (tmp_path / "p.nc").exists()
