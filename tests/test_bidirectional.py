@@ -150,7 +150,6 @@ def test_lyapunov_sigma_against_a_hand_stepped_simulation():
 
 def test_the_cosimulation_is_the_exact_zoh_of_both_directions():
     from rbrc_cosim.cosim.loop import run_case
-    from rbrc_cosim.cosim.run import performance_quantities
     from rbrc_cosim.cosim.wiring import plant_for
     from rbrc_cosim.designer.controller import Controller
     p = parse_problem(text().replace(KT_Y, WHITE_Y))
@@ -162,8 +161,8 @@ def test_the_cosimulation_is_the_exact_zoh_of_both_directions():
     noise = {s.name: s.noise_std * rng.standard_normal(n) for s in p.sensors}
     plant = plant_for(p, values, "controlled")
     assert plant.n_ground == 2
-    run = run_case(p, plant, Controller("XY", layout, GAINS), ag, noise)
-    q = performance_quantities(p, run, plant)
+    run, _ = run_case(p, plant, Controller("XY", layout, GAINS), ag, noise)
+    q = run.quantities
     # the exact ZOH of the design model, driven by the same ag (per unit w: B/√S0)
     dm = build_plant(p, values)
     d = zoh(dm, p.dt)

@@ -117,8 +117,8 @@ def test_fmus_against_exact_discretisation(four_storey, case, problem_kind, dela
     noise = {s.name: s.noise_std * rng.standard_normal(K) for s in problem.sensors}
     plant = plant_for(problem, theta, case)
     ctl = Controller(controller, layout, gains) if case == "controlled" else None
-    run = run_case(problem, plant, ctl, ag, noise)
-    x = run.outputs[:, :4]
+    run, plan = run_case(problem, plant, ctl, ag, noise)
+    x = np.column_stack([run.values[e] for e in plan.floors])
     fmu_drifts = np.column_stack([x[:, 0], np.diff(x, axis=1)])
     ref = numpy_closed_loop(problem, theta, case != "uncontrolled",
                             gains if case == "controlled" else np.zeros(0),
@@ -149,14 +149,14 @@ def test_accelerometer_stage_equals_the_design_models_sensor_filter():
     K = 3000
     ag = rng.standard_normal(K) * math.sqrt(2 * math.pi * 0.01 / problem.dt)
     noise = {s.name: s.noise_std * rng.standard_normal(K) for s in problem.sensors}
-    run = run_case(problem, plant_for(problem, theta, "controlled"),
-                   Controller("CA", layout, gains), ag, noise)
-    x = run.outputs[:, :4]
+    run, plan = run_case(problem, plant_for(problem, theta, "controlled"),
+                         Controller("CA", layout, gains), ag, noise)
+    x = np.column_stack([run.values[e] for e in plan.floors])
     drifts = np.column_stack([x[:, 0], np.diff(x, axis=1)])
     ref = numpy_closed_loop(ref_problem, theta, True, gains, layout, ag, noise)
     err = rel_rms(drifts, ref)
     assert np.all(err <= 1e-3), err
-    assert "a_4" in run.filtered
+    assert plan.sensors["a_4"].startswith("filter-a_4-")     # read through its stage
 
 
 def test_long_white_noise_sigma_matches_lyapunov(four_storey):

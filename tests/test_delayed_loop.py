@@ -59,8 +59,9 @@ def free_run(problem, controller, gains, steps, substeps=None):
     ag = np.zeros(steps)
     ag[10:20] = 1.0
     noise = {s.name: np.zeros(steps) for s in problem.sensors}
-    r = run_case(problem, plant_for(problem, th, "controlled"),
-                 Controller(controller, layout, gains), ag, noise, substeps=substeps)
+    r, plan = run_case(problem, plant_for(problem, th, "controlled"),
+                       Controller(controller, layout, gains), ag, noise,
+                       substeps=substeps)
     plant = evaluation_plant(problem, th, layout.sensors)
     disc = delayed_zoh(plant, problem.dt, problem.cosim.delay)
     G = layout.gain_matrices(np.asarray(gains))[:, 0, :]
@@ -76,7 +77,7 @@ def free_run(problem, controller, gains, steps, substeps=None):
         u_hist = [u] + u_hist[:-1]
         v = (disc.Ad @ v + disc.G_now[:, 0] * u_hist[disc.d]
              + disc.G_prev[:, 0] * u_hist[disc.d + 1] + disc.Gw[:, 0] * ag[k])
-    return r.outputs[:, r.output_names.index("x_1")], r.command, lin_x, lin_u
+    return r.values[plan.floors[0]], r.command, lin_x, lin_u
 
 
 @pytest.mark.parametrize("delay", [0.2, 1.3])

@@ -263,7 +263,6 @@ def test_the_fmus_reproduce_the_exact_mimo_loop(braced, name):
     with a command input per brace, the AMD's actuator, the C master's n_u commands) is
     the exact discretisation, to rounding."""
     from rbrc_cosim.cosim.loop import run_case
-    from rbrc_cosim.cosim.run import performance_quantities
     from rbrc_cosim.cosim.wiring import plant_for
     from rbrc_cosim.designer.controller import Controller
     layout = Layout.of(braced, name)
@@ -273,10 +272,10 @@ def test_the_fmus_reproduce_the_exact_mimo_loop(braced, name):
     noise = {s.name: s.noise_std * rng.standard_normal(K) for s in braced.sensors}
     plant = plant_for(braced, parameter_values(braced, "actual"), "controlled")
     ctl = Controller(name, layout, GAINS[name])
-    run = run_case(braced, plant, ctl, ag, noise)
+    run, _ = run_case(braced, plant, ctl, ag, noise)
     assert not run.diverged and run.command.shape == (K, 3)
     names = ["drift_1", "drift_3", "stroke", "force_1"]
-    q = performance_quantities(braced, run, plant)
+    q = run.quantities
     got = np.column_stack([q[k] for k in names])
     ref, cmds = _exact_closed_loop(braced, layout, GAINS[name], ag, noise, names)
     assert np.allclose(run.command, cmds, rtol=0, atol=1e-9 * np.abs(cmds).max())
@@ -471,7 +470,6 @@ def test_the_cosimulated_hydraulic_brace_converges_to_the_exact_zoh(pumped):
     along its location, against the exact ZOH of the design model: the coupling's error
     is second order in the communication step (1e-3 at the default substeps)."""
     from rbrc_cosim.cosim.loop import run_case
-    from rbrc_cosim.cosim.run import performance_quantities
     from rbrc_cosim.cosim.wiring import default_substeps, plant_for
     from rbrc_cosim.designer.controller import Controller
     layout = Layout.of(pumped, "MIMO")
@@ -485,9 +483,9 @@ def test_the_cosimulated_hydraulic_brace_converges_to_the_exact_zoh(pumped):
     ref, _ = _exact_closed_loop(pumped, layout, GAINS["MIMO"], ag, noise, names)
     errs = []
     for sub in (None, 2 * default_substeps(pumped, plant)):
-        run = run_case(pumped, plant, Controller("MIMO", layout, GAINS["MIMO"]), ag, noise,
-                       substeps=sub)
-        q = performance_quantities(pumped, run, plant)
+        run, _ = run_case(pumped, plant, Controller("MIMO", layout, GAINS["MIMO"]), ag,
+                          noise, substeps=sub)
+        q = run.quantities
         got = np.column_stack([q[k] for k in names])
         errs.append(np.sqrt(((got - ref) ** 2).mean(0) / (ref**2).mean(0)))
     assert np.all(errs[0] < 1e-3), errs

@@ -174,8 +174,8 @@ def test_hydraulic_system_converges_to_the_exact_zoh(tmp_path):
     from rbrc_cosim.cosim.loop import run_case
     from rbrc_cosim.cosim.wiring import default_substeps
     n = default_substeps(theta_p, builtin)
-    r = run_case(theta_p, builtin, Controller("C3", layout, gains), ag, noise)
-    x = r.outputs[:, :4]
+    r, bp = run_case(theta_p, builtin, Controller("C3", layout, gains), ag, noise)
+    x = np.column_stack([r.values[e] for e in bp.floors])
     e_builtin = rel_rms(np.column_stack([x[:, 0], np.diff(x, axis=1)]), ref).max()
     p = system_problem(tmp_path, HYDRAULIC_PLANT.replace("SUBSTEPS", str(n)), base, "hn.toml")
     run = run_system(p, plan_system(p, theta, p.dt), Controller("C3", layout, gains), ag, noise)

@@ -18,7 +18,7 @@ import numpy as np
 import xarray as xr
 
 from rbrc_cosim.cosim.excitation import shaped
-from rbrc_cosim.cosim.run import performance_quantities, run_plant
+from rbrc_cosim.cosim.run import run_plant
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.io.records import provenance
@@ -84,7 +84,7 @@ class CosimRatio:
                                ag, noise)
         if run.diverged:
             return float("inf")
-        q = performance_quantities(p, run, plant)
+        q = run.quantities
         ratio = [np.max(np.abs(q[qq.name][n_warm:])) / qq.threshold for qq in p.quantities
                  if qq.name in q]
         r = float(np.max(ratio))

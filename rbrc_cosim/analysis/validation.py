@@ -23,7 +23,7 @@ import xarray as xr
 
 from rbrc_cosim.analysis.cost import check_span, check_work
 from rbrc_cosim.cosim.excitation import ground_motion
-from rbrc_cosim.cosim.run import performance_quantities, run_plant
+from rbrc_cosim.cosim.run import run_plant
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.designer.optimiser import robust_model
 from rbrc_cosim.errors import ParameterError
@@ -79,7 +79,7 @@ def run_sample(spec: EnsembleSpec, index: int, cond: ConditionalModel | None = N
     run, plant = run_plant(problem, full, "controlled",
                            controller if controller.feeds_back else None, gm.all_directions,
                            noise)
-    q = performance_quantities(problem, run, plant)
+    q = run.quantities
     first = np.full(len(problem.quantities), np.nan)
     peak = np.full(len(problem.quantities), np.nan)
     u = np.asarray(run.command)[n_warm:]

@@ -11,38 +11,28 @@ reading and each stage into the next. With an ideal actuator (a static gain) and
 communication step the coupling is exact; with actuator dynamics or filter stages the
 master's mean coupling is second order in the communication step. The tests measure the
 error against the exact monolithic discretisation.
+
+Its run is the master's own record (:class:`~rbrc_cosim.cosim.master.SystemRun`), as a
+``[plant]`` system's is: the plan names the floors, floor accelerations, sensors' readings,
+control force and (a yielding building) the storeys' restoring forces and energies; the
+performance quantities are computed from the structure's outputs here (a ``[plant]``
+system names a variable for each). The run record is then assembled one way for every
+plant (:func:`rbrc_cosim.cosim.run.run_dataset`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from rbrc_cosim.cosim.binding import unpack
-from rbrc_cosim.cosim.master import run_system
+from rbrc_cosim.cosim.master import SystemRun, run_system
 from rbrc_cosim.cosim.system_plan import Link, PlannedComponent, SystemPlan, finish_plan
 from rbrc_cosim.cosim.wiring import FmuPlant, default_substeps
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.fmu.specs import hydraulic_actuator_spec, linear_state_space_spec
-from rbrc_cosim.model.kinds import sensor_source
+from rbrc_cosim.model.kinds import QUANTITY_KINDS, Columns, sensor_source
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.model.stages import sensor_stages
-
-
-@dataclass
-class CaseRun:
-    """The arrays of one case's run, one row per control step."""
-
-    outputs: np.ndarray        # structure outputs (steps, n_outputs)
-    output_names: list[str]
-    command: np.ndarray
-    force: np.ndarray
-    filtered: dict = field(default_factory=dict)   # sensor name -> filter output (steps,)
-    diverged: bool = False
-    steps_done: int = 0
-    message: str = ""
-    brace_forces: dict = field(default_factory=dict)   # a brace with dynamics -> its force
 
 
 def brace_actuator(name: str) -> str:
@@ -124,17 +114,25 @@ def builtin_plan(problem: Problem, plant: FmuPlant, controller: Controller | Non
             source, out = (len(comps) - 1, 0), f"{name}.y_1"
             read[out] = source
         reads[sen.name] = out
-    floors = [f"structure.{fmu_out[f'x_{i}']}" for i in range(1, n + 1)]
+    def per_floor(prefix):
+        return [f"structure.{fmu_out[f'{prefix}_{i}']}" for i in range(1, n + 1)]
+    yielding = bool(plant.yield_drift)
     return finish_plan(comps, links, conns, read, "the built-in plant", substeps=substeps,
-                       sensors=reads, floors=floors,
+                       sensors=reads, floors=per_floor("x"),
+                       floor_accelerations=per_floor("a"),
                        control_force="actuator.force" if plant.has_amd else None,
-                       sha256=plant.sha256, paths=plant.paths)
+                       sha256=plant.sha256, paths=plant.paths,
+                       commanded=plant.has_amd or bool(plant.braces),
+                       restoring=per_floor("f") if yielding else [],
+                       energy=per_floor("energy") if yielding else [],
+                       yield_drift=tuple(plant.yield_drift or ()))
 
 
 def run_case(problem: Problem, plant: FmuPlant, controller: Controller | None,
              ag: np.ndarray, noise: dict[str, np.ndarray], substeps: int | None = None,
-             sensors: set[str] | None = None) -> CaseRun:
-    """Step one case through the whole ground motion ``ag`` (one value per Δt).
+             sensors: set[str] | None = None) -> tuple[SystemRun, SystemPlan]:
+    """Step one case through the whole ground motion ``ag`` (one value per Δt): the run of
+    its system (module docstring) with the performance quantities, and the plan.
 
     ``sensors``: the sensors whose filters are simulated (default all; the controller's
     own are always included). The others' filtered readings are not recorded.
@@ -142,12 +140,37 @@ def run_case(problem: Problem, plant: FmuPlant, controller: Controller | None,
     n_sub = substeps or problem.cosim.substeps or default_substeps(problem, plant)
     plan = builtin_plan(problem, plant, controller, sensors, n_sub)
     run = run_system(problem, plan, controller, ag, noise)
+    run.quantities = performance_quantities(problem, run, plant)
+    return run, plan
+
+
+def performance_quantities(problem: Problem, run: SystemRun,
+                           plant: FmuPlant) -> dict[str, np.ndarray]:
+    """The true performance quantities q (eq. 21, without m) of a built-in plant's run,
+    from the structure's outputs and the actuators' forces; those the case has no AMD for
+    are left out."""
     m = run.steps_done
-    outputs = np.column_stack([run.values[f"structure.{v}"] for v in plant.outputs])
+    outputs = (np.column_stack([run.values[f"structure.{v}"] for v in plant.outputs])
+               if m else np.zeros((0, len(plant.outputs))))
     force = run.values["actuator.force"] if plant.has_amd else np.zeros(m)
-    pumped = {a.name: run.values[f"{brace_actuator(a.name)}.force"]
-              for a, p in zip(problem.actuators, plant.pumps) if p is not None}
-    filtered = {s: run.values[e] for s, e in plan.sensors.items() if not e.startswith(
-        "structure.")}
-    return CaseRun(outputs, list(plant.output_names), run.command, force, filtered,
-                   run.diverged, m, run.message, pumped)
+    cols = Columns(outputs, list(plant.output_names), force, plant.m_amd,
+                   actuator_forces(problem, run, plant, force))
+    return {q.name: QUANTITY_KINDS[q.kind].extract(cols, q) for q in problem.quantities
+            if (plant.has_amd or not QUANTITY_KINDS[q.kind].needs_amd)
+            and (q.actuator is None or q.actuator in cols.forces)}
+
+
+def actuator_forces(problem: Problem, run: SystemRun, plant: FmuPlant,
+                    force: np.ndarray) -> dict[str, np.ndarray]:
+    """Each actuator's force in one case's run: the AMD's from its actuator, a brace's
+    from its own actuator's FMU if it has dynamics, else κ_j u_j from its command; none in
+    the uncontrolled case."""
+    out = {"amd": force} if plant.has_amd else {}
+    if plant.braces:
+        u = run.command.reshape(len(run.command), -1)
+        first = int(plant.has_amd)
+        for j, (a, kappa, pump) in enumerate(zip(problem.actuators, plant.braces,
+                                                 plant.pumps)):
+            out[a.name] = (run.values[f"{brace_actuator(a.name)}.force"] if pump is not None
+                           else kappa * u[:, first + j])
+    return out

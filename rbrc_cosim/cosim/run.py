@@ -14,17 +14,16 @@ import numpy as np
 import xarray as xr
 
 from rbrc_cosim.cosim.excitation import GroundMotion, ground_motion
-from rbrc_cosim.cosim.loop import CaseRun, run_case
+from rbrc_cosim.cosim.loop import run_case
 from rbrc_cosim.cosim.master import SystemRun, run_system
 from rbrc_cosim.cosim.system_plan import SystemPlan, plan_system
-from rbrc_cosim.cosim.wiring import CASES, FmuPlant, plant_for
+from rbrc_cosim.cosim.wiring import CASES, plant_for
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.io.records import provenance
-from rbrc_cosim.model.kinds import QUANTITY_KINDS, Columns, sensor_source
+from rbrc_cosim.model.kinds import QUANTITY_KINDS
 from rbrc_cosim.model.parameters import ParameterValues, Which, parameter_values
 from rbrc_cosim.model.problem import MAX_STEPS, Problem
-from rbrc_cosim.model.stages import sensor_stages
 from rbrc_cosim.progress import Progress
 
 
@@ -106,7 +105,7 @@ def simulate(problem: Problem, controller: Controller, excitation: str | GroundM
     streams = ss_noise.spawn(len(problem.sensors))
     noise = {s.name: s.noise_std * np.random.default_rng(c).standard_normal(K + n_tail)
              for s, c in zip(problem.sensors, streams)}
-    runs: dict[str, tuple[CaseRun | SystemRun, FmuPlant | SystemPlan]] = {}
+    runs: dict[str, tuple[SystemRun, SystemPlan]] = {}
     shas: dict[str, dict[str, str]] = {"sha256": {}, "path": {}}
     skipped = [gm.note] if gm.note else []
     for c in cases:
@@ -150,43 +149,19 @@ def free_vibration_tail(problem: Problem, values: ParameterValues) -> float:
 
 def run_plant(problem: Problem, values: ParameterValues, case: str,
               controller: Controller | None, ag: np.ndarray, noise: dict,
-              fmus: dict | None = None, sensors: set[str] | None = None):
-    """One case's co-simulation, (run, plant): the problem's ``[plant]`` system by the
-    general master, or the plant built from its structure, AMD and actuator sections."""
+              fmus: dict | None = None, sensors: set[str] | None = None
+              ) -> tuple[SystemRun, SystemPlan]:
+    """One case's co-simulation, (run, plan): the problem's ``[plant]`` system, or the
+    system of FMUs built from its structure, AMD and actuator sections
+    (:func:`~rbrc_cosim.cosim.loop.run_case`); one master steps either."""
     if problem.plant is not None:
         if case == "uncontrolled":
             raise ParameterError("cases", "a [plant] system has no variant without the AMD: "
                                  "run the passive and controlled cases")
         plan = plan_system(problem, values, problem.dt)
         return run_system(problem, plan, controller, ag, noise), plan
-    plant = plant_for(problem, values, case, fmus)
-    return run_case(problem, plant, controller, ag, noise, sensors=sensors), plant
-
-
-def performance_quantities(problem: Problem, r: CaseRun | SystemRun,
-                           plant: FmuPlant | SystemPlan) -> dict[str, np.ndarray]:
-    """The true performance quantities q (eq. 21, without m) of one case's run; those the
-    case has no AMD for are left out."""
-    if isinstance(r, SystemRun):
-        return r.quantities
-    cols = Columns(r.outputs, r.output_names, r.force, plant.m_amd,
-                   actuator_forces(problem, r, plant))
-    return {q.name: QUANTITY_KINDS[q.kind].extract(cols, q) for q in problem.quantities
-            if (plant.has_amd or not QUANTITY_KINDS[q.kind].needs_amd)
-            and (q.actuator is None or q.actuator in cols.forces)}
-
-
-def actuator_forces(problem: Problem, r: CaseRun, plant: FmuPlant) -> dict[str, np.ndarray]:
-    """Each actuator's force in one case's run: the AMD's from its actuator, a brace's
-    from its own actuator's FMU if it has dynamics, else κ_j u_j from its command; none in
-    the uncontrolled case."""
-    out = {"amd": r.force} if plant.has_amd else {}
-    if plant.braces:
-        u = r.command.reshape(len(r.command), -1)
-        first = int(plant.has_amd)
-        for j, (a, kappa) in enumerate(zip(problem.actuators, plant.braces)):
-            out[a.name] = r.brace_forces.get(a.name, kappa * u[:, first + j])
-    return out
+    return run_case(problem, plant_for(problem, values, case, fmus), controller, ag, noise,
+                    sensors=sensors)
 
 
 def run_dataset(problem: Problem, controller: Controller, values: ParameterValues,
@@ -212,44 +187,20 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
     qty = {q.name: np.full((nc, K), np.nan) for q in problem.quantities}
     diverged = np.zeros(nc, dtype=np.int8)
     messages = []
-    hysteretic = any(getattr(plant, "yield_drift", ()) for _, plant in runs.values())
+    hysteretic = any(plan.yield_drift for _, plan in runs.values())
     if hysteretic:
         restoring = np.full((nc, K, n), np.nan)
         energy = np.full((nc, K, n), np.nan)
-        dy = np.array(next(plant.yield_drift for _, plant in runs.values()))
+        dy = np.array(next(plan.yield_drift for _, plan in runs.values()))
     for ci, c in enumerate(cases):
-        r, plant = runs[c]
+        r, plan = runs[c]
         m = r.steps_done
-        if isinstance(r, SystemRun):
-            _system_columns(problem, r, plant, noise, ci, (disp, acc, meas, cmd, cmds, force))
-            for name, series in r.quantities.items():
-                qty[name][ci, :m] = series
-            diverged[ci] = int(r.diverged)
-            if r.diverged:
-                messages.append(f"{c}: {r.message}")
-            continue
-        col = {name: r.outputs[:, i] for i, name in enumerate(r.output_names)}
-        for i in range(n):
-            disp[ci, :m, i] = col[f"x_{i + 1}"]
-            acc[ci, :m, i] = col[f"a_{i + 1}"]
-            if hysteretic:
-                restoring[ci, :m, i] = col[f"f_{i + 1}"]
-                energy[ci, :m, i] = col[f"energy_{i + 1}"]
-        for j, s in enumerate(sensors):
-            out = sensor_source(problem.sensor(s), n)
-            staged = bool(sensor_stages(problem, problem.sensor(s), plant.filters))
-            if s in r.filtered:
-                meas[ci, :m, j] = r.filtered[s] + noise[s][:m]
-            elif out in col and not staged:
-                meas[ci, :m, j] = col[out] + noise[s][:m]
-        if r.command.ndim == 2:
-            cmds[ci, :m] = r.command
-            cmd[ci, :m] = r.command[:, 0]
-        elif plant.has_amd:
-            cmd[ci, :m] = r.command
-        if plant.has_amd:
-            force[ci, :m] = r.force
-        for name, series in performance_quantities(problem, r, plant).items():
+        _system_columns(problem, r, plan, noise, ci, (disp, acc, meas, cmd, cmds, force))
+        if hysteretic:
+            for i, (f, e) in enumerate(zip(plan.restoring, plan.energy)):
+                restoring[ci, :m, i] = r.values[f]
+                energy[ci, :m, i] = r.values[e]
+        for name, series in r.quantities.items():
             qty[name][ci, :m] = series
         diverged[ci] = int(r.diverged)
         if r.diverged:
@@ -331,8 +282,12 @@ def _system_columns(problem: Problem, r: SystemRun, plan: SystemPlan, noise: dic
     for i, e in enumerate(plan.floor_accelerations[:acc.shape[2]]):
         acc[ci, :m, i] = r.values[e]
     for j, s in enumerate(problem.sensors):     # what the loop measured where it did
-        seen = r.sensor_values.get(s.name, r.values[plan.sensors[s.name]])
-        meas[ci, :m, j] = seen + noise[s.name][:m]
+        if s.name in r.sensor_values:
+            meas[ci, :m, j] = r.sensor_values[s.name] + noise[s.name][:m]
+        elif s.name in plan.sensors:             # (a reading not recorded stays NaN)
+            meas[ci, :m, j] = r.values[plan.sensors[s.name]] + noise[s.name][:m]
+    if not plan.commanded:                       # no actuator: no command
+        return
     if r.command.ndim == 2:                      # several actuators: each command
         cmds[ci, :m] = r.command
         cmd[ci, :m] = r.command[:, 0]

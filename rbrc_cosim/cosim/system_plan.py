@@ -98,6 +98,10 @@ class SystemPlan:
     sha256: dict[str, str] = field(default_factory=dict)
     paths: dict[str, str] = field(default_factory=dict)
     source: str = ""               # the [plant] or the SSP file it came from
+    commanded: bool = True         # False: no actuator (the built-in uncontrolled case)
+    restoring: list[str] = field(default_factory=list)   # a yielding storey's force, energy
+    energy: list[str] = field(default_factory=list)
+    yield_drift: tuple = ()        # and its yield drifts (the hysteresis records)
 
 
 def _resolve_fmu(problem: Problem, where: str, fmu: str) -> tuple[Path, FmuSpec | None]:
