@@ -45,7 +45,7 @@ class ClassEvidence:
 
 def select(problems: list[Problem], records, *, likelihood: str = "measured",
            samples: int = 1000, seed: int = 0, workers: int = 0, case: str = "controlled",
-           columns=None, progress=None) -> list[ClassEvidence]:
+           columns=None, error_model: str = "white", progress=None) -> list[ClassEvidence]:
     """The evidence of every class from the same records, and the classes' posterior
     probabilities (equal prior probabilities).
 
@@ -56,6 +56,10 @@ def select(problems: list[Problem], records, *, likelihood: str = "measured",
     records : path or list of paths
     samples : int
         TMCMC samples per stage for each class.
+    error_model : str
+        ``white``, ``ar:P`` or ``fft:LOW-HIGH`` (:mod:`identification.error_models`), one
+        for every class: with the frequency-domain model the evidences are those of the
+        same in-band Fourier coefficients.
 
     Returns
     -------
@@ -73,7 +77,9 @@ def select(problems: list[Problem], records, *, likelihood: str = "measured",
     >>> a, b = r.load_problem("a.toml"), r.load_problem("b.toml")     # doctest: +SKIP
     >>> res = r.select([a, b], ["run.nc"])                              # doctest: +SKIP
     """
+    from .error_models import parse_error_model
     from .identify import identify
+    parse_error_model(error_model)
     if len(problems) < 2:
         raise ParameterError("problem", f"model class selection compares at least two "
                              f"classes, got {len(problems)}")
@@ -88,7 +94,7 @@ def select(problems: list[Problem], records, *, likelihood: str = "measured",
         try:
             r = identify(p, records, likelihood=likelihood, sampler="tmcmc", samples=samples,
                          seed=seed, workers=workers, case=case, columns=columns,
-                         same_name=False)
+                         same_name=False, error_model=error_model)
         except ProblemError as e:
             raise ProblemError(f"class '{p.name}': {e}") from None
         fit, z = float(r.chains.mean_log_likelihood), float(r.chains.log_evidence)

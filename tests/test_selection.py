@@ -74,3 +74,7 @@ def test_select_refuses_one_class_and_a_foreign_record(classes, tmp_path):
     r = CliRunner().invoke(cli, ["select", str(run), "--problem", str(paths["undamaged"]),
                                  "--problem", "amd-benchmark", "--samples", "10"])
     assert r.exit_code == 2 and "class 'amd-benchmark'" in r.output, r.output
+    r = CliRunner().invoke(cli, ["select", str(run), "--problem", str(paths["undamaged"]),
+                                 "--problem", str(paths["storey-2-damaged"]), "--error-model",
+                                 "fft:9-3"])
+    assert r.exit_code == 2 and "0 ≤ LOW < HIGH" in r.output, r.output

@@ -80,9 +80,13 @@ def identify(runs, problem_name, likelihood, walkers, steps, burn, case, columns
 @click.option("--workers", type=click.IntRange(0, 256), default=0, show_default=True)
 @click.option("--case", default="controlled", show_default=True, help="which case of the record")
 @click.option("--columns", type=click.Path(), help="column mapping of a lab's own files")
+@click.option("--error-model", default="white", show_default=True,
+              help="white, ar:P or fft:LOW-HIGH, the same for every class (their evidences "
+                   "are then of the same data)")
 @seed_option()
 @json_option
-def select(runs, problems, likelihood, samples, workers, case, columns, seed, as_json):
+def select(runs, problems, likelihood, samples, workers, case, columns, error_model, seed,
+           as_json):
     """Model class selection by the evidence (Beck & Yuen 2004): each class's log evidence
     by TMCMC, its posterior probability, data fit and information gain."""
     from identification.selection import select as run_select
@@ -95,7 +99,8 @@ def select(runs, problems, likelihood, samples, workers, case, columns, seed, as
     with bar("classes", " class", total=len(probs), quiet=as_json) as b:
         res = run_select(probs, list(runs) if len(runs) > 1 else runs[0],
                          likelihood=likelihood, samples=samples, seed=seed, workers=workers,
-                         case=case, columns=columns, progress=b.update)
+                         case=case, columns=columns, error_model=error_model,
+                         progress=b.update)
     rows = [[c.name, c.log_evidence, c.log_evidence_se, c.probability, c.data_fit,
              c.information_gain, c.stages] for c in res]
     best = max(res, key=lambda c: c.log_evidence)
