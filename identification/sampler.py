@@ -109,21 +109,51 @@ def hessian(logpost: LogPosterior, u: np.ndarray, steps: np.ndarray) -> np.ndarr
     return H
 
 
-def find_map(logpost: LogPosterior, dim: int) -> tuple[np.ndarray, np.ndarray]:
-    """The MAP point u* (L-BFGS-B from the prior mean in the box |u_i| ≤ U_BOX, on batched
-    central-difference gradients; Nelder–Mead first where that fails) and the Cholesky factor R of the Laplace
-    approximation's covariance H⁻¹ = R Rᵀ at u* (a diagonal 0.1 where H is not positive
-    definite along a coordinate: a start that the burn-in has to spread)."""
+SCREEN = 64   # prior points the MAP search screens (one batched call of the likelihood)
+
+
+def screen_points(dim: int) -> np.ndarray:
+    """:data:`SCREEN` points spread over the prior N(0, I): a scrambled Sobol sequence of
+    fixed seed mapped through Φ⁻¹ (the same points for every run)."""
+    from scipy.stats import norm, qmc
+    return np.clip(norm.ppf(qmc.Sobol(dim, scramble=True, seed=0).random(SCREEN)),
+                   -U_BOX, U_BOX)
+
+
+def _local_map(logpost: LogPosterior, dim: int, u0: np.ndarray):
+    """L-BFGS-B from u0 in the box |u_i| ≤ U_BOX on batched central-difference gradients
+    (Nelder–Mead first where the gradient is not finite there)."""
     fun = lambda u: _gradient(logpost, u, 1e-6)  # noqa: E731
     box = [(-U_BOX, U_BOX)] * dim
     opts = {"gtol": 1e-3, "ftol": 1e-13, "maxiter": 2000}
-    res = minimize(fun, np.zeros(dim), jac=True, method="L-BFGS-B", bounds=box, options=opts)
+    res = minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=box, options=opts)
     if not (np.isfinite(res.fun) and np.all(np.isfinite(res.jac))):
         f = lambda u: -float(logpost(u[None])[0])  # noqa: E731
-        res = minimize(f, np.zeros(dim), method="Nelder-Mead", bounds=box,
+        res = minimize(f, u0, method="Nelder-Mead", bounds=box,
                        options={"maxiter": 4000, "xatol": 1e-6, "fatol": 1e-6,
                                 "adaptive": True})
         res = minimize(fun, res.x, jac=True, method="L-BFGS-B", bounds=box, options=opts)
+    return res
+
+
+def find_map(logpost: LogPosterior, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """The MAP point u* and the Cholesky factor R of the Laplace approximation's covariance
+    H⁻¹ = R Rᵀ at u* (a diagonal 0.1 where H is not positive definite along a coordinate:
+    a start that the burn-in has to spread).
+
+    The local search (:func:`_local_map`) starts from the prior mean. A posterior with
+    several maxima can hold it in a lower one (a real building's record, where the model's
+    second mode can stand in for the record's first), so the prior is screened too
+    (:func:`screen_points`): where a screened point lies higher than the maximum found,
+    the search is repeated from the highest point, and the higher maximum wins."""
+    res = _local_map(logpost, dim, np.zeros(dim))
+    pts = screen_points(dim)
+    values = logpost(pts)
+    best = int(np.argmax(values))
+    if np.isfinite(values[best]) and not (np.isfinite(res.fun) and -res.fun >= values[best]):
+        other = _local_map(logpost, dim, pts[best])
+        if np.isfinite(other.fun) and not other.fun >= res.fun:
+            res = other
     if not np.isfinite(res.fun):
         raise ProblemError("the posterior is zero everywhere the maximum a posteriori "
                            "search looked: the record and the problem's priors disagree")
