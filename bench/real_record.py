@@ -28,7 +28,7 @@ from scipy import signal
 
 import rbrc_cosim as r
 from identification.identify import identify
-from identification.posterior import modal_frequencies
+from identification.posterior import draws, modal_frequencies
 
 HERE = Path(__file__).resolve().parents[1] / "tests" / "data" / "nsmp1103"
 RECORD = HERE / "berkeley-2018.csv"
@@ -57,7 +57,7 @@ def run(problem, model: str, args) -> dict:
                      steps=args.steps, seed=args.seed)
     post = ident.posterior
     names = list(problem.uncertain)
-    theta = np.stack([post[n].values.ravel() for n in names], 1)
+    theta = draws(post, names)
     f = modal_frequencies(problem, post)
     check = ident.predictive[0]
     return {"mean": theta.mean(0), "sd": theta.std(0), "names": names,
