@@ -144,3 +144,45 @@ filter = "differentiator"
         assert h == pytest.approx(exact, rel=1e-12)
     # at 2 Hz, ω/ω0 = 0.03: a derivative with a √2·0.03 ≈ 4.5 % phase lag
     assert abs(cf @ np.linalg.solve(1j * 12.6 * np.eye(2) - Af, bf) / (12.6j) - 1) < 0.05
+
+
+@pytest.fixture(scope="module")
+def c3_design(four_storey):
+    return design(four_storey, "C3")
+
+
+def test_design_is_a_minimum_judged_afresh(four_storey, c3_design):
+    """C3's optimum lies far along a nearly flat valley (the lags' second difference,
+    gains of about ±1300 from a start at zero). At the returned gains, judged with cold
+    design-point searches, no step along a coordinate (1e-4 of the largest gain) or
+    along the valley (1e-2) lowers P(F|Θ), and the slope across each pair of steps is
+    small against the curvature between them (a design stopped short of the optimum
+    has a slope there)."""
+    _, rm = models(four_storey, "C3")
+    g = c3_design.gains
+    base = rm.laplace(g).log_pf
+    assert base == pytest.approx(c3_design.robust.log_pf, abs=1e-9)
+    valley = np.array([1.0, -2.0, 1.0]) / np.sqrt(6.0)
+    for e, rel in [*((e, 1e-4) for e in np.eye(3)), (valley, 1e-2)]:
+        step = rel * np.abs(g).max() * e
+        up, down = rm.laplace(g + step).log_pf, rm.laplace(g - step).log_pf
+        assert min(up, down) > base
+        assert abs(up - down) < 0.1 * (up + down - 2 * base)
+
+
+def test_newton_start_reaches_the_identity_starts_optimum(four_storey, monkeypatch):
+    """The BFGS runs to convergence start from a finite-difference Hessian of J, and the
+    design gradient takes its Hessian from the previous gains' eigenbasis; without either
+    (the identity start, the Hessian on separate points: the procedure before 2026-12-21)
+    C1 ends at the same optimum, in more than twice the evaluations."""
+    from rbrc_cosim.designer import optimiser
+    from rbrc_cosim.reliability import robust
+    fast = design(four_storey, "C1")
+    monkeypatch.setattr(robust, "SHARED_POINTS", 10**6)
+    monkeypatch.setattr(optimiser._GainSearch, "newton_metric", lambda *a, **k: None)
+    slow = design(four_storey, "C1")
+    assert fast.pf == pytest.approx(slow.pf, rel=2e-6)
+    # along the optimum's flattest direction the gains are fixed only to the optimiser's
+    # tolerance: a few parts in 1e3 of the largest
+    np.testing.assert_allclose(fast.gains, slow.gains, atol=5e-3 * np.abs(slow.gains).max())
+    assert 2 * len(fast.history) < len(slow.history)

@@ -65,3 +65,20 @@ def test_average_over_draws(four_storey):
     r = average(cond, [], draws)
     assert r.pf == pytest.approx(cond.evaluate(cond.nominal_theta(), []).pf)
     assert r.cov == pytest.approx(0.0, abs=1e-12)
+
+
+def test_warm_design_point_search_is_the_cold_one(four_storey):
+    """The optimiser's warm start (the previous gains' u* moved by du*/dG ΔG, Newton steps
+    from their L, updated by BFGS) ends where a cold search from the prior mean does."""
+    _, rm = models(four_storey, "C3")
+    g0 = paper_gains(four_storey, "C3")
+    first = rm.laplace_gradient(g0)
+    assert len(first.searched[None]) == 4              # u, L, the gains and du*/dG
+    for factor in (1.001, 1.05, 1.3):
+        g = g0 * np.array([factor, 1.0, 2.0 - factor])
+        warm = rm.design_point(g, *first.searched[None][:2])
+        moved = rm.laplace_gradient(g, first.searched)
+        cold = rm.design_point(g)
+        np.testing.assert_allclose(warm.u, cold.u, atol=1e-6)
+        np.testing.assert_allclose(moved.design_point.u, cold.u, atol=1e-6)
+        assert moved.pf == pytest.approx(rm.laplace(g).pf, rel=1e-6)

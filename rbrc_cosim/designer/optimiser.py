@@ -249,6 +249,7 @@ class _GainSearch:
         self.model, self.scale, self.theta0, self.draws = model, scale, theta0, draws
         self.gtol, self.progress = gtol, progress
         self.history: list[Step] = []
+        self._last: dict = {}   # start → (state, x, objective's value): objective
         self._judged: dict[bytes, Judged] = {}
 
     def stable_start(self, x: np.ndarray) -> np.ndarray:
@@ -263,7 +264,18 @@ class _GainSearch:
 
     def objective(self, x, start: int, state: dict):
         """J = ln(-ln(1 - P(F|Θ))) and its gradient in x; ``state`` carries the design
-        points' warm starts from one evaluation to the next."""
+        points' warm starts from one evaluation to the next. The last value of each
+        start and state is remembered: a run continued where the screening stopped, and
+        BFGS's first call after :meth:`converge`, ask for it again."""
+        key = np.asarray(x, dtype=float).tobytes()
+        last = self._last.get(start)
+        if last is not None and last[0] is state and last[1] == key:
+            return last[2]
+        value = self._objective(x, start, state)
+        self._last[start] = (state, key, value)
+        return value
+
+    def _objective(self, x, start: int, state: dict):
         g = x * self.scale
         if self.draws is not None:
             r = average_gradient(self.model.cond, g, self.draws)
@@ -279,6 +291,45 @@ class _GainSearch:
     def run(self, start: int, x0, state: dict, iters: int, hess_inv=None):
         return minimize(self.objective, x0, args=(start, state), jac=True, method="BFGS",
                         options={"gtol": self.gtol, "maxiter": iters, "hess_inv0": hess_inv})
+
+    def converge(self, start: int, x0, state: dict, iters: int, fallback=None):
+        """BFGS from x0 to convergence, its initial inverse Hessian that of
+        :meth:`newton_metric` (``fallback`` where that is degenerate). The gain landscape
+        is a long, nearly flat valley (condition numbers of 10⁴ in x: lagged
+        measurements, and floors that move together in the first mode), along which BFGS
+        from the identity creeps, its steps growing by a factor of two at a time; with
+        the Hessian it steps across in a few."""
+        x0 = np.asarray(x0, dtype=float)
+        _, grad = self.objective(x0, start, state)
+        metric = self.newton_metric(x0, grad, start, state)
+        return self.run(start, x0, state, iters, metric if metric is not None else fallback)
+
+    def newton_metric(self, x, grad, start: int, state: dict, h: float = 1e-3):
+        """The inverse of ∇²J at x by forward differences of the exact gradient (one more
+        gradient per free gain, steps h·max(1, |x_i|)), each eigenvalue replaced by its
+        magnitude (floored at 1e-6 of the largest) so that it is positive definite: a
+        Newton step where J is convex, a step downhill where it is not. None where the
+        differences are flat or not finite (P = 1 around x)."""
+        k = len(x)
+        H = np.zeros((k, k))
+        for i in range(k):
+            e = np.zeros(k)
+            e[i] = h * max(1.0, abs(x[i]))
+            H[:, i] = (self._objective(x + e, start, dict(state))[1] - grad) / e[i]
+        H = 0.5 * (H + H.T)
+        if not np.all(np.isfinite(H)):
+            return None
+        lam, V = np.linalg.eigh(H)
+        top = np.abs(lam).max()
+        if top <= 0:
+            return None
+        inv = (V / np.maximum(np.abs(lam), 1e-6 * top)) @ V.T
+        inv = 0.5 * (inv + inv.T)
+        try:
+            np.linalg.cholesky(inv)
+        except np.linalg.LinAlgError:
+            return None
+        return inv
 
     def fresh(self, x) -> Judged:
         """The gains at x judged with the design point searched afresh: warm-started
@@ -350,22 +401,23 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     screened = []
     for start, x0 in enumerate(x0s):
         state: dict = {}
-        res = search.run(start, x0, state, screen_iterations if len(x0s) > 1 else maxiter)
+        res = (search.run(start, x0, state, screen_iterations) if len(x0s) > 1 else
+               search.converge(start, x0, state, maxiter))
         screened.append((search.cold(res.x) if len(x0s) > 1 else res.fun, res, state, start))
     finished = []
     for _, res, state, start in sorted(screened, key=lambda r: r[0])[:2]:
         if len(x0s) > 1 and not res.success:
-            res = search.run(start, res.x, state, maxiter, _curvature(res))
+            res = search.converge(start, res.x, state, maxiter, _curvature(res))
         value = search.cold(res.x)
         for _ in range(2):
             if draws is not None or value <= res.fun + 1e-3:
                 break
-            res = search.run(start, res.x, {}, maxiter)
+            res = search.converge(start, res.x, {}, maxiter)
             value = search.cold(res.x)
         finished.append((value, res))
     best = search.fresh(min(finished, key=lambda r: r[0])[1].x)   # needs no history
     if not best.stable:   # a given initial guess, stable at θ0, may be unstable elsewhere
-        best = search.fresh(search.run(len(x0s), np.zeros(layout.n_free), {}, maxiter).x)
+        best = search.fresh(search.converge(len(x0s), np.zeros(layout.n_free), {}, maxiter).x)
     if not best.stable:
         raise RuntimeError("the optimiser ended on unstable gains; this is a bug")
     return Design(problem, config.with_gains(best.gains), best.robust,

@@ -7,6 +7,7 @@ for in u, where p(θ|Θ)dθ = φ(u)du.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -27,7 +28,7 @@ class Marginal:
     lower: float = -math.inf   # truncation, normal only
     upper: float = math.inf
 
-    @property
+    @functools.cached_property
     def _cdf_bounds(self) -> tuple[float, float]:
         return (special.ndtr((self.lower - self.loc) / self.scale),
                 special.ndtr((self.upper - self.loc) / self.scale))
@@ -109,21 +110,70 @@ class PriorSet:
         self.names = problem.uncertain
         self.marginals = [marginal(problem.parameters[n].prior, problem.parameters[n].nominal)
                           for n in self.names]
+        self._group()
+
+    def _group(self) -> None:
+        """The marginals by kind, mapped a kind at once (the formulas of
+        :class:`Marginal`): a design point's search maps u every step."""
+        ms = self.marginals
+        kinds = ["lognormal" if m.kind == "lognormal" else "uniform" if m.kind == "uniform"
+                 else "affine" if m._cdf_bounds == (0.0, 1.0) else "truncated" for m in ms]
+        self._cols = {k: np.array([i for i, c in enumerate(kinds) if c == k], int)
+                      for k in ("lognormal", "affine", "truncated", "uniform")}
+        self._loc = np.array([m.loc for m in ms], float)
+        self._scale = np.array([m.scale for m in ms], float)
+        bounds = np.array([m._cdf_bounds for m in ms], float).reshape(-1, 2)
+        self._a, self._b = bounds[:, 0], bounds[:, 1]
 
     def __len__(self) -> int:
         return len(self.names)
 
     def from_standard(self, u: np.ndarray) -> np.ndarray:
+        """θ = T(u) (each column by its marginal's :meth:`Marginal.from_standard`)."""
         u = np.asarray(u, dtype=float)
-        return np.stack([m.from_standard(u[..., i]) for i, m in enumerate(self.marginals)], -1)
+        theta = np.empty(np.broadcast_shapes(u.shape, self._loc.shape))
+        loc, scale, cols = self._loc, self._scale, self._cols
+        for kind, c in cols.items():
+            if not len(c):
+                continue
+            x = u[..., c]
+            if kind == "lognormal":
+                theta[..., c] = np.exp(loc[c] + scale[c] * x)
+            elif kind == "affine":
+                theta[..., c] = loc[c] + scale[c] * x
+            elif kind == "truncated":
+                a, b = self._a[c], self._b[c]
+                theta[..., c] = loc[c] + scale[c] * special.ndtri(a + special.ndtr(x) * (b - a))
+            else:
+                theta[..., c] = loc[c] + scale[c] * special.ndtr(x)
+        return theta
 
     def to_standard(self, theta: np.ndarray) -> np.ndarray:
         theta = np.asarray(theta, dtype=float)
         return np.stack([m.to_standard(theta[..., i]) for i, m in enumerate(self.marginals)], -1)
 
     def dtheta_du(self, u: np.ndarray) -> np.ndarray:
+        """dT/du (each column by its marginal's :meth:`Marginal.dtheta_du`)."""
         u = np.asarray(u, dtype=float)
-        return np.stack([m.dtheta_du(u[..., i]) for i, m in enumerate(self.marginals)], -1)
+        d = np.empty(np.broadcast_shapes(u.shape, self._loc.shape))
+        loc, scale, cols = self._loc, self._scale, self._cols
+        theta = None
+        for kind, c in cols.items():
+            if not len(c):
+                continue
+            x = u[..., c]
+            if kind in ("lognormal", "truncated") and theta is None:
+                theta = self.from_standard(u)
+            if kind == "lognormal":
+                d[..., c] = scale[c] * theta[..., c]
+            elif kind == "affine":
+                d[..., c] = scale[c]
+            elif kind == "truncated":
+                z = (theta[..., c] - loc[c]) / scale[c]
+                d[..., c] = scale[c] * (self._b[c] - self._a[c]) * np.exp(-0.5 * (x**2 - z**2))
+            else:
+                d[..., c] = scale[c] * np.exp(-0.5 * x**2) / math.sqrt(2 * math.pi)
+        return d
 
     def logpdf(self, theta: np.ndarray) -> np.ndarray:
         theta = np.asarray(theta, dtype=float)

@@ -334,8 +334,9 @@ class ConditionalModel:
         (batched, a row per live row; None where there is none)."""
         pair, stable, radii = LyapunovPair.stack(cl.Phi)
         evs: list[Evaluation] = [None] * len(radii)          # type: ignore[list-item]
-        for r in np.setdiff1d(np.arange(len(radii)), stable):
-            evs[r] = self._unstable(radii[r], gradient)
+        if len(stable) < len(radii):
+            for r in np.setdiff1d(np.arange(len(radii)), stable):
+                evs[r] = self._unstable(radii[r], gradient)
         if not len(stable):
             return evs, stable, None
         Sigma = pair.forward(cl.Q[stable])

@@ -46,8 +46,11 @@ from rbrc_cosim.model.priors import FittedGaussian, PriorSet
 from rbrc_cosim.reliability.conditional import ConditionalModel, Evaluation, Gradient
 
 U_MAX = 8.0          # the design point search's box in standard coordinates
-SHARED_POINTS = 16   # above this many uncertain parameters, the design gradient's Hessian
-                     # comes from the points of its third derivatives (laplace_gradient)
+SHARED_POINTS = 0    # above this many uncertain parameters, the design gradient's Hessian
+                     # comes from the points of its third derivatives (laplace_gradient):
+                     # every problem. First above 16 only (it halved a 20-storey design's
+                     # points); with Example 1's 8 it cut C1-C4 by a quarter as well.
+                     # A larger value takes them apart (a test, bench/scaling's baseline)
 RECENT = 8           # integrand values remembered (RobustModel.integrand)
 MERGE_ERROR = 0.01   # a mode whose mass the expansion about u* would miss by more than this
                      # fraction of the result gets a term of its own (module docstring)
@@ -195,17 +198,20 @@ class RobustModel:
         u0 = np.zeros(self.n) if u0 is None else np.clip(np.asarray(u0, float), -U_MAX, U_MAX)
         u, c = None, None
         if L0 is not None:
-            v = u0.copy()
+            v, L, previous = u0.copy(), np.array(L0, dtype=float), None
             for _ in range(12):
                 _, gu, _, ev = self.integrand(v, gains, modes=modes)
                 if not ev.stable or gu is None:
                     break
-                step = np.linalg.solve(L0, gu)
+                if previous is not None:
+                    L = _bfgs_update(L, previous[1], previous[0] - gu)
+                step = np.linalg.solve(L, gu)
+                if np.linalg.norm(step) < 1e-7:     # converged: v itself, whose l is known
+                    u = v
+                    break
+                previous = (gu, step)
                 v = v + step
                 if np.max(np.abs(v)) > U_MAX:
-                    break
-                if np.linalg.norm(step) < 1e-7:
-                    u = v
                     break
         if u is None:
             u, c = self._search(u0, gains, modes)
@@ -230,7 +236,7 @@ class RobustModel:
         # unbounded line search could map u to an infinite θ (a lognormal's exp)
         bounds = [(-U_MAX, U_MAX)] * self.n
         res = minimize(f, np.clip(u0, -U_MAX, U_MAX), jac=True, method="L-BFGS-B",
-                       bounds=bounds, options={"gtol": 1e-9, "ftol": 1e-15, "maxiter": 300})
+                       bounds=bounds, options={"gtol": 1e-6, "ftol": 1e-15, "maxiter": 300})
         u = res.x
         # one Newton step with the finite-difference Hessian polishes what BFGS left
         c = self.curvature(u, gains, modes=modes)
@@ -278,8 +284,8 @@ class RobustModel:
 
     def _basis(self, L_previous) -> np.ndarray | None:
         """The eigenvectors of a nearby L, along which the design gradient takes H and the
-        third derivatives from one set of points; None where it takes them apart (few
-        parameters, or no nearby L)."""
+        third derivatives from one set of points; None where it takes them apart (no
+        nearby L, or no more parameters than :data:`SHARED_POINTS`)."""
         if L_previous is None or self.n <= SHARED_POINTS:
             return None
         return np.linalg.eigh(L_previous)[1]
@@ -287,12 +293,16 @@ class RobustModel:
     def _groups(self, gains, start: dict | None, with_gains: bool):
         """The terms of the expansion, [(modes, u*, curvature)] with the curvature (and M,
         ∂²l/∂u∂G, if asked) where already computed, and every maximum found (see the module's
-        docstring). ``start``: modes → (u, L) of nearby gains."""
+        docstring). ``start``: modes → (u, L) of nearby gains, or (u, L, G, du*/dG) (the
+        search then starts at u + du*/dG (gains - G))."""
         start = start or {}
         found: dict = {}
 
         def search(modes, u_guess, L_guess):
-            u, L = start.get(modes, (u_guess, L_guess))
+            u, L, *moved = start.get(modes, (u_guess, L_guess))
+            if moved:        # first order in the gains' change: u* + du*/dG ΔG
+                g_prev, du_dg = moved
+                u = u + du_dg @ (gains - g_prev)
             if L is None:
                 L = L_guess
             return self._locate(gains, u, L, modes)
@@ -377,10 +387,12 @@ class RobustModel:
         groups, found = self._groups(gains, start, True)
         start = start or {}
         for modes, u, c in groups:
-            dp, grad = self._term_gradient(gains, u, modes, c,
-                                           self._basis(start.get(modes, (None, None))[1]))
+            dp, grad, du_dg = self._term_gradient(
+                gains, u, modes, c, self._basis(start.get(modes, (None, None))[1]))
             dps.append(dp)
             grads.append(grad)
+            if du_dg is not None and modes in found:     # the next search's predictor
+                found[modes] = found[modes][:2] + (gains.copy(), du_dg)
         r = _combine(dps)
         r.searched = found
         if r.contributions is None:          # unstable: P = 1, flat
@@ -391,22 +403,22 @@ class RobustModel:
         return r
 
     def _term_gradient(self, gains, u, modes, c: Curvature | None = None, basis=None):
-        """One term's design point and the gradient of its log (see
-        :meth:`laplace_gradient`).
+        """One term's design point, the gradient of its log (see
+        :meth:`laplace_gradient`) and du*/dG (None where the loop is unstable).
 
         The third derivatives are second differences of ∇_u l and ∇_G l along an
         orthonormal basis V (the curvature step), with tr(L⁻¹ ∂L) taken as
-        Σ_m (VᵀL⁻¹V)_mm v_mᵀ ∂L v_m: exact where V holds L's eigenvectors. With few
-        parameters V is L's own eigenvectors, after H in full (4 N_θ + 1 gradients);
-        above :data:`SHARED_POINTS`, given the eigenvectors of the previous gains' L, H
-        comes from the same points (2 N_θ + 1): L moves little between the optimiser's
-        steps, and at 20 storeys the gradient so taken with the previous evaluation's
-        basis agreed with the exact one within 0.3 %."""
+        Σ_m (VᵀL⁻¹V)_mm v_mᵀ ∂L v_m: exact where V holds L's eigenvectors. Given the
+        eigenvectors of the previous gains' L (above :data:`SHARED_POINTS` parameters),
+        H comes from the same points (2 N_θ + 1 gradients): L moves little between the
+        optimiser's steps, and at 20 storeys the gradient so taken with the previous
+        evaluation's basis agreed with the exact one within 0.3 %. Without one, V is L's
+        own eigenvectors, after H in full (4 N_θ + 1 gradients)."""
         if c is None or c.M is None:
             c = self.curvature(u, gains, with_gains=True, modes=modes, basis=basis)
         dp = self._point(u, c, gains=gains, modes=modes)
         if not dp.stable:
-            return dp, np.zeros_like(gains)
+            return dp, np.zeros_like(gains), None
         lam = np.linalg.eigvalsh(dp.L)
         if np.any(lam <= 0):
             warnings.warn("the Hessian at the design point is not positive definite; "
@@ -424,7 +436,18 @@ class RobustModel:
         t_u = -np.sum(w * (gu[1:k + 1] - 2 * gu[0] + gu[k + 1:]) / h**2, 0)
         t_g = -np.sum(w * (gg[1:k + 1] - 2 * gg[0] + gg[k + 1:]) / h**2, 0)
         du_dg = np.linalg.solve(dp.L, c.M)
-        return dp, gg[0] - 0.5 * (t_g + t_u @ du_dg)
+        return dp, gg[0] - 0.5 * (t_g + t_u @ du_dg), du_dg
+
+
+def _bfgs_update(L: np.ndarray, s: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """L (≈ -∇²l) updated by BFGS from a step s and the change y of -∇l along it; L
+    unchanged where yᵀs ≤ 0 (the update would not stay positive definite)."""
+    ys = float(y @ s)
+    Ls = L @ s
+    sLs = float(s @ Ls)
+    if ys <= 1e-12 * np.sqrt(float(y @ y) * float(s @ s)) or sLs <= 0:
+        return L
+    return L - np.outer(Ls, Ls) / sLs + np.outer(y, y) / ys
 
 
 def _asymmetry(H: np.ndarray) -> float:
