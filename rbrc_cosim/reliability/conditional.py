@@ -339,8 +339,10 @@ class ConditionalModel:
                 evs[r] = self._unstable(radii[r], gradient)
         if not len(stable):
             return evs, stable, None
-        Sigma = pair.forward(cl.Q[stable])
-        m = moments(Sigma, cl.row(stable))
+        every = len(stable) == len(radii)          # the usual case: no rows to pick
+        cl_stable = cl if every else cl.row(stable)
+        Sigma = pair.forward(cl.Q if every else cl.Q[stable])
+        m = moments(Sigma, cl_stable)
         lp = log_pf_from_moments(m, self.thresholds, self.T, share)
         sigma, sigma_rate = np.sqrt(np.maximum(m.var, 0)), np.sqrt(np.maximum(m.var_rate, 0))
         live = []
@@ -354,11 +356,14 @@ class ConditionalModel:
             evs[r] = ev
         if not live:
             return evs, np.zeros(0, int), None
-        d_var, d_rate = lp.d_var[live], lp.d_rate[live]
-        cl_live = cl.row(stable[live])
-        Sigma = Sigma[live]
+        if len(live) == len(stable):                  # again the usual case
+            d_var, d_rate, cl_live, pair_live = lp.d_var, lp.d_rate, cl_stable, pair
+        else:
+            d_var, d_rate = lp.d_var[live], lp.d_rate[live]
+            cl_live, pair_live = cl.row(stable[live]), pair.rows(live)
+            Sigma = Sigma[live]
         W = moment_weights(cl_live, d_var, d_rate)
-        Lam = pair.rows(live).adjoint(W)
+        Lam = pair_live.adjoint(W)
         return evs, stable[live], Adjoint(Sigma, Lam, 2.0 * Lam @ cl_live.Phi @ Sigma,
                                           d_var, d_rate)
 

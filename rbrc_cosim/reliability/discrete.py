@@ -290,7 +290,7 @@ def close_loop(problem: Problem, plant: Plant, disc: Discrete, layout: Layout, g
     batch = disc.Ad.shape[:-2]
     T = lambda X: np.swapaxes(X, -1, -2)  # noqa: E731
     for s in layout.sensors:
-        if np.any(plant.rows[s][1] != 0):
+        if plant.rows[s][1].any():
             raise ProblemError(f"sensor '{s}' measures a quantity that depends directly on the "
                                "current command u (an acceleration with an ideal actuator, or a "
                                "displacement under a reduction's static correction); "

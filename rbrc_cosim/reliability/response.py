@@ -64,7 +64,8 @@ class LyapunovPair:
             radii.append(float(np.max(np.abs((1 + mu) / (1 - mu)))) if n else 0.0)
             Ts.append(T)
             Us.append(U)
-        self.T, self.U = np.stack(Ts), np.stack(Us)
+        self.T, self.U = ((Ts[0][None], Us[0][None]) if len(Ts) == 1
+                          else (np.stack(Ts), np.stack(Us)))
         self.radii = np.array(radii)
 
     @classmethod
