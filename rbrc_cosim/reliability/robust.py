@@ -183,9 +183,12 @@ class RobustModel:
         """u*: the maximum of l(u) (eq. 27), without its Hessian.
 
         Maximise l(u). Given a start u0 and a Hessian L0 from a nearby problem (the
-        previous gains of an optimiser), by Newton steps with L0 fixed; otherwise by BFGS
-        with the exact gradient, then Newton steps with the finite-difference Hessian of
-        the gradient (checked for symmetry and definiteness).
+        previous gains of an optimiser), by Newton steps from L0, updated by BFGS from
+        each step's change of the gradient, until the next step would be below 1e-7;
+        otherwise (or where those steps fail) by L-BFGS-B with the exact gradient to
+        |∇l| < 1e-6, then one Newton step with the finite-difference Hessian of the
+        gradient (which leaves |δu| of about 1e-12: L-BFGS-B's own last digits cost
+        tens of gradients).
 
         A warm start can follow a local maximum that is no longer the highest (and an
         optimiser then exploits the too-small P it gives); so where the prior mean u = 0
