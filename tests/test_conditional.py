@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from rbrc_cosim.reliability.conditional import Gradient, log_pf_from_moments
+from rbrc_cosim.reliability.conditional import Gradient, log_pf_from_moments, log_pf_shares
 from rbrc_cosim.reliability.response import Moments
 
 from .conftest import models, paper_gains
@@ -22,6 +22,26 @@ def test_rice_formula_by_hand():
     logp, *_ = log_pf_from_moments(Moments(var, var_rate), beta, T)
     nu = np.sqrt(var_rate / var) / math.pi * np.exp(-beta**2 / (2 * var))
     assert logp == pytest.approx(math.log(1 - math.exp(-nu.sum() * T)), rel=1e-12)
+
+
+def test_shares_together_equal_shares_one_at_a_time():
+    """log_pf_shares (the groups as rows of one call) against log_pf_from_moments per
+    group: singletons, a pair, a group whose only quantity has σ = 0, and by hand."""
+    var, var_rate = np.array([1e-4, 4e-2, 0.0, 2.5e-3]), np.array([1e-2, 9.0, 1.0, 0.4])
+    beta, T = np.array([0.02, 0.5, 0.1, 0.12]), 20.0
+    m = Moments(var, var_rate)
+    groups = [(0,), (1,), (3,), (0, 3), (2,), (1, 2, 3)]
+    for S, got in zip(groups, log_pf_shares(m, beta, T, groups)):
+        want = log_pf_from_moments(m, beta, T, S)
+        assert got.log_pf == want.log_pf
+        for a, b in zip(got[1:], want[1:]):
+            np.testing.assert_array_equal(a, b)
+    live = var > 0
+    nu = np.where(live, np.sqrt(var_rate / np.where(live, var, 1)) / math.pi
+                  * np.exp(-beta**2 / (2 * np.where(live, var, 1))), 0.0)
+    p = 1 - math.exp(-nu.sum() * T)
+    got = log_pf_shares(m, beta, T, [(0, 3)])[0].log_pf
+    assert got == pytest.approx(math.log(p * (nu[0] + nu[3]) / nu.sum()), rel=1e-12)
 
 
 def test_tiny_probabilities_do_not_underflow():

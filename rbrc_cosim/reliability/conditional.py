@@ -77,7 +77,8 @@ def log_pf_from_moments(m: Moments, thresholds: np.ndarray, T: float,
                         share: tuple[int, ...] | None = None) -> LogPf:
     """log P(F|θ) (eq. 24), or with ``share`` = S (quantity indices) the log of the group's
     share log P_S = log P + log Σ_{q∈S} ν_q - log Σ_i ν_i, and its partials with respect to
-    σ_i² and σ̇_i².
+    σ_i² and σ̇_i². ``share`` may also be a boolean mask, a group per row of the moments
+    (:func:`log_pf_shares`).
 
     Returns a :class:`LogPf`: log P or log P_S, ∂/∂var, ∂/∂var_rate, and log ν (per
     quantity, -inf where σ = 0). The moments may carry a leading batch axis (several θ);
@@ -103,9 +104,12 @@ def log_pf_from_moments(m: Moments, thresholds: np.ndarray, T: float,
         w = np.where(live, np.exp(log_nu + logT - lx[:, None]), 0.0)   # ∂ log(νT)/∂ log ν_i
         g = dlogp_dlx[:, None] * w                                     # ∂ log P / ∂ log ν_i
         if share is not None:
-            S = np.zeros(var.shape[-1], bool)
-            S[list(share)] = True
-            S = S & live
+            if isinstance(share, np.ndarray) and share.dtype == bool:
+                S = share & live                      # a group per row (log_pf_shares)
+            else:
+                S = np.zeros(var.shape[-1], bool)
+                S[list(share)] = True
+                S = S & live
             any_live = any_live & S.any(-1)
             nu_S = np.where(S, log_nu, -np.inf)
             top_S = np.where(S.any(-1), np.max(nu_S, -1), 0.0)
@@ -120,6 +124,20 @@ def log_pf_from_moments(m: Moments, thresholds: np.ndarray, T: float,
     if one:
         return LogPf(float(logp[0]), d_var[0], d_rate[0], log_nu[0])
     return LogPf(logp, d_var, d_rate, log_nu)
+
+
+def log_pf_shares(m: Moments, thresholds: np.ndarray, T: float,
+                  groups: list[tuple[int, ...]]) -> list[LogPf]:
+    """:func:`log_pf_from_moments` of each group's share at one θ, the groups taken
+    together as the rows of one call (the same numbers)."""
+    mask = np.zeros((len(groups), len(thresholds)), bool)
+    for i, S in enumerate(groups):
+        mask[i, list(S)] = True
+    rows = Moments(np.broadcast_to(np.real(m.var), mask.shape),
+                   np.broadcast_to(np.real(m.var_rate), mask.shape))
+    lp = log_pf_from_moments(rows, thresholds, T, mask)
+    return [LogPf(float(lp.log_pf[i]), lp.d_var[i], lp.d_rate[i], lp.log_nu[i])
+            for i in range(len(groups))]
 
 
 @dataclass
@@ -178,7 +196,7 @@ class ConditionalModel:
         self.thresholds = np.array([q.threshold for q in problem.quantities])
         self.quantities = [q.name for q in problem.quantities]
         self.T = problem.duration
-        self._cache_key = None
+        self._recent: dict = {}   # θ → (plant, ZOH) of the last few θ: see _discrete
         self.theta_route: ThetaRoute = "adjoint"
         self._affine = _affine_plant(problem, self.fixed, self.names, self.nominal_theta(),
                                      self.sensors)
@@ -217,12 +235,17 @@ class ConditionalModel:
                      stack([p.Bc for p in plants]), p0.n_dof, p0.n_wf, p0.has_amd, rows)
 
     def _discrete(self, theta):
-        key = tuple(np.asarray(theta, dtype=complex).tolist())
-        if key != self._cache_key:
+        """The plant and its ZOH at θ, remembered for the last few θ: a design point's
+        search visits its point, then the prior mean, then the point again."""
+        key = np.asarray(theta, dtype=complex).tobytes()
+        hit = self._recent.get(key)
+        if hit is None:
             plant = self.plant(theta)
-            self._cached = (plant, zoh(plant, self.problem.dt))
-            self._cache_key = key
-        return self._cached
+            hit = (plant, zoh(plant, self.problem.dt))
+            if len(self._recent) >= 4:
+                del self._recent[next(iter(self._recent))]
+            self._recent[key] = hit
+        return hit
 
     def closed_loop(self, theta, gains) -> ClosedLoop:
         plant, disc = self._discrete(theta)
@@ -401,7 +424,7 @@ class ConditionalModel:
         if solved is None:
             return None
         m = solved[3]
-        logs = [log_pf_from_moments(m, self.thresholds, self.T, S) for S in groups]
+        logs = log_pf_shares(m, self.thresholds, self.T, groups)
         values = np.array([lp.log_pf for lp in logs])
         if self._one_pass:
             return values, self._share_one_pass(theta, gains, solved, logs)
