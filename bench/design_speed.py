@@ -8,7 +8,7 @@ from the prior mean, and the Hessian by finite differences of l(u) values.
 One BLAS thread, as the ``rbrc`` command runs (two threads on these small matrices cost
 twice the CPU for no gain).
 
-Usage: python bench/design_speed.py [--baseline C2,C4]
+Usage: python bench/design_speed.py [--baseline C2,C4] [--repeat 3]
 """
 
 import argparse
@@ -67,18 +67,24 @@ def baseline_design(problem, controller):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--baseline", default="C2", help="configurations for the baseline")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="rounds of the four designs (this machine's speed varies by a "
+                         "fifth from one minute to the next: the first and the best are "
+                         "printed, and every round's total)")
     args = ap.parse_args()
     problem = load_problem("four-storey")
     print("robust designs, four-storey (ours: exact-gradient BFGS, 3 starts)")
-    print(f"{'controller':10s} {'seconds':>8s} {'P(F|Θ)':>10s}  gains")
-    ours = {}
-    total = 0.0
-    for c in ["C1", "C2", "C3", "C4"]:
-        d = design(problem, c)
-        ours[c] = d
-        total += d.seconds
-        print(f"{c:10s} {d.seconds:8.2f} {d.pf:10.5f}  {np.round(d.gains, 2).tolist()}")
-    print(f"{'all four':10s} {total:8.2f}   (target ≤ 2 s)")
+    print(f"{'controller':10s} {'seconds':>8s} {'best':>8s} {'evals':>6s} {'P(F|Θ)':>10s}  gains")
+    rounds = [{c: design(problem, c) for c in ["C1", "C2", "C3", "C4"]}
+              for _ in range(max(1, args.repeat))]
+    ours = rounds[0]
+    for c, d in ours.items():
+        best = min(r[c].seconds for r in rounds)
+        print(f"{c:10s} {d.seconds:8.2f} {best:8.2f} {len(d.history):6d} {d.pf:10.5f}  "
+              f"{np.round(d.gains, 2).tolist()}")
+    totals = [sum(d.seconds for d in r.values()) for r in rounds]
+    print(f"{'all four':10s} {totals[0]:8.2f} {min(totals):8.2f}   (target ≤ 2 s; rounds: "
+          f"{', '.join(f'{t:.2f}' for t in totals)} s)")
     print()
     print("baseline: the paper's procedure (Nelder–Mead outer, nested Nelder–Mead design "
           "point, finite-difference Hessian)")
