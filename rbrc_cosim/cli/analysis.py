@@ -6,9 +6,9 @@ import click
 
 from rbrc_cosim.cli.app import bar, cli
 from rbrc_cosim.cli.format import benchmark_text, emit, validation_text
-from rbrc_cosim.cli.options import (OUTPUT, Range, controller_options, dask_options,
-                                    fmu_timeout_option, gain_options, json_option,
-                                    problem_option, seed_option)
+from rbrc_cosim.cli.options import (OUTPUT, Range, chain_steps_option, controller_options,
+                                    dask_options, fmu_timeout_option, gain_options,
+                                    json_option, problem_option, seed_option)
 from rbrc_cosim.errors import ParameterError
 
 
@@ -108,9 +108,7 @@ def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
               show_default=True)
 @click.option("--samples", type=click.IntRange(10, 10**6), default=1000, show_default=True,
               help="tmcmc: samples per stage")
-@click.option("--chain-steps", type=click.IntRange(1, 100_000), default=20, show_default=True,
-              help="tmcmc: Metropolis steps per sample and stage (more in many dimensions: "
-                   "with 20, 20 parameters come out a few % narrow)")
+@chain_steps_option
 @click.option("--error-model", default="white", show_default=True, help="white, ar:P or fft:LOW-HIGH")
 @seed_option()
 @dask_options

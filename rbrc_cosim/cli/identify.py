@@ -8,8 +8,8 @@ import click
 
 from rbrc_cosim.cli.app import cli
 from rbrc_cosim.cli.format import emit, identification_text, table
-from rbrc_cosim.cli.options import (OUTPUT, Range, json_option, problem_option,
-                                    seed_option)
+from rbrc_cosim.cli.options import (OUTPUT, Range, chain_steps_option, json_option,
+                                    problem_option, seed_option)
 
 
 @cli.command()
@@ -39,9 +39,7 @@ from rbrc_cosim.cli.options import (OUTPUT, Range, json_option, problem_option,
               "MCMC from the prior (separated modes, and the log evidence)")
 @click.option("--samples", type=click.IntRange(10, 10**6), default=1000, show_default=True,
               help="tmcmc: samples per stage")
-@click.option("--chain-steps", type=click.IntRange(1, 100_000), default=20, show_default=True,
-              help="tmcmc: Metropolis steps per sample and stage (more in many dimensions: "
-                   "with 20, 20 parameters come out a few % narrow)")
+@chain_steps_option
 @click.option("--workers", type=click.IntRange(0, 256), default=0, show_default=True,
               help="tmcmc: Dask processes for the likelihood (the same numbers with any "
                    "number)")
@@ -81,9 +79,7 @@ def identify(runs, problem_name, likelihood, walkers, steps, burn, case, columns
               show_default=True)
 @click.option("--samples", type=click.IntRange(10, 10**6), default=1000, show_default=True,
               help="TMCMC samples per stage, for each class")
-@click.option("--chain-steps", type=click.IntRange(1, 100_000), default=20, show_default=True,
-              help="tmcmc: Metropolis steps per sample and stage (more in many dimensions: "
-                   "with 20, 20 parameters come out a few % narrow)")
+@chain_steps_option
 @click.option("--workers", type=click.IntRange(0, 256), default=0, show_default=True)
 @click.option("--case", default="controlled", show_default=True, help="which case of the record")
 @click.option("--columns", type=click.Path(), help="column mapping of a lab's own files")

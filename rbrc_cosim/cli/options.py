@@ -165,6 +165,14 @@ def seed_option(help: str = "seed: the same seed gives the same numbers"):
                         show_default=True, help=help)
 
 
+def chain_steps_option(f):
+    """TMCMC's ``--chain-steps`` (identify, select, calibrate)."""
+    return click.option("--chain-steps", type=click.IntRange(1, 100_000), default=20,
+                        show_default=True,
+                        help="tmcmc: Metropolis steps per sample and stage (more in many "
+                             "dimensions: with 20, 20 parameters come out a few % narrow)")(f)
+
+
 def json_option(f):
     return click.option("--json", "as_json", is_flag=True, help="print JSON")(f)
 

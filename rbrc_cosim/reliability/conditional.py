@@ -74,7 +74,7 @@ class LogPf(NamedTuple):
 
 
 def log_pf_from_moments(m: Moments, thresholds: np.ndarray, T: float,
-                        share: tuple[int, ...] | None = None) -> LogPf:
+                        share: tuple[int, ...] | np.ndarray | None = None) -> LogPf:
     """log P(F|θ) (eq. 24), or with ``share`` = S (quantity indices) the log of the group's
     share log P_S = log P + log Σ_{q∈S} ν_q - log Σ_i ν_i, and its partials with respect to
     σ_i² and σ̇_i². ``share`` may also be a boolean mask, a group per row of the moments
@@ -362,10 +362,8 @@ class ConditionalModel:
                 evs[r] = self._unstable(radii[r], gradient)
         if not len(stable):
             return evs, stable, None
-        every = len(stable) == len(radii)          # the usual case: no rows to pick
-        cl_stable = cl if every else cl.row(stable)
-        Sigma = pair.forward(cl.Q if every else cl.Q[stable])
-        m = moments(Sigma, cl_stable)
+        Sigma = pair.forward(cl.Q[stable])
+        m = moments(Sigma, cl.row(stable))
         lp = log_pf_from_moments(m, self.thresholds, self.T, share)
         sigma, sigma_rate = np.sqrt(np.maximum(m.var, 0)), np.sqrt(np.maximum(m.var_rate, 0))
         live = []
@@ -379,14 +377,11 @@ class ConditionalModel:
             evs[r] = ev
         if not live:
             return evs, np.zeros(0, int), None
-        if len(live) == len(stable):                  # again the usual case
-            d_var, d_rate, cl_live, pair_live = lp.d_var, lp.d_rate, cl_stable, pair
-        else:
-            d_var, d_rate = lp.d_var[live], lp.d_rate[live]
-            cl_live, pair_live = cl.row(stable[live]), pair.rows(live)
-            Sigma = Sigma[live]
+        d_var, d_rate = lp.d_var[live], lp.d_rate[live]
+        cl_live = cl.row(stable[live])
+        Sigma = Sigma[live]
         W = moment_weights(cl_live, d_var, d_rate)
-        Lam = pair_live.adjoint(W)
+        Lam = pair.rows(live).adjoint(W)
         return evs, stable[live], Adjoint(Sigma, Lam, 2.0 * Lam @ cl_live.Phi @ Sigma,
                                           d_var, d_rate)
 

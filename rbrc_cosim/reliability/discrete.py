@@ -258,9 +258,19 @@ class ClosedLoop:
 
     def row(self, r) -> "ClosedLoop":
         """Entry r of a closed loop assembled for several θ at once (leading batch axis), or
-        the entries of an index array r (still batched)."""
+        the entries of an index array r (still batched; this loop itself where r is every
+        row in order, the usual case of a stable batch)."""
+        if every_row(r, len(self.Phi)):
+            return self
         return replace(self, **{k: getattr(self, k)[r] for k in self._BATCHED
                                 if getattr(self, k) is not None})
+
+
+def every_row(idx, n: int) -> bool:
+    """Whether the index array ``idx`` picks all n rows of a stack in order (picking them
+    would only copy it)."""
+    return (not np.isscalar(idx) and len(idx) == n
+            and bool(np.array_equal(idx, np.arange(n))))
 
 
 def feedback_gain(G: np.ndarray, L0: np.ndarray, dtype=None) -> np.ndarray:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import lapack
 
-from rbrc_cosim.reliability.discrete import ClosedLoop
+from rbrc_cosim.reliability.discrete import ClosedLoop, every_row
 
 
 def spectral_radius(Phi: np.ndarray) -> float:
@@ -64,8 +64,7 @@ class LyapunovPair:
             radii.append(float(np.max(np.abs((1 + mu) / (1 - mu)))) if n else 0.0)
             Ts.append(T)
             Us.append(U)
-        self.T, self.U = ((Ts[0][None], Us[0][None]) if len(Ts) == 1
-                          else (np.stack(Ts), np.stack(Us)))
+        self.T, self.U = np.stack(Ts), np.stack(Us)
         self.radii = np.array(radii)
 
     @classmethod
@@ -110,7 +109,9 @@ class LyapunovPair:
         return pair, keep, radii
 
     def rows(self, idx) -> "LyapunovPair":
-        """The pair of some rows of a stack."""
+        """The pair of some rows of a stack (this pair itself where they are all of them)."""
+        if every_row(idx, len(self.T)):
+            return self
         sub = LyapunovPair.__new__(LyapunovPair)
         sub.inv_p, sub.T, sub.U = self.inv_p[idx], self.T[idx], self.U[idx]
         sub.radii = self.radii[idx]
