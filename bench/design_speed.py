@@ -88,7 +88,7 @@ def main():
     print()
     print("baseline: the paper's procedure (Nelder–Mead outer, nested Nelder–Mead design "
           "point, finite-difference Hessian)")
-    for c in args.baseline.split(","):
+    for c in [c for c in args.baseline.split(",") if c.strip()]:
         secs, pf, gains, n_pf = baseline_design(problem, c)
         d = ours[c]
         print(f"{c:10s} baseline {secs:8.2f} s  P(F|Θ) = {pf:.5f}  gains {np.round(gains, 2).tolist()}"

@@ -148,18 +148,25 @@ class RobustModel:
         ask for l at the same u (an evaluation with more gradients serves one with
         fewer)."""
         u = np.asarray(u, dtype=float)
-        key = (u.tobytes(), np.asarray(gains, dtype=float).tobytes(), modes)
-        hit = self._recent.get(key)
+        hit = self._recent.get(self._key(u, gains, modes))
         if hit is not None and gradient in hit[0]:
             return hit[1]
         ev = self.cond.evaluate(self.theta(u), gains, gradient, share=modes)
         l = ev.log_pf - 0.5 * u @ u
         gu = (self.prior.grad_standard(u, ev.grad_theta) - u if ev.grad_theta is not None
               else None)
-        result = Integrand(l, gu, ev.grad_gains, ev)
+        return self._remember(u, gains, modes, gradient, Integrand(l, gu, ev.grad_gains, ev))
+
+    @staticmethod
+    def _key(u, gains, modes) -> tuple:
+        return (np.asarray(u, dtype=float).tobytes(), np.asarray(gains, dtype=float).tobytes(),
+                modes)
+
+    def _remember(self, u, gains, modes, gradient: Gradient, result: Integrand) -> Integrand:
+        """Keep ``result`` (l and the ``gradient`` at u) among the last :data:`RECENT`."""
         if len(self._recent) >= RECENT:
             del self._recent[next(iter(self._recent))]
-        self._recent[key] = (gradient, result)
+        self._recent[self._key(u, gains, modes)] = (gradient, result)
         return result
 
     def integrand_many(self, us, gains, gradient: Gradient = Gradient.THETA,
@@ -184,8 +191,9 @@ class RobustModel:
 
         Maximise l(u). Given a start u0 and a Hessian L0 from a nearby problem (the
         previous gains of an optimiser), by Newton steps from L0, updated by BFGS from
-        each step's change of the gradient, until the next step would be below 1e-7;
-        otherwise (or where those steps fail) by L-BFGS-B with the exact gradient to
+        each step's change of the gradient, until the error left after a step (its size
+        times the last two steps' contraction) is below 1e-7: that step is taken without
+        another gradient, and l there is the quadratic's; otherwise (or where those steps fail) by L-BFGS-B with the exact gradient to
         |∇l| < 1e-6, then one Newton step with the finite-difference Hessian of the
         gradient (which leaves |δu| of about 1e-12: L-BFGS-B's own last digits cost
         tens of gradients).
@@ -199,27 +207,34 @@ class RobustModel:
         """u* and the curvature there where the search computed it (else None)."""
         warm = u0 is not None
         u0 = np.zeros(self.n) if u0 is None else np.clip(np.asarray(u0, float), -U_MAX, U_MAX)
-        u, c = None, None
+        u, c, l_u = None, None, None
         if L0 is not None:
             v, L, previous = u0.copy(), np.array(L0, dtype=float), None
             for _ in range(12):
-                _, gu, _, ev = self.integrand(v, gains, modes=modes)
+                l_v, gu, _, ev = self.integrand(v, gains, modes=modes)
                 if not ev.stable or gu is None:
                     break
                 if previous is not None:
                     L = _bfgs_update(L, previous[1], previous[0] - gu)
                 step = np.linalg.solve(L, gu)
-                if np.linalg.norm(step) < 1e-7:     # converged: v itself, whose l is known
-                    u = v
+                size = float(np.linalg.norm(step))
+                # the error left after this step: its size times the steps' contraction
+                # (that of the last two; 0.1 for a first step, where they contract by 1e-2
+                # and less in Example 1's designs)
+                rate = min(1.0, size / previous[2]) if previous is not None else 0.1
+                if size < 1e-7 or size * rate < 1e-7:
+                    u = v if size < 1e-7 else np.clip(v + step, -U_MAX, U_MAX)
+                    l_u = l_v + 0.5 * float(gu @ step)    # the quadratic's: l at v + step
                     break
-                previous = (gu, step)
+                previous = (gu, step, size)
                 v = v + step
                 if np.max(np.abs(v)) > U_MAX:
                     break
         if u is None:
             u, c = self._search(u0, gains, modes)
         if warm:
-            l_u = self.integrand(u, gains, Gradient.NONE, modes)[0]
+            if l_u is None:
+                l_u = self.integrand(u, gains, Gradient.NONE, modes)[0]
             zero = np.zeros(self.n)
             if self.integrand(zero, gains, Gradient.NONE, modes)[0] > l_u:
                 u_cold, c_cold = self._search(zero, gains, modes)
@@ -273,7 +288,9 @@ class RobustModel:
         if basis is not None:
             h, k = self.curvature_step, basis.shape[1]
             pts = np.concatenate([u[None], u + h * basis.T, u - h * basis.T])
-            _, gu, gg, _ = self.integrand_many(pts, gains, Gradient.BOTH, modes)
+            l, gu, gg, evs = self.integrand_many(pts, gains, Gradient.BOTH, modes)
+            # the centre is u itself: its value serves the term (_point) without another
+            self._remember(u, gains, modes, Gradient.BOTH, Integrand(l[0], gu[0], gg[0], evs[0]))
             H = basis @ ((gu[1:k + 1] - gu[k + 1:]) / (2 * h))
             M = basis @ ((gg[1:k + 1] - gg[k + 1:]) / (2 * h))
             return Curvature(H, M, _asymmetry(H), (basis, gu, gg))
