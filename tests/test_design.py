@@ -180,6 +180,9 @@ def test_newton_start_reaches_the_identity_starts_optimum(four_storey, monkeypat
     fast = design(four_storey, "C1")
     monkeypatch.setattr(robust, "SHARED_POINTS", 10**6)
     monkeypatch.setattr(optimiser._GainSearch, "newton_metric", lambda *a, **k: None)
+    converge = optimiser._GainSearch.converge      # and no metric passed on between starts
+    monkeypatch.setattr(optimiser._GainSearch, "converge",
+                        lambda self, *a, metric=None, **k: converge(self, *a, **k))
     slow = design(four_storey, "C1")
     assert fast.pf == pytest.approx(slow.pf, rel=2e-6)
     # along the optimum's flattest direction the gains are fixed only to the optimiser's

@@ -113,6 +113,7 @@ def _curvature(res):
     return H if lam.min() > 1e-8 * lam.max() else None
 
 
+
 def gain_scale(problem: Problem, model: ConditionalModel) -> np.ndarray:
     """A typical magnitude of each free gain: the first modal ω² of the nominal structure,
     times 0.1 (a force per unit mass that is a tenth of the stiffness force per unit
@@ -292,16 +293,20 @@ class _GainSearch:
         return minimize(self.objective, x0, args=(start, state), jac=True, method="BFGS",
                         options={"gtol": self.gtol, "maxiter": iters, "hess_inv0": hess_inv})
 
-    def converge(self, start: int, x0, state: dict, iters: int, fallback=None):
+    def converge(self, start: int, x0, state: dict, iters: int, fallback=None, metric=None):
         """BFGS from x0 to convergence, its initial inverse Hessian that of
-        :meth:`newton_metric` (``fallback`` where that is degenerate). The gain landscape
+        :meth:`newton_metric` (``fallback`` where that is degenerate), or ``metric`` where
+        given (the second start to finish takes the first's final one: a metric of its
+        own costs k gradients, more than it saves; Example 1's C1-C4 took 137 evaluations
+        so, 151 with each its own). The gain landscape
         is a long, nearly flat valley (condition numbers of 10⁴ in x: lagged
         measurements, and floors that move together in the first mode), along which BFGS
         from the identity creeps, its steps growing by a factor of two at a time; with
         the Hessian it steps across in a few."""
         x0 = np.asarray(x0, dtype=float)
-        _, grad = self.objective(x0, start, state)
-        metric = self.newton_metric(x0, grad, start, state)
+        if metric is None:
+            _, grad = self.objective(x0, start, state)
+            metric = self.newton_metric(x0, grad, start, state)
         return self.run(start, x0, state, iters, metric if metric is not None else fallback)
 
     def newton_metric(self, x, grad, start: int, state: dict, h: float = 1e-3):
@@ -407,7 +412,8 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     finished = []
     for _, res, state, start in sorted(screened, key=lambda r: r[0])[:2]:
         if len(x0s) > 1 and not res.success:
-            res = search.converge(start, res.x, state, maxiter, _curvature(res))
+            res = search.converge(start, res.x, state, maxiter, _curvature(res),
+                                  metric=_curvature(finished[0][1]) if finished else None)
         value = search.cold(res.x)
         for _ in range(2):
             if draws is not None or value <= res.fun + 1e-3:

@@ -142,13 +142,15 @@ class RobustModel:
         return self.prior.from_standard(u)
 
     def integrand(self, u, gains, gradient: Gradient = Gradient.THETA,
-                  modes=None) -> Integrand:
+                  modes=None, anew: bool = False) -> Integrand:
         """l(u), ∇_u l and (if asked) ∇_G l, of P(F|θ) or of the share of ``modes``. The
         last few are remembered: a design point's search, its term and its mode check
         ask for l at the same u (an evaluation with more gradients serves one with
-        fewer)."""
+        fewer). ``anew``: evaluated here even where remembered, for a cold search, whose
+        result must not depend on what was evaluated before (a row of a batch, the same
+        number to rounding, would move where its L-BFGS-B stops)."""
         u = np.asarray(u, dtype=float)
-        hit = self._recent.get(self._key(u, gains, modes))
+        hit = None if anew else self._recent.get(self._key(u, gains, modes))
         if hit is not None and gradient in hit[0]:
             return hit[1]
         ev = self.cond.evaluate(self.theta(u), gains, gradient, share=modes)
@@ -168,6 +170,15 @@ class RobustModel:
             del self._recent[next(iter(self._recent))]
         self._recent[self._key(u, gains, modes)] = (gradient, result)
         return result
+
+    def integrand_rows(self, us, gains, gradient: Gradient = Gradient.THETA,
+                       modes=None) -> list[Integrand]:
+        """:meth:`integrand` at each row of ``us``, evaluated together and remembered:
+        several points one search will need (a row costs a fraction of a point alone)."""
+        l, gu, gg, evs = self.integrand_many(us, gains, gradient, modes)
+        return [self._remember(u, gains, modes, gradient, Integrand(
+                    l[i], None if gu is None else gu[i], None if gg is None else gg[i], evs[i]))
+                for i, u in enumerate(np.asarray(us, dtype=float))]
 
     def integrand_many(self, us, gains, gradient: Gradient = Gradient.THETA,
                        modes=None) -> Integrand:
@@ -210,6 +221,9 @@ class RobustModel:
         u, c, l_u = None, None, None
         if L0 is not None:
             v, L, previous = u0.copy(), np.array(L0, dtype=float), None
+            if warm and np.any(v != 0):   # the first point and the prior mean (the check
+                self.integrand_rows(       # below) as two rows of one evaluation
+                    np.stack([v, np.zeros(self.n)]), gains, modes=modes)
             for _ in range(12):
                 l_v, gu, _, ev = self.integrand(v, gains, modes=modes)
                 if not ev.stable or gu is None:
@@ -245,7 +259,7 @@ class RobustModel:
     def _search(self, u0, gains, modes=None) -> tuple[np.ndarray, Curvature]:
 
         def f(u):
-            l, gu, _, _ = self.integrand(u, gains, modes=modes)
+            l, gu, _, _ = self.integrand(u, gains, modes=modes, anew=True)
             if gu is None or not np.isfinite(l):    # P underflows to 0: far from the peak
                 return 1e300, np.zeros_like(u)
             return -l, -gu
