@@ -114,6 +114,7 @@ def _curvature(res):
 
 
 
+
 def gain_scale(problem: Problem, model: ConditionalModel) -> np.ndarray:
     """A typical magnitude of each free gain: the first modal ω² of the nominal structure,
     times 0.1 (a force per unit mass that is a tenth of the stiffness force per unit
@@ -405,7 +406,8 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
         x0s.append(search.stable_start(rng.normal(0.0, 0.5, layout.n_free)))
     screened = []
     for start, x0 in enumerate(x0s):
-        state: dict = {}
+        # warm starts from the previous start's last gains (a cold search costs several)
+        state: dict = dict(screened[-1][2]) if screened else {}
         res = (search.run(start, x0, state, screen_iterations) if len(x0s) > 1 else
                search.converge(start, x0, state, maxiter))
         screened.append((search.cold(res.x) if len(x0s) > 1 else res.fun, res, state, start))

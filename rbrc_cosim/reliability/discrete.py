@@ -10,6 +10,7 @@ U[k] = [v[k], z[k-1], ..., z[k-N_p]] (eq. 14), giving U[k+1] = Φ U[k] + B̄_u f
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from scipy.linalg import expm
@@ -136,13 +137,24 @@ class Layout:
 
     def free_entries(self) -> list[tuple[int, int]]:
         """(row of u, sensor) of each free entry of a free lag's G_p, in gain order."""
+        return list(self._entries)
+
+    @cached_property
+    def _entries(self) -> tuple[tuple[int, int], ...]:
         rows = [self.outputs.index(a) for a in self.actuators]
-        return [(u, i) for r, u in enumerate(rows) for i in range(self.n_o)
-                if self.pattern is None or self.pattern[r][i]]
+        return tuple((u, i) for r, u in enumerate(rows) for i in range(self.n_o)
+                     if self.pattern is None or self.pattern[r][i])
+
+    @cached_property
+    def _gain_index(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(lag, row of u, sensor) of every free gain, in gain order: G's entries."""
+        idx = np.array([(p, u, i) for p in self.lags for u, i in self._entries],
+                       dtype=int).reshape(-1, 3)
+        return idx[:, 0], idx[:, 1], idx[:, 2]
 
     @property
     def n_free(self) -> int:
-        return len(self.free_entries()) * len(self.lags)
+        return len(self._entries) * len(self.lags)
 
     def gain_matrices(self, gains) -> np.ndarray:
         """G with shape (N_p+1, N_u, N_o); fixed entries are zero."""
@@ -152,11 +164,7 @@ class Layout:
                                f"({len(self.lags)} lags × {len(self.free_entries())} free "
                                f"entries of actuators × sensors), got {gains.size}")
         G = np.zeros((self.n_p + 1, self.n_u, self.n_o), dtype=np.result_type(gains, float))
-        entries = self.free_entries()
-        m = len(entries)
-        for j, p in enumerate(self.lags):
-            for k, (u, i) in enumerate(entries):
-                G[p, u, i] = gains[j * m + k]
+        G[self._gain_index] = gains
         return G
 
     def gain_directions(self, L0: np.ndarray, n: int):
@@ -341,8 +349,8 @@ def close_loop(problem: Problem, plant: Plant, disc: Discrete, layout: Layout, g
     D = np.concatenate([plant.rows[k][1] for k in names], -2)      # (…, n_q, n_u)
     PB = np.abs(P @ plant.B).reshape(-1, len(names), plant.B.shape[-1])
     scale = 1 + np.abs(P).reshape(-1, len(names), n).sum(-1, keepdims=True)
-    diff = (np.any(np.moveaxis(D, -2, 0).reshape(len(names), -1) != 0, 1)
-            | np.any(PB > 1e-12 * scale, (0, 2)))
+    diff = ((D != 0).reshape(-1, len(names), D.shape[-1]).any((0, 2))
+            | (PB > 1e-12 * scale).any((0, 2)))
     a = np.zeros(batch + (len(names), nU), dtype=np.result_type(dtype, P))
     a[..., :n] = P
     a += D @ KU

@@ -55,17 +55,16 @@ class LyapunovPair:
         n = Phis.shape[-1]
         self.inv_p = inv_p                                     # (Φ + I)⁻¹
         b = (_T(Phis) - np.eye(n)) @ _T(inv_p)
-        Ts, Us, radii = [], [], []
-        for br in b:
+        self.T, self.U = np.empty_like(b), np.empty_like(b)
+        mu = np.empty(b.shape[:-1], complex)  # μ = (λ - 1)/(λ + 1), λ the eigenvalues of Φ
+        for r, br in enumerate(b):
             T, _, wr, wi, U, _, info = lapack.dgees(_no_sort, br)
             if info != 0:
                 raise np.linalg.LinAlgError(f"dgees failed (info {info})")
-            mu = wr + 1j * wi               # μ = (λ - 1)/(λ + 1) for the eigenvalues λ of Φ
-            radii.append(float(np.max(np.abs((1 + mu) / (1 - mu)))) if n else 0.0)
-            Ts.append(T)
-            Us.append(U)
-        self.T, self.U = np.stack(Ts), np.stack(Us)
-        self.radii = np.array(radii)
+            self.T[r], self.U[r] = T, U
+            mu[r].real, mu[r].imag = wr, wi
+        self.radii = (np.max(np.abs((1 + mu) / (1 - mu)), -1) if n
+                      else np.zeros(len(b)))
 
     @classmethod
     def if_stable(cls, Phi: np.ndarray) -> tuple["LyapunovPair | None", float]:
