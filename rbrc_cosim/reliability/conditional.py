@@ -40,6 +40,7 @@ from rbrc_cosim.model.plant import Plant, build_plant
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.parallel import parallel, split_rows
 from rbrc_cosim.reliability.discrete import ClosedLoop, Layout, close_loop, zoh, zoh_complex_step
+from rbrc_cosim.reliability.discrete import transposed as _T
 from rbrc_cosim.reliability.response import LyapunovPair, Moments, moment_weights, moments
 from rbrc_cosim.reliability.sensitivity import theta_gradient
 
@@ -524,9 +525,6 @@ def _contract(dK: np.ndarray, M: np.ndarray) -> np.ndarray:
     flat = dK.reshape(dK.shape[:-2] + (-1,))
     return (flat @ _T(M).reshape(M.shape[:-2] + (-1, 1)))[..., 0]
 
-
-def _T(X: np.ndarray) -> np.ndarray:
-    return np.swapaxes(X, -1, -2)
 
 
 def _gain_gradient(layout: Layout, cl: ClosedLoop, adj: Adjoint):

@@ -274,6 +274,11 @@ class ClosedLoop:
                                 if getattr(self, k) is not None})
 
 
+def transposed(X: np.ndarray) -> np.ndarray:
+    """X transposed in its last two axes (a stack of matrices each transposed)."""
+    return X.swapaxes(-1, -2)
+
+
 def every_row(idx, n: int) -> bool:
     """Whether the index array ``idx`` picks all n rows of a stack in order (picking them
     would only copy it)."""
@@ -306,7 +311,7 @@ def close_loop(problem: Problem, plant: Plant, disc: Discrete, layout: Layout, g
     """
     n, no = plant.n, layout.n_o
     batch = disc.Ad.shape[:-2]
-    T = lambda X: np.swapaxes(X, -1, -2)  # noqa: E731
+    T = transposed
     for s in layout.sensors:
         if plant.rows[s][1].any():
             raise ProblemError(f"sensor '{s}' measures a quantity that depends directly on the "

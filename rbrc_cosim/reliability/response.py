@@ -14,6 +14,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from rbrc_cosim.reliability.discrete import ClosedLoop, every_row
+from rbrc_cosim.reliability.discrete import transposed as _T
 
 
 def spectral_radius(Phi: np.ndarray) -> float:
@@ -185,10 +186,6 @@ def moment_weights(cl: ClosedLoop, alpha: np.ndarray, beta: np.ndarray) -> np.nd
         W = W + 2.0 * aa - (_T(Phi) @ aa + aa @ Phi)
     return 0.5 * (W + _T(W))
 
-
-def _T(X: np.ndarray) -> np.ndarray:
-    """X transposed in its last two axes."""
-    return np.swapaxes(X, -1, -2)
 
 
 @dataclass

@@ -21,6 +21,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from rbrc_cosim.reliability.discrete import feedback_gain
+from rbrc_cosim.reliability.discrete import transposed as _T
 
 
 def theta_gradient(plant, disc, cl, adj, layout, gains, jacobian: np.ndarray,
@@ -87,15 +88,14 @@ def theta_gradient(plant, disc, cl, adj, layout, gains, jacobian: np.ndarray,
     g_B = WX[..., :n, n:n + nw]
     g_Bc = g_Bc + WX[..., :n, n + nw:]
     # onto the affine plant's flat layout: A, B, Bc, then (P, D) of each row, keys sorted
-    rows = {name: [g_P[..., i, :], g_D[..., i, :]] for i, name in enumerate(cl.names)}
+    none = (np.zeros(batch + (n,)), np.zeros(batch + (nu,)))   # a row without a term
+    rows = {name: (g_P[..., i, :], g_D[..., i, :]) for i, name in enumerate(cl.names)}
     for i, s in enumerate(layout.sensors):
-        gp, gd = rows.get(s, [np.zeros(batch + (n,)), np.zeros(batch + (nu,))])
-        rows[s] = [gp + g_L0[..., i, :], gd]
-    flat = lambda x: x.reshape(batch + (-1,))           # noqa: E731
-    parts = [flat(g_A), flat(g_B), flat(g_Bc)]
+        gp, gd = rows.get(s, none)
+        rows[s] = (gp + g_L0[..., i, :], gd)
+    parts = [x.reshape(batch + (-1,)) for x in (g_A, g_B, g_Bc)]
     for k in keys:
-        gp, gd = rows.get(k, (np.zeros(batch + (n,)), np.zeros(batch + (nu,))))
-        parts += [flat(gp), flat(gd)]
+        parts.extend(rows.get(k, none))
     return np.concatenate(parts, -1) @ jacobian
 
 
@@ -114,7 +114,3 @@ def frechet(A: np.ndarray, E: np.ndarray) -> np.ndarray:
     Z[..., m:, m:] = A
     Z[..., :m, m:] = E * s
     return expm(Z)[..., :m, m:] / s
-
-
-def _T(X: np.ndarray) -> np.ndarray:
-    return np.swapaxes(X, -1, -2)
