@@ -103,6 +103,33 @@ def test_failure_mode_shares_split_pf_and_their_gradients(four_storey):
     np.testing.assert_allclose(e.grad_gains, fd, rtol=1e-4, atol=1e-9)
 
 
+def test_share_gradients_reuse_a_batchs_first_row(four_storey, monkeypatch):
+    """After evaluate_many, share_gradients at the batch's first θ takes that row's
+    stationary solution instead of solving again (a design-point Hessian's batch has its
+    centre first): the same numbers as a model that never saw the batch, to rounding;
+    another θ, or a batch whose first row is unstable, is solved afresh."""
+    from rbrc_cosim.reliability import conditional
+    cond, _ = models(four_storey, "C3")
+    fresh, _ = models(four_storey, "C3")
+    g = paper_gains(four_storey, "C3")
+    th = cond.nominal_theta() * np.linspace(0.95, 1.05, 8)
+    groups = [(q,) for q in range(6)]
+    cond.evaluate_many(np.stack([th, 1.01 * th, 0.99 * th]), g, Gradient.BOTH)
+    solved = []
+    real = conditional.close_loop
+    monkeypatch.setattr(conditional, "close_loop", lambda *a, **k: solved.append(1) or real(*a, **k))
+    values, grads = cond.share_gradients(th, g, groups)
+    assert not solved                                    # the batch's row, not solved again
+    v0, g0 = fresh.share_gradients(th, g, groups)
+    np.testing.assert_allclose(values, v0, rtol=1e-12)
+    np.testing.assert_allclose(grads, g0, rtol=1e-9, atol=1e-12)
+    cond.share_gradients(1.01 * th, g, groups)           # the second row: solved afresh
+    assert solved
+    unstable = 100.0 * np.abs(g).max() * np.ones_like(g)
+    cond.evaluate_many(np.stack([th, 1.01 * th]), unstable, Gradient.BOTH)
+    assert cond.share_gradients(th, unstable, groups) is None
+
+
 def test_analytic_gain_gradient_equals_complex_step(four_storey):
     cond, _ = models(four_storey.with_noise_std(1e-3), "C3")
     g = paper_gains(four_storey, "C3")

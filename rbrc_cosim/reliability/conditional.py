@@ -198,6 +198,8 @@ class ConditionalModel:
         self.quantities = [q.name for q in problem.quantities]
         self.T = problem.duration
         self._recent: dict = {}   # θ → (plant, ZOH) of the last few θ: see _discrete
+        self._first = None        # the last batch's first row: see _keep_first
+        self._rows = None         # what _solve_rows last solved, for _keep_first
         self.theta_route: ThetaRoute = "adjoint"
         self._affine = _affine_plant(problem, self.fixed, self.names, self.nominal_theta(),
                                      self.sensors)
@@ -242,11 +244,30 @@ class ConditionalModel:
         hit = self._recent.get(key)
         if hit is None:
             plant = self.plant(theta)
-            hit = (plant, zoh(plant, self.problem.dt))
-            if len(self._recent) >= 4:
-                del self._recent[next(iter(self._recent))]
-            self._recent[key] = hit
+            hit = self._remember(key, (plant, zoh(plant, self.problem.dt)))
         return hit
+
+    def _remember(self, key: bytes, plant_and_zoh):
+        if len(self._recent) >= 4:
+            del self._recent[next(iter(self._recent))]
+        self._recent[key] = plant_and_zoh
+        return plant_and_zoh
+
+    def _keep_first(self, thetas, gains, plant, disc, cl: ClosedLoop) -> None:
+        """Remember the first row of a batch just solved: its stationary solution
+        (:meth:`_stationary`) and its plant and ZOH (:meth:`_discrete`). A design-point
+        Hessian's batch has its centre first, where the failure-mode check
+        (:meth:`share_gradients`) asks for both next."""
+        pair, stable, Sigma, m = self._rows
+        self._first = None
+        if Sigma is None or stable[0] != 0:          # no row stable, or not the first
+            return
+        theta = thetas[0]
+        self._remember(np.asarray(theta, dtype=complex).tobytes(),
+                       (_plant_row(plant, 0), _disc_row(disc, 0)))
+        self._first = (_key(theta, gains),
+                       (cl.row(0), pair.rows(np.zeros(1, int)), Sigma[0],
+                        Moments(m.var[0], m.var_rate[0])))
 
     def closed_loop(self, theta, gains) -> ClosedLoop:
         plant, disc = self._discrete(theta)
@@ -301,6 +322,7 @@ class ConditionalModel:
         disc = zoh(plant, self.problem.dt)
         cl = close_loop(self.problem, plant, disc, self.layout, gains, self.quantities)
         evs, live, adj = self._solve_rows(cl, gradient, share)
+        self._keep_first(thetas, gains, plant, disc, cl)
         if adj is None:
             return evs
         if Gradient.GAINS in gradient:
@@ -357,6 +379,7 @@ class ConditionalModel:
         ``live`` whose gradient is wanted and not flat, and their :class:`Adjoint`
         (batched, a row per live row; None where there is none)."""
         pair, stable, radii = LyapunovPair.stack(cl.Phi)
+        self._rows = (pair, stable, None, None)
         evs: list[Evaluation] = [None] * len(radii)          # type: ignore[list-item]
         if len(stable) < len(radii):
             for r in np.setdiff1d(np.arange(len(radii)), stable):
@@ -365,6 +388,7 @@ class ConditionalModel:
             return evs, stable, None
         Sigma = pair.forward(cl.Q[stable])
         m = moments(Sigma, cl.row(stable))
+        self._rows = (pair, stable, Sigma, m)
         lp = log_pf_from_moments(m, self.thresholds, self.T, share)
         sigma, sigma_rate = np.sqrt(np.maximum(m.var, 0)), np.sqrt(np.maximum(m.var_rate, 0))
         live = []
@@ -455,7 +479,10 @@ class ConditionalModel:
         return grads
 
     def _stationary(self, theta, gains):
-        """(closed loop, Lyapunov pair, Σ_u, moments) at one θ, or None where unstable."""
+        """(closed loop, Lyapunov pair, Σ_u, moments) at one θ, or None where unstable
+        (the last batch's first row's where that was θ: :meth:`_keep_first`)."""
+        if self._first is not None and self._first[0] == _key(theta, gains):
+            return self._first[1]
         cl = self.closed_loop(theta, gains)
         solver, _ = LyapunovPair.if_stable(cl.Phi)
         if solver is None:
@@ -479,6 +506,10 @@ class ConditionalModel:
             Lam = solver.adjoint(moment_weights(cl, d_var, d_rate))
             grads[i] = _directional(Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate, *pert)
         return list(grads.T)
+
+
+def _key(theta, gains) -> tuple[bytes, bytes]:
+    return np.asarray(theta, dtype=float).tobytes(), np.asarray(gains, dtype=float).tobytes()
 
 
 def _batch(x):
