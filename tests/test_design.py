@@ -189,3 +189,16 @@ def test_newton_start_reaches_the_identity_starts_optimum(four_storey, monkeypat
     # tolerance: a few parts in 1e3 of the largest
     np.testing.assert_allclose(fast.gains, slow.gains, atol=5e-3 * np.abs(slow.gains).max())
     assert 2 * len(fast.history) < len(slow.history)
+
+
+def test_second_finishing_start_stops_in_the_first_optimum(four_storey, monkeypatch):
+    """The second start to finish stops where it enters the first's optimum (within
+    BASIN of its J by the first's quadratic model and by its own value): C4 ends at the
+    same P(F|Θ) as when it runs to convergence, in fewer evaluations."""
+    from rbrc_cosim.designer import optimiser
+    stopped = design(four_storey, "C4")
+    monkeypatch.setattr(optimiser, "BASIN", 0.0)         # never entered: runs to the end
+    full = design(four_storey, "C4")
+    assert stopped.pf == pytest.approx(full.pf, rel=1e-6)
+    np.testing.assert_allclose(stopped.gains, full.gains, atol=5e-3 * np.abs(full.gains).max())
+    assert len(stopped.history) < len(full.history)

@@ -115,6 +115,36 @@ def _curvature(res):
 
 
 
+BASIN = 1e-4   # J within which the second finishing start counts as in the first's optimum
+
+
+
+class _Basin:
+    """A BFGS callback that stops the second start to finish where it enters the first's
+    optimum x₁: where the first's final quadratic model puts it within :data:`BASIN` of
+    J(x₁), and its own J is within 2·BASIN. From there BFGS would descend to x₁, a local
+    minimum already judged afresh (Example 1's second finishing starts all end there,
+    after 5 to 15 iterations)."""
+
+    def __init__(self, x1, hessian, j1):
+        self.x1, self.hessian, self.j1 = x1, hessian, j1
+        self.entered = False
+
+    @classmethod
+    def of(cls, res) -> "_Basin | None":
+        inv = _curvature(res)
+        if inv is None:
+            return None
+        return cls(np.array(res.x), np.linalg.inv(inv), float(res.fun))
+
+    def __call__(self, intermediate_result):
+        d = intermediate_result.x - self.x1
+        if (0.5 * d @ self.hessian @ d < BASIN
+                and intermediate_result.fun - self.j1 < 2 * BASIN):
+            self.entered = True
+            raise StopIteration
+
+
 def gain_scale(problem: Problem, model: ConditionalModel) -> np.ndarray:
     """A typical magnitude of each free gain: the first modal ω² of the nominal structure,
     times 0.1 (a force per unit mass that is a tenth of the stiffness force per unit
@@ -290,11 +320,13 @@ class _GainSearch:
             self.progress(1)
         return expected_crossings(r.log_pf, r.grad_gains * self.scale)
 
-    def run(self, start: int, x0, state: dict, iters: int, hess_inv=None):
+    def run(self, start: int, x0, state: dict, iters: int, hess_inv=None, callback=None):
         return minimize(self.objective, x0, args=(start, state), jac=True, method="BFGS",
+                        callback=callback,
                         options={"gtol": self.gtol, "maxiter": iters, "hess_inv0": hess_inv})
 
-    def converge(self, start: int, x0, state: dict, iters: int, fallback=None, metric=None):
+    def converge(self, start: int, x0, state: dict, iters: int, fallback=None, metric=None,
+                 basin=None):
         """BFGS from x0 to convergence, its initial inverse Hessian that of
         :meth:`newton_metric` (``fallback`` where that is degenerate), or ``metric`` where
         given (the second start to finish takes the first's final one: a metric of its
@@ -308,7 +340,8 @@ class _GainSearch:
         if metric is None:
             _, grad = self.objective(x0, start, state)
             metric = self.newton_metric(x0, grad, start, state)
-        return self.run(start, x0, state, iters, metric if metric is not None else fallback)
+        return self.run(start, x0, state, iters, metric if metric is not None else fallback,
+                        basin)
 
     def newton_metric(self, x, grad, start: int, state: dict, h: float = 1e-3):
         """The inverse of ∇²J at x by forward differences of the exact gradient (one more
@@ -413,9 +446,13 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
         screened.append((search.cold(res.x) if len(x0s) > 1 else res.fun, res, state, start))
     finished = []
     for _, res, state, start in sorted(screened, key=lambda r: r[0])[:2]:
+        basin = _Basin.of(finished[0][1]) if finished else None
         if len(x0s) > 1 and not res.success:
             res = search.converge(start, res.x, state, maxiter, _curvature(res),
-                                  metric=_curvature(finished[0][1]) if finished else None)
+                                  metric=_curvature(finished[0][1]) if finished else None,
+                                  basin=basin)
+        if basin is not None and basin.entered:   # the first's optimum, already judged
+            break
         value = search.cold(res.x)
         for _ in range(2):
             if draws is not None or value <= res.fun + 1e-3:
