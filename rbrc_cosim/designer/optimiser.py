@@ -408,7 +408,8 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     A few BFGS iterations from every start, then the best two (judged afresh) to
     convergence, each restarted without warm starts while its value proves too
     optimistic; the better of the two wins (the gain landscape can have several basins,
-    and three iterations do not always tell which start reaches the deepest).
+    and three iterations do not always tell which start reaches the deepest). The second
+    stops where it enters the first's optimum (:class:`_Basin`): the first then wins.
     """
     t0 = time.perf_counter()
     layout = controller_law(problem, controller)
