@@ -74,6 +74,19 @@ def _sigint_ignored():
             signal.signal(signal.SIGINT, previous)
 
 
+def _abandon_clusters() -> None:
+    """Close every LocalCluster of this process quietly and take distributed's exit hook
+    off. A cluster interrupted while it starts (Ctrl-C in its first seconds, on a slow
+    machine) is half made: the exit hook would close it and print a traceback (its
+    workers are not yet running: an assertion in distributed, CI 2026-12-21)."""
+    import atexit
+    from distributed.deploy import spec
+    for cluster in list(getattr(spec.SpecCluster, "_instances", ())):
+        with contextlib.suppress(Exception):
+            cluster.close(timeout=2)
+    atexit.unregister(spec.close_clusters)
+
+
 class Executor:
     """Serial, or a Dask client (a LocalCluster of processes or an existing scheduler)."""
 
@@ -110,15 +123,21 @@ class Executor:
                 # with SIGINT ignored (Python then installs no KeyboardInterrupt handler in
                 # them), so that only this process is interrupted and it closes the
                 # cluster, instead of each worker printing its own traceback
-                with _sigint_ignored(), dask.config.set({"distributed.nanny.pre-spawn-environ."
-                                      "MALLOC_TRIM_THRESHOLD_": None,
-                                      "temporary-directory": self.scratch}):
-                    self.cluster = LocalCluster(
-                        n_workers=workers, threads_per_worker=1, processes=True,
-                        dashboard_address=None, local_directory=self.scratch,
-                        scheduler_kwargs={"dashboard": False,
-                                          "dashboard_address": "127.0.0.1:0"})
-                self.client = Client(self.cluster)
+                try:
+                    with _sigint_ignored(), dask.config.set({
+                            "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                            "temporary-directory": self.scratch}):
+                        self.cluster = LocalCluster(
+                            n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address=None, local_directory=self.scratch,
+                            scheduler_kwargs={"dashboard": False,
+                                              "dashboard_address": "127.0.0.1:0"})
+                    self.client = Client(self.cluster)
+                except BaseException:      # a signal while the workers start, say
+                    with contextlib.suppress(Exception):
+                        _abandon_clusters()
+                        self.close()
+                    raise
 
     def map(self, fn, args_list: list[tuple], progress=None) -> list:
         if self.client is None:
