@@ -113,10 +113,7 @@ def _curvature(res):
     return H if lam.min() > 1e-8 * lam.max() else None
 
 
-
-
 BASIN = 1e-4   # J within which the second finishing start counts as in the first's optimum
-
 
 
 class _Basin:
@@ -131,8 +128,8 @@ class _Basin:
         self.entered = False
 
     @classmethod
-    def of(cls, res) -> "_Basin | None":
-        inv = _curvature(res)
+    def of(cls, res, inv) -> "_Basin | None":
+        """About a finished run ``res``, ``inv`` its :func:`_curvature` (None: no basin)."""
         if inv is None:
             return None
         return cls(np.array(res.x), np.linalg.inv(inv), float(res.fun))
@@ -447,11 +444,11 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
         screened.append((search.cold(res.x) if len(x0s) > 1 else res.fun, res, state, start))
     finished = []
     for _, res, state, start in sorted(screened, key=lambda r: r[0])[:2]:
-        basin = _Basin.of(finished[0][1]) if finished else None
+        metric = _curvature(finished[0][1]) if finished else None   # the first's, final
+        basin = _Basin.of(finished[0][1], metric) if finished else None
         if len(x0s) > 1 and not res.success:
             res = search.converge(start, res.x, state, maxiter, _curvature(res),
-                                  metric=_curvature(finished[0][1]) if finished else None,
-                                  basin=basin)
+                                  metric=metric, basin=basin)
         if basin is not None and basin.entered:   # the first's optimum, already judged
             break
         value = search.cold(res.x)

@@ -557,7 +557,6 @@ def _contract(dK: np.ndarray, M: np.ndarray) -> np.ndarray:
     return (flat @ _T(M).reshape(M.shape[:-2] + (-1, 1)))[..., 0]
 
 
-
 def _gain_gradient(layout: Layout, cl: ClosedLoop, adj: Adjoint):
     """d ln P / dg_j for all free gains at once (…, n_free), by differentiating eqs.
     (15)-(21) by hand: Φ, B̄_u and the quantity rows are affine in the gains (u = K_U U +

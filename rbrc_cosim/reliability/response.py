@@ -187,7 +187,6 @@ def moment_weights(cl: ClosedLoop, alpha: np.ndarray, beta: np.ndarray) -> np.nd
     return 0.5 * (W + _T(W))
 
 
-
 @dataclass
 class Response:
     """Stationary response of one closed loop."""

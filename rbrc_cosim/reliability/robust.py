@@ -236,7 +236,7 @@ class RobustModel:
                 # (that of the last two; 0.1 for a first step, where they contract by 1e-2
                 # and less in Example 1's designs)
                 rate = min(1.0, size / previous[2]) if previous is not None else 0.1
-                if size < 1e-7 or size * rate < 1e-7:
+                if size * rate < 1e-7:           # rate ≤ 1: a step below 1e-7 as well
                     u = v if size < 1e-7 else np.clip(v + step, -U_MAX, U_MAX)
                     l_u = l_v + 0.5 * float(gu @ step)    # the quadratic's: l at v + step
                     break
