@@ -63,24 +63,98 @@ def connect(address: str, seconds: float = 10.0):
     raise ParameterError("scheduler", f"cannot reach a Dask scheduler at '{address}': {why}")
 
 
+def _start_method() -> str:
+    """How the workers' processes start: forked from a fork server that ignores SIGINT
+    (a terminal's Ctrl-C reaches the whole process group; the workers then ignore it and
+    only this process is interrupted, and closes the cluster, instead of each worker
+    printing its own traceback). The server is started here, with SIGINT ignored for the
+    moment it takes to spawn it: it inherits that, and its children inherit it from it.
+    This process no longer ignores SIGINT while the workers start: it did, and a Ctrl-C
+    in those seconds was lost, the study then running to its end (CI on a slow machine,
+    2026-12-21). The server starts in the environment Dask gives a worker it spawns (one
+    thread for BLAS, a fixed hash seed), and imports what Dask preloads in it. Without a
+    fork server (Windows), spawned with SIGINT ignored here meanwhile."""
+    import multiprocessing
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return "spawn"
+    from multiprocessing import forkserver
+
+    import dask
+    from distributed.nanny import _get_env_variables
+    from distributed.utils import get_mp_context
+    env = {"PYTHONHASHSEED": "6640",
+           **_get_env_variables("distributed.nanny.pre-spawn-environ")}
+    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}), \
+            _environ(env), _sigint_ignored():
+        get_mp_context()               # sets Dask's preload, before the server starts
+        forkserver.ensure_running()
+    return "forkserver"
+
+
 @contextlib.contextmanager
-def _sigint_ignored():
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+def _environ(env: dict[str, str]):
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
     try:
         yield
     finally:
-        if main:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+@contextlib.contextmanager
+def _sigint_ignored(ignore: bool = True):
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main and ignore else None
+    try:
+        yield
+    finally:
+        if previous is not None:
             signal.signal(signal.SIGINT, previous)
+
+
+def _kill_workers() -> None:
+    """SIGKILL the fork server and the workers forked from it, all stopped first so that
+    none is forked meanwhile; the next cluster starts a server again. For a study given
+    up at a signal: a worker still being born finds the queues it was given gone and
+    prints a traceback (a Ctrl-C in the workers' first seconds), and a busy one makes its
+    nanny wait 4 s before killing it."""
+    if not hasattr(signal, "SIGSTOP"):
+        return
+    import psutil
+
+    def workers():
+        try:
+            kids = psutil.Process().children(recursive=True)
+        except psutil.Error:
+            return []
+        out = []
+        for p in kids:
+            with contextlib.suppress(psutil.Error):
+                if "multiprocessing.forkserver" in " ".join(p.cmdline()):
+                    out.append(p)
+        return out
+    for sig in (signal.SIGSTOP, signal.SIGKILL):
+        for p in workers():
+            with contextlib.suppress(psutil.Error):
+                p.send_signal(sig)
+    psutil.wait_procs(workers(), timeout=2)
 
 
 def _abandon_clusters() -> None:
     """Close every LocalCluster of this process quietly and take distributed's exit hook
     off. A cluster interrupted while it starts (Ctrl-C in its first seconds, on a slow
     machine) is half made: the exit hook would close it and print a traceback (its
-    workers are not yet running: an assertion in distributed, CI 2026-12-21)."""
+    workers are not yet running: an assertion in distributed, CI 2026-12-21). The
+    nannies' tasks that fail with their killed workers are not logged either (asyncio's
+    "Task exception was never retrieved", with a traceback, when they are collected)."""
     import atexit
     from distributed.deploy import spec
+    logging.getLogger("asyncio").setLevel(logging.CRITICAL + 1)
+    _kill_workers()
     for cluster in list(getattr(spec.SpecCluster, "_instances", ())):
         with contextlib.suppress(Exception):
             cluster.close(timeout=2)
@@ -119,14 +193,14 @@ class Executor:
                 # here too, critical included: after Ctrl-C the scheduler in this process
                 # logs each task it can no longer report to the closed client
                 logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
-                # Ctrl-C reaches the terminal's whole process group: the workers start
-                # with SIGINT ignored (Python then installs no KeyboardInterrupt handler in
-                # them), so that only this process is interrupted and it closes the
-                # cluster, instead of each worker printing its own traceback
+                # the workers ignore SIGINT (_start_method)
+                config = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                          "temporary-directory": self.scratch}
                 try:
-                    with _sigint_ignored(), dask.config.set({
-                            "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
-                            "temporary-directory": self.scratch}):
+                    with dask.config.set(config):
+                        config["distributed.worker.multiprocessing-method"] = _start_method()
+                    spawn = config["distributed.worker.multiprocessing-method"] == "spawn"
+                    with _sigint_ignored(spawn), dask.config.set(config):
                         self.cluster = LocalCluster(
                             n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address=None, local_directory=self.scratch,
@@ -157,10 +231,14 @@ class Executor:
                 progress(1)
         return self.client.gather(futures)
 
-    def close(self):
+    def close(self, abandon: bool = False):
+        """Close the client and the cluster; with ``abandon`` (a study given up at a
+        signal), the cluster's workers are killed first."""
         try:
             if self.client is not None:
                 self.client.close()
+            if abandon and self.cluster is not None:
+                _kill_workers()
             if self.cluster is not None:
                 self.cluster.close()
         finally:
@@ -170,5 +248,5 @@ class Executor:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, kind, value, tb):
+        self.close(abandon=isinstance(value, KeyboardInterrupt))

@@ -28,6 +28,17 @@ Two kinds of number, two kinds of tolerance:
   than taken from the chain's own τ because the identify case's chain (30 steps) is far
   too short for its τ (3 steps, against about 20 on long chains) to mean anything.
   Numbers inside sampled strings (the warnings' "τ up to 3 steps") are masked.
+- **Numbers that follow a design along a flat valley** (:data:`KERNEL`: the quick demo's
+  prior design, C3's three gains, and what is evaluated at them; not its P(F|Θ)). Its
+  objective is flat along a valley to 1e-9 over 1e-5 of the gains; the optimiser stops
+  where its gradient is below its tolerance, and with another BLAS kernel's rounding its
+  path ends elsewhere in the valley (Haswell's kernels against those the golden was
+  recorded with, an AMD EPYC, 2026-12-24: 1.4e-5 of the gains). Each is compared at its
+  spread over OpenBLAS's own kernels for other CPUs, measured on one machine
+  (``OPENBLAS_CORETYPE``; ``golden/kernels.json``, ``python -m tests.golden.record
+  --kernels``): the tolerance is
+  ``Z·√2·s`` with the standard deviation ``s`` over the kernels, at least the relative
+  1e-6 of the deterministic numbers.
 - **What the likelihood is** stays pinned: identify's MAP point θ* is deterministic (the
   L-BFGS-B search stops at |∇| < 1e-3 in standard coordinates, within 1e-3 posterior sd of
   the optimum), compared within :data:`MAP_SD` = 0.01 of each parameter's posterior sd; the
@@ -83,6 +94,12 @@ SAMPLED = {
                    "designs.posterior.*", "acceptance_fraction", "warnings*"],
 }
 
+# the numbers that follow a design's gains along a flat valley of its objective, per case
+KERNEL = {
+    "demo_quick": ["designs.prior.gains*", "designs.prior.pf_actual",
+                   "designs.prior.sigma.*", "designs.prior.elcentro_peak.*"],
+}
+
 
 def argv_of(argv: list[str], tmp: str) -> list[str]:
     return [a.replace("{tmp}", tmp).replace("{golden}", str(GOLDEN)) for a in argv]
@@ -120,6 +137,15 @@ def sampled_numbers(case: str, obj) -> dict:
     return {p: v for p, v in leaves(obj) if is_sampled(case, p) and isinstance(v, float)}
 
 
+def follows_kernel(case: str, path: str) -> bool:
+    return any(fnmatch.fnmatchcase(path, p) for p in KERNEL.get(case, []))
+
+
+def kernel_numbers(case: str, obj) -> dict:
+    """{dotted path: value} of the numbers that follow a design along a flat valley."""
+    return {p: v for p, v in leaves(obj) if follows_kernel(case, p) and isinstance(v, float)}
+
+
 def _mask(s: str) -> str:
     return re.sub(r"[0-9]+(\.[0-9]+)?", "#", s)
 
@@ -140,6 +166,12 @@ def tolerance(case: str, path: str, golden: dict, spread: dict) -> tuple[float, 
         if s is None:
             raise KeyError(f"{case}: no measured spread for the sampled number {path}: "
                            "record it with python -m tests.golden.record --spread")
+        return Z * 2 ** 0.5 * s, REL
+    if follows_kernel(case, path):
+        s = load_kernel_spread().get(case, {}).get(path)
+        if s is None:
+            raise KeyError(f"{case}: no measured kernel spread for {path}: record it with "
+                           "python -m tests.golden.record --kernels")
         return Z * 2 ** 0.5 * s, REL
     return 0.0, REL
 
@@ -174,6 +206,11 @@ def load_golden(name: str) -> dict:
 
 def load_spread() -> dict:
     path = GOLDEN / "spread.json"
+    return json.loads(path.read_text())["spread"] if path.exists() else {}
+
+
+def load_kernel_spread() -> dict:
+    path = GOLDEN / "kernels.json"
     return json.loads(path.read_text())["spread"] if path.exists() else {}
 
 

@@ -181,10 +181,11 @@ def interruptible():
 
 
 def rbrc(args, tmp: Path, fault: str | None = None, signal_after: float | None = None,
-         signum=None, timeout: float = 120.0):
+         signum=None, timeout: float = 120.0, prelude: str = ""):
     """``rbrc ARGS`` in a session of its own with TMPDIR=tmp; with ``signal_after``, the
     signal is sent to its whole process group (as a terminal's Ctrl-C is) that many
-    seconds after it starts. Returns (exit code, stdout, stderr)."""
+    seconds after it starts; ``prelude``, Python run before the CLI in its process.
+    Returns (exit code, stdout, stderr)."""
     import signal as sig
     import subprocess
     import sys
@@ -193,7 +194,9 @@ def rbrc(args, tmp: Path, fault: str | None = None, signal_after: float | None =
     env.pop("RBRC_TEST_FAULT", None)
     if fault:
         env["RBRC_TEST_FAULT"] = fault
-    p = subprocess.Popen([sys.executable, "-m", "rbrc_cosim.cli", *args], env=env,
+    start = (["-c", f"{prelude}\nfrom rbrc_cosim.cli import main\nmain()"] if prelude else
+             ["-m", "rbrc_cosim.cli"])
+    p = subprocess.Popen([sys.executable, *start, *args], env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True, preexec_fn=interruptible)
     if signal_after is not None:
@@ -271,6 +274,52 @@ def test_a_signal_during_a_dask_study_is_one_line(tmp_path, command, signum, cod
                          signal_after=7.0, signum=signum, timeout=60)
     assert got == code and one_line(err) == word, (got, err)
     assert list(tmp.iterdir()) == []
+
+
+# the whole group signalled the moment the fork server has forked a worker's process
+# ("born"), or as the first nanny starts, before any worker's process ("nanny")
+WORKER_BORN = {"born": """
+import os, signal
+from multiprocessing import popen_forkserver
+launch = popen_forkserver.Popen._launch
+def _launch(self, process):
+    launch(self, process)
+    os.killpg(0, signal.{name})
+popen_forkserver.Popen._launch = _launch
+""", "nanny": """
+import os, signal
+from distributed import nanny
+start = nanny.Nanny.start_unsafe
+async def start_unsafe(self):
+    os.killpg(0, signal.{name})
+    return await start(self)
+nanny.Nanny.start_unsafe = start_unsafe
+"""}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("when, name, code, word", [("born", "SIGINT", 130, "interrupted"),
+                                                    ("born", "SIGTERM", 143, "terminated"),
+                                                    ("nanny", "SIGINT", 130, "interrupted")])
+def test_a_signal_while_the_dask_workers_start_is_not_lost(tmp_path, when, name, code,
+                                                            word):
+    """Ctrl-C to the whole group while the Dask workers start: the command stops at once
+    with one word, no worker prints a traceback (one just forked finds its queues gone),
+    none outlives it. This process ignored SIGINT while the workers started, so a Ctrl-C
+    in those seconds was lost and the study ran to its end (CI on a slow machine,
+    2026-12-21: a 60 s timeout)."""
+    import time
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    t = time.monotonic()
+    got, out, err = rbrc(["validate", "four-storey", "-c", "C3", "--samples", "4000",
+                          "--duration", "20", "--workers", "2", "--out",
+                          str(tmp_path / "v.nc")], tmp, timeout=60,
+                         prelude=WORKER_BORN[when].format(name=name))
+    assert got == code and one_line(err) == word, (got, err)
+    assert time.monotonic() - t < 30          # the study takes minutes
+    assert list(tmp.iterdir()) == []
+    assert not (tmp_path / "v.nc").exists()
 
 
 @pytest.mark.parametrize("signum, word", [(2, "KeyboardInterrupt"), (15, "Terminated")])

@@ -8,8 +8,9 @@ from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
 
-from .golden_cases import (CASES, GOLDEN, SAMPLED, argv_of, differences, load_golden,
-                           load_spread, sampled_numbers)
+from .golden_cases import (CASES, GOLDEN, KERNEL, SAMPLED, argv_of, differences,
+                           kernel_numbers, load_golden, load_kernel_spread, load_spread,
+                           sampled_numbers)
 
 
 @pytest.fixture(scope="module")
@@ -39,6 +40,18 @@ def test_every_sampled_number_has_a_measured_spread():
         assert paths, case
         missing = [p for p in paths if p not in spread[case]]
         assert not missing, (case, missing)
+        assert all(spread[case][p] > 0 for p in paths), case
+
+
+
+def test_every_number_that_follows_a_flat_valley_has_a_measured_kernel_spread():
+    """Likewise for the numbers compared at their spread over BLAS kernels; the design's
+    objective itself is not among them (pinned at 1e-6)."""
+    spread = load_kernel_spread()
+    for case in KERNEL:
+        paths = list(kernel_numbers(case, load_golden(case)))
+        assert paths and not any(p.endswith("pf_robust") for p in paths), case
+        assert [p for p in paths if p not in spread[case]] == [], case
         assert all(spread[case][p] > 0 for p in paths), case
 
 

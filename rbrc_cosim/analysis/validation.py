@@ -187,9 +187,12 @@ def validate(problem: Problem, controller: Controller, *, samples: int = 1000,
             blocks = [thetas[i:i + 200] for i in range(0, lyapunov_samples, 200)]
             lyap = np.concatenate(ex.map(conditional_chunk,
                                          [(problem, controller, b) for b in blocks]))
-    finally:
+    except BaseException as e:
         if own:
-            ex.close()
+            ex.close(abandon=isinstance(e, KeyboardInterrupt))
+        raise
+    if own:
+        ex.close()
     results = sorted((r for part in parts for r in part), key=lambda r: r["index"])
     # the exact first passage of the designer's discrete model over the same θ draws:
     # what the Poisson assumption alone gets wrong

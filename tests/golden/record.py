@@ -1,7 +1,9 @@
 """Record the pinned --json outputs: ``python -m tests.golden.record [NAME ...]`` (from the
-checkout), and the sampled numbers' Monte Carlo spread: ``python -m tests.golden.record
+checkout), the sampled numbers' Monte Carlo spread: ``python -m tests.golden.record
 --spread`` (about 3 minutes: the identify case and the quick demo, each on
-SPREAD_SEEDS other chains of the same record).
+SPREAD_SEEDS other chains of the same record), and the spread over BLAS kernels of the
+numbers that follow a design along a flat valley: ``python -m tests.golden.record
+--kernels`` (the quick demo once per OpenBLAS kernel this CPU can run, about a minute).
 
 Run only when a change of a --json output is intended, and say so in the commit. Recording
 the identify case also writes golden/posterior.nc, the redesign case's fixed input."""
@@ -15,7 +17,8 @@ import numpy as np
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
-from tests.golden_cases import CASES, SPREAD_SEEDS, argv_of, normalise, sampled_numbers
+from tests.golden_cases import (CASES, SPREAD_SEEDS, argv_of, kernel_numbers, normalise,
+                                 sampled_numbers)
 
 HERE = Path(__file__).parent
 
@@ -90,9 +93,60 @@ def spread():
     print("spread.json recorded")
 
 
+# OpenBLAS's kernels for other x86-64 CPUs (OPENBLAS_CORETYPE); one this CPU cannot run
+# (SkylakeX's AVX-512 on an AMD EPYC) ends in SIGILL and is left out, one it maps onto
+# another (Zen onto Haswell) counted once
+CORETYPES = ["Haswell", "SkylakeX", "Zen", "Sandybridge", "Nehalem", "Core2", "Prescott"]
+
+
+def _kernel_demo():
+    """(In a process of its own, OPENBLAS_CORETYPE set.) The kernel OpenBLAS chose and the
+    quick demo's numbers that follow its prior design, as JSON on stdout."""
+    from threadpoolctl import threadpool_info
+    arch = sorted({i.get("architecture") or "?" for i in threadpool_info()
+                   if i["internal_api"] == "openblas"})
+    with tempfile.TemporaryDirectory() as d:
+        numbers = kernel_numbers("demo_quick", demo(d))
+    print(json.dumps({"architecture": "+".join(arch), "numbers": numbers}))
+
+
+def kernels():
+    """The sd of every number that follows a design along a flat valley (KERNEL) over
+    the OpenBLAS kernels this CPU can run."""
+    import os
+    import subprocess
+    runs = {}
+    for ct in CORETYPES:
+        r = subprocess.run([sys.executable, "-m", "tests.golden.record", "--kernel-demo"],
+                           env=dict(os.environ, OPENBLAS_CORETYPE=ct), capture_output=True,
+                           text=True)
+        if r.returncode != 0:
+            print(f"{ct}: not on this CPU (exit {r.returncode})", flush=True)
+            continue
+        got = json.loads(r.stdout.strip().splitlines()[-1])
+        if got["architecture"] in runs:
+            print(f"{ct}: OpenBLAS chose {got['architecture']} again", flush=True)
+            continue
+        runs[got["architecture"]] = got["numbers"]
+        print(f"{ct}: {got['architecture']}", flush=True)
+    if len(runs) < 3:
+        raise SystemExit(f"only {len(runs)} distinct kernels on this CPU; 3 at least needed")
+    (HERE / "kernels.json").write_text(json.dumps(
+        {"about": f"sd of each number that follows a design along a flat valley over "
+                  f"{len(runs)} OpenBLAS kernels on one machine (tests/golden/record.py "
+                  "--kernels); tests/golden_cases.py says how it is used",
+         "kernels": sorted(runs), "spread": {"demo_quick": _sd(list(runs.values()))}},
+        indent=1, sort_keys=True) + "\n")
+    print("kernels.json recorded")
+
+
 if __name__ == "__main__":
     args = sys.argv[1:]
     if args == ["--spread"]:
         spread()
+    elif args == ["--kernels"]:
+        kernels()
+    elif args == ["--kernel-demo"]:
+        _kernel_demo()
     else:
         main(args)
