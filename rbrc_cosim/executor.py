@@ -116,56 +116,95 @@ def _sigint_ignored(ignore: bool = True):
             signal.signal(signal.SIGINT, previous)
 
 
-def _kill_workers() -> None:
-    """SIGKILL the fork server and the workers forked from it, all stopped first so that
-    none is forked meanwhile; the next cluster starts a server again. For a study given
-    up at a signal: a worker still being born finds the queues it was given gone and
-    prints a traceback (a Ctrl-C in the workers' first seconds), and a busy one makes its
-    nanny wait 4 s before killing it."""
-    if not hasattr(signal, "SIGSTOP"):
-        return
+def _kill_forks() -> None:
+    """SIGKILL the workers forked from this process's fork server (not the server: it
+    reports their exits to their nannies, and ends with this process)."""
     import psutil
+    try:
+        kids = psutil.Process().children(recursive=True)
+    except psutil.Error:
+        return
+    forks = []
+    for p in kids:
+        with contextlib.suppress(psutil.Error):
+            if (p.ppid() != os.getpid()
+                    and "multiprocessing.forkserver" in " ".join(p.cmdline())):
+                p.kill()
+                forks.append(p)
+    psutil.wait_procs(forks, timeout=2)
 
-    def workers():
-        try:
-            kids = psutil.Process().children(recursive=True)
-        except psutil.Error:
-            return []
-        out = []
-        for p in kids:
-            with contextlib.suppress(psutil.Error):
-                if "multiprocessing.forkserver" in " ".join(p.cmdline()):
-                    out.append(p)
-        return out
-    for sig in (signal.SIGSTOP, signal.SIGKILL):
-        for p in workers():
-            with contextlib.suppress(psutil.Error):
-                p.send_signal(sig)
-    psutil.wait_procs(workers(), timeout=2)
+
+def _refuse(fds):
+    raise OSError("no new worker: the study was given up")
+
+
+@contextlib.contextmanager
+def _workers_killed():
+    """For a study given up at a signal: the workers killed before the block (the
+    cluster's closing) and after it, and no worker forked meanwhile (a nanny still
+    starting one is refused by the fork server's client). A worker still being born
+    finds the queues it was given gone and prints a traceback (a Ctrl-C in the workers'
+    first seconds), and a busy one makes its nanny wait 4 s to kill it."""
+    from multiprocessing import forkserver
+    connect = forkserver.connect_to_new_process
+    forkserver.connect_to_new_process = _refuse
+    try:
+        _kill_forks()
+        yield
+    finally:
+        _kill_forks()
+        forkserver.connect_to_new_process = connect
+
+
+@contextlib.contextmanager
+def _shielded():
+    """SIGINT and SIGTERM ignored while a study given up at a signal cleans up (a
+    fraction of a second): another signal then, a second Ctrl-C or the next worker's
+    start, left the workers running and distributed's exit hook in place, which hung on
+    them (CI, 2026-12-24)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in saved.items():
+            signal.signal(s, handler)
 
 
 def _abandon_clusters() -> None:
     """Close every LocalCluster of this process quietly and take distributed's exit hook
     off. A cluster interrupted while it starts (Ctrl-C in its first seconds, on a slow
     machine) is half made: the exit hook would close it and print a traceback (its
-    workers are not yet running: an assertion in distributed, CI 2026-12-21). The
-    nannies' tasks that fail with their killed workers are not logged either (asyncio's
-    "Task exception was never retrieved", with a traceback, when they are collected)."""
+    workers are not yet running: an assertion in distributed, CI 2026-12-21)."""
     import atexit
     from distributed.deploy import spec
-    logging.getLogger("asyncio").setLevel(logging.CRITICAL + 1)
-    _kill_workers()
-    for cluster in list(getattr(spec.SpecCluster, "_instances", ())):
-        with contextlib.suppress(Exception):
-            cluster.close(timeout=2)
     atexit.unregister(spec.close_clusters)
+    with _workers_killed():
+        for cluster in list(getattr(spec.SpecCluster, "_instances", ())):
+            with contextlib.suppress(Exception):
+                cluster.close(timeout=2)
+
+
+def _interrupt_in(e: BaseException) -> KeyboardInterrupt | None:
+    """The signal (KeyboardInterrupt, or the CLI's Terminated) behind an exception: Dask
+    closes a cluster interrupted while it starts, and what that close raises (an
+    assertion of a nanny killed while starting, seen under load) replaced the signal."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return e
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return None
 
 
 class Executor:
     """Serial, or a Dask client (a LocalCluster of processes or an existing scheduler)."""
 
     def __init__(self, workers: int = 0, scheduler: str | None = None):
-        self.client = self.cluster = self.scratch = None
+        self.client = self.cluster = self.scratch = self._config = None
         if scheduler or workers > 0:
             from dask.distributed import Client, LocalCluster
             if scheduler:
@@ -192,7 +231,11 @@ class Executor:
                 os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")
                 # here too, critical included: after Ctrl-C the scheduler in this process
                 # logs each task it can no longer report to the closed client
-                logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
+                # and the event loop's (asyncio's "Task exception was never retrieved",
+                # tornado's "Exception in callback", with tracebacks: a nanny killed while
+                # it starts, at a Ctrl-C in the workers' first seconds)
+                for name in ("distributed", "asyncio", "tornado", "tornado.application"):
+                    logging.getLogger(name).setLevel(logging.CRITICAL + 1)
                 # the workers ignore SIGINT (_start_method)
                 config = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
                           "temporary-directory": self.scratch}
@@ -200,17 +243,23 @@ class Executor:
                     with dask.config.set(config):
                         config["distributed.worker.multiprocessing-method"] = _start_method()
                     spawn = config["distributed.worker.multiprocessing-method"] == "spawn"
-                    with _sigint_ignored(spawn), dask.config.set(config):
+                    # for the cluster's whole life: a nanny that starts a worker later (one
+                    # still starting when a study is given up) forks it the same way
+                    self._config = dask.config.set(config)
+                    with _sigint_ignored(spawn):
                         self.cluster = LocalCluster(
                             n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address=None, local_directory=self.scratch,
                             scheduler_kwargs={"dashboard": False,
                                               "dashboard_address": "127.0.0.1:0"})
                     self.client = Client(self.cluster)
-                except BaseException:      # a signal while the workers start, say
-                    with contextlib.suppress(Exception):
+                except BaseException as e:      # a signal while the workers start, say
+                    with _shielded(), contextlib.suppress(Exception):
                         _abandon_clusters()
                         self.close()
+                    signal_ = _interrupt_in(e)
+                    if signal_ is not None and signal_ is not e:
+                        raise signal_ from None
                     raise
 
     def map(self, fn, args_list: list[tuple], progress=None) -> list:
@@ -233,17 +282,27 @@ class Executor:
 
     def close(self, abandon: bool = False):
         """Close the client and the cluster; with ``abandon`` (a study given up at a
-        signal), the cluster's workers are killed first."""
+        signal), the cluster's workers are killed first, no other signal interrupts, and
+        what the closing raises (a nanny killed while it starts) does not replace the
+        signal."""
+        if not abandon:
+            return self._close(kill=False)
+        with _shielded(), contextlib.suppress(Exception):
+            self._close(kill=self.cluster is not None)
+
+    def _close(self, kill: bool):
         try:
             if self.client is not None:
                 self.client.close()
-            if abandon and self.cluster is not None:
-                _kill_workers()
-            if self.cluster is not None:
-                self.cluster.close()
+            with _workers_killed() if kill else contextlib.nullcontext():
+                if self.cluster is not None:
+                    self.cluster.close()
         finally:
             if self.scratch is not None:
                 shutil.rmtree(self.scratch, ignore_errors=True)
+            if self._config is not None:
+                self._config.__exit__(None, None, None)
+                self._config = None
 
     def __enter__(self):
         return self

@@ -295,19 +295,30 @@ async def start_unsafe(self):
     return await start(self)
 nanny.Nanny.start_unsafe = start_unsafe
 """}
+# and again as the command begins to kill its workers (a second Ctrl-C)
+WORKER_BORN["twice"] = WORKER_BORN["born"] + """
+from rbrc_cosim import executor
+kill = executor._workers_killed
+def _workers_killed():
+    os.killpg(0, signal.{name})
+    return kill()
+executor._workers_killed = _workers_killed
+"""
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("when, name, code, word", [("born", "SIGINT", 130, "interrupted"),
                                                     ("born", "SIGTERM", 143, "terminated"),
-                                                    ("nanny", "SIGINT", 130, "interrupted")])
+                                                    ("nanny", "SIGINT", 130, "interrupted"),
+                                                    ("twice", "SIGINT", 130, "interrupted")])
 def test_a_signal_while_the_dask_workers_start_is_not_lost(tmp_path, when, name, code,
                                                             word):
     """Ctrl-C to the whole group while the Dask workers start: the command stops at once
     with one word, no worker prints a traceback (one just forked finds its queues gone),
     none outlives it. This process ignored SIGINT while the workers started, so a Ctrl-C
     in those seconds was lost and the study ran to its end (CI on a slow machine,
-    2026-12-21: a 60 s timeout)."""
+    2026-12-21: a 60 s timeout). A second signal while it cleans up changes nothing (it
+    left the workers running, and distributed's exit hook hung on them: CI, 2026-12-24)."""
     import time
     tmp = tmp_path / "tmp"
     tmp.mkdir()
