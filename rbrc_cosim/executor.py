@@ -78,6 +78,7 @@ def _start_method() -> str:
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return "spawn"
     from multiprocessing import forkserver
+    _accept_forks()
 
     import dask
     from distributed.nanny import _get_env_variables
@@ -85,9 +86,10 @@ def _start_method() -> str:
     env = {"PYTHONHASHSEED": "6640",
            **_get_env_variables("distributed.nanny.pre-spawn-environ")}
     with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}), \
-            _environ(env), _sigint_ignored():
-        get_mp_context()               # sets Dask's preload, before the server starts
-        forkserver.ensure_running()
+            _environ(env):
+        get_mp_context()     # Dask's preload for the server (imports pandas: not ignoring)
+        with _sigint_ignored():      # milliseconds: a Ctrl-C in them is lost
+            forkserver.ensure_running()
     return "forkserver"
 
 
@@ -117,43 +119,84 @@ def _sigint_ignored(ignore: bool = True):
 
 
 def _kill_forks() -> None:
-    """SIGKILL the workers forked from this process's fork server (not the server: it
-    reports their exits to their nannies, and ends with this process)."""
+    """SIGKILL this process's fork server and the workers forked from it, the server
+    stopped first so that none is forked between the count and the kill. The server goes
+    too: it may still be importing Dask's preload, with nannies' requests queued, and
+    would fork their workers after the command had gone (each printing a traceback). A
+    worker's nanny then sees it exit (255, the server's pipe closed); the server is not
+    waited for here, so that the next cluster finds it dead and starts another."""
     import psutil
-    try:
-        kids = psutil.Process().children(recursive=True)
-    except psutil.Error:
-        return
-    forks = []
-    for p in kids:
+
+    def ours():
+        try:
+            kids = psutil.Process().children(recursive=True)
+        except psutil.Error:
+            return [], []
+        servers, forks = [], []
+        for p in kids:
+            with contextlib.suppress(psutil.Error):
+                if "multiprocessing.forkserver" in " ".join(p.cmdline()):
+                    (servers if p.ppid() == os.getpid() else forks).append(p)
+        return servers, forks
+    servers, _ = ours()
+    for p in servers:
         with contextlib.suppress(psutil.Error):
-            if (p.ppid() != os.getpid()
-                    and "multiprocessing.forkserver" in " ".join(p.cmdline())):
-                p.kill()
-                forks.append(p)
-    psutil.wait_procs(forks, timeout=2)
+            p.suspend()
+    servers, forks = ours()
+    for p in servers + forks:
+        with contextlib.suppress(psutil.Error):
+            p.kill()
+    _wait_dead(forks, 2.0)
+
+
+def _wait_dead(procs, seconds: float) -> None:
+    """Until each process is gone or a zombie (the forks of a killed server are reaped by
+    init, which here takes a second or more), at most ``seconds``."""
+    import time
+
+    import psutil
+
+    def alive(p):
+        try:
+            return p.status() != psutil.STATUS_ZOMBIE
+        except psutil.Error:
+            return False
+    end = time.monotonic() + seconds
+    while any(alive(p) for p in procs) and time.monotonic() < end:
+        time.sleep(0.01)
 
 
 def _refuse(fds):
     raise OSError("no new worker: the study was given up")
 
 
+_CONNECT = []        # the fork server's client, while _refuse stands in for it
+
+
+def _accept_forks() -> None:
+    """The fork server's client back, for a new cluster."""
+    if _CONNECT:
+        from multiprocessing import forkserver
+        forkserver.connect_to_new_process = _CONNECT.pop()
+
+
 @contextlib.contextmanager
 def _workers_killed():
     """For a study given up at a signal: the workers killed before the block (the
-    cluster's closing) and after it, and no worker forked meanwhile (a nanny still
-    starting one is refused by the fork server's client). A worker still being born
-    finds the queues it was given gone and prints a traceback (a Ctrl-C in the workers'
-    first seconds), and a busy one makes its nanny wait 4 s to kill it."""
+    cluster's closing) and after it, and none forked from then until the next cluster
+    starts (a nanny still starting one is refused by the fork server's client; Dask's
+    close can time out and leave one starting after it). A worker still being born finds
+    the queues it was given gone and prints a traceback (a Ctrl-C in the workers' first
+    seconds, at the command's exit), and a busy one makes its nanny wait 4 s to kill it."""
     from multiprocessing import forkserver
-    connect = forkserver.connect_to_new_process
-    forkserver.connect_to_new_process = _refuse
+    if not _CONNECT:
+        _CONNECT.append(forkserver.connect_to_new_process)
+        forkserver.connect_to_new_process = _refuse
     try:
         _kill_forks()
         yield
     finally:
         _kill_forks()
-        forkserver.connect_to_new_process = connect
 
 
 @contextlib.contextmanager
