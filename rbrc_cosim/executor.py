@@ -88,7 +88,7 @@ def _start_method() -> str:
     with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}), \
             _environ(env):
         get_mp_context()     # Dask's preload for the server (imports pandas: not ignoring)
-        with _sigint_ignored():      # milliseconds: a Ctrl-C in them is lost
+        with _ignoring(signal.SIGINT):     # milliseconds: a Ctrl-C in them is lost
             forkserver.ensure_running()
     return "forkserver"
 
@@ -108,14 +108,17 @@ def _environ(env: dict[str, str]):
 
 
 @contextlib.contextmanager
-def _sigint_ignored(ignore: bool = True):
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main and ignore else None
+def _ignoring(*signums):
+    """These signals ignored meanwhile (only the main thread can set their handlers)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {s: signal.signal(s, signal.SIG_IGN) for s in signums}
     try:
         yield
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        for s, handler in saved.items():
+            signal.signal(s, handler)
 
 
 def _kill_forks() -> None:
@@ -199,21 +202,12 @@ def _workers_killed():
         _kill_forks()
 
 
-@contextlib.contextmanager
 def _shielded():
     """SIGINT and SIGTERM ignored while a study given up at a signal cleans up (a
     fraction of a second): another signal then, a second Ctrl-C or the next worker's
     start, left the workers running and distributed's exit hook in place, which hung on
     them (CI, 2026-12-24)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    saved = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for s, handler in saved.items():
-            signal.signal(s, handler)
+    return _ignoring(signal.SIGINT, signal.SIGTERM)
 
 
 def _abandon_clusters() -> None:
@@ -284,12 +278,13 @@ class Executor:
                           "temporary-directory": self.scratch}
                 try:
                     with dask.config.set(config):
-                        config["distributed.worker.multiprocessing-method"] = _start_method()
-                    spawn = config["distributed.worker.multiprocessing-method"] == "spawn"
+                        method = _start_method()
                     # for the cluster's whole life: a nanny that starts a worker later (one
                     # still starting when a study is given up) forks it the same way
+                    config["distributed.worker.multiprocessing-method"] = method
                     self._config = dask.config.set(config)
-                    with _sigint_ignored(spawn):
+                    with (_ignoring(signal.SIGINT) if method == "spawn"
+                          else contextlib.nullcontext()):
                         self.cluster = LocalCluster(
                             n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address=None, local_directory=self.scratch,
