@@ -5,6 +5,8 @@ channel, mapped onto the problem's excitation, command and sensors by a small TO
     time = "t"                                   # seconds (or: { column = "t_ms", unit = "ms" })
     start = "rest"          # a shake-table run from a still table; default "stationary"
                             # (ambient vibration): the ambient likelihood's filter starts so
+    excitation = "sampled"  # default: samples of the table's continuous motion; "held":
+                            # a signal held over each step (a co-simulation's)
     [columns]
     ground_acceleration = { column = "table_acc", unit = "g" }
     command = { column = "valve_V", scale = 0.8 }          # command units per volt
@@ -20,6 +22,14 @@ the measured-excitation likelihood. The excitation and the command must be compl
 the likelihood replays them. A record that does not start at rest is handled by
 ``transient`` seconds left out of the likelihood at its start (the model's prediction
 starts at rest, and the difference decays with the structure's damping).
+
+The discrete model (eq. 10) holds the ground acceleration over each step. A co-simulation's
+excitation is held so (``excitation = "held"``); a laboratory's accelerometer samples a
+continuous, anti-aliased motion (``"sampled"``, the default), which a held staircase
+delays by Δt/2 and damps by sinc(fΔt): at 11 Hz and 120 samples a second, 17° of phase,
+enough to move a real frame's storey stiffnesses by ten posterior sds. A sampled
+excitation is therefore replayed through the inverse of the hold (:func:`unhold`), whose
+staircase has the record's own spectrum below the Nyquist frequency.
 """
 
 from __future__ import annotations
@@ -71,10 +81,10 @@ def read_mapping(path: Path, problem: Problem, label: str = "columns") -> tuple[
         spec = tomllib.loads(read_text(path, label))
     except tomllib.TOMLDecodeError as e:
         raise ProblemError(f"'{path}': not valid TOML ({e})") from None
-    unknown = set(spec) - {"time", "start", "columns"}
+    unknown = set(spec) - {"time", "start", "excitation", "columns"}
     if unknown:
         raise ProblemError(f"'{path}': unknown key(s) {sorted(unknown)}; allowed: time, "
-                           "start, [columns]")
+                           "start, excitation, [columns]")
 
     def entry(name, v):
         if isinstance(v, str):
@@ -125,10 +135,28 @@ def read_mapping(path: Path, problem: Problem, label: str = "columns") -> tuple[
     if start not in STARTS:
         raise ProblemError(f"'{path}': `start` = {start!r}; allowed: "
                            + ", ".join(f'"{x}"' for x in STARTS))
-    return out, start == "rest"
+    excitation = spec.get("excitation", "sampled")
+    if excitation not in EXCITATIONS:
+        raise ProblemError(f"'{path}': `excitation` = {excitation!r}; allowed: "
+                           + ", ".join(f'"{x}"' for x in EXCITATIONS))
+    return out, start == "rest", excitation == "held"
 
 
 STARTS = ("stationary", "rest")     # where a lab's record starts (read_mapping)
+EXCITATIONS = ("sampled", "held")   # how its excitation was made (module docstring)
+
+
+def unhold(x: np.ndarray, dt: float) -> np.ndarray:
+    """The input u[k] whose zero-order hold (eq. 10) has, below the Nyquist frequency, the
+    spectrum of the band-limited signal sampled as ``x``: x filtered by the hold's inverse
+    e^{iπfΔt} / sinc(fΔt) (the staircase of u delays by Δt/2 and damps by sinc(fΔt)),
+    through an FFT twice the record's length, so that its end does not wrap onto its start.
+    """
+    n = len(x)
+    size = 2 * n
+    f = np.fft.rfftfreq(size, dt) * dt                    # cycles per sample, 0 … ½
+    inverse = np.exp(1j * np.pi * f) / np.sinc(f)
+    return np.fft.irfft(np.fft.rfft(x, size) * inverse, size)[:n]
 
 
 def _table(path: Path) -> dict[str, np.ndarray]:
@@ -225,7 +253,7 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
     if not mpath.exists():
         raise ProblemError(f"'{path}' is not a run record and has no column mapping "
                            f"('{mpath}' not found; give one with --columns)")
-    mapping, at_rest = read_mapping(mpath, problem)
+    mapping, at_rest, held = read_mapping(mpath, problem)
     table = _table(path)
     missing = [f"{ch} = '{col}'" for ch, (col, _) in mapping.items() if col not in table]
     if missing:
@@ -297,6 +325,8 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
     K = min(len(x) for x in z)
     ag = channel("ground_acceleration")[0] if "ground_acceleration" in mapping \
         else np.zeros(K)
+    if not held:
+        ag = unhold(ag, problem.dt)
     u = channel("command")[0] if "command" in mapping else np.zeros(K)
     K = min(K, len(ag), len(u))
     z = np.stack([x[:K] for x in z], 1)

@@ -363,7 +363,8 @@ def _lab_file(record, folder, gap=(7.0, 7.5)):
     """The co-simulated record as a lab would write it: its own column names, the roof
     displacement in mm, the table's acceleration in g, a comma-separated file at 200 Hz
     (the 100 Hz record interpolated by a polyphase filter: band-limited, as a faster
-    logger would have seen it) with a gap cut out of the displacement."""
+    logger would have seen it) with a gap cut out of the displacement. Its mapping says
+    the excitation was held over each step, as the co-simulation held it."""
     from scipy.signal import resample_poly
     ds = open_dataset(record).sel(case="controlled")
     t = np.arange(2 * ds.sizes["time"]) * 0.005
@@ -378,7 +379,7 @@ def _lab_file(record, folder, gap=(7.0, 7.5)):
                                          for v in row) for row in zip(*cols.values())]
     path = folder / "lab.csv"
     path.write_text("\n".join(lines) + "\n")
-    mapping = ['time = "t_s"', "[columns]",
+    mapping = ['time = "t_s"', 'excitation = "held"', "[columns]",
                'ground_acceleration = { column = "table_acc_g", unit = "g" }',
                'command = "valve"']
     mapping += [f'{s} = {{ column = "ch{i}_{s}", unit = "mm" }}'
