@@ -1,5 +1,7 @@
-"""A real record (issue 24): the Great Western Savings building, Berkeley, in the M4.4 of
-2018-01-04 (USGS NSMP station 1103; ``tests/data/nsmp1103/README.md``).
+"""Real records (issue 24).
+
+The first: the Great Western Savings building, Berkeley, in the M4.4 of 2018-01-04 (USGS
+NSMP station 1103; ``tests/data/nsmp1103/README.md``).
 
 The 12-storey shear model (one stiffness scale s, modal ζ₁–ζ₃) is identified from the
 basement, 4th-floor and roof accelerations with the frequency-domain error model over
@@ -11,6 +13,9 @@ basement, 4th-floor and roof accelerations with the frequency-domain error model
   steps (0.049 Hz each) of the record's roof/base peak;
 - the predictive check says what the model misses: the shear chain's higher modes do not
   fit (their damping runs above 1), and the in-band residual spectrum is not flat.
+
+The second: a three-storey steel frame on a mini shake table under the Northridge record
+(``tests/data/shaketable3/README.md``), at 120 and 60 Hz: the tests at the end.
 """
 import shutil
 
@@ -74,3 +79,63 @@ def test_the_rising_class_spreads_the_modes_as_the_record_does():
     assert ratios["building.toml"][1] == pytest.approx(2.98, abs=0.01)
     assert ratios["building-rising.toml"][1] > 3.0 and ratios["building-rising.toml"][2] > 5.0
     assert load_problem(HERE / "building-rising.toml").uncertain[:2] == ["s", "t"]
+
+
+SHAKE = Path(__file__).parent / "data" / "shaketable3"
+
+
+def _shake_posteriors(tmp_path, held: bool):
+    """k₁, k₂, k₃ (mean, sd) and the frequencies and check of the frame at 120 and 60 Hz."""
+    for name in ("flexible-northridge.csv", "flexible-northridge.columns.toml"):
+        shutil.copy(SHAKE / name, tmp_path / name)
+    mapping = tmp_path / "flexible-northridge.columns.toml"
+    if held:
+        mapping.write_text('excitation = "held"\n' + mapping.read_text())
+    (tmp_path / "f60.toml").write_text((SHAKE / "frame.toml").read_text()
+                                       .replace("dt = 0.008333", "dt = 0.016666", 1))
+    out = {}
+    for rate, path in (("120", SHAKE / "frame.toml"), ("60", tmp_path / "f60.toml")):
+        p = load_problem(path)
+        ident = identify(p, tmp_path / "flexible-northridge.csv", error_model="fft:1-20",
+                         walkers=16, steps=400, seed=0)
+        k = np.stack([ident.posterior[f"k_{i}"].values.ravel() for i in (1, 2, 3)], 1)
+        f = modal_frequencies(p, ident.posterior, n=100)
+        out[rate] = (k.mean(0), k.std(0), f.mean(0), ident.predictive[0])
+    return out
+
+
+def _peaks():
+    t = np.genfromtxt(SHAKE / "flexible-northridge.csv", delimiter=",", names=True,
+                      skip_header=1)
+    fs = (len(t) - 1) / (t["t_s"][-1] - t["t_s"][0])
+    f, pxy = signal.csd(t["table"], t["floor_3"], fs=fs, nperseg=2048)
+    _, pxx = signal.welch(t["table"], fs=fs, nperseg=2048)
+    H = np.abs(pxy / pxx)
+    return [f[b][np.argmax(H[b])] for b in ((f > 2) & (f < 6), (f > 9) & (f < 13),
+                                            (f > 13) & (f < 20))], fs / 2048
+
+
+def test_the_shake_table_record_gives_one_posterior_at_both_rates(tmp_path):
+    """The mini shake table's frame (tests/data/shaketable3), its excitation replayed as
+    sampled: every storey stiffness agrees between 120 and 60 Hz within one combined sd;
+    the first two frequencies lie within two frequency steps of the record's peaks
+    (3.69, 11.13 Hz); the predictive check says what the model misses (the residual
+    spectrum is not flat: the third mode at 14.8 Hz, the record's strongest third peak at
+    16.6 Hz)."""
+    out = _shake_posteriors(tmp_path, held=False)
+    (m1, s1, f1, c1), (m2, s2, f2, c2) = out["120"], out["60"]
+    assert np.all(np.abs(m1 - m2) <= np.hypot(s1, s2)), out
+    peaks, step = _peaks()
+    for f in (f1, f2):
+        assert np.all(np.abs(f[:2] - peaks[:2]) <= 2 * step), (f, peaks)
+    for c in (c1, c2):
+        assert not c["passed"] and any("not flat" in w for w in c["warnings"]), c
+
+
+def test_the_shake_table_record_held_moves_with_the_rate(tmp_path):
+    """The same record with its excitation held over each step (the old replay): the
+    half-step lag is twice as long at 60 Hz as at 120, and a storey stiffness moves by
+    more than three combined sds between the rates."""
+    out = _shake_posteriors(tmp_path, held=True)
+    (m1, s1, _, _), (m2, s2, _, _) = out["120"], out["60"]
+    assert np.max(np.abs(m1 - m2) / np.hypot(s1, s2)) > 3, out
