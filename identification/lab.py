@@ -29,7 +29,8 @@ continuous, anti-aliased motion (``"sampled"``, the default), which a held stair
 delays by Δt/2 and damps by sinc(fΔt): at 11 Hz and 120 samples a second, 17° of phase,
 enough to move a real frame's storey stiffnesses by ten posterior sds. A sampled
 excitation is therefore replayed through the inverse of the hold (:func:`unhold`), whose
-staircase has the record's own spectrum below the Nyquist frequency.
+staircase has the record's own spectrum below the Nyquist frequency. A command is a
+digital controller's, held by its converter over each step, and is replayed as it is.
 """
 
 from __future__ import annotations
