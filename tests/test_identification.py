@@ -424,6 +424,8 @@ def test_lab_file_gives_the_record_s_posterior(four_storey, quake_record, tmp_pa
     (lambda m: m.replace('command = "valve"', 'command = { column = "valve", scale = 0 }'),
      ["scale", "non-zero"]),
     (lambda m: m + "[[", ["not valid TOML"]),
+    (lambda m: m.replace('excitation = "held"', 'excitation = "staircase"'),
+     ["excitation", "staircase", '"sampled", "held"']),
 ])
 def test_bad_column_mappings(record, tmp_path, edit, words):
     path = _lab_file(record, tmp_path)
