@@ -18,7 +18,7 @@ from rbrc_cosim.model.problem import Problem
 from .data import Data, load_data
 from .lab import load_lab
 from .likelihood import Ambient, MeasuredExcitation, Product
-from .posterior import posterior_datasets, summary
+from .posterior import modal_frequencies, posterior_datasets, summary
 from .sampler import Chains, sample
 
 LIKELIHOODS = {"measured": MeasuredExcitation, "ambient": Ambient}
@@ -36,6 +36,7 @@ class Identification:
     chains: Chains
     seconds: float
     predictive: list = field(default_factory=list)   # one check per record (measured)
+    frequencies: dict = field(default_factory=dict)  # the structure's, over the posterior
 
     def to_dict(self) -> dict:
         """The ``--json`` contract of ``rbrc identify``."""
@@ -48,7 +49,7 @@ class Identification:
             "map": {"theta": c.map, "log_posterior": c.map_log_posterior},
             "acceptance_fraction": float(np.mean(c.acceptance_fraction)),
             "warnings": c.warnings, "seconds": self.seconds,
-            "predictive_check": self.predictive}
+            "predictive_check": self.predictive, "frequencies": self.frequencies}
 
 
 def read_record(path, problem: Problem, *, likelihood: str = "measured",
@@ -214,4 +215,16 @@ def identify(problem: Problem, run_path, *, likelihood: str = "measured", walker
     post.attrs["error_model"] = error_model
     post.attrs["predictive_check"] = json.dumps(checks)
     return Identification(problem.name, likelihood, post, stats, chains,
-                          time.perf_counter() - t0, checks)
+                          time.perf_counter() - t0, checks, identified_frequencies(problem, post))
+
+
+FREQUENCY_DRAWS = 100     # posterior draws the identified frequencies are summarised over
+
+
+def identified_frequencies(problem: Problem, post: xr.Dataset) -> dict:
+    """The structure's first three undamped frequencies (Hz) over the posterior: their
+    means and sds over :data:`FREQUENCY_DRAWS` thinned draws (:func:`modal_frequencies`),
+    what a record's response peaks are compared with."""
+    f = modal_frequencies(problem, post, modes=3, n=FREQUENCY_DRAWS)
+    return {"hz_mean": f.mean(0).tolist(), "hz_sd": f.std(0).tolist(),
+            "draws": int(f.shape[0])}

@@ -56,9 +56,9 @@ import re
 from pathlib import Path
 
 GOLDEN = Path(__file__).parent / "golden"
-# predictive_check: a function of the posterior draws, checked by its own tests
-# (tests/test_error_models.py), not pinned here
-VOLATILE = {"seconds", "out", "rrd", "files", "predictive_check"}
+# predictive_check and frequencies: functions of the posterior draws, checked by their own
+# tests (tests/test_error_models.py, tests/test_real_record.py), not pinned here
+VOLATILE = {"seconds", "out", "rrd", "files", "predictive_check", "frequencies"}
 Z = 5.0
 SPREAD_SEEDS = 12
 MAP_SD = 0.01

@@ -284,8 +284,32 @@ def test_bad_data(record, tmp_path, edit, words):
         assert w in out, out
 
 
+def test_identified_frequencies_are_the_actual_structure_s(four_storey, posterior):
+    """The structure's undamped frequencies over the posterior (``rbrc identify`` prints
+    them; a record's response peaks are compared with them) against scipy's generalised
+    symmetric eigenproblem K φ = ω² M φ of the actual structure: within 1 % and within
+    4 of their own posterior sds (the stiffnesses' own allowance above)."""
+    from scipy.linalg import eigh
+    from identification.identify import identified_frequencies
+    from rbrc_cosim.model.parameters import parameter_values
+    from rbrc_cosim.model.plant import structure_mck
+    post, _, _ = posterior
+    f = identified_frequencies(four_storey, post)
+    M, _, K, _ = structure_mck(four_storey, parameter_values(four_storey, "actual"),
+                               with_amd=False)
+    actual = np.sqrt(eigh(K, M, eigvals_only=True)[:3]) / (2 * np.pi)
+    mean, sd = np.array(f["hz_mean"]), np.array(f["hz_sd"])
+    assert f["draws"] == 100 and np.all(sd > 0), f
+    assert np.allclose(mean, actual, rtol=0.01), (mean, actual)
+    assert np.all(np.abs(mean - actual) <= 4 * sd + 1e-9), (mean, sd, actual)
+
+
 def test_identify_and_redesign_cli(record, tmp_path):
     post = tmp_path / "post.nc"
+    code, out = cli_run("identify", str(record), "--problem", "four-storey", "--walkers", "16",
+                        "--steps", "80", "--out", str(post))
+    assert code == 0, out
+    assert "identified frequencies (undamped, over 100 posterior draws):" in out, out
     code, out = cli_run("identify", str(record), "--problem", "four-storey", "--walkers", "16",
                         "--steps", "80", "--out", str(post), "--json")
     assert code == 0, out

@@ -166,6 +166,12 @@ def posterior_table(summ: dict, actual: dict | None = None) -> str:
     return table(heads, rows, floatfmt="{:.6g}")
 
 
+def _with_sd(mean: float, sd: float) -> str:
+    """``mean ± sd``, the mean to the sd's second significant digit."""
+    digits = 4 if not sd > 0 else max(0, 1 - math.floor(math.log10(sd)))
+    return f"{mean:.{digits}f} ± {sd:.2g}"
+
+
 def identification_text(r, walkers: int, steps: int, out: str) -> str:
     """``rbrc identify`` (an Identification)."""
     d = r.to_dict()
@@ -176,7 +182,11 @@ def identification_text(r, walkers: int, steps: int, out: str) -> str:
     else:
         how = (f"acceptance fraction {d['acceptance_fraction']:.2f}, {walkers} walkers × "
                f"{steps} steps, {r.seconds:.1f} s")
-    return posterior_table(d["parameters"]) + f"\n\n{how}\n" + written(out)
+    f = d.get("frequencies") or {}
+    hz = ("identified frequencies (undamped, over " + f"{f['draws']} posterior draws): "
+          + ", ".join(_with_sd(m, sd) for m, sd in zip(f["hz_mean"], f["hz_sd"]))
+          + " Hz\n") if f.get("hz_mean") else ""
+    return posterior_table(d["parameters"]) + f"\n\n{hz}{how}\n" + written(out)
 
 
 def demo_text(r) -> str:
