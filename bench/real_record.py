@@ -76,7 +76,7 @@ RECORDS = {
 
 def record_peaks(rec: Record) -> list[tuple[float, float, float]]:
     """(frequency, |H₁|, coherence) of the top-over-base transfer function's peaks."""
-    head = [h for h in rec.path.read_text().splitlines()[1].split(",")]
+    head = rec.path.read_text().splitlines()[1].split(",")
     t = np.loadtxt(rec.path, delimiter=",", skiprows=2)
     base, top = t[:, head.index(rec.base)], t[:, head.index(rec.top)]
     fs = (len(t) - 1) / (t[-1, 0] - t[0, 0])

@@ -35,28 +35,50 @@ HERE = Path(__file__).parent / "data" / "nsmp1103"
 pytestmark = pytest.mark.slow
 
 
-def test_the_real_record_gives_one_posterior_at_both_rates_and_its_first_mode(tmp_path):
-    here = HERE
-    for name in ("berkeley-2018.csv", "berkeley-2018.columns.toml"):
-        shutil.copy(here / name, tmp_path / name)
-    (tmp_path / "b100.toml").write_text((here / "building.toml").read_text()
-                                        .replace("dt = 0.005", "dt = 0.01", 1))
+def _at_two_rates(folder: Path, csv: str, problem: str, dts: tuple[str, str],
+                  error_model: str, tmp_path: Path, held: bool = False) -> dict:
+    """{dt line: (problem, identification)} of ``csv`` (and its column mapping) in
+    ``folder`` at the problem's own Δt (``dts[0]``, as the file has it) and at ``dts[1]``
+    (the same file, resampled by the lab reader); ``held``: the mapping says the
+    excitation was held over each step."""
+    stem = Path(csv).stem
+    shutil.copy(folder / csv, tmp_path / csv)
+    mapping = (folder / f"{stem}.columns.toml").read_text()
+    (tmp_path / f"{stem}.columns.toml").write_text(
+        ('excitation = "held"\n' if held else "") + mapping)
+    (tmp_path / "other.toml").write_text((folder / problem).read_text()
+                                         .replace(dts[0], dts[1], 1))
     out = {}
-    for rate, path in (("200", here / "building.toml"), ("100", tmp_path / "b100.toml")):
+    for dt, path in zip(dts, (folder / problem, tmp_path / "other.toml")):
         p = load_problem(path)
-        ident = identify(p, tmp_path / "berkeley-2018.csv", error_model="fft:0.5-8",
-                         walkers=16, steps=400, seed=0)
+        out[dt] = (p, identify(p, tmp_path / csv, error_model=error_model, walkers=16,
+                               steps=400, seed=0))
+    return out
+
+
+def _transfer(path: Path, base: str, top: str, nperseg: int):
+    """(frequencies, |H₁|) of top over base: cross-spectrum over base spectrum (Welch)."""
+    t = np.genfromtxt(path, delimiter=",", names=True, skip_header=1)
+    fs = (len(t) - 1) / (t["t_s"][-1] - t["t_s"][0])
+    f, pxy = signal.csd(t[base], t[top], fs=fs, nperseg=nperseg)
+    _, pxx = signal.welch(t[base], fs=fs, nperseg=nperseg)
+    return f, np.abs(pxy / pxx)
+
+
+def test_the_real_record_gives_one_posterior_at_both_rates_and_its_first_mode(tmp_path):
+    out = {}
+    for dt, (p, ident) in _at_two_rates(HERE, "berkeley-2018.csv", "building.toml",
+                                        ("dt = 0.005", "dt = 0.01"), "fft:0.5-8",
+                                        tmp_path).items():
         s = ident.posterior["s"].values.ravel()
         f1 = modal_frequencies(p, ident.posterior, modes=1, n=100)[:, 0]
-        out[rate] = (s.mean(), s.std(), f1.mean(), ident.predictive[0])
-    (m2, s2, f2, c2), (m1, s1, f1, c1) = out["200"], out["100"]
+        out[dt] = (s.mean(), s.std(), f1.mean(), ident.predictive[0])
+    (m2, s2, f2, c2), (m1, s1, f1, c1) = out["dt = 0.005"], out["dt = 0.01"]
     assert abs(m2 - m1) <= np.hypot(s2, s1), out
     # the record's first peak: |roof/base cross-spectrum over base spectrum| in 0.8-2 Hz
-    t = np.genfromtxt(here / "berkeley-2018.csv", delimiter=",", names=True, skip_header=1)
-    f, pxy = signal.csd(t["base_171"], t["roof_171"], fs=200.0, nperseg=4096)
-    _, pxx = signal.welch(t["base_171"], fs=200.0, nperseg=4096)
+    f, H = _transfer(HERE / "berkeley-2018.csv", "base_171", "roof_171", 4096)
     band = (f > 0.8) & (f < 2.0)
-    peak = f[band][np.argmax(np.abs(pxy / pxx)[band])]
+    peak = f[band][np.argmax(H[band])]
     for f in (f1, f2):
         assert abs(f - peak) <= 2 * 200 / 4096, (f, peak)
     for c in (c1, c2):
@@ -86,18 +108,10 @@ SHAKE = Path(__file__).parent / "data" / "shaketable3"
 
 def _shake_posteriors(tmp_path, held: bool):
     """k₁, k₂, k₃ (mean, sd) and the frequencies and check of the frame at 120 and 60 Hz."""
-    for name in ("flexible-northridge.csv", "flexible-northridge.columns.toml"):
-        shutil.copy(SHAKE / name, tmp_path / name)
-    mapping = tmp_path / "flexible-northridge.columns.toml"
-    if held:
-        mapping.write_text('excitation = "held"\n' + mapping.read_text())
-    (tmp_path / "f60.toml").write_text((SHAKE / "frame.toml").read_text()
-                                       .replace("dt = 0.008333", "dt = 0.016666", 1))
+    runs = _at_two_rates(SHAKE, "flexible-northridge.csv", "frame.toml",
+                         ("dt = 0.008333", "dt = 0.016666"), "fft:1-20", tmp_path, held)
     out = {}
-    for rate, path in (("120", SHAKE / "frame.toml"), ("60", tmp_path / "f60.toml")):
-        p = load_problem(path)
-        ident = identify(p, tmp_path / "flexible-northridge.csv", error_model="fft:1-20",
-                         walkers=16, steps=400, seed=0)
+    for rate, (p, ident) in zip(("120", "60"), runs.values()):
         k = np.stack([ident.posterior[f"k_{i}"].values.ravel() for i in (1, 2, 3)], 1)
         f = modal_frequencies(p, ident.posterior, n=100)
         out[rate] = (k.mean(0), k.std(0), f.mean(0), ident.predictive[0])
@@ -105,14 +119,9 @@ def _shake_posteriors(tmp_path, held: bool):
 
 
 def _peaks():
-    t = np.genfromtxt(SHAKE / "flexible-northridge.csv", delimiter=",", names=True,
-                      skip_header=1)
-    fs = (len(t) - 1) / (t["t_s"][-1] - t["t_s"][0])
-    f, pxy = signal.csd(t["table"], t["floor_3"], fs=fs, nperseg=2048)
-    _, pxx = signal.welch(t["table"], fs=fs, nperseg=2048)
-    H = np.abs(pxy / pxx)
+    f, H = _transfer(SHAKE / "flexible-northridge.csv", "table", "floor_3", 2048)
     return [f[b][np.argmax(H[b])] for b in ((f > 2) & (f < 6), (f > 9) & (f < 13),
-                                            (f > 13) & (f < 20))], fs / 2048
+                                            (f > 13) & (f < 20))], f[1] - f[0]
 
 
 def test_the_shake_table_record_gives_one_posterior_at_both_rates(tmp_path):

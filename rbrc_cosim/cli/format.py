@@ -182,10 +182,11 @@ def identification_text(r, walkers: int, steps: int, out: str) -> str:
     else:
         how = (f"acceptance fraction {d['acceptance_fraction']:.2f}, {walkers} walkers × "
                f"{steps} steps, {r.seconds:.1f} s")
-    f = d.get("frequencies") or {}
-    hz = ("identified frequencies (undamped, over " + f"{f['draws']} posterior draws): "
-          + ", ".join(_with_sd(m, sd) for m, sd in zip(f["hz_mean"], f["hz_sd"]))
-          + " Hz\n") if f.get("hz_mean") else ""
+    f = d["frequencies"]
+    hz = ""
+    if f:
+        hz = (f"identified frequencies (undamped, over {f['draws']} posterior draws): "
+              + ", ".join(map(_with_sd, f["hz_mean"], f["hz_sd"])) + " Hz\n")
     return posterior_table(d["parameters"]) + f"\n\n{hz}{how}\n" + written(out)
 
 
