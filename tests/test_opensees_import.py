@@ -53,7 +53,7 @@ def test_imported_frequencies_match_opensees_eigen(imported):
     from rbrc_cosim import load_problem
     p = load_problem(tmp / "f10.toml")
     assert p.uncertain == [f"k_{j}" for j in range(1, 11)]
-    with np.load(tmp / "f10.npz") as z:        # K_0 + Σ K_j is the assembled K, split
+    with np.load(out["matrices"]) as z:        # K_0 + Σ K_j is the assembled K, split
         K = z["K_0"] + sum(z[f"K_k_{j}"] for j in range(1, 11))
         assert np.allclose(K, K.T) and np.any(z["K_k_1"]) and not np.any(z["K_k_1"][-3:])
 
@@ -108,7 +108,7 @@ def test_a_script_that_fails_hangs_or_has_no_mass_is_one_line(tmp_path, extra, t
     assert "\n" not in line and "Traceback" not in line, line
     for n in needles:
         assert n in line, line
-    assert not (tmp_path / "b.npz").exists() and not (tmp_path / "b.toml").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.py"]
 
 
 @pytest.mark.parametrize("groups, needle", [

@@ -207,4 +207,4 @@ def test_import_opensees_from_python_equals_the_cli(tmp_path):
                                    "--sensor", "301.ux", "--out", str(tmp_path / "b")])
     assert res.exit_code == 0, res.output
     a, b = imp.toml.read_text(), (tmp_path / "b.toml").read_text()
-    assert a.replace("a.npz", "b.npz").replace('"a (', '"b (') == b
+    assert a.replace('"a-', '"b-').replace('"a (', '"b (') == b

@@ -113,7 +113,44 @@ def _show_warnings() -> None:
         log.propagate = False
 
 
+def no_clobber(ctx: click.Context) -> None:
+    """An output never replaces an input of the same command (``rbrc export plant mine.toml
+    --out mine.toml``): every file-output option's path against every other argument or
+    option that names an existing file."""
+    from rbrc_cosim.cli.options import OutputFile
+    outputs, inputs = [], []
+    for p in ctx.command.params:
+        value = ctx.params.get(p.name)
+        values = value if isinstance(value, (tuple, list)) else (value,)
+        for v in values:
+            if not isinstance(v, str) or not v:
+                continue
+            (outputs if isinstance(p.type, OutputFile) else inputs).append((p, v))
+    for po, out in outputs:
+        if not os.path.isfile(out):
+            continue
+        for pi, given in inputs:
+            if os.path.isfile(given) and os.path.samefile(out, given):
+                raise UserError(f"{_flag(po)} '{out}' is also this command's input "
+                                f"({_flag(pi)}); an output never replaces an input: write "
+                                "it elsewhere")
+
+
+def _flag(p: click.Parameter) -> str:
+    if isinstance(p, click.Option):
+        return next((o for o in p.opts if o.startswith("--")), p.opts[0])
+    return p.human_readable_name
+
+
+class Command(click.Command):
+    def invoke(self, ctx):
+        no_clobber(ctx)
+        return super().invoke(ctx)
+
+
 class Group(click.Group):
+    command_class = Command
+
     def make_context(self, info_name, args, parent=None, **extra):
         try:
             return super().make_context(info_name, args, parent=parent, **extra)

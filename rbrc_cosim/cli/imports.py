@@ -33,13 +33,17 @@ def import_():
               help="an active brace's location (b=2.ux+1.ux*-1), beside the AMD; repeat")
 @click.option("--modes", type=click.IntRange(1, 50), default=6, show_default=True,
               help="frequencies to compare with OpenSees' eigen")
+@click.option("--constraints", type=click.Choice(["transformation", "penalty", "plain",
+              "lagrange"]), default="transformation", show_default=True,
+              help="OpenSees' constraint handler that assembles M and K")
 @click.option("--timeout", type=Range(0.1, 86400), default=60.0, show_default=True,
               help="seconds the script may take")
 @click.option("--out", required=True, metavar="PREFIX",
-              help="writes PREFIX.npz (the matrices) and PREFIX.toml (the problem)")
+              help="writes PREFIX.toml (the problem) and PREFIX-HASH.npz (the matrices, "
+              "named by their content)")
 @click.option("--json", "as_json", is_flag=True, help="print JSON")
 def import_opensees_cmd(script, groups, amd, sensors, drifts, ground, actuators, modes,
-                        timeout, out, as_json):
+                        constraints, timeout, out, as_json):
     """Import an openseespy model (run in a process of its own): M and K as OpenSees
     assembles them, a K_j per element group, DOF labels from its nodes."""
     from rbrc_cosim.errors import ProblemError
@@ -54,17 +58,24 @@ def import_opensees_cmd(script, groups, amd, sensors, drifts, ground, actuators,
         if name.strip() in mapping:
             raise ParameterError("group", f"group '{name.strip()}' is given twice")
         mapping[name.strip()] = tags.strip()
-    for suffix in (".npz", ".toml"):
-        why = writable_problem(out + suffix)
-        if why:
-            raise ProblemError(f"--out: {why}")
+    import os
+    target = out + ".toml"
+    if os.path.exists(target) and not os.path.isfile(target):
+        raise ProblemError(f"--out: '{target}' is not a regular file (the import writes a "
+                           "pair of files, never into a FIFO or device)")
+    why = writable_problem(target) if out else "a file prefix is needed, got ''"
+    if why:
+        raise ProblemError(f"--out: {why}")
+    if os.path.isfile(script) and os.path.isfile(target) and os.path.samefile(script, target):
+        raise ProblemError(f"--out: '{target}' is the script itself")
     directions = [g.strip() for g in ground.split(",")]
     if any(not g for g in directions) or len(set(directions)) != len(directions):
         raise ParameterError("ground", f"distinct directions, comma-separated (ux,uy), got "
                              f"'{ground}'")
     r = import_opensees(script, out, mapping, amd=amd, sensors=sensors, drifts=drifts,
                         ground=directions if len(directions) > 1 else directions[0],
-                        modes=modes, timeout=timeout, actuators=actuators)
+                        modes=modes, timeout=timeout, actuators=actuators,
+                        constraints=constraints)
     if as_json:
         click.echo(json.dumps(r.to_dict(), indent=2))
         return

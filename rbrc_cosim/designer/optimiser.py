@@ -220,8 +220,9 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     t0 = time.perf_counter()
     names = problem.designed_for(controller)
     if not names:
-        return optimise_gains(problem, controller, starts=starts, seed=seed, draws=draws,
-                              density=density, initial=initial, progress=progress, **options)
+        return explained(optimise_gains(problem, controller, starts=starts, seed=seed,
+                                        draws=draws, density=density, initial=initial,
+                                        progress=progress, **options))
     lo = np.array([problem.parameters[n].design.lower for n in names])
     hi = np.array([problem.parameters[n].design.upper for n in names])
     best: dict = {}
@@ -256,6 +257,42 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     d.controller = d.controller.with_gains(d.gains, design_values=dict(
         zip(names, best["values"].tolist())))
     d.seconds = time.perf_counter() - t0
+    return explained(d)
+
+
+LIKELY = 0.5         # a P(F|Θ) at or above it is explained (a warning)
+
+
+def explained(d: Design) -> Design:
+    """``d``, with a warning when its P(F|Θ) is ``LIKELY`` or more: the quantities that
+    fail, each threshold against its σ at the start (zero gains, nominal θ), and the
+    problem's placeholders. A failure that likely is a problem's, not an optimiser's."""
+    if not d.pf >= LIKELY:
+        return d
+    import logging
+    from rbrc_cosim.model.parameters import parameter_values, uncertain_vector
+    problem = d.problem
+    start = Controller.of(problem, d.controller.name)
+    rm = robust_model(start.applied_to(problem), start.layout)
+    ev = rm.cond.evaluate(uncertain_vector(problem, parameter_values(problem, "nominal")),
+                          start.gains)
+    T = problem.duration
+    if ev.stable:
+        rate = np.asarray(ev.crossing_rate, dtype=float)
+        worst = np.argsort(-rate)[:3]
+        parts = [f"{problem.quantities[i].name} has σ = {ev.sigma[i]:.4g} against its "
+                 f"threshold {problem.quantities[i].threshold:.4g} "
+                 f"({problem.quantities[i].threshold / max(ev.sigma[i], 1e-300):.2f} σ, "
+                 f"ν T = {rate[i] * T:.3g})" for i in worst]
+        why = "at the start (zero gains, nominal θ) " + "; ".join(parts)
+    else:
+        why = "the loop is unstable at the start (zero gains, nominal θ)"
+    marked = problem.placeholders
+    hint = (f"; {len(marked)} values are still marked ASSUMED ({', '.join(marked[:4])}"
+            f"{', …' if len(marked) > 4 else ''})" if marked else "")
+    logging.getLogger("rbrc_cosim").warning(
+        f"P(F|Θ) = {d.pf:.3g} ≥ {LIKELY}: {why}: thresholds this close to σ fail whatever "
+        f"the gains; check the thresholds, T = {T:g} s and the excitation{hint}")
     return d
 
 

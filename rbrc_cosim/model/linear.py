@@ -333,37 +333,22 @@ def _symmetric(X, where: str) -> None:
 def read_npz(file: str, folder: str, where: str) -> dict:
     """The arrays of the .npz archive ``file`` in ``folder`` (``where``: the field, for
     the message)."""
-    import numpy as np
+    from rbrc_cosim.io.matrices import load_npz
     path = Path(folder or ".") / file
     if path.suffix != ".npz":
         raise ValueError(f"`{where}` = '{file}': an .npz archive of arrays is expected (a "
                          "single matrix may be named by its own .mtx or .npy file instead)")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise ValueError(f"`{where}`: no file '{path}'") from None
-    except (OSError, ValueError) as e:
-        raise ValueError(f"`{where}` '{path}' is not a readable .npz archive: {e}") from None
+    return load_npz(path, where)
 
 
 def read_named_array(name: str, where: str, folder: str, npz: dict | None, file: str | None):
     """The array a field names: an .mtx or .npy file of its own in ``folder``, or an
-    array of the archive ``npz`` (read from ``file``)."""
-    import numpy as np
+    array of the archive ``npz`` (read from ``file``). Sizes and kinds are bounded before
+    the data is read (:mod:`rbrc_cosim.io.matrices`)."""
+    from rbrc_cosim.io.matrices import load_mtx, load_npy
     if name.endswith((".mtx", ".npy")):
         path = Path(folder or ".") / name
-        try:
-            if name.endswith(".npy"):
-                return np.load(path, allow_pickle=False)
-            import scipy.io
-            X = scipy.io.mmread(str(path))
-            return X.toarray() if hasattr(X, "toarray") else np.asarray(X)
-        except FileNotFoundError:
-            raise ValueError(f"`{where}`: no file '{path}'") from None
-        except (OSError, ValueError, TypeError) as e:
-            raise ValueError(f"`{where}`: '{path}' is not a readable matrix file: "
-                             f"{e}") from None
+        return load_npy(path, where) if name.endswith(".npy") else load_mtx(path, where)
     if not npz or name not in npz:
         have = f"the arrays of '{file}' are {sorted(npz or {})}" if file else \
             "no `file` is given"
@@ -399,6 +384,8 @@ class _Arrays:
     def matrix(self, ref, where: str, n: int):
         import numpy as np
         X = np.array(ref, dtype=float) if isinstance(ref, list) else self._named(ref, where)
+        if X.dtype.kind not in "biuf":
+            raise ValueError(f"`{where}` holds '{X.dtype}' values, not real numbers")
         try:
             X = np.asarray(X, dtype=float)
         except (TypeError, ValueError):

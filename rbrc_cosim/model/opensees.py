@@ -4,7 +4,8 @@
 The user's script runs in a process of its own (:mod:`rbrc_cosim.model.opensees_child`),
 with a timeout: OpenSees assembles M and K, and the K_j of the element groups that the
 user maps to parameter names (``--group k_1=1-3``: elements 1 to 3 are substructure k_1).
-The importer writes the matrices (``PREFIX.npz``) and a commented problem file
+The importer writes the matrices (``PREFIX-HASH.npz``, named by their content so that
+the pair is replaced as one: :func:`publish`) and a commented problem file
 (``PREFIX.toml``) whose priors, thresholds and excitation are the user's to fill in, then
 reads the problem back as the package will and prints its frequencies beside OpenSees'
 own ``eigen``.
@@ -29,6 +30,8 @@ from pathlib import Path
 from rbrc_cosim.errors import ParameterError, ProblemError
 
 PREFIX = "rbrc-import: "
+HANDLERS = ("transformation", "penalty", "plain", "lagrange")
+SIGMAS = 4.0     # the written thresholds, in σ of the uncontrolled (passive AMD) response
 
 
 @dataclass
@@ -75,35 +78,53 @@ def parse_tags(text: str, where: str) -> list[int]:
 
 
 def run_script(script: Path, groups: dict[str, list[int]], modes: int, timeout: float,
-               folder: Path) -> dict:
-    """The arrays of the child (see :mod:`~rbrc_cosim.model.opensees_child`)."""
+               folder: Path, constraints: str = "transformation") -> dict:
+    """The arrays of the child (see :mod:`~rbrc_cosim.model.opensees_child`), run with
+    ``folder`` as its working folder. Its stderr goes to a file there, not a pipe, so that a
+    process the script forked and left running cannot hold the import open; the whole
+    process group is killed once the child has ended."""
     import numpy as np
     request = folder / "request.json"
-    request.write_text(json.dumps({"groups": groups, "modes": modes}))
+    request.write_text(json.dumps({"groups": groups, "modes": modes,
+                                   "constraints": constraints}))
     target = folder / "model.npz"
     cmd = [sys.executable, "-m", "rbrc_cosim.model.opensees_child", str(script.resolve()),
            str(target), str(request)]
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
-    try:
-        _, err = p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
-        p.wait()
-        raise ProblemError(f"the OpenSees script '{script}' did not finish in {timeout:g} s "
-                           "(see --timeout)") from None
-    except BaseException:
-        os.killpg(p.pid, signal.SIGKILL)
-        p.wait()
-        raise
+    log = folder / "stderr.txt"
+    with open(log, "w") as err_file:
+        p = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                             stderr=err_file, start_new_session=True, cwd=folder)
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            _kill_group(p)
+            raise ProblemError(f"the OpenSees script '{script}' did not finish in "
+                               f"{timeout:g} s (see --timeout)") from None
+        except BaseException:
+            _kill_group(p)
+            raise
+        _kill_group(p)
+    err = log.read_text(errors="replace")
     ours = [line[len(PREFIX):] for line in err.splitlines() if line.startswith(PREFIX)]
     if p.returncode != 0 or not target.exists():
         why = ours[-1] if ours else (f"its process ended with code {p.returncode}"
                                      if p.returncode >= 0 else
                                      f"its process was killed by signal {-p.returncode}")
         raise ProblemError(f"OpenSees script '{script}': {why}")
-    with np.load(target, allow_pickle=False) as z:
-        return {k: z[k] for k in z.files}
+    from rbrc_cosim.io.matrices import load_npz
+    try:
+        return load_npz(target, "the OpenSees import's matrices")
+    except ValueError as e:
+        raise ProblemError(str(e)) from None
+
+
+def _kill_group(p: subprocess.Popen) -> None:
+    """The child's process group killed (what the script left running dies with it)."""
+    try:
+        os.killpg(p.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    p.wait()
 
 
 def _rayleigh(omega: list[float], zeta: float = 0.05) -> tuple[float, float]:
@@ -156,7 +177,11 @@ def parse_actuator(text: str) -> tuple[str, dict[str, float]]:
 def problem_toml(name: str, script: Path, npz_name: str, groups: list[str], amd: str,
                  omega1: float, rayleigh: tuple[float, float], sensors: list[str],
                  drifts: list[tuple[str, str | None]], ground: str | list[str],
-                 actuators: list[tuple[str, dict[str, float]]] = ()) -> str:
+                 actuators: list[tuple[str, dict[str, float]]] = (),
+                 sigma: dict[str, float] | None = None) -> str:
+    """The problem file's text. ``sigma``: each quantity's σ with the passive AMD at the
+    nominal θ under the placeholder excitation, where the thresholds are put at
+    ``SIGMAS`` times it (else at placeholders, for the first reading)."""
     from rbrc_cosim.model.plant import optimal_passive_amd
     mu = 0.01
     ks, cs = optimal_passive_amd(omega1, mu)
@@ -210,21 +235,91 @@ def problem_toml(name: str, script: Path, npz_name: str, groups: list[str], amd:
     for s in sensors:
         lines += ["", "[[sensors]]", f'name = "{_name(s)}"', 'kind = "displacement"',
                   f'dof = "{s}"', "noise_std = 1.0e-4          # ASSUMED (m)"]
+    def threshold(name: str, guess: str, unit: str) -> str:
+        s = (sigma or {}).get(name, 0.0)
+        if not s > 0:
+            return f"threshold = {guess}            # ASSUMED ({unit})"
+        return (f"threshold = {SIGMAS * s:.4g}   # ASSUMED: {SIGMAS:g} × its σ with the "
+                f"passive AMD at the nominal θ under the excitation above ({s:.4g} {unit})")
+
     for k, (top, below) in enumerate(drifts, start=1):
         lines += ["", "[[quantities]]", f'name = "drift_{k}"', 'kind = "drift"',
                   f'dof = "{top}"'] + ([f'below = "{below}"'] if below else []) + [
-                  "threshold = 0.02            # ASSUMED (m)"]
+                  threshold(f"drift_{k}", "0.02", "m")]
     for a, _ in actuators:
         lines += ["", "[[quantities]]", f'name = "force_{a}"', 'kind = "actuator-force"',
                   f'actuator = "{a}"', "threshold = 1.0e6            # ASSUMED (N)"]
     lines += ["", "[[quantities]]", 'name = "stroke"', 'kind = "stroke"',
-              "threshold = 1.0              # ASSUMED (m)", "",
+              threshold("stroke", "1.0", "m"), "",
               "[controllers.passive]", "sensors = []", "lags = []"]
     if sensors:
         lines += ["", "[controllers.C1]",
                   "sensors = [" + ", ".join(f'"{_name(s)}"' for s in sensors) + "]",
                   "lags = [0]"]
     return "\n".join(lines) + "\n"
+
+
+def _not_tied(labels: list[str], ties: dict[str, str]) -> None:
+    """A ProblemError for a label that names a node direction a constraint ties to other
+    DOFs (a slaved column node's ux under a rigid diaphragm), saying what it is tied to."""
+    for lab in labels:
+        if lab in ties:
+            how = ("fixed" if ties[lab] == "fixed" else f"a constraint makes it "
+                   f"{ties[lab]}")
+            raise ProblemError(f"'{lab}' is not a DOF of its own: {how}; name the DOFs it "
+                               "moves with (an --actuator can combine them)")
+
+
+def _digest(arrays: dict) -> str:
+    """12 hex digits of the arrays' names, kinds, shapes and values (not of the .npz file,
+    whose zip entries carry the time they were written)."""
+    import hashlib
+    import numpy as np
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        x = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}:{x.dtype.str}:{x.shape};".encode())
+        h.update(x.tobytes())
+    return h.hexdigest()[:12]
+
+
+def publish(npz: Path, npz_target: Path, toml: Path, toml_target: Path) -> None:
+    """The pair put in place so that a kill at any moment leaves the old pair or the new
+    one: the matrices are named by their content (PREFIX-HASH.npz), written first, then
+    the problem file that names them replaces the old one in one rename; only then are the
+    old problem's matrices removed (a kill before that leaves them, unreferenced)."""
+    import re
+    from rbrc_cosim.io.atomic import atomic_path
+    old = None
+    if toml_target.is_file():
+        m = re.search(r'^file = "([^"/]+)"', toml_target.read_text(errors="replace"), re.M)
+        if m and re.fullmatch(re.escape(toml_target.stem) + r"-[0-9a-f]{12}\.npz", m[1]):
+            old = toml_target.with_name(m[1])
+    for src, target in ((npz, npz_target), (toml, toml_target)):
+        with atomic_path(target) as final:
+            shutil.copyfile(src, final)
+    if old is not None and old != npz_target:
+        old.unlink(missing_ok=True)
+
+
+def _staged(path: Path, text: str):
+    from rbrc_cosim.model.problem import load_problem
+    path.write_text(text)
+    try:
+        return load_problem(path, quiet=True)
+    except ProblemError as e:
+        raise ProblemError(f"the imported problem does not load (check --amd, --sensor, "
+                           f"--drift, --ground, --actuator): {e}") from None
+
+
+def _passive_sigma(problem) -> dict[str, float]:
+    """Each quantity's σ with the passive AMD at the nominal θ (eq. 20)."""
+    from rbrc_cosim.designer.controller import Controller
+    from rbrc_cosim.designer.evaluation import evaluate
+    ev = evaluate(problem, Controller.of(problem, "passive")).conditional
+    if not ev.stable:
+        return {}
+    return {q.name: float(ev.sigma[i]) for i, q in enumerate(problem.quantities)}
 
 
 def _name(label: str) -> str:
@@ -235,8 +330,9 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
                     amd: str | None = None, sensors: tuple[str, ...] = (),
                     drifts: tuple[str, ...] = (), ground: str | list[str] = "ux",
                     modes: int = 6, timeout: float = 60.0,
-                    actuators: tuple[str, ...] = ()) -> Imported:
-    """Run the script, write OUT.npz and OUT.toml, read them back and compare the
+                    actuators: tuple[str, ...] = (),
+                    constraints: str = "transformation") -> Imported:
+    """Run the script, write OUT-HASH.npz and OUT.toml, read them back and compare the
     frequencies (see the module's documentation).
 
     Parameters
@@ -244,7 +340,8 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
     script : path
         An openseespy script that builds the model (run in a process of its own).
     out : path
-        The prefix of the files written: OUT.npz (the matrices) and OUT.toml (the problem).
+        The prefix of the files written: OUT-HASH.npz (the matrices, HASH their content's)
+        and OUT.toml (the problem).
     groups : dict of str to str
         Parameter name to element tags ("1-3,7") whose stiffness it scales.
     amd : str, optional
@@ -262,6 +359,9 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
     actuators : tuple of str
         Active braces, "NAME=LABEL[*COEF]+…" (a brace between floors 2 and 1:
         "b=2.ux+1.ux*-1").
+    constraints : {"transformation", "penalty", "plain", "lagrange"}
+        OpenSees' constraint handler that assembles M and K. The DOF labels are OpenSees'
+        own under each (see :mod:`~rbrc_cosim.model.opensees_child`).
 
     Returns
     -------
@@ -283,22 +383,28 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
     >>> p = r.load_problem(imp.toml)                                    # doctest: +SKIP
     """
     import numpy as np
-    from rbrc_cosim.io.atomic import atomic_path
     from rbrc_cosim.model.linear import linear_mck
-    from rbrc_cosim.model.problem import load_problem
     script = Path(script)
     if not script.is_file():
         raise ParameterError("script", f"no OpenSees script '{script}'")
     out = Path(out)
-    npz_path, toml_path = out.with_name(out.name + ".npz"), out.with_name(out.name + ".toml")
+    if not out.name or out.name in (".", ".."):
+        raise ParameterError("out", f"a file prefix (frame: frame.toml and its matrices), "
+                             f"got '{out}'")
+    toml_path = out.with_name(out.name + ".toml")
     for name in groups:
         if not name.isidentifier():
             raise ParameterError("group", f"a group's name is a parameter name (letters, "
                                  f"digits, _), got '{name}'")
     tags = {g: parse_tags(t, f"--group {g}") for g, t in groups.items()}
+    if constraints not in HANDLERS:
+        raise ParameterError("constraints", f"one of {', '.join(HANDLERS)}, got "
+                             f"'{constraints}'")
     with tempfile.TemporaryDirectory(prefix="rbrc-opensees-") as tmp:
-        arrays = run_script(script, tags, modes, timeout, Path(tmp))
+        arrays = run_script(script, tags, modes, timeout, Path(tmp), constraints)
     dofs = [str(x) for x in arrays["dofs"]]
+    ties = dict(zip((str(x) for x in arrays.pop("tied", [])),
+                    (str(x) for x in arrays.pop("tied_to", []))))
     for g in groups:
         if not np.any(arrays[f"K_{g}"]):
             raise ProblemError(f"group '{g}' adds no stiffness (its elements: {groups[g]})")
@@ -313,25 +419,25 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
         amd = up[-1][0]
     drift_pairs = [(d.split(":", 1)[0], d.split(":", 1)[1] or None) if ":" in d else (d, None)
                    for d in drifts] or up
+    _not_tied([amd, *sensors, *(x for pair in drift_pairs for x in pair if x),
+               *(lab for _, loc in braces for lab in loc)], ties)
     omega_os = np.sqrt(np.maximum(arrays["omega2"], 0.0))
-    text = problem_toml(out.name, script, npz_path.name, list(groups), amd,
-                        float(omega_os[0]), _rayleigh(list(omega_os)), list(sensors),
-                        drift_pairs, ground if len(directions) > 1 else directions[0],
-                        braces)
+    def text(sigma=None) -> str:
+        return problem_toml(out.name, script, npz_path.name, list(groups), amd,
+                            float(omega_os[0]), _rayleigh(list(omega_os)), list(sensors),
+                            drift_pairs, ground if len(directions) > 1 else directions[0],
+                            braces, sigma)
+
     # the problem is read back from a folder of its own before either file is put in
-    # place: a label that names no DOF leaves nothing behind
+    # place: a label that names no DOF leaves nothing behind. It is read twice: with
+    # placeholder thresholds, then with thresholds at SIGMAS × its uncontrolled σ
     with tempfile.TemporaryDirectory(prefix="rbrc-opensees-") as tmp:
         staged = Path(tmp)
+        npz_path = out.with_name(f"{out.name}-{_digest(arrays)}.npz")
         np.savez(staged / npz_path.name, **arrays)
-        (staged / toml_path.name).write_text(text)
-        try:
-            problem = load_problem(staged / toml_path.name)
-        except ProblemError as e:
-            raise ProblemError(f"the imported problem does not load (check --amd, --sensor, "
-                               f"--drift, --ground, --actuator): {e}") from None
-        for name, target in ((npz_path.name, npz_path), (toml_path.name, toml_path)):
-            with atomic_path(target) as final:
-                shutil.copyfile(staged / name, final)
+        problem = _staged(staged / toml_path.name, text())
+        problem = _staged(staged / toml_path.name, text(_passive_sigma(problem)))
+        publish(staged / npz_path.name, npz_path, staged / toml_path.name, toml_path)
     M, _, K, _ = linear_mck(problem.structure, lambda v: 1.0 if isinstance(v, str) else v)
     lam = np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real)
     ours = [math.sqrt(max(x, 0.0)) / (2 * math.pi) for x in lam[:len(omega_os)]]

@@ -502,6 +502,8 @@ class Problem(_Strict):
     paper: dict = {}
     name: str = ""
     folder: str = ""    # the problem file's folder: what a [plant]'s file paths are relative to
+    # the values the file marks "# ASSUMED" (a placeholder `rbrc import` wrote): "key (line n)"
+    placeholders: tuple[str, ...] = ()
 
     @field_validator("dt", "duration")
     @classmethod
@@ -923,8 +925,11 @@ def builtin_text(name: str) -> str:
     return files.joinpath(f"{name}.toml").read_text()
 
 
-def load_problem(source: str | Path) -> Problem:
+def load_problem(source: str | Path, *, quiet: bool = False) -> Problem:
     """Read a problem from a built-in name (``four-storey``) or a TOML file path.
+
+    A file whose values are still marked ``# ASSUMED`` (the placeholders ``rbrc import``
+    writes) is read, and a warning names each such value and its line, unless ``quiet``.
 
     Raises:
         ProblemError: the file is missing, is not TOML, or a field is invalid; the message
@@ -932,15 +937,53 @@ def load_problem(source: str | Path) -> Problem:
     """
     source = str(source)
     if source in builtin_names():
-        text, label = builtin_text(source), source
-    else:
-        path = Path(source)
-        if not path.is_file():
-            raise ProblemError(f"'{source}' is neither a built-in problem "
-                               f"({', '.join(builtin_names())}) nor a file")
-        text, label = read_text(path, "a problem file (TOML)"), path.stem
-        return parse_problem(text, label, str(path.resolve().parent))
-    return parse_problem(text, label)
+        return parse_problem(builtin_text(source), source)
+    path = Path(source)
+    if not path.is_file():
+        raise ProblemError(f"'{source}' is neither a built-in problem "
+                           f"({', '.join(builtin_names())}) nor a file")
+    text = read_text(path, "a problem file (TOML)")
+    problem = parse_problem(text, path.stem, str(path.resolve().parent))
+    marked = placeholders(text)
+    if marked:
+        problem = problem.model_copy(update={"placeholders": tuple(marked)})
+        if not quiet:
+            import logging
+            logging.getLogger("rbrc_cosim").warning(placeholder_message(path.name, marked))
+    return problem
+
+
+def placeholders(text: str) -> list[str]:
+    """The values a problem file marks ``# ASSUMED`` (a comment that starts with the word,
+    after the value or on the line above it), as "key (line n)": the key with its table
+    (``amd.mass_ratio``, ``quantities[3].threshold``)."""
+    import re
+    table, counts, out, pending = "", {}, [], False
+    for n, line in enumerate(text.splitlines(), start=1):
+        code, _, comment = line.partition("#")
+        marked = comment.strip().startswith("ASSUMED")
+        head = re.match(r"\s*(\[\[?)\s*([^\]]+?)\s*\]", code)
+        if head:
+            name = head.group(2)
+            if head.group(1) == "[[":
+                counts[name] = counts.get(name, 0) + 1
+                name = f"{name}[{counts[name]}]"
+            table = name
+            continue
+        if "=" not in code:
+            pending = pending or (marked and not code.strip())
+            continue
+        if marked or pending:
+            key = code.split("=", 1)[0].strip()
+            out.append(f"{'.'.join(x for x in (table, key) if x)} (line {n})")
+        pending = False
+    return out
+
+
+def placeholder_message(name: str, marked: list[str]) -> str:
+    return (f"{name} still holds {len(marked)} placeholder value"
+            f"{'s' if len(marked) != 1 else ''} marked ASSUMED (set them to your problem's "
+            f"before trusting a result): {', '.join(marked)}")
 
 
 def parse_problem(text: str, label: str = "problem", folder: str = "") -> Problem:
