@@ -34,7 +34,8 @@ class ModelError(Exception):
 
 
 HANDLERS = ("transformation", "penalty", "plain", "lagrange")
-PENALTY = 1e8           # the penalty handler's α, times the largest diagonal entry of K
+PENALTY = 1e4           # the penalty handler's α, times the largest diagonal entry of K
+#                         (1e4: its error and the condensation's rounding both near 1e-7)
 TOL = 1e-12             # a probe's load on an equation: exactly 1 or 0, to rounding
 
 
@@ -129,6 +130,9 @@ def _labels(ops, handler: str, alpha: float) -> tuple[list[str], dict[str, str]]
             if e not in owner or key < (owner[e][0] in slaved, *owner[e]):
                 owner[e] = (t, d)
     missing = sorted(set(range(n)) - set(owner))
+    untouched = [e for e in missing if not any(abs(row[e]) > TOL for row in rows.values())]
+    if handler == "lagrange":         # a multiplier's equation: no node DOF loads it
+        missing = [e for e in missing if e not in untouched]
     if missing:
         e = missing[0]
         touch = sorted({t for (t, _), row in rows.items() if abs(row[e]) > TOL})
@@ -137,7 +141,7 @@ def _labels(ops, handler: str, alpha: float) -> tuple[list[str], dict[str, str]]
                          f"they cannot be named one to one (the {handler} handler; try "
                          "--constraints transformation)")
     labels = [f"{owner[e][0]}.{_name(ndm[owner[e][0]], ndf[owner[e][0]], owner[e][1])}"
-              for e in range(n)]
+              if e in owner else f"lagrange.{e}" for e in range(n)]
     ties: dict[str, str] = {}
     for (t, d), row in rows.items():
         if (t, d) in owner.values():
@@ -178,16 +182,20 @@ def extract(ops, groups: dict[str, list[int]], modes: int,
     if handler == "penalty":
         alpha = PENALTY * float(np.max(np.abs(np.diag(
             _assemble(ops, "transformation", 0.0, 0.0, 1.0)))))
-    M = _assemble(ops, handler, alpha, 1.0, 0.0)
     K = _assemble(ops, handler, alpha, 0.0, 1.0)
+    if handler in ("penalty", "lagrange"):
+        # their constraint terms enter A = m M + k K whatever m and k: M is the difference
+        M = _assemble(ops, handler, alpha, 1.0, 1.0) - K
+    else:
+        M = _assemble(ops, handler, alpha, 1.0, 0.0)
     labels, ties = _labels(ops, handler, alpha)
     ndof = len(labels)
     if not np.any(M):
         raise ModelError("the script defines no mass (ops.mass or element masses)")
     heights = []
-    for lab in labels:
-        xyz = ops.nodeCoord(int(lab.split(".")[0]))
-        heights.append(xyz[-1])           # y of a plane model, z of a spatial one
+    for lab in labels:                    # y of a plane model, z of a spatial one
+        node = lab.split(".")[0]
+        heights.append(ops.nodeCoord(int(node))[-1] if node != "lagrange" else float("nan"))
     out = {"M": M, "dofs": np.array(labels), "omega2": np.array(omega2, dtype=float),
            "heights": np.array(heights, dtype=float), "tied": np.array(list(ties), dtype=str),
            "tied_to": np.array(list(ties.values()), dtype=str)}
@@ -205,7 +213,8 @@ def extract(ops, groups: dict[str, list[int]], modes: int,
 
 
 def _fail(message: str) -> None:
-    print(f"rbrc-import: {' '.join(message.split())}", file=sys.__stderr__, flush=True)
+    # on a line of its own: OpenSees may have left one of its messages unended
+    print(f"\nrbrc-import: {' '.join(message.split())}", file=sys.__stderr__, flush=True)
 
 
 def main(argv: list[str]) -> int:
