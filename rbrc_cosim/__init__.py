@@ -44,7 +44,27 @@ VERBS = {
     "Controller": "rbrc_cosim.designer.controller",
 }
 
+# names that do no numerical work of their own: given as they are
+PLAIN = ("Controller", "read_controller")
+
 __all__ = ["ProblemError", "Problem", "load_problem", "__version__", *VERBS]
+
+
+def _computing(verb):
+    """``verb`` run as the CLI runs its command (:func:`rbrc_cosim.parallel.computing`):
+    BLAS on one thread and the worker processes for the duration of the call, the
+    caller's own BLAS threads restored after it (threadpoolctl's limit is undone on
+    exit), nothing changed when the call is already inside such a block."""
+    import functools
+
+    @functools.wraps(verb)
+    def run(*args, **kwargs):
+        from rbrc_cosim import parallel
+        if parallel.active():
+            return verb(*args, **kwargs)
+        with parallel.computing():
+            return verb(*args, **kwargs)
+    return run
 
 
 def __getattr__(name):
@@ -56,7 +76,8 @@ def __getattr__(name):
         return getattr(problem, name)
     if name in VERBS:
         import importlib
-        return getattr(importlib.import_module(VERBS[name]), name)
+        obj = getattr(importlib.import_module(VERBS[name]), name)
+        return obj if name in PLAIN else _computing(obj)
     if name == "__version__":           # importlib.metadata: 40 ms
         from rbrc_cosim.version import __version__
         return __version__

@@ -66,13 +66,14 @@ class _Session:
 
 
 _session: _Session | None = None
+_depth = 0            # computing() blocks open
 
 
 @contextmanager
 def computing(workers: int | None = None) -> Iterator[None]:
     """BLAS on one thread, and (``workers`` > 1, default :func:`cores`) worker processes
     for :func:`split_rows`, for the duration of the block."""
-    global _session
+    global _session, _depth
     n = cores() if workers is None else max(1, int(workers))
     previous = _session
     if not _pinned_by_environment():
@@ -80,15 +81,22 @@ def computing(workers: int | None = None) -> Iterator[None]:
     with threadpool_limits(limits=1, user_api="blas"):
         session = _Session(n) if n > 1 else None
         _session = session
+        _depth += 1
         try:
             yield
         finally:
+            _depth -= 1
             _session = previous
             if session is not None:
                 if session.pool is not None:
                     session.pool.shutdown(wait=True, cancel_futures=True)
                 if session.folder is not None:
                     shutil.rmtree(session.folder, ignore_errors=True)
+
+
+def active() -> bool:
+    """Inside a :func:`computing` block (of this process)."""
+    return _depth > 0
 
 
 def parallel() -> int:

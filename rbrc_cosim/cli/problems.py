@@ -76,3 +76,13 @@ def example_new_shear_building(storeys, frequency, damping, mass_ratio, cov_stif
         sensor_floors=floors))
     parse_problem(text, "generated")            # valid by construction; checked all the same
     click.echo(text)
+
+
+@example_new.command("opensees-frame")
+@click.option("--storeys", type=click.IntRange(1, 40), default=10, show_default=True)
+@click.option("--bays", type=click.IntRange(1, 10), default=2, show_default=True)
+def example_new_opensees_frame(storeys, bays):
+    """An openseespy script of a plane moment frame, to try `rbrc import opensees` on (its
+    header comment says which --group and --sensor fit it)."""
+    from rbrc_cosim.model.generate import opensees_frame_script
+    click.echo(opensees_frame_script(storeys, bays), nl=False)

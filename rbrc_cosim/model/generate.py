@@ -180,3 +180,52 @@ def shear_building_toml(spec: ShearBuildingSpec) -> str:
             "[controllers.C3]", 'sensors = ["x_roof"]', "lags = [0, 1, 2]", "",
             "[controllers.C4]", 'sensors = ["x_roof"]', "lags = [1, 2]", ""]
     return "\n".join(out)
+
+
+OPENSEES_FRAME = '''# A plane steel moment frame for `rbrc import opensees` (written by `rbrc example new
+# opensees-frame`): {storeys} storeys of {height} m, {bays} bays of {bay} m, fixed at the
+# base, the floor masses lumped at the floor nodes' ux, elastic beam-columns.
+# Nodes: 100 f + line + 1 (floor f = 0 … {storeys}, line 0 … {bays}): the roof's first node is
+# {roof}. Elements: storey f's columns come first, then floor f's beams, {per} a storey, so
+# storey 1's columns are elements 1-{lines} (`--group k_1=1-{lines}`).
+import openseespy.opensees as ops
+
+STOREYS, BAYS = {storeys}, {bays}
+E = 2.0e11                          # Pa
+COLUMN = (0.02, 2.0e-4)             # A (m²), I (m⁴)
+BEAM = (0.02, 3.0e-4)
+MASS = 2.0e4                        # kg on each floor node's ux
+ops.wipe()
+ops.model("basic", "-ndm", 2, "-ndf", 3)
+for f in range(STOREYS + 1):
+    for line in range(BAYS + 1):
+        ops.node(100 * f + line + 1, line * {bay}, f * {height})
+        if f == 0:
+            ops.fix(line + 1, 1, 1, 1)
+        else:
+            ops.mass(100 * f + line + 1, MASS, 0.0, 0.0)
+ops.geomTransf("Linear", 1)
+tag = 1
+for f in range(1, STOREYS + 1):
+    for line in range(BAYS + 1):          # the storey's columns
+        ops.element("elasticBeamColumn", tag, 100 * (f - 1) + line + 1, 100 * f + line + 1,
+                    COLUMN[0], E, COLUMN[1], 1)
+        tag += 1
+    for line in range(BAYS):              # the floor's beams
+        ops.element("elasticBeamColumn", tag, 100 * f + line + 1, 100 * f + line + 2,
+                    BEAM[0], E, BEAM[1], 1)
+        tag += 1
+'''
+
+
+def opensees_frame_script(storeys: int = 10, bays: int = 2) -> str:
+    """An openseespy script of a plane moment frame (the README's tour imports it)."""
+    return OPENSEES_FRAME.format(storeys=storeys, bays=bays, height=3.0, bay=6.0,
+                                 roof=100 * storeys + 1, per=2 * bays + 1, lines=bays + 1)
+
+
+def opensees_groups(storeys: int = 10, bays: int = 2) -> list[str]:
+    """``--group k_j=TAGS``: storey j's columns, of :func:`opensees_frame_script`."""
+    per = 2 * bays + 1
+    return [f"k_{j}={(j - 1) * per + 1}-{(j - 1) * per + bays + 1}"
+            for j in range(1, storeys + 1)]
