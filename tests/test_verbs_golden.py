@@ -2,6 +2,7 @@
 CLI, gives the numbers of its golden ``--json`` output (tests/golden, the tolerances of
 tests/golden_cases.py): the library is the front door, the CLI a thin layer over it."""
 
+import re
 import pytest
 
 import rbrc_cosim as r
@@ -207,4 +208,4 @@ def test_import_opensees_from_python_equals_the_cli(tmp_path):
                                    "--sensor", "301.ux", "--out", str(tmp_path / "b")])
     assert res.exit_code == 0, res.output
     a, b = imp.toml.read_text(), (tmp_path / "b.toml").read_text()
-    assert a.replace('"a-', '"b-').replace('"a (', '"b (') == b
+    assert re.sub(r'\ba-([0-9a-f]{12})', r'b-\1', a).replace('"a (', '"b (') == b
