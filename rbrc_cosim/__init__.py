@@ -39,7 +39,7 @@ VERBS = {
     "select": "identification.selection",
     "redesign": "identification.redesign",
     "read_controller": "rbrc_cosim.designer.record",
-    "import_opensees": "rbrc_cosim.model.opensees",
+    "import_opensees": "rbrc_cosim.designer.imported",
     "plot": "rbrc_cosim.analysis.plots",
     "Controller": "rbrc_cosim.designer.controller",
 }

@@ -49,7 +49,7 @@ def import_opensees_cmd(script, groups, amd, sensors, drifts, ground, actuators,
     from rbrc_cosim.errors import ProblemError
     from rbrc_cosim.io.atomic import writable_problem
     from rbrc_cosim.errors import ParameterError
-    from rbrc_cosim.model.opensees import import_opensees
+    from rbrc_cosim.designer.imported import import_opensees
     mapping = {}
     for g in groups:
         name, sep, tags = g.partition("=")

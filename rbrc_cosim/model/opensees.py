@@ -312,16 +312,6 @@ def _staged(path: Path, text: str):
                            f"--drift, --ground, --actuator): {e}") from None
 
 
-def _passive_sigma(problem) -> dict[str, float]:
-    """Each quantity's σ with the passive AMD at the nominal θ (eq. 20)."""
-    from rbrc_cosim.designer.controller import Controller
-    from rbrc_cosim.designer.evaluation import evaluate
-    ev = evaluate(problem, Controller.of(problem, "passive")).conditional
-    if not ev.stable:
-        return {}
-    return {q.name: float(ev.sigma[i]) for i, q in enumerate(problem.quantities)}
-
-
 def _name(label: str) -> str:
     return "x_" + label.replace(".", "_")
 
@@ -331,7 +321,7 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
                     drifts: tuple[str, ...] = (), ground: str | list[str] = "ux",
                     modes: int = 6, timeout: float = 60.0,
                     actuators: tuple[str, ...] = (),
-                    constraints: str = "transformation") -> Imported:
+                    constraints: str = "transformation", sigma_of=None) -> Imported:
     """Run the script, write OUT-HASH.npz and OUT.toml, read them back and compare the
     frequencies (see the module's documentation).
 
@@ -359,6 +349,10 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
     actuators : tuple of str
         Active braces, "NAME=LABEL[*COEF]+…" (a brace between floors 2 and 1:
         "b=2.ux+1.ux*-1").
+    sigma_of : callable, optional
+        ``sigma_of(problem)``: each quantity's σ uncontrolled, by name; the thresholds are
+        then written at ``SIGMAS`` times it (the verb ``rbrc_cosim.import_opensees`` passes
+        the σ with the passive AMD at the nominal θ, eq. 20; this layer cannot compute it).
     constraints : {"transformation", "penalty", "plain", "lagrange"}
         OpenSees' constraint handler that assembles M and K. The DOF labels are OpenSees'
         own under each (see :mod:`~rbrc_cosim.model.opensees_child`).
@@ -436,7 +430,8 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
         npz_path = out.with_name(f"{out.name}-{_digest(arrays)}.npz")
         np.savez(staged / npz_path.name, **arrays)
         problem = _staged(staged / toml_path.name, text())
-        problem = _staged(staged / toml_path.name, text(_passive_sigma(problem)))
+        if sigma_of is not None:
+            problem = _staged(staged / toml_path.name, text(sigma_of(problem)))
         publish(staged / npz_path.name, npz_path, staged / toml_path.name, toml_path)
     M, _, K, _ = linear_mck(problem.structure, lambda v: 1.0 if isinstance(v, str) else v)
     lam = np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real)
