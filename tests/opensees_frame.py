@@ -7,47 +7,57 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from tests.frames import BAY, BEAM, COLUMN, E, HEIGHT, NODE_MASS
+from rbrc_cosim.model.generate import opensees_frame_script, opensees_groups
 
-TEMPLATE = '''import openseespy.opensees as ops
 
-STOREYS, BAYS = {storeys}, {bays}
-ops.wipe()
-ops.model("basic", "-ndm", 2, "-ndf", 3)
-for f in range(STOREYS + 1):
-    for line in range(BAYS + 1):
-        ops.node(100 * f + line + 1, line * {bay}, f * {height})
-        if f == 0:
-            ops.fix(100 * f + line + 1, 1, 1, 1)
-        else:
-            ops.mass(100 * f + line + 1, {mass}, 0.0, 0.0)
-ops.geomTransf("Linear", 1)
-tag = 1
-for f in range(1, STOREYS + 1):
-    for line in range(BAYS + 1):          # the storey's columns: tags {{first}}..
-        ops.element("elasticBeamColumn", tag, 100 * (f - 1) + line + 1, 100 * f + line + 1,
-                    {col_a}, {e}, {col_i}, 1)
-        tag += 1
-    for line in range(BAYS):              # the floor's beams
-        ops.element("elasticBeamColumn", tag, 100 * f + line + 1, 100 * f + line + 2,
-                    {beam_a}, {e}, {beam_i}, 1)
-        tag += 1
-{extra}
-'''
+def opensees_works() -> str | None:
+    """None where openseespy imports in a process of its own, else why not (its last line
+    of error: it needs the system's libblas3 and liblapack3)."""
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, "-c", "import openseespy.opensees"],
+                       capture_output=True, text=True, timeout=60)
+    return None if p.returncode == 0 else (p.stderr.strip().splitlines() or ["?"])[-1]
 
 
 def script(path: Path, storeys: int = 10, bays: int = 2, extra: str = "") -> Path:
-    path.write_text(TEMPLATE.format(storeys=storeys, bays=bays, bay=BAY, height=HEIGHT,
-                                    mass=NODE_MASS, col_a=COLUMN[0], col_i=COLUMN[1],
-                                    beam_a=BEAM[0], beam_i=BEAM[1], e=E, extra=extra))
+    """The frame `rbrc example new opensees-frame` ships, with ``extra`` lines after it."""
+    path.write_text(opensees_frame_script(storeys, bays) + extra + "\n")
     return path
 
 
 def column_groups(storeys: int = 10, bays: int = 2) -> dict[str, str]:
     """--group k_j=TAGS: storey j's columns."""
-    per = 2 * bays + 1
-    return {f"k_{j}": f"{(j - 1) * per + 1}-{(j - 1) * per + bays + 1}"
-            for j in range(1, storeys + 1)}
+    return dict(g.split("=", 1) for g in opensees_groups(storeys, bays))
+
+
+def staircase(ag, dt):
+    """``ag`` held over each step, as a Path time series' (time, value) corners."""
+    import numpy as np
+    t = np.repeat(np.arange(len(ag)) * dt, 2)
+    t[1::2] += dt * (1 - 1e-6)
+    return t, np.repeat(ag, 2)
+
+
+def newmark(ops, ag, dt, rayleigh, constraints, read):
+    """OpenSees' own linear response history of the model built in ``ops``: Newmark
+    average acceleration at dt/10, ground acceleration ``ag`` held over each step (as the
+    co-simulation holds it), ``read()`` after each step."""
+    import numpy as np
+    ops.rayleigh(rayleigh[0], rayleigh[1], 0.0, 0.0)
+    t, a = staircase(ag, dt)
+    ops.timeSeries("Path", 1, "-time", *t.tolist(), "-values", *a.tolist())
+    ops.pattern("UniformExcitation", 1, 1, "-accel", 1)
+    for cmd, *args in (("constraints", constraints), ("numberer", "Plain"),
+                       ("system", "BandGeneral"), ("algorithm", "Linear"),
+                       ("integrator", "Newmark", 0.5, 0.25), ("analysis", "Transient")):
+        getattr(ops, cmd)(*args)
+    out = [read() * 0.0]
+    for _ in range(1, len(ag)):
+        assert ops.analyze(10, dt / 10) == 0
+        out.append(read())
+    ops.wipe()
+    return np.array(out)
 
 
 def transient(path: Path, ag, dt_record: float, dt: float, rayleigh: tuple[float, float],

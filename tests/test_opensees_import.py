@@ -7,24 +7,16 @@ openseespy is an optional extra; it needs the system's libblas3 and liblapack3 (
 installs them). Without a working openseespy these tests skip and say why."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
-from tests.opensees_frame import column_groups, script
+from tests.opensees_frame import column_groups, newmark, opensees_works, script
 
 
-def _opensees_works() -> str | None:
-    p = subprocess.run([sys.executable, "-c", "import openseespy.opensees"],
-                       capture_output=True, text=True, timeout=60)
-    return None if p.returncode == 0 else (p.stderr.strip().splitlines() or ["?"])[-1]
-
-
-_why = _opensees_works()
+_why = opensees_works()
 pytestmark = pytest.mark.skipif(_why is not None, reason=f"openseespy does not import: {_why}")
 
 
@@ -58,12 +50,6 @@ def test_imported_frequencies_match_opensees_eigen(imported):
         assert np.allclose(K, K.T) and np.any(z["K_k_1"]) and not np.any(z["K_k_1"][-3:])
 
 
-def _staircase(ag, dt):
-    t = np.repeat(np.arange(len(ag)) * dt, 2)
-    t[1::2] += dt * (1 - 1e-6)
-    return t, np.repeat(ag, 2)
-
-
 def test_a_cosimulated_el_centro_run_matches_opensees_transient(imported):
     """The imported model co-simulated (our LTI FMU, exact discretisation) against OpenSees'
     Newmark response history of the script's own model at a tenth of the step, fed the
@@ -82,7 +68,7 @@ def test_a_cosimulated_el_centro_run_matches_opensees_transient(imported):
     d = p.structure.damping
     exec(compile((tmp / "frame10.py").read_text(), "frame10.py", "exec"), {})
     nodes = [100 * f + 1 for f in range(1, 11)]
-    U = _newmark(ops, ag, p.dt, (d.mass, d.stiffness), "Plain",
+    U = newmark(ops, ag, p.dt, (d.mass, d.stiffness), "Plain",
                  lambda: np.array([ops.nodeDisp(n, 1) for n in nodes]))
     drift = np.diff(np.hstack([np.zeros((len(U), 1)), U]), axis=1)
     for j in range(10):
@@ -157,26 +143,6 @@ def test_substructure_stiffnesses_of_an_imported_frame_are_identified(tmp_path):
         assert p["sd"] < 0.02          # informative: the prior's sd is 0.1
 
 
-def _newmark(ops, ag, dt, rayleigh, constraints, read):
-    """OpenSees' own linear response history of the model built in ``ops``: Newmark
-    average acceleration at dt/10, ground acceleration ``ag`` held over each step (as the
-    co-simulation holds it), ``read()`` after each step."""
-    ops.rayleigh(rayleigh[0], rayleigh[1], 0.0, 0.0)
-    t, a = _staircase(ag, dt)
-    ops.timeSeries("Path", 1, "-time", *t.tolist(), "-values", *a.tolist())
-    ops.pattern("UniformExcitation", 1, 1, "-accel", 1)
-    for cmd, *args in (("constraints", constraints), ("numberer", "Plain"),
-                       ("system", "BandGeneral"), ("algorithm", "Linear"),
-                       ("integrator", "Newmark", 0.5, 0.25), ("analysis", "Transient")):
-        getattr(ops, cmd)(*args)
-    out = [read() * 0.0]
-    for _ in range(1, len(ag)):
-        assert ops.analyze(10, dt / 10) == 0
-        out.append(read())
-    ops.wipe()
-    return np.array(out)
-
-
 def test_a_torsional_3d_frame_imports_and_cosimulates_as_opensees_runs_it(tmp_path):
     """Rigid diaphragms (Transformation constraints) with eccentric masses: the imported
     frequencies against `eigen`, and El Centro along x co-simulated against OpenSees'
@@ -205,7 +171,7 @@ def test_a_torsional_3d_frame_imports_and_cosimulates_as_opensees_runs_it(tmp_pa
                    cases=("uncontrolled",))
     ag = run["ground_acceleration"].values.reshape(-1)
     exec(compile(path.read_text(), str(path), "exec"), {})
-    U = _newmark(ops, ag, p.dt, (p.structure.damping.mass, p.structure.damping.stiffness),
+    U = newmark(ops, ag, p.dt, (p.structure.damping.mass, p.structure.damping.stiffness),
                  "Transformation",
                  lambda: np.array([ops.nodeDisp(n, 1) for n in (199, 299, 101)]))
     assert list(run["dof"].values[:3]) == ["199.ux", "199.uy", "199.rz"]   # labelled DOFs

@@ -11,23 +11,16 @@ imported problem, co-simulated under El Centro, against OpenSees' Newmark transi
 the same frame: peak drifts within 0.5 %."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
+from tests.opensees_frame import newmark, opensees_works
 
 
-def _opensees_works() -> str | None:
-    p = subprocess.run([sys.executable, "-c", "import openseespy.opensees"],
-                       capture_output=True, text=True, timeout=60)
-    return None if p.returncode == 0 else (p.stderr.strip().splitlines() or ["?"])[-1]
-
-
-_why = _opensees_works()
+_why = opensees_works()
 pytestmark = pytest.mark.skipif(_why is not None, reason=f"openseespy does not import: {_why}")
 
 # floors 3 m apart; corner columns of a 6 × 4 m plan; the diaphragm's master node at the
@@ -229,12 +222,6 @@ def test_a_handler_that_cannot_take_the_ties_is_refused_in_one_line(tmp_path, ha
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.py"]
 
 
-def _staircase(ag, dt):
-    t = np.repeat(np.arange(len(ag)) * dt, 2)
-    t[1::2] += dt * (1 - 1e-6)
-    return t, np.repeat(ag, 2)
-
-
 @pytest.mark.parametrize("frame,nodes", [("diaphragm", [901, 902, 903]),
                                          ("equaldof", [101, 201, 301]),
                                          ("rigidlink", [11, 21, 31])])
@@ -258,20 +245,8 @@ def test_default_drifts_match_opensees_transient(tmp_path, frame, nodes):
     ag = run["ground_acceleration"].values.reshape(-1)
     exec(compile(path.read_text(), str(path), "exec"), {})
     d = p.structure.damping
-    ops.rayleigh(d.mass, d.stiffness, 0.0, 0.0)
-    t, a = _staircase(ag, p.dt)
-    ops.timeSeries("Path", 1, "-time", *t.tolist(), "-values", *a.tolist())
-    ops.pattern("UniformExcitation", 1, 1, "-accel", 1)
-    for cmd, *args in (("constraints", "Transformation"), ("numberer", "Plain"),
-                       ("system", "BandGeneral"), ("algorithm", "Linear"),
-                       ("integrator", "Newmark", 0.5, 0.25), ("analysis", "Transient")):
-        getattr(ops, cmd)(*args)
-    U = [np.zeros(len(nodes))]
-    for _ in range(1, len(ag)):
-        assert ops.analyze(10, p.dt / 10) == 0
-        U.append(np.array([ops.nodeDisp(n, 1) for n in nodes]))
-    ops.wipe()
-    U = np.array(U)
+    U = newmark(ops, ag, p.dt, (d.mass, d.stiffness), "Transformation",
+                lambda: np.array([ops.nodeDisp(n, 1) for n in nodes]))
     theirs = np.diff(np.hstack([np.zeros((len(U), 1)), U]), axis=1)
     for j, q in enumerate(drifts):
         a, b = np.max(np.abs(run[q.name].values)), np.max(np.abs(theirs[:, j]))

@@ -4,14 +4,13 @@ P(F|Θ) is 0.5 or more says which quantity fails at which threshold against its 
 start; the import writes its thresholds at 4 σ of the uncontrolled response."""
 
 import re
-import subprocess
-import sys
 
 import pytest
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
 from rbrc_cosim.model.problem import placeholders
+from tests.opensees_frame import opensees_works
 
 MARKED = """dt = 0.01        # ASSUMED: the controller's sampling interval (s)
 duration = 20.0
@@ -33,12 +32,7 @@ def test_the_marked_values_are_named_with_their_lines():
                                     "quantities[2].threshold (line 11)"]
 
 
-def _opensees() -> bool:
-    return subprocess.run([sys.executable, "-c", "import openseespy.opensees"],
-                          capture_output=True).returncode == 0
-
-
-@pytest.mark.skipif(not _opensees(), reason="openseespy does not import here")
+@pytest.mark.skipif(opensees_works() is not None, reason="openseespy does not import here")
 def test_an_imported_problem_names_its_placeholders_and_explains_a_likely_failure(tmp_path):
     from rbrc_cosim.model.generate import opensees_frame_script, opensees_groups
     (tmp_path / "frame.py").write_text(opensees_frame_script(3, 1))

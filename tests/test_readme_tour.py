@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.opensees_frame import opensees_works
+
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
@@ -18,11 +20,6 @@ def tour() -> list[str]:
     text = README.read_text()
     block = text.split("## A short tour", 1)[1].split("```sh", 1)[1].split("```", 1)[0]
     return [re.sub(r"\s+#.*$", "", line).strip() for line in block.strip().splitlines()]
-
-
-def _opensees() -> bool:
-    return subprocess.run([sys.executable, "-c", "import openseespy.opensees"],
-                          capture_output=True).returncode == 0
 
 
 def test_the_tour_names_the_frame_it_imports():
@@ -39,7 +36,7 @@ def test_the_readme_tour_runs_as_written(tmp_path):
     for line in tour():
         if line.startswith("rbrc view"):
             continue
-        if line.startswith("rbrc import opensees") and not _opensees():
+        if line.startswith("rbrc import opensees") and opensees_works() is not None:
             pytest.skip("openseespy does not import here: the tour's last line not run")
         p = subprocess.run(["bash", "-c", line.replace("rbrc ", f"{rbrc} ", 1)],
                            cwd=tmp_path, capture_output=True, text=True, timeout=900)

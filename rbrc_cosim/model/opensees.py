@@ -83,7 +83,6 @@ def run_script(script: Path, groups: dict[str, list[int]], modes: int, timeout: 
     ``folder`` as its working folder. Its stderr goes to a file there, not a pipe, so that a
     process the script forked and left running cannot hold the import open; the whole
     process group is killed once the child has ended."""
-    import numpy as np
     request = folder / "request.json"
     request.write_text(json.dumps({"groups": groups, "modes": modes,
                                    "constraints": constraints}))

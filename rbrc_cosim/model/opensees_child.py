@@ -83,7 +83,8 @@ def _name(ndm: int, ndf: int, d: int) -> str:
     return DIRECTIONS.get((ndm, ndf), tuple(f"d{i + 1}" for i in range(ndf)))[d]
 
 
-def _labels(ops, handler: str, alpha: float) -> tuple[list[str], dict[str, str]]:
+def _labels(ops, handler: str, alpha: float, slaved: set[int]
+            ) -> tuple[list[str], dict[str, str]]:
     """Each equation's node and direction, asked of OpenSees: a unit load at (node,
     direction) that loads equation e alone, by exactly 1, is a DOF whose displacement is
     u_e (its row of T is e_eᵀ). Nodes whose equations do not overlap are probed together.
@@ -99,7 +100,6 @@ def _labels(ops, handler: str, alpha: float) -> tuple[list[str], dict[str, str]]
     ndm = {t: len(ops.nodeCoord(t)) for t in nodes}
     ndf = {t: len(ops.nodeDisp(t)) for t in nodes}
     eqs = {t: sorted({e for e in ops.nodeDOFs(t) if e >= 0}) for t in nodes}
-    slaved = set(ops.getConstrainedNodes()) if hasattr(ops, "getConstrainedNodes") else set()
     rows: dict[tuple[int, int], np.ndarray] = {}
     for d in range(max(ndf.values(), default=0)):
         todo = [t for t in nodes if d < ndf[t] and eqs[t]]
@@ -188,7 +188,7 @@ def extract(ops, groups: dict[str, list[int]], modes: int,
         M = _assemble(ops, handler, alpha, 1.0, 1.0) - K
     else:
         M = _assemble(ops, handler, alpha, 1.0, 0.0)
-    labels, ties = _labels(ops, handler, alpha)
+    labels, ties = _labels(ops, handler, alpha, set(slaved))
     ndof = len(labels)
     if not np.any(M):
         raise ModelError("the script defines no mass (ops.mass or element masses)")
