@@ -119,6 +119,23 @@ def tmcmc_chains(likelihood, prior: PriorSet, *, samples: int, seed: int,
                   float(np.mean(r.log_likelihood)))
 
 
+def _check_cost(sampler: str, chain_evaluations: int, samples: int, chain_steps: int,
+                record_steps: int) -> None:
+    """Refuse a sampler run whose likelihood evaluations, each a replay of the records'
+    steps, pass the study bound (:mod:`rbrc_cosim.cost`). TMCMC's stages are not known
+    before it runs; one stage (``samples`` × ``chain_steps`` evaluations) is the least it
+    costs."""
+    from rbrc_cosim.cost import check_work
+    if sampler == "tmcmc":
+        parameter = "chain_steps" if chain_steps > samples else "samples"
+        check_work(parameter, samples * (chain_steps + 1), record_steps,
+                   f"one TMCMC stage ({samples} samples × {chain_steps} chain steps; a run "
+                   "takes several)", unit="likelihood evaluations")
+    else:
+        check_work("steps", chain_evaluations, record_steps,
+                   "the emcee run (walkers × steps)", unit="likelihood evaluations")
+
+
 def identify(problem: Problem, run_path, *, likelihood: str = "measured", walkers: int = 32,
              steps: int = 2000, burn: int | None = None, seed: int = 0, checkpoint=None,
              case: str = "controlled", group: str | None = None, columns=None,
@@ -184,6 +201,7 @@ def identify(problem: Problem, run_path, *, likelihood: str = "measured", walker
              for p in paths]
     from .error_models import parse_error_model
     error = parse_error_model(error_model)
+    _check_cost(sampler, walkers * steps, samples, chain_steps, sum(d.n for d in datas))
     try:
         parts = [LIKELIHOODS[likelihood](problem, d, error) for d in datas]
     except ValueError as e:

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.io.table import read_table
 from rbrc_cosim.io.text import read_text
 from rbrc_cosim.model.problem import MAX_STEPS, Problem
 
@@ -171,43 +172,7 @@ def _table(path: Path) -> dict[str, np.ndarray]:
             if ds[k].ndim == 1:
                 out[str(k)] = np.asarray(ds[k].values, dtype=float)
         return out
-    text = read_text(path, "data file")
-    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    del text
-    if len(lines) < 2:
-        raise ProblemError(f"'{path}': a header line and at least one row of numbers are "
-                           "needed")
-    sep = "," if "," in lines[0] else None
-    header = [h.strip() for h in lines[0].split(sep)]
-    if all(_is_number(h) for h in header):
-        raise ProblemError(f"'{path}': the first line must name the columns, got numbers "
-                           f"({lines[0][:60]})")
-    try:                              # numpy's C parser: 8 bytes a cell, at C speed
-        table = np.loadtxt(lines[1:], delimiter=sep, dtype=float, ndmin=2, comments=None)
-        if table.shape[1] != len(header):
-            raise ValueError
-    except ValueError:                # empty cells, NA, or a bad line: found line by line
-        table = np.empty((len(lines) - 1, len(header)))
-        for i, ln in enumerate(lines[1:], start=2):
-            cells = [c.strip() for c in ln.split(sep)]
-            if len(cells) != len(header):
-                raise ProblemError(f"'{path}', line {i}: {len(cells)} values for "
-                                   f"{len(header)} columns") from None
-            try:
-                table[i - 2] = [float(c) if c not in ("", "nan", "NaN", "NA") else np.nan
-                                for c in cells]
-            except ValueError:
-                raise ProblemError(f"'{path}', line {i}: not a number in '{ln[:60]}'") \
-                    from None
-    return {h: table[:, j] for j, h in enumerate(header)}
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+    return read_table(path, "data file")
 
 
 def _rate_ratio(dt_file: float, dt: float, path: Path) -> Fraction:

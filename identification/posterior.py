@@ -50,10 +50,35 @@ def load_posterior(path, problem: Problem | None = None) -> xr.Dataset:
     post = open_dataset(path, group="posterior")
     if post.attrs.get("kind") != "posterior":
         raise ProblemError(f"'{path}' is not a posterior record")
-    if problem is not None and post.attrs.get("problem") != problem.name:
-        raise ProblemError(f"'{path}' is a posterior for problem '{post.attrs.get('problem')}', "
-                           f"not '{problem.name}'")
+    if problem is not None:
+        check_posterior(post, problem, path)
     return post
+
+
+def check_posterior(post: xr.Dataset, problem: Problem, source) -> None:
+    """A ProblemError unless ``post`` is a posterior of ``problem``: the same problem name,
+    the same uncertain parameters in the same order, each a (chain, draw) array of
+    finite numbers. A problem file edited since (a parameter added or renamed) is as
+    foreign as another problem's."""
+    if post.attrs.get("problem") != problem.name:
+        raise ProblemError(f"'{source}' is a posterior for problem "
+                           f"'{post.attrs.get('problem')}', not '{problem.name}'")
+    names = [str(k) for k in post.data_vars]
+    want = list(problem.uncertain)
+    if names != want:
+        missing = [n for n in want if n not in names]
+        extra = [n for n in names if n not in want]
+        what = "; ".join(x for x in (
+            f"it lacks {', '.join(missing)}" if missing else "",
+            f"the problem has no uncertain {', '.join(extra)}" if extra else "",
+            "its parameters are in another order" if not (missing or extra) else "") if x)
+        raise ProblemError(f"'{source}' holds the posterior of {len(names)} parameters, "
+                           f"problem '{problem.name}' has {len(want)} uncertain: {what}")
+    for n in names:
+        v = post[n]
+        if v.dims != ("chain", "draw") or v.size == 0:
+            raise ProblemError(f"'{source}': parameter '{n}' has dims {v.dims} and "
+                               f"{v.size} values; a posterior's are (chain, draw), not empty")
 
 
 def summary(post: xr.Dataset) -> dict:

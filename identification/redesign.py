@@ -14,7 +14,7 @@ from rbrc_cosim.model.priors import FittedGaussian, PriorSet
 from rbrc_cosim.model.problem import Problem
 
 from .posterior import draws as posterior_draws
-from .posterior import load_posterior
+from .posterior import check_posterior, load_posterior
 
 METHODS = ("average", "asymptotic")
 
@@ -58,8 +58,11 @@ def redesign(problem: Problem, controller: str, posterior, *, method: str = "ave
         raise ParameterError("method", f"the method must be one of {', '.join(METHODS)}, "
                              f"got '{method}'")
     problem.controller_config(controller)
-    post = (posterior if isinstance(posterior, xr.Dataset)
-            else load_posterior(Path(posterior), problem))
+    if isinstance(posterior, xr.Dataset):
+        check_posterior(posterior, problem, "the posterior dataset")
+        post = posterior
+    else:
+        post = load_posterior(Path(posterior), problem)
     if method == "asymptotic":
         over = {"density": FittedGaussian.fit(PriorSet(problem),
                                               posterior_draws(post, problem.uncertain))}

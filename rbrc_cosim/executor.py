@@ -242,9 +242,9 @@ class Executor:
 
     def __init__(self, workers: int = 0, scheduler: str | None = None):
         self.client = self.cluster = self.scratch = self._config = None
-        if scheduler or workers > 0:
+        if scheduler is not None or workers > 0:
             from dask.distributed import Client, LocalCluster
-            if scheduler:
+            if scheduler is not None:           # '' is a slip, not "no scheduler"
                 if not SCHEDULER.match(scheduler):
                     raise ParameterError("scheduler", f"a Dask scheduler's address is "
                                          f"tcp://HOST:PORT, got '{scheduler}'")

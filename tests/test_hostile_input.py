@@ -414,6 +414,14 @@ def test_an_output_into_a_fifo_is_streamed(tmp_path):
     assert fifo.is_fifo() and got and got[0][:4] == b"\x89HDF"
 
 
+def test_an_output_into_a_fifo_nobody_reads_is_refused_before_work(tmp_path):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    r = quick(str(fifo))                   # would block forever at the write
+    fails_cleanly(r, "--out", str(fifo), "FIFO that no process is reading")
+    assert fifo.is_fifo()
+
+
 @pytest.mark.parametrize("where", ["/proc/x.nc", "/proc/self/x.nc", "/sys/x.nc"])
 def test_an_output_where_no_file_can_be_made_is_refused_before_work(where):
     r = quick(where)
@@ -743,6 +751,56 @@ def test_a_large_lab_csv_is_read_in_a_few_times_its_size(tmp_path):
     assert r.returncode == 0, r.stderr
     grown = int(r.stdout.strip()) * 1024
     assert grown < 8 * size, (grown, size)
+
+
+def test_a_lab_csv_beyond_the_byte_budget_is_refused_before_it_is_read(tmp_path,
+                                                                        monkeypatch):
+    path = lab_csv(tmp_path, n=20_000)                   # 1.6 MB
+    monkeypatch.setenv("RBRC_MAX_EXTRACT_MB", "1")
+    fails_cleanly(identify_lab(path, tmp_path / "p.nc"), "lab.csv", "holds 1.6 MB",
+                  "at most 1 MB", "RBRC_MAX_EXTRACT_MB")
+
+
+def test_a_lab_csv_whose_numbers_pass_the_budget_stops_at_the_row(tmp_path, monkeypatch):
+    """0.6 MB of text that decodes to 2.4 MB of numbers (short rows: 4 bytes for two
+    8-byte values) stops where the budget is passed, and names the rows."""
+    from rbrc_cosim.errors import ProblemError
+    from rbrc_cosim.io.table import read_table
+    path = tmp_path / "short.csv"
+    path.write_text("t,a\n" + "0,0\n" * 150_000)
+    monkeypatch.setenv("RBRC_MAX_EXTRACT_MB", "1")
+    with pytest.raises(ProblemError, match=r"more than 65536 rows of 2 columns; at most 1 MB"):
+        read_table(path)
+    monkeypatch.setenv("RBRC_MAX_EXTRACT_MB", "3")
+    assert read_table(path)["a"].shape == (150_000,)
+
+
+def test_a_lab_table_with_gaps_is_read_line_by_line_and_names_its_bad_line(tmp_path):
+    import numpy as np
+    from rbrc_cosim.errors import ProblemError
+    from rbrc_cosim.io.table import read_table
+    path = tmp_path / "gaps.csv"
+    path.write_text("# a comment\nt,a,b\n0,1,\n\n1,NA,2\n")
+    t = read_table(path)
+    assert np.isnan(t["b"][0]) and np.isnan(t["a"][1]) and t["b"][1] == 2
+    path.write_text("t,a\n0,1\n1,x\n")
+    with pytest.raises(ProblemError, match="line 3: not a number in '1,x'"):
+        read_table(path)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--sampler", "tmcmc", "--samples", "1000000"], ["--samples", "TMCMC stage", "hours"]),
+    (["--sampler", "tmcmc", "--chain-steps", "100000"], ["--chain-steps", "hours"]),
+    (["--steps", "10000000"], ["--steps", "emcee", "hours", "RBRC_MAX_STEPS"]),
+])
+def test_sampler_counts_beyond_any_sane_cost_are_refused_before_work(tmp_path, argv, words):
+    import time
+    path = lab_csv(tmp_path, n=3000)
+    t0 = time.perf_counter()
+    r = CliRunner().invoke(cli, ["identify", str(path), "--problem", "four-storey", *argv,
+                                 "--out", str(tmp_path / "p.nc")])
+    fails_cleanly(r, *words)
+    assert time.perf_counter() - t0 < 10 and not (tmp_path / "p.nc").exists()
 
 
 # -- full disks and file size limits --------------------------------------------------------

@@ -79,3 +79,36 @@ def test_designs_are_compared_and_fragility_and_calibration_drawn(files, tmp_pat
     # a record of designs and one of another kind are not compared
     res = r.invoke(cli, ["plot", str(c2), str(run), "--out", str(tmp_path / "x.png")])
     assert res.exit_code == 2 and "only as designs" in res.output
+
+
+def _edited_four_storey(folder):
+    """four-storey under its own name with c_4 made certain: a posterior of the built-in
+    problem has a parameter this one has not."""
+    from rbrc_cosim.model.problem import builtin_text
+    text = builtin_text("four-storey")
+    prior = 'prior = { kind = "truncated-normal", cov = 0.20, lower = 0.0 }'
+    head, tail = text.split("[parameters.c_4]")
+    path = folder / "four-storey.toml"
+    path.write_text(head + "[parameters.c_4]" + tail.replace(prior, "", 1))
+    return path
+
+
+@pytest.mark.parametrize("other, words", [
+    ("amd-benchmark", ["posterior for problem 'four-storey'", "not 'amd-benchmark'"]),
+    ("edited", ["8 parameters", "has 7 uncertain", "the problem has no uncertain c_4"]),
+])
+def test_a_posterior_of_another_problem_is_refused_by_plot_and_redesign(files, tmp_path,
+                                                                        other, words):
+    """`rbrc plot post.nc --problem other` would mark another problem's actual values, and
+    a redesign would average another model's P(F|θ): both refuse on the parameters."""
+    _, post = files
+    problem = str(_edited_four_storey(tmp_path)) if other == "edited" else other
+    out = tmp_path / "x.png"
+    for argv in (["plot", str(post), "--problem", problem, "--out", str(out)],
+                 ["redesign", problem, "-c", "C1", "--posterior", str(post),
+                  "--out", str(tmp_path / "d.nc")]):
+        r = CliRunner().invoke(cli, argv)
+        assert r.exit_code == 2, r.output
+        line = r.output.strip()
+        assert "\n" not in line and all(w in line for w in words), line
+    assert not out.exists() and not (tmp_path / "d.nc").exists()

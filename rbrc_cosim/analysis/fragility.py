@@ -29,7 +29,7 @@ import numpy as np
 import xarray as xr
 from scipy import optimize, special, stats
 
-from rbrc_cosim.analysis.cost import check_work
+from rbrc_cosim.cost import check_work
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.io.records import provenance

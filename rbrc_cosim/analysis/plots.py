@@ -155,8 +155,28 @@ def plot_record(ds: xr.Dataset, path: str | Path) -> Path:
     return path
 
 
+def _checked_actual(problem, data, items, kinds) -> dict | None:
+    """The problem's actual values for a posterior of it; a ProblemError for a record of
+    another problem."""
+    from identification.posterior import check_posterior
+    from rbrc_cosim.model.parameters import parameter_values
+    for ds, x, kind in zip(data, items, kinds):
+        name = "the dataset" if isinstance(x, xr.Dataset) else x
+        if kind == "posterior":
+            check_posterior(ds, problem, name)
+        elif ds.attrs.get("problem") not in (None, problem.name):
+            raise ProblemError(f"'{name}' is a record of problem '{ds.attrs['problem']}', "
+                               f"not '{problem.name}'")
+    if "posterior" not in kinds:
+        return None
+    try:
+        return dict(parameter_values(problem, "actual"))
+    except ParameterError:          # a problem whose parameters have no actual values
+        return None
+
+
 def plot(records, out: str | Path, *, quantities: list[str] | None = None,
-         actual: dict | None = None) -> Path:
+         actual: dict | None = None, problem=None) -> Path:
     """A picture of records, by their kind (``rbrc plot``).
 
     Parameters
@@ -170,6 +190,10 @@ def plot(records, out: str | Path, *, quantities: list[str] | None = None,
         A run record's quantities to show (default: all).
     actual : dict, optional
         The actual parameter values to mark on a posterior's pair plot.
+    problem : Problem, optional
+        The record's problem: a posterior's actual values are taken from it (where its
+        parameters have them), after the check that the posterior is of this problem
+        (its name, its uncertain parameters and their order).
 
     Returns
     -------
@@ -181,8 +205,8 @@ def plot(records, out: str | Path, *, quantities: list[str] | None = None,
     ParameterError
         A file suffix other than .png or .svg, or a quantity the run record lacks.
     ProblemError
-        A record of a kind that has no picture, or several records that are not all
-        designs.
+        A record of a kind that has no picture, several records that are not all
+        designs, or a record of another problem than ``problem``.
 
     Examples
     --------
@@ -206,6 +230,8 @@ def plot(records, out: str | Path, *, quantities: list[str] | None = None,
 
     data = [read(x) for x in items]
     kinds = [ds.attrs.get("kind") for ds in data]
+    if problem is not None:
+        actual = _checked_actual(problem, data, items, kinds) or actual
     if len(data) > 1 or kinds[0] == "design":
         if any(k != "design" for k in kinds):
             raise ProblemError("several records are compared only as designs; got kinds "

@@ -135,7 +135,7 @@ def validate_subset(problem: Problem, controller: Controller, *, per_level: int 
                              f"the actual structure, got '{theta}'")
     if theta == "prior" and not problem.uncertain:
         raise ParameterError("theta", "θ from the prior needs uncertain parameters")
-    from rbrc_cosim.analysis.cost import check_span, check_work
+    from rbrc_cosim.cost import check_span, check_work
     from rbrc_cosim.analysis.validation import MAX_SAMPLE_STEPS
     duration = problem.duration if duration is None else float(duration)
     steps = check_span(problem.dt, duration, float(warmup), MAX_SAMPLE_STEPS)

@@ -9,7 +9,6 @@ from rbrc_cosim.cli.format import benchmark_text, emit, validation_text
 from rbrc_cosim.cli.options import (OUTPUT, Range, chain_steps_option, controller_options,
                                     dask_options, fmu_timeout_option, gain_options,
                                     json_option, problem_option, seed_option)
-from rbrc_cosim.errors import ParameterError
 
 
 @cli.command()
@@ -211,20 +210,14 @@ def fragility(problem, controller, gains, design_paths, intensity, records, stoc
 @click.option("--out", required=True, type=OUTPUT, help="the picture (.png or .svg)")
 @click.option("--quantities", help="a run record's quantities to show, comma-separated "
               "(default: all)")
-@click.option("--problem", "problem_name", help="a posterior's problem, to mark the "
-              "actual values")
+@click.option("--problem", "problem_name", help="the records' problem: a posterior's actual "
+              "values are marked (the posterior must be of this problem)")
 def plot(records, out, quantities, problem_name):
     """A picture of a record: a run's time series, a posterior's pair plot, design records
     compared (give several), a fragility record's curves, a calibration's rank
     histograms."""
     from rbrc_cosim.analysis.plots import plot as draw
-    actual = None
-    if problem_name:
-        from rbrc_cosim.model.parameters import parameter_values
-        try:
-            actual = dict(parameter_values(problem_option(problem_name), "actual"))
-        except ParameterError:
-            actual = None
+    problem = problem_option(problem_name) if problem_name else None
     names = [q.strip() for q in quantities.split(",")] if quantities else None
-    path = draw(list(records), out, quantities=names, actual=actual)
+    path = draw(list(records), out, quantities=names, problem=problem)
     click.echo(f"written: {path}")

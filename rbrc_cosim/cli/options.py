@@ -81,9 +81,23 @@ def controller_options(problem: Problem, name: str | None, gains: str | None,
     return c.applied_to(problem), c
 
 
+class SchedulerAddress(click.ParamType):
+    """A Dask scheduler's address, checked when the command starts (an empty or malformed
+    one is a slip, never "no scheduler")."""
+
+    name = "address"
+
+    def convert(self, value, param, ctx):
+        from rbrc_cosim.executor import SCHEDULER
+        if not SCHEDULER.match(value):
+            self.fail(f"a Dask scheduler's address is tcp://HOST:PORT, got '{value}'",
+                      param, ctx)
+        return value
+
+
 def dask_options(f):
     """--workers, --scheduler: where a command's independent runs go (Dask)."""
-    f = click.option("--scheduler",
+    f = click.option("--scheduler", type=SchedulerAddress(),
                      help="address of an existing Dask scheduler (tcp://host:port)")(f)
     return click.option("--workers", type=click.IntRange(0, 256), default=2,
                         show_default=True, help="processes of a Dask LocalCluster; 0 runs "

@@ -4,6 +4,7 @@ renamed into place only when complete."""
 from __future__ import annotations
 
 import contextlib
+import errno
 import glob
 import os
 import shutil
@@ -26,17 +27,22 @@ def writable_problem(target: str | Path) -> str | None:
     """Why ``target`` could not be written as a file, or None if it can: checked before
     long work, so a result is not lost at the end. The folder may not exist yet (it is
     created); the nearest existing ancestor must be a folder in which a file can really
-    be made (tried: ``os.access`` says yes to root on /proc). An existing device or FIFO
-    is written in place (:func:`atomic_path`) and must be writable; a socket cannot be."""
+    be made (tried: ``os.access`` says yes to root on /proc). An existing character
+    device (``/dev/null``, ``/dev/stdout``) is written in place (:func:`atomic_path`) and
+    must be writable; a FIFO must have a reader now (writing into one without would
+    block forever); a block device or a socket is refused."""
     target = Path(target)
     if target.is_dir():
         return f"'{target}' is a directory, not a file"
     if _special(target):
         mode = target.stat().st_mode
         if not (stat.S_ISCHR(mode) or stat.S_ISFIFO(mode)):
-            return f"cannot write '{target}': it is neither a file nor a device or FIFO"
+            return f"cannot write '{target}': it is neither a file nor a character " \
+                   "device or FIFO"
         if not os.access(target, os.W_OK):
             return f"cannot write '{target}': permission denied"
+        if stat.S_ISFIFO(mode):
+            return _no_reader(target)
         return None
     real = Path(os.path.realpath(target))        # a symbolic link: where it points
     parent = real.parent
@@ -54,6 +60,38 @@ def writable_problem(target: str | Path) -> str | None:
     os.close(fd)
     os.unlink(probe)
     return None
+
+
+_HELD: dict[str, int] = {}      # FIFOs' write ends, opened when checked, used when written
+
+
+def _no_reader(fifo: Path) -> str | None:
+    """Why ``fifo`` cannot be written: no process has it open for reading (a non-blocking
+    open for writing then fails with ENXIO instead of waiting forever). The write end
+    opened is kept for the write: closing it would give the reader its end of file."""
+    key = os.path.realpath(fifo)
+    if key in _HELD:
+        return None
+    try:
+        fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
+    except OSError as e:
+        if e.errno == errno.ENXIO:
+            return f"cannot write '{fifo}': it is a FIFO that no process is reading " \
+                   "(start the reader first, or give a file)"
+        return f"cannot write '{fifo}': {e.strerror or e}"
+    os.set_blocking(fd, True)
+    _HELD[key] = fd
+    return None
+
+
+def _sink(target: Path):
+    """The open file a finished output is copied into, in place."""
+    if stat.S_ISFIFO(target.stat().st_mode):
+        why = _no_reader(target)
+        if why is not None:
+            raise OSError(errno.ENXIO, why.split(": ", 1)[1], str(target))
+        return os.fdopen(_HELD.pop(str(target)), "wb")
+    return open(target, "wb")
 
 
 def _umask() -> int:
@@ -137,7 +175,7 @@ def _in_place(target: Path):
         with _naming(target, tmp):
             yield tmp
         try:
-            with open(tmp, "rb") as src, open(target, "wb") as dst:
+            with open(tmp, "rb") as src, _sink(target) as dst:
                 shutil.copyfileobj(src, dst, 1 << 20)
         except OSError as e:          # /dev/full: ENOSPC, named by the target
             raise OSError(e.errno, e.strerror, str(target)) from None

@@ -1,11 +1,13 @@
-"""What one command may ask of the machine: a bound on the co-simulated control steps of
-its whole study, checked before any work, so that a slip of the keyboard
-(``--per-level 10000000``, ``--intensity 0.05:1.5:100000``) is refused with the projected
-cost instead of running on for days with no estimate.
+"""What one command may ask of the machine: a bound on the control steps of its whole
+study, checked before any work, so that a slip of the keyboard (``--per-level 10000000``,
+``--intensity 0.05:1.5:100000``, TMCMC's ``--chain-steps 100000``) is refused with the
+projected cost instead of running on for days with no estimate.
 
-The bound is 10¹⁰ control steps (runs × steps per run, each case of a run counted): at
-the 1–15 µs a step costs here (``bench/cosim_speed.py``), 3 to 40 hours on one core.
-``RBRC_MAX_STEPS`` raises it for a study that is meant to be that large.
+The bound is 10¹⁰ control steps: runs × steps per run for a co-simulated study (each case
+of a run counted), likelihood evaluations × the record's steps for an identification (one
+evaluation replays the record once). At the 1–15 µs a step costs here
+(``bench/cosim_speed.py``), 3 to 40 hours on one core. ``RBRC_MAX_STEPS`` raises it for a
+study that is meant to be that large.
 """
 
 from __future__ import annotations
@@ -27,16 +29,19 @@ def max_steps() -> float:
         return MAX_STEPS
 
 
-def check_work(parameter: str, runs: float, steps: float, what: str) -> None:
-    """Refuse ``runs`` co-simulations of ``steps`` control steps each when their product
-    exceeds the bound (module docstring), naming the parameter and the projection."""
+def check_work(parameter: str, runs: float, steps: float, what: str,
+               unit: str = "runs") -> None:
+    """Refuse ``runs`` co-simulations (or likelihood evaluations: ``unit``) of ``steps``
+    control steps each when their product exceeds the bound (module docstring), naming the
+    parameter and the projection."""
     total = float(runs) * float(steps)
     limit = max_steps()
     if not math.isfinite(total) or total > limit:
         hours = total * SECONDS_PER_STEP / 3600.0
-        raise ParameterError(parameter, f"{what} is {runs:.3g} runs of {steps:.3g} control "
-                             f"steps, {total:.3g} steps in all (up to {hours:.3g} hours on "
-                             f"one core); at most {limit:.0e} are run (RBRC_MAX_STEPS)")
+        raise ParameterError(parameter, f"{what} is {runs:.3g} {unit} of {steps:.3g} "
+                             f"control steps, {total:.3g} steps in all (up to {hours:.3g} "
+                             f"hours on one core); at most {limit:.0e} are run "
+                             "(RBRC_MAX_STEPS)")
 
 
 def check_span(dt: float, duration: float, warmup: float, max_sample_steps: float) -> int:
