@@ -11,6 +11,8 @@ The moves are differential evolution's (:func:`moves`).
 
 from __future__ import annotations
 
+import contextlib
+
 import json
 import logging
 import warnings
@@ -188,6 +190,11 @@ BLOCK = 25                  # steps between looks at the clock (checkpoint, prog
 SAVE_EVERY = 5.0            # seconds between checkpoints
 
 
+class _NoBar:
+    def update(self, n: int) -> None:
+        pass
+
+
 def _run_blocks(sampler, state, steps: int, checkpoint, u_map, fingerprint: str,
                 show_progress: bool) -> None:
     """Advance the chain to ``steps`` in blocks of :data:`BLOCK` steps (the same chain as
@@ -204,8 +211,11 @@ def _run_blocks(sampler, state, steps: int, checkpoint, u_map, fingerprint: str,
                                               sampler.random_state, u_map, fingerprint))
 
     last = time.monotonic()
-    with tqdm(total=steps, initial=sampler.iteration, desc="emcee", unit=" step",
-              disable=not show_progress) as bar:
+    # no tqdm at all unless shown: even a disabled one makes tqdm's multiprocessing lock,
+    # a named semaphore that a Dask worker killed at Ctrl-C leaves for the resource
+    # tracker to report as leaked
+    with (tqdm(total=steps, initial=sampler.iteration, desc="emcee", unit=" step")
+          if show_progress else contextlib.nullcontext(_NoBar())) as bar:
         while sampler.iteration < steps:
             n = min(BLOCK, steps - sampler.iteration)
             with np.errstate(invalid="ignore"):   # emcee's -inf - -inf for walkers that

@@ -7,8 +7,8 @@ The package is layered; a module imports only from its own folder and the layers
 (``tests/test_layers.py`` checks it):
 
     errors, version  what every layer may raise or print; parallel: BLAS threads and
-                     worker processes; scratch: the command's temporary folder;
-                     cost: a study's steps bounded before any work
+                     worker processes; scratch: the command's temporary folder
+    executor, cost   a study's runs on Dask; its steps bounded before any work
     io               atomic writes, netCDF records, rerun recordings
     fmu              our FMUs: variable specifications and the reproducible build
     model            problem files, priors, the plant of eqs. 1-9, sensor and quantity kinds

@@ -7,7 +7,7 @@ The FMU is our 4-storey structure FMU built from our sources into a test folder 
 not ours by :func:`rbrc_cosim.cosim.binding.built_here`) with a fault hook at the top of
 every FMI function. The fault is chosen at run time by the environment variable
 ``RBRC_TEST_FAULT=MODE:CALL[:T]``: MODE one of segv, forksegv (after forking a process that keeps the FMU's files open),
-abort, exit, hang, stdout, log, nan;
+abort, exit, hang, stdout, log, nan, inf (outputs -inf);
 CALL the FMI function (fmi2DoStep, ...); T the model time from which it acts (default 0.5
 s for the loop's calls, 0 for the others). ``RBRC_TEST_TRAP=CALL`` makes the FMU exit(9)
 if CALL comes at all (a call FMI does not allow there)."""
@@ -50,12 +50,13 @@ static int fault_mode(const char *call, double now) {
     if (!strncmp(f, "stdout:", 7)) { printf("an FMU's chatter on stdout\n"); return 0; }
     if (!strncmp(f, "log:", 4)) return 2;
     if (!strncmp(f, "nan:", 4)) return 3;
+    if (!strncmp(f, "inf:", 4)) return 4;
     return 0;
 }
 #define FAULT(call, c) do { int fm_ = fault_mode(call, (c) ? ((Model *)(c))->time : 0.0); \
     if (fm_ == 2) { if (c) logmsg((Model *)(c), fmi2Error, "first line\nsecond line\r\n%s", \
                                   "third\tline"); return fmi2Error; } \
-    if (fm_ == 3) nan_now = 1; } while (0)
+    if (fm_ == 3) nan_now = 1; if (fm_ == 4) nan_now = 2; } while (0)
 static int nan_now = 0;
 '''
 
@@ -83,7 +84,7 @@ def _edit(text: str) -> str:
     assert get_end in text
     text = text.replace(get_end, get_end.replace(
         "    return fmi2OK;\n}", "    if (nan_now) for (size_t i = 0; i < n; i++) "
-        "if (vr[i] >= VR_Y0) value[i] = NAN;\n    return fmi2OK;\n}", 1), 1)
+        "if (vr[i] >= VR_Y0) value[i] = nan_now == 2 ? -INFINITY : NAN;\n    return fmi2OK;\n}", 1), 1)
     return text
 
 

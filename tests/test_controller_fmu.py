@@ -228,3 +228,34 @@ def test_export_command(tmp_path):
     bad = CliRunner().invoke(cli, ["export", "controller", "four-storey", "-c", "passive",
                                    "--out", str(tmp_path / "p.fmu")])
     assert bad.exit_code == 2 and "no sensor" in bad.output
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["-c", "C1", "--gains", "0,0,0,0"], ["'C1' would command nothing", "(given) are all zero",
+                                          "--zero-gains"]),
+])
+def test_an_all_zero_controller_needs_an_explicit_word(tmp_path, argv, words):
+    """A configuration without paper gains exports zeros: an FMU that commands nothing,
+    most often a design never applied. Refused without --zero-gains, written with it."""
+    out = tmp_path / "c.fmu"
+    r = CliRunner().invoke(cli, ["export", "controller", "four-storey", *argv, "--out",
+                                 str(out)])
+    assert r.exit_code == 2 and all(w in r.output for w in words), r.output
+    assert "\n" not in r.output.strip() and not out.exists()
+    ok = CliRunner().invoke(cli, ["export", "controller", "four-storey", *argv,
+                                  "--zero-gains", "--out", str(out)])
+    assert ok.exit_code == 0, ok.output
+    assert out.exists()
+
+
+def test_a_configuration_without_gains_exports_only_with_the_word(tmp_path):
+    import rbrc_cosim as r
+    from rbrc_cosim.errors import ParameterError
+    p = r.load_problem("amd-benchmark")
+    name = next(n for n, c in p.controllers.items()
+                if not c.paper_gains and r.Controller.of(p, n).layout.n_free)
+    ctl = r.Controller.of(p, name)
+    assert ctl.source == "zero"
+    with pytest.raises(ParameterError, match="neither given nor paper gains"):
+        r.export_controller(p, ctl, tmp_path / "z.fmu")
+    assert not (tmp_path / "z.fmu").exists()

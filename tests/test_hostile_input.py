@@ -132,10 +132,12 @@ def test_a_multi_line_fmu_log_stays_one_line(fmu, tmp_path, monkeypatch):
     fails_cleanly(r, "fmi2Error", "first line second line third line")
 
 
-def test_a_foreign_fmus_nan_output_is_named(fmu, tmp_path, monkeypatch):
-    r = simulate(fmu, tmp_path / "r.nc", "nan:fmi2DoStep", monkeypatch=monkeypatch)
-    fails_cleanly(r, str(fmu), "gave nan for its output 'x_1'", "t = 0.51 s")
-    assert "far too strong" not in r.stderr
+@pytest.mark.parametrize("fault, value", [("nan", "nan"), ("inf", "-inf")])
+def test_a_foreign_fmus_non_finite_output_is_named(fmu, tmp_path, monkeypatch, fault, value):
+    """The FMU, the variable and the time, never the excitation."""
+    r = simulate(fmu, tmp_path / "r.nc", f"{fault}:fmi2DoStep", monkeypatch=monkeypatch)
+    fails_cleanly(r, str(fmu), f"gave {value} for its output 'x_1'", "t = 0.51 s")
+    assert "far too strong" not in r.stderr and "excitation" not in r.stderr
 
 
 def test_the_foreign_fmu_runs_as_ours_does_when_it_behaves(fmu, tmp_path, monkeypatch):
@@ -257,21 +259,29 @@ def test_a_signal_during_a_hung_fmu_cleans_up(fmu, tmp_path, signum, code, word)
     assert (tmp_path / "r.nc").read_bytes() == PREVIOUS
 
 
-@pytest.mark.parametrize("command, signum, code, word", [
-    (["validate", "--samples", "4000", "--duration", "20"], 2, 130, "interrupted"),
-    (["validate", "--samples", "4000", "--duration", "20"], 15, 143, "terminated"),
-    (["fragility", "--samples", "50"], 2, 130, "interrupted"),
+CALIBRATE = ["calibrate", "--replications", "20", "--steps", "200"]
+
+
+@pytest.mark.parametrize("command, signum, code, word, after", [
+    (["validate", "--samples", "4000", "--duration", "20"], 2, 130, "interrupted", 7.0),
+    (["validate", "--samples", "4000", "--duration", "20"], 15, 143, "terminated", 7.0),
+    (["fragility", "--samples", "50"], 2, 130, "interrupted", 7.0),
+    (CALIBRATE, 2, 130, "interrupted", 6.0),
+    (CALIBRATE, 2, 130, "interrupted", 10.0),
 ])
 @pytest.mark.slow
-def test_a_signal_during_a_dask_study_is_one_line(tmp_path, command, signum, code, word):
+def test_a_signal_during_a_dask_study_is_one_line(tmp_path, command, signum, code, word,
+                                                  after):
     """Ctrl-C reaches the whole process group, the Dask workers included: they ignore it,
     the command closes them and says one word (a validation printed 50 lines, a
-    fragility study 148)."""
+    fragility study 148), and leaves nothing in TMPDIR. A calibration's workers, killed
+    in their identifications, left their record folders (rbrc-sbc-*) and, through a
+    disabled tqdm's multiprocessing lock, a leaked-semaphore warning."""
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     got, out, err = rbrc([command[0], "four-storey", "-c", "C3", *command[1:], "--workers",
                           "2", "--out", str(tmp_path / "v.nc")], tmp,
-                         signal_after=7.0, signum=signum, timeout=60)
+                         signal_after=after, signum=signum, timeout=60)
     assert got == code and one_line(err) == word, (got, err)
     assert list(tmp.iterdir()) == []
 
@@ -801,6 +811,58 @@ def test_sampler_counts_beyond_any_sane_cost_are_refused_before_work(tmp_path, a
                                  "--out", str(tmp_path / "p.nc")])
     fails_cleanly(r, *words)
     assert time.perf_counter() - t0 < 10 and not (tmp_path / "p.nc").exists()
+
+
+def test_huge_lab_values_are_one_line_without_the_arithmetics_warnings(tmp_path):
+    """Readings of 1e300 m overflow the likelihood: numpy's RuntimeWarnings said where the
+    arithmetic noticed, before the line that says what was wrong; now only the line."""
+    path = lab_csv(tmp_path)
+    text = path.read_text().splitlines()
+    rows = [",".join(c if j < 3 else f"{float(c) * 1e300:.6g}" for j, c in
+                     enumerate(ln.split(","))) for ln in text[1:]]
+    path.write_text("\n".join([text[0], *rows]) + "\n")
+    fails_cleanly(identify_lab(path, tmp_path / "p.nc"), "posterior is zero")
+
+
+def test_an_absurd_lqg_weight_is_one_line_naming_it(tmp_path):
+    pytest.importorskip("control")
+    r = CliRunner().invoke(cli, ["design", "four-storey", "-c", "C1", "--method", "lqg",
+                                 "--weight", "drift_1=1e308", "--out", str(tmp_path / "d.nc")])
+    fails_cleanly(r, "weight of 'drift_1'", "from 0 to 1e+12", "1e+308")
+
+
+def test_the_arithmetics_warnings_of_a_command_that_succeeds_are_shown_after_it(
+        monkeypatch):
+    import sys
+    import warnings
+    import click
+    from rbrc_cosim.cli.app import Group
+    monkeypatch.setattr(warnings, "showwarning", lambda m, c, *a, **k:
+                        sys.stderr.write(f"{c.__name__}: {m}\n"))
+    warnings.simplefilter("always")
+
+    @click.group(cls=Group)
+    def top():
+        pass
+
+    @top.command()
+    def noisy():
+        import numpy as np
+        np.float64(1e308) * 10
+        warnings.warn("kept", UserWarning)
+        click.echo("result")
+
+    @top.command()
+    def failing():
+        import numpy as np
+        np.float64(1e308) * 10
+        raise click.UsageError("what was wrong")
+
+    ok = CliRunner().invoke(top, ["noisy"])
+    assert ok.exit_code == 0 and "result" in ok.stdout
+    assert "overflow" in ok.stderr and "kept" in ok.stderr
+    bad = CliRunner().invoke(top, ["failing"])
+    fails_cleanly(bad, "what was wrong")
 
 
 # -- full disks and file size limits --------------------------------------------------------

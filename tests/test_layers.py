@@ -10,8 +10,8 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS = [
     ["rbrc_cosim.scratch"],
     ["rbrc_cosim.errors", "rbrc_cosim.version", "rbrc_cosim.progress", "rbrc_cosim.parallel",
-     "rbrc_cosim.data", "rbrc_cosim.examples", "rbrc_cosim.cost"],
-    ["rbrc_cosim.executor"],
+     "rbrc_cosim.data", "rbrc_cosim.examples"],
+    ["rbrc_cosim.executor", "rbrc_cosim.cost"],
     ["rbrc_cosim.io"],
     ["rbrc_cosim.fmu", "rbrc_cosim.fmu_sources", "fmus"],
     ["rbrc_cosim.model"],

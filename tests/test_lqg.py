@@ -112,8 +112,9 @@ def test_tuning_the_weights_does_not_make_pf_worse(four_storey):
 
 @pytest.mark.parametrize("given, command, message", [
     ({"drift_9": 1.0}, 0.0, "not a performance quantity"),
-    ({"drift_1": -1.0}, 0.0, "finite number ≥ 0"),
-    ({}, float("nan"), "finite number ≥ 0"),
+    ({"drift_1": -1.0}, 0.0, "a number from 0 to 1e\\+12, got -1"),
+    ({"drift_1": 1e308}, 0.0, "a number from 0 to 1e\\+12, got 1e\\+308"),
+    ({}, float("nan"), "a number from 0 to 1e\\+12, got nan"),
 ])
 def test_bad_weights(four_storey, given, command, message):
     with pytest.raises(ParameterError, match=message):

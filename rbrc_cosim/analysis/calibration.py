@@ -87,7 +87,10 @@ def replicate(spec: CalibrationSpec, r: int) -> dict:
     run_seed, id_seed = (int(x) for x in rng.integers(0, 2**31 - 1, 2))
     ds = simulate(actual, spec.controller, "white", duration=spec.duration, seed=run_seed,
                   cases=("controlled",))
-    with tempfile.TemporaryDirectory(prefix="rbrc-sbc-") as tmp:
+    from rbrc_cosim.scratch import root
+    # inside the command's scratch folder: a worker killed at Ctrl-C runs no clean-up,
+    # and the command's exit removes the folder with it
+    with tempfile.TemporaryDirectory(prefix="rbrc-sbc-", dir=root()) as tmp:
         path = save_dataset(ds, Path(tmp) / "run.nc")
         ident = identify(spec.problem, path, likelihood=spec.likelihood,
                          walkers=spec.walkers, steps=spec.steps, burn=spec.burn,

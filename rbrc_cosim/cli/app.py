@@ -5,9 +5,11 @@ command's own flag."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import sys
+import warnings
 
 import click
 
@@ -113,6 +115,35 @@ def _show_warnings() -> None:
         log.propagate = False
 
 
+@contextlib.contextmanager
+def _arithmetic_warnings_held(ctx: click.Context):
+    """numpy's and scipy's RuntimeWarnings (an overflow, an invalid value) held until the
+    command ends: shown after a result, dropped before a one-line error (which says what
+    was wrong; the warnings only said where the arithmetic noticed), shown with --debug.
+    Other warnings pass at once."""
+    held = []
+    with warnings.catch_warnings():
+        show = warnings.showwarning
+
+        def hold(message, category, *args, **kwargs):
+            if issubclass(category, RuntimeWarning) and not debugging(ctx):
+                held.append((message, category, *args))
+            else:
+                show(message, category, *args, **kwargs)
+        warnings.showwarning = hold
+        try:
+            yield
+        except (click.exceptions.Exit, SystemExit) as e:
+            code = e.exit_code if isinstance(e, click.exceptions.Exit) else e.code
+            if code in (0, None):
+                for w in held:
+                    show(*w)
+            raise
+        else:
+            for w in held:
+                show(*w)
+
+
 def no_clobber(ctx: click.Context) -> None:
     """An output never replaces an input of the same command (``rbrc export plant mine.toml
     --out mine.toml``): every file-output option's path against every other argument or
@@ -161,6 +192,12 @@ class Group(click.Group):
 
     def invoke(self, ctx):
         _show_warnings()
+        if ctx.parent is None:
+            with _arithmetic_warnings_held(ctx):
+                return self._invoke(ctx)
+        return self._invoke(ctx)
+
+    def _invoke(self, ctx):
         try:
             with computing():
                 return super().invoke(ctx)

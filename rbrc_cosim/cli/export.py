@@ -22,8 +22,10 @@ def export():
 @click.argument("problem")
 @gain_options
 @click.option("--out", required=True, type=OUTPUT, help="the controller FMU (.fmu)")
+@click.option("--zero-gains", is_flag=True, help="export a controller whose gains are all "
+              "zero (it commands nothing): refused without this word")
 @json_option
-def export_controller(problem, controller, gains, design_path, out, as_json):
+def export_controller(problem, controller, gains, design_path, out, zero_gains, as_json):
     """The controller u[k] = Σ G_p z[k-p] (eq. 12) as an FMI 2.0 co-simulation FMU: inputs
     the sensor readings, output the command, sampled at Δt; gains, quantisers and
     saturation as parameters; C sources inside."""
@@ -35,7 +37,7 @@ def export_controller(problem, controller, gains, design_path, out, as_json):
         spec = controller_spec(prob, ctl)
     except ValueError as e:
         raise ParameterError("controller", str(e)) from None
-    build(prob, ctl, out)
+    build(prob, ctl, out, zero_gains=zero_gains)
     inputs = [v.name for v in spec.inputs]
     lags = int(dict(spec.defines)["NLAG"])
     states = int(dict(spec.defines).get("NXC", 0))

@@ -20,6 +20,7 @@ import shutil
 from pathlib import Path
 
 from rbrc_cosim.designer.controller import Controller
+from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.fmu.build import build_fmu
 from rbrc_cosim.fmu.specs import FmuSpec, Variable
 from rbrc_cosim.io.atomic import atomic_path
@@ -103,7 +104,8 @@ def controller_spec(problem: Problem, controller: Controller) -> FmuSpec:
                    core="controller_fmu.c")
 
 
-def export_controller(problem: Problem, controller: Controller, out: str | Path) -> Path:
+def export_controller(problem: Problem, controller: Controller, out: str | Path, *,
+                      zero_gains: bool = False) -> Path:
     """Build the controller FMU and write it to ``out`` (atomically).
 
     Parameters
@@ -112,6 +114,10 @@ def export_controller(problem: Problem, controller: Controller, out: str | Path)
     controller : Controller
         Output feedback (gains G_p) or state-space (A, B, C, D).
     out : path
+    zero_gains : bool
+        Export gains that are all zero (a controller that commands nothing; a
+        configuration with neither given nor paper gains has them). Without this word
+        they are refused: such an FMU is most often a design that was never applied.
 
     Returns
     -------
@@ -122,6 +128,8 @@ def export_controller(problem: Problem, controller: Controller, out: str | Path)
     ------
     ProblemError
         A controller that feeds back no sensor (the passive configuration).
+    ParameterError
+        All-zero gains without ``zero_gains``.
     OSError
         ``out`` cannot be written (nothing is left half-written).
 
@@ -131,7 +139,16 @@ def export_controller(problem: Problem, controller: Controller, out: str | Path)
     >>> p = r.load_problem("four-storey")
     >>> r.export_controller(p, r.Controller.of(p, "C3"), "c3.fmu")     # doctest: +SKIP
     """
-    built = build_fmu(controller_spec(problem, controller))
+    spec = controller_spec(problem, controller)
+    if not zero_gains and not controller.layout.dynamic \
+            and not any(float(g) for g in controller.gains):
+        why = ("its configuration has neither given nor paper gains"
+               if controller.source == "zero"
+               else f"its gains ({controller.describes}) are all zero")
+        raise ParameterError("zero_gains", f"controller '{controller.name}' would command "
+                             f"nothing: {why}; give --design FILE or --gains, or "
+                             "--zero-gains (zero_gains=True) to export it as it is")
+    built = build_fmu(spec)
     with atomic_path(out) as tmp:
         shutil.copyfile(built, tmp)
     return Path(out)

@@ -60,6 +60,9 @@ def _control():
     return control
 
 
+MAX_WEIGHT = 1e12      # relative weights; beyond, (q/β)² terms overflow or drown the rest
+
+
 @dataclass(frozen=True)
 class Weights:
     """w_i on (q_i/β_i)² per performance quantity, in the problem's order, and ρ on u²."""
@@ -78,12 +81,13 @@ class Weights:
             if k not in names:
                 raise ParameterError("weight", f"'{k}' is not a performance quantity "
                                      f"(quantities: {', '.join(names)})")
-            if not (np.isfinite(v) and v >= 0):
-                raise ParameterError("weight", f"the weight of '{k}' must be a finite "
-                                     f"number ≥ 0, got {v}")
-        if not (np.isfinite(command) and command >= 0):
-            raise ParameterError("command-weight", f"must be a finite number ≥ 0, got "
-                                 f"{command}")
+            if not (np.isfinite(v) and 0 <= v <= MAX_WEIGHT):
+                raise ParameterError("weight", f"the weight of '{k}' must be a number from "
+                                     f"0 to {MAX_WEIGHT:g}, got {v:g} (the weights are "
+                                     "relative: 1e308 overflows the cost matrices)")
+        if not (np.isfinite(command) and 0 <= command <= MAX_WEIGHT):
+            raise ParameterError("command-weight", f"must be a number from 0 to "
+                                 f"{MAX_WEIGHT:g}, got {command:g}")
         return cls(tuple(float(given.get(k, 1.0)) for k in names), float(command))
 
 

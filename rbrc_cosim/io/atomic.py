@@ -37,8 +37,7 @@ def writable_problem(target: str | Path) -> str | None:
     if _special(target):
         mode = target.stat().st_mode
         if not (stat.S_ISCHR(mode) or stat.S_ISFIFO(mode)):
-            return f"cannot write '{target}': it is neither a file nor a character " \
-                   "device or FIFO"
+            return f"cannot write '{target}': it is neither a file nor a device or FIFO"
         if not os.access(target, os.W_OK):
             return f"cannot write '{target}': permission denied"
         if stat.S_ISFIFO(mode):
