@@ -432,6 +432,39 @@ def test_an_output_into_a_fifo_nobody_reads_is_refused_before_work(tmp_path):
     assert fifo.is_fifo()
 
 
+@pytest.mark.parametrize("argv, words", [
+    (["design", "{p}.toml", "-c", "C1"], ["p.toml' is a FIFO", "a problem file"]),
+    (["identify", "{p}.csv", "--problem", "four-storey", "--out", "{out}"],
+     ["p.csv' is a FIFO", "data file"]),
+    (["identify", "{q}.csv", "--problem", "four-storey", "--out", "{out}"],
+     ["q.columns.toml' is a FIFO"]),
+    (["identify", "{p}.nc", "--problem", "four-storey", "--out", "{out}"],
+     ["p.nc' is a FIFO", "netCDF record"]),
+    (["plot", "{p}.nc", "--out", "{tmp}/x.png"], ["p.nc' is a FIFO"]),
+    (["simulate", "four-storey", "-c", "C3", "-e", "white", "--design", "{p}.nc", "--out",
+      "{out}"], ["--design", "p.nc' is a FIFO"]),
+    (["redesign", "four-storey", "-c", "C3", "--posterior", "{p}.nc", "--out", "{out}"],
+     ["p.nc' is a FIFO"]),
+    (["simulate", "four-storey", "-c", "C3", "-e", "{p}.csv", "--out", "{out}"],
+     ["--excitation", "p.csv' is a FIFO", "ground-motion CSV"]),
+    (["import", "opensees", "{p}.py", "--out", "{tmp}/f"], ["p.py' is a FIFO",
+                                                           "OpenSees script"]),
+])
+def test_a_fifo_named_as_an_input_is_refused_unopened(tmp_path, argv, words):
+    """Opening a FIFO to read blocks until a writer comes; every input refuses it first."""
+    for name in ("p.toml", "p.csv", "p.nc", "p.py"):
+        os.mkfifo(tmp_path / name)
+    lab = lab_csv(tmp_path, name="q")
+    (tmp_path / "q.columns.toml").unlink()
+    os.mkfifo(tmp_path / "q.columns.toml")
+    (tmp_path / "p.columns.toml").write_text(LAB_MAP)
+    assert lab.exists()
+    args = [a.format(p=tmp_path / "p", q=tmp_path / "q", tmp=tmp_path,
+                     out=tmp_path / "o.nc") for a in argv]
+    fails_cleanly(CliRunner().invoke(cli, args), *words)
+    assert not (tmp_path / "o.nc").exists()
+
+
 @pytest.mark.parametrize("where", ["/proc/x.nc", "/proc/self/x.nc", "/sys/x.nc"])
 def test_an_output_where_no_file_can_be_made_is_refused_before_work(where):
     r = quick(where)

@@ -145,6 +145,12 @@ def ground_motion(problem: Problem, values: ParameterValues, kind: str, n_steps:
                   rng: np.random.Generator, amplitude: float = 1.0,
                   time_scale: float = 1.0) -> GroundMotion:
     """A sample of the excitation ``kind`` for ``n_steps`` control steps of Δt."""
+    if kind.endswith(".csv") and Path(kind).exists() and not Path(kind).is_dir():
+        from rbrc_cosim.io.text import regular_input
+        try:
+            regular_input(kind, "a ground-motion CSV")
+        except ProblemError as e:
+            raise ParameterError("excitation", str(e)) from None
     is_file = kind.endswith(".csv") and Path(kind).is_file()
     if kind not in EXCITATIONS and not is_file:
         raise ParameterError("excitation", f"unknown excitation '{kind}'; allowed: "

@@ -55,6 +55,9 @@ def save_dataset(ds: xr.Dataset, path: str | Path, group: str | None = None,
 
 def open_dataset(path: str | Path, group: str | None = None) -> xr.Dataset:
     path = Path(path)
+    if path.exists() and not path.is_dir():
+        from rbrc_cosim.io.text import regular_input
+        regular_input(path, "a netCDF record")
     if not path.is_file():
         raise ProblemError(f"no such file: '{path}'")
     try:

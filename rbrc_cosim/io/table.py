@@ -93,8 +93,9 @@ def _checked(path: Path, what: str) -> None:
     if stat.S_ISDIR(st.st_mode):
         raise ProblemError(f"'{path}' is a directory, not {what}")
     if not stat.S_ISREG(st.st_mode):
-        raise ProblemError(f"'{path}' is not a regular file (a FIFO, device or socket is "
-                           f"not read as {what})")
+        from rbrc_cosim.io.text import special_kind
+        raise ProblemError(f"'{path}' is {special_kind(st.st_mode)}: only regular files "
+                           f"are read (as {what})")
     budget = _budget()
     if st.st_size > budget:
         raise ProblemError(f"'{path}' holds {st.st_size / (1 << 20):.1f} MB; {what}s of at "

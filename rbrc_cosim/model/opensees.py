@@ -16,6 +16,7 @@ allows research, education and internal use, and it is never redistributed here.
 
 from __future__ import annotations
 
+import glob
 import json
 import math
 import os
@@ -285,20 +286,18 @@ def _digest(arrays: dict) -> str:
 def publish(npz: Path, npz_target: Path, toml: Path, toml_target: Path) -> None:
     """The pair put in place so that a kill at any moment leaves the old pair or the new
     one: the matrices are named by their content (PREFIX-HASH.npz), written first, then
-    the problem file that names them replaces the old one in one rename; only then are the
-    old problem's matrices removed (a kill before that leaves them, unreferenced)."""
+    the problem file that names them replaces the old one in one rename; only then are
+    earlier matrices of this prefix removed, those the new problem file does not name
+    (a kill before that leaves them, unreferenced, and the next import removes them)."""
     import re
     from rbrc_cosim.io.atomic import atomic_path
-    old = None
-    if toml_target.is_file():
-        m = re.search(r'^file = "([^"/]+)"', toml_target.read_text(errors="replace"), re.M)
-        if m and re.fullmatch(re.escape(toml_target.stem) + r"-[0-9a-f]{12}\.npz", m[1]):
-            old = toml_target.with_name(m[1])
     for src, target in ((npz, npz_target), (toml, toml_target)):
         with atomic_path(target) as final:
             shutil.copyfile(src, final)
-    if old is not None and old != npz_target:
-        old.unlink(missing_ok=True)
+    own = re.compile(re.escape(toml_target.stem) + r"-[0-9a-f]{12}\.npz")
+    for old in toml_target.parent.glob(f"{glob.escape(toml_target.stem)}-*.npz"):
+        if own.fullmatch(old.name) and old.name != npz_target.name:
+            old.unlink(missing_ok=True)
 
 
 def _staged(path: Path, text: str):
@@ -378,6 +377,12 @@ def import_opensees(script: str | Path, out: str | Path, groups: dict[str, str],
     import numpy as np
     from rbrc_cosim.model.linear import linear_mck
     script = Path(script)
+    if script.exists() and not script.is_dir():
+        from rbrc_cosim.io.text import regular_input
+        try:
+            regular_input(script, "an OpenSees script")
+        except ProblemError as e:
+            raise ParameterError("script", str(e)) from None
     if not script.is_file():
         raise ParameterError("script", f"no OpenSees script '{script}'")
     out = Path(out)

@@ -21,7 +21,7 @@ from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
                       field_validator, model_validator)
 
 from rbrc_cosim.errors import ParameterError, ProblemError
-from rbrc_cosim.io.text import read_text
+from rbrc_cosim.io.text import read_text, regular_input
 from rbrc_cosim.model.kinds import QUANTITY_KINDS, SENSOR_KINDS
 from rbrc_cosim.model.linear import LinearStructure, check_positive
 from rbrc_cosim.model.system import PlantSystem
@@ -939,6 +939,8 @@ def load_problem(source: str | Path, *, quiet: bool = False) -> Problem:
     if source in builtin_names():
         return parse_problem(builtin_text(source), source)
     path = Path(source)
+    if path.exists() and not path.is_dir():
+        regular_input(path, "a problem file (TOML)")
     if not path.is_file():
         raise ProblemError(f"'{source}' is neither a built-in problem "
                            f"({', '.join(builtin_names())}) nor a file")
