@@ -73,7 +73,7 @@ def test_a_matrix_market_header_is_checked(tmp_path):
 
 def test_a_fifo_is_not_read_as_a_matrix(tmp_path):
     os.mkfifo(tmp_path / "K.npy")
-    with pytest.raises(ValueError, match="not a regular file"):
+    with pytest.raises(ValueError, match="is a FIFO: only regular files are read"):
         load_npy(tmp_path / "K.npy", "structure.stiffness")
 
 

@@ -19,7 +19,6 @@ never end). Every refusal is a ``ValueError`` naming the field and the file.
 from __future__ import annotations
 
 import os
-import stat
 import zipfile
 from pathlib import Path
 
@@ -27,18 +26,16 @@ MAX_ENTRIES = 5000 * 5000
 
 
 def regular_file(path: Path, where: str) -> None:
-    """A ValueError unless ``path`` is an existing regular file (after symbolic links)."""
-    try:
-        mode = os.stat(path).st_mode
-    except FileNotFoundError:
-        raise ValueError(f"`{where}`: no file '{path}'") from None
-    except OSError as e:
-        raise ValueError(f"`{where}`: cannot read '{path}': {e.strerror or e}") from None
-    if stat.S_ISDIR(mode):
+    """A ValueError naming ``where`` unless ``path`` is an existing regular file (after
+    symbolic links): :func:`rbrc_cosim.io.text.regular_input`'s checks."""
+    from rbrc_cosim.errors import ProblemError
+    from rbrc_cosim.io.text import regular_input
+    if os.path.isdir(path):
         raise ValueError(f"`{where}`: '{path}' is a directory, not a file")
-    if not stat.S_ISREG(mode):
-        raise ValueError(f"`{where}`: '{path}' is not a regular file (a FIFO, device or "
-                         "socket is not read)")
+    try:
+        regular_input(path, "a matrix file")
+    except ProblemError as e:
+        raise ValueError(f"`{where}`: {e}") from None
 
 
 def _budget() -> int:
