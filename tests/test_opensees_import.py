@@ -7,6 +7,7 @@ openseespy is an optional extra; it needs the system's libblas3 and liblapack3 (
 installs them). Without a working openseespy these tests skip and say why."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -222,3 +223,32 @@ def test_a_bad_actuator_or_direction_is_one_line_and_no_file(tmp_path, option, n
                                  "--out", str(tmp_path / "b")])
     assert r.exit_code == 2 and needle in r.stderr and r.stderr.count("\n") == 1, r.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.py"]
+
+
+def test_a_child_that_keeps_the_scripts_stderr_open_does_not_hold_the_import(tmp_path):
+    """The script forks a process that sleeps 60 s with the script's stderr open: the
+    import still ends when the script does (its stderr goes to a file, not a pipe that
+    the child would hold open) and the child goes with the script's process group."""
+    import time
+    from tests.opensees_frame import script as write
+    pidfile = tmp_path / "child.pid"
+    extra = ("import os, sys, time\n"
+             "pid = os.fork()\n"
+             "if pid == 0:\n"
+             "    time.sleep(60)\n"
+             "    os._exit(0)\n"
+             f"open({str(pidfile)!r}, 'w').write(str(pid))\n")
+    path = write(tmp_path / "forks.py", storeys=2, extra=extra)
+    t0 = time.monotonic()
+    r = CliRunner().invoke(cli, ["import", "opensees", str(path), "--group", "k_1=1-3",
+                                 "--sensor", "201.ux", "--out", str(tmp_path / "f")])
+    assert r.exit_code == 0, r.output
+    assert time.monotonic() - t0 < 40
+    child = int(pidfile.read_text())
+    for _ in range(50):
+        stat = Path(f"/proc/{child}/stat")
+        if not stat.exists() or stat.read_text().split()[2] == "Z":
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError(f"the script's child {child} outlived the import")
