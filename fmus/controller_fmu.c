@@ -55,7 +55,9 @@
 #define NG (NLAG * NU * NZ)
 #endif
 #define VR_DT (NG)
-#define NP (NG + 6)
+#if NP != NG + 6      /* config.h's count of parameters: the gains, dt and five converters */
+#error "config.h's NP is not the controller's gains + 6"
+#endif
 #define VR_Z0 (NP)
 #define VR_U (NP + NZ)    /* the commands u_1 .. u_NU */
 #define VR_MEAS_BITS (NG + 1)

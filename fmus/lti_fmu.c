@@ -54,7 +54,6 @@ typedef struct {
     int next_slot;
     int dirty;       /* parameters changed: rebuild matrices, drop the cache */
     double time;
-    int logging;
 } Model;
 
 static void logmsg(Model *m, fmi2Status st, const char *fmt, const char *arg) {
@@ -177,38 +176,13 @@ static double output(const Model *m, int i) {
 
 /* ---- FMI 2.0 ------------------------------------------------------------------------ */
 
-FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
-
-FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
-                                           const fmi2String cats[]) {
-    (void)n; (void)cats;
-    ((Model *)c)->logging = on;
-    return fmi2OK;
-}
-
-FMI2_Export fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
-                                          fmi2String location, const fmi2CallbackFunctions *cb,
-                                          fmi2Boolean visible, fmi2Boolean logging) {
-    (void)location; (void)visible;
-    if (type != fmi2CoSimulation) return NULL;
-    if (!guid_matches(name, guid, cb)) return NULL;
-    Model *m = (Model *)calloc(1, sizeof(Model));
-    if (!m) return NULL;
-    m->name = copy_name(name);
-    if (!m->name) { free(m); return NULL; }
-    if (cb) m->cb = *cb;
-    m->logging = logging;
+static void defaults(Model *m) {
     model_defaults(m->p);
     m->dirty = 1;
-    return m;
 }
 
-FMI2_Export void fmi2FreeInstance(fmi2Component c) {
-    if (!c) return;
-    free(((Model *)c)->name);
-    free(c);
-}
+#define INSTANCE Model
+#include "fmi2_instance.h"
 
 FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol,
                                            fmi2Real t0, fmi2Boolean stopDef, fmi2Real t1) {

@@ -56,18 +56,15 @@ static int fault_mode(const char *call, double now) {
 #define FAULT(call, c) do { int fm_ = fault_mode(call, (c) ? ((Model *)(c))->time : 0.0); \
     if (fm_ == 2) { if (c) logmsg((Model *)(c), fmi2Error, "first line\nsecond line\r\n%s", \
                                   "third\tline"); return fmi2Error; } \
-    if (fm_ == 3) nan_now = 1; if (fm_ == 4) nan_now = 2; } while (0)
+    nan_now = fm_ == 3 ? 1 : fm_ == 4 ? 2 : nan_now; } while (0)
 static int nan_now = 0;
 '''
 
 _HEAD = re.compile(r"(FMI2_Export (fmi2Status|void|fmi2Component) (fmi2\w+)\(([^)]*)\)\s*\{)")
 
 
-def _edit(text: str) -> str:
-    marker = "/* ---- FMI 2.0 "
-    assert marker in text
-    text = text.replace(marker, HOOK + "\n" + marker, 1)
-
+def hooked(text: str) -> str:
+    """Every FMI function defined in ``text`` with the fault hook at its top."""
     def hook(m):
         head, kind, name, args = m.groups()
         if name in ("fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging"):
@@ -78,7 +75,14 @@ def _edit(text: str) -> str:
         if kind == "void":
             return head + f' {{ int fm_ = fault_mode("{name}", {comp} ? ((Model *){comp})->time : 0.0); (void)fm_; }}'
         return head + f' FAULT("{name}", {comp});'
-    text = _HEAD.sub(hook, text)
+    return _HEAD.sub(hook, text)
+
+
+def _edit(text: str) -> str:
+    marker = "/* ---- FMI 2.0 "
+    assert marker in text
+    text = text.replace(marker, HOOK + "\n" + marker, 1)
+    text = hooked(text)
     # nan mode: the outputs read after the fault's time are NaN
     get_end = "        else return fmi2Error;\n    }\n    return fmi2OK;\n}\n\nFMI2_Export fmi2Status fmi2SetReal"
     assert get_end in text
@@ -96,6 +100,8 @@ def hostile_fmu(folder: Path) -> Path:
     shutil.copytree(build.sources_dir(), src)
     core = src / "lti_fmu.c"
     core.write_text(_edit(core.read_text()))
+    shared = src / "fmi2_instance.h"          # fmi2Instantiate, fmi2FreeInstance, …
+    shared.write_text(hooked(shared.read_text()))
     original = build.sources_dir
     try:
         build.sources_dir = lambda: src

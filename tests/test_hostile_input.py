@@ -87,6 +87,28 @@ def test_a_foreign_fmu_that_crashes_exits_or_hangs_is_one_line(fmu, tmp_path, mo
     assert children() <= before                          # the child was reaped
 
 
+@pytest.mark.parametrize("fault, status", [("segv:fmi2DoStep", "SIGSEGV"),
+                                           ("exit:fmi2DoStep", "exit 3"),
+                                           ("hang:fmi2DoStep", "timeout"),
+                                           ("log:fmi2DoStep", "fmi2Error")])
+def test_an_fmu_error_carries_its_fields(fmu, monkeypatch, fault, status):
+    """For a program, FmuError says in fields what its message says: the FMU's file, the
+    instance, the call, the status and the model time."""
+    import rbrc_cosim as r
+    from rbrc_cosim.cosim.binding import FmuError
+    monkeypatch.setenv("RBRC_TEST_FAULT", fault)
+    p = r.load_problem("four-storey")
+    cosim = p.cosim.model_copy(update={"fmu_timeout": 0.3})
+    p = p.model_copy(update={"cosim": cosim})
+    with pytest.raises(FmuError) as e:
+        r.simulate(p, r.Controller.of(p, "C3"), "white", duration=1.0,
+                   fmus={"structure": str(fmu)}, cases=("controlled",))
+    f = e.value.fields()
+    assert f["fmu"] == str(fmu) and f["instance"] == "structure", f
+    assert f["call"] == "fmi2DoStep" and f["status"] == status, f
+    assert f["time"] == pytest.approx(0.5), f
+
+
 def test_a_crash_prints_no_fault_handler_dump(fmu, tmp_path, monkeypatch):
     """With Python's fault handler on (PYTHONFAULTHANDLER=1, or pytest's) the isolated
     child printed "Fatal Python error: Segmentation fault" and 170 module names on the
@@ -1167,3 +1189,34 @@ def test_a_bounded_number_that_is_not_finite_is_one_line(tmp_path, args, flag):
     r = CliRunner().invoke(cli, args + ["--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and flag in r.stderr and "not a finite number" in r.stderr \
         and r.stderr.count("\n") == 1, r.output
+
+
+# -- the build of our C ------------------------------------------------------------------
+
+def _compiler(tmp_path, body: str) -> Path:
+    cc = tmp_path / "cc"
+    cc.write_text("#!/bin/sh\nif [ \"$1\" = --version ]; then echo fake-cc 1.0; exit 0; fi\n"
+                  + body)
+    cc.chmod(0o755)
+    return cc
+
+
+def test_a_compiler_that_refuses_our_c_is_an_internal_error(tmp_path, monkeypatch):
+    """Our sources not compiling is this package's bug: exit 1, one line with the
+    compiler's first error line (not its whole output, not the user's fault)."""
+    cc = _compiler(tmp_path, "echo 'lti_fmu.c: In function f:' >&2\n"
+                             "echo 'lti_fmu.c:12:3: error: boom' >&2\necho 'more' >&2\nexit 1\n")
+    monkeypatch.setenv("CC", str(cc))
+    monkeypatch.setenv("RBRC_CACHE_DIR", str(tmp_path / "cache"))
+    r = CliRunner().invoke(cli, ["fmus", "build", "--storeys", "3"])
+    assert r.exit_code == 1, r.output
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and lines[0].startswith("internal error: CompileError"), r.stderr
+    assert "lti_fmu.c:12:3: error: boom" in lines[0] and "more" not in lines[0]
+
+
+def test_no_compiler_is_the_users_to_fix(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setenv("RBRC_CACHE_DIR", str(tmp_path / "cache"))
+    fails_cleanly(CliRunner().invoke(cli, ["fmus", "build", "--storeys", "3"]),
+                  "no C compiler found", "install gcc")

@@ -29,6 +29,7 @@ import numpy as np
 import xarray as xr
 from scipy import optimize, special, stats
 
+from rbrc_cosim.analysis.failure import peak_ratio
 from rbrc_cosim.cost import check_work
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ParameterError
@@ -108,12 +109,8 @@ def run_cell(spec: FragilitySpec, i: int, r: int, j: int) -> np.ndarray:
             row = spec.curves.index(case) if case != "controlled" else len(BASE_CURVES) + k
             for n, q in enumerate(problem.quantities):
                 x = ds[q.name].sel(case=case).values
-                if not np.isfinite(x).any():          # not a quantity of this case (a
-                    out[row, n] = np.nan              # stroke without an AMD)
-                elif np.isnan(x).any():               # the run diverged: it failed
-                    out[row, n] = np.inf
-                else:
-                    out[row, n] = np.abs(x).max() / b[n]
+                # all NaN: not a quantity of this case (a stroke without an AMD)
+                out[row, n] = peak_ratio(x, b[n]) if np.isfinite(x).any() else np.nan
     return out
 
 

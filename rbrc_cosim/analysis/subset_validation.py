@@ -17,6 +17,7 @@ from functools import cached_property
 import numpy as np
 import xarray as xr
 
+from rbrc_cosim.analysis.failure import peak_ratio
 from rbrc_cosim.cosim.excitation import shaped
 from rbrc_cosim.cosim.run import run_plant
 from rbrc_cosim.designer.controller import Controller
@@ -85,10 +86,8 @@ class CosimRatio:
         if run.diverged:
             return float("inf")
         q = run.quantities
-        ratio = [np.max(np.abs(q[qq.name][n_warm:])) / qq.threshold for qq in p.quantities
-                 if qq.name in q]
-        r = float(np.max(ratio))
-        return r if np.isfinite(r) else float("inf")
+        return max(peak_ratio(q[qq.name][n_warm:], qq.threshold) for qq in p.quantities
+                   if qq.name in q)
 
 
 def validate_subset(problem: Problem, controller: Controller, *, per_level: int = 500,

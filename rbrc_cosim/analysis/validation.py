@@ -21,6 +21,7 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 
+from rbrc_cosim.analysis.failure import first_crossing
 from rbrc_cosim.cost import check_span, check_work
 from rbrc_cosim.cosim.excitation import ground_motion
 from rbrc_cosim.cosim.run import run_plant
@@ -86,9 +87,7 @@ def run_sample(spec: EnsembleSpec, index: int, cond: ConditionalModel | None = N
     for j, qq in enumerate(problem.quantities):
         x = q[qq.name][n_warm:]
         peak[j] = np.max(np.abs(x)) if x.size else np.nan
-        hit = np.flatnonzero(~(np.abs(x) <= qq.threshold))   # NaN counts as a crossing
-        if hit.size:
-            first[j] = hit[0] * dt
+        first[j] = first_crossing(x, qq.threshold, dt)
     failed = bool(run.diverged or np.isfinite(first).any())
     ev = cond.evaluate(theta, gains)
     pf_vm = (vanmarcke_pf(cond.closed_loop(theta, gains), cond.thresholds, spec.duration)

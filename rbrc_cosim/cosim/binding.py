@@ -148,8 +148,22 @@ def fmu_name(path, identifier: str, instance: str) -> str:
 
 
 class FmuError(ProblemError):
-    """An FMU failed a call (fmi2Discard, fmi2Error, fmi2Fatal): which FMU, which call, at
-    which time, and the last lines of its log."""
+    """An FMU failed a call (fmi2Discard, fmi2Error, fmi2Fatal), crashed or hung: which
+    FMU, which call, at which time, and the last lines of its log. The message says it for
+    a person; the fields say it for a program: ``fmu`` (the file), ``instance``, ``call``
+    (the FMI function; None before the first), ``status`` (``fmi2Error``, ``SIGSEGV``,
+    ``timeout``, ``exit 3``, …) and ``time`` (the model time, s; None outside a step)."""
+
+    def __init__(self, message: str, *, fmu: str | None = None, instance: str | None = None,
+                 call: str | None = None, status: str | None = None,
+                 time: float | None = None):
+        super().__init__(message)
+        self.fmu, self.instance, self.call = fmu, instance, call
+        self.status, self.time = status, time
+
+    def fields(self) -> dict:
+        return {"fmu": self.fmu, "instance": self.instance, "call": self.call,
+                "status": self.status, "time": self.time}
 
 
 class FmuLog:
@@ -288,7 +302,9 @@ class Slave:
         what = STATUS[status] if status is not None and 0 <= status < len(STATUS) else "failure"
         when = f" at t = {t:.6g} s" if t is not None else ""
         return FmuError(f"{fmu_name(self.unpacked.path, self.unpacked.identifier, self.name)}"
-                        f": {call} returned {what}{when}; its log: {self.log.tail()}")
+                        f": {call} returned {what}{when}; its log: {self.log.tail()}",
+                        fmu=str(self.unpacked.path), instance=self.name, call=call,
+                        status=what, time=t)
 
     def status(self, st: int, call: str, t: float | None = None) -> None:
         """Act on a call's status: fmi2Warning is logged and the run goes on; anything

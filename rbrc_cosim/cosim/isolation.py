@@ -83,6 +83,16 @@ def _where(trace: Trace, who: list[Who]) -> tuple[str, str]:
     return what, call + (f" at t = {t:.6g} s" if math.isfinite(t) else "")
 
 
+def _fields(trace: Trace, who: list[Who], status: str) -> dict:
+    """:class:`FmuError`'s fields for the call the trace names."""
+    unit = int(trace.unit)
+    w = who[unit] if 0 <= unit < len(who) else None
+    t = float(trace.t)
+    return {"fmu": w.path if w else None, "instance": w.name if w else None,
+            "call": ALL_CALLS[trace.call] if 0 <= trace.call < len(ALL_CALLS) else None,
+            "status": status, "time": t if math.isfinite(t) else None}
+
+
 def _flush_c_stdio() -> None:
     try:
         ctypes.CDLL(None).fflush(None)
@@ -121,7 +131,8 @@ def _child(fn, args, trace: Trace, w: int) -> None:
         try:
             outcome = ("ok", fn(*args), collect.records)
         except ProblemError as e:
-            outcome = ("problem", str(e), collect.records)
+            fields = e.fields() if isinstance(e, FmuError) else {}
+            outcome = ("problem", (str(e), fields), collect.records)
         except BaseException as e:                # noqa: BLE001 - reported to the parent
             outcome = ("internal", f"{type(e).__name__}: {e}", collect.records)
         try:
@@ -201,16 +212,21 @@ def run_isolated(fn, args: tuple, who: list[Who], timeouts: Timeouts):
                 seen, since = seq, now
             elif seq % 2 and now - since > timeouts.of(int(trace.call)):
                 what, call = _where(trace, who)
+                fields = _fields(trace, who, "timeout")
                 limit = timeouts.of(int(trace.call))
                 _reap(pid)
                 pid = 0
                 raise FmuError(f"{what} did not return from {call} within {limit:g} s (the "
-                               "FMU timeout, --fmu-timeout); its process was stopped")
+                               "FMU timeout, --fmu-timeout); its process was stopped",
+                               **fields)
         if status is None:
             status = os.waitpid(pid, 0)[1]
         _kill_group(pid)          # processes the FMU left behind (the child is reaped)
         pid = 0
         during, last = bool(trace.seq % 2), _where(trace, who) if trace.seq else None
+        how_status = (_signal_name(os.WTERMSIG(status)).split(",")[0]
+                      if os.WIFSIGNALED(status) else f"exit {os.WEXITSTATUS(status)}")
+        fields = _fields(trace, who, how_status) if trace.seq else {"status": how_status}
     except BaseException:
         if pid:
             _reap(pid)
@@ -232,14 +248,17 @@ def run_isolated(fn, args: tuple, who: list[Who], timeouts: Timeouts):
         if kind == "ok":
             return value
         if kind == "problem":
-            raise FmuError(value)
+            message, problem_fields = value
+            raise FmuError(message, **problem_fields)
         raise RuntimeError(f"in the isolated co-simulation: {value}")
     how = (f"crashed ({_signal_name(os.WTERMSIG(status))})" if os.WIFSIGNALED(status)
            else f"ended its process (exit code {os.WEXITSTATUS(status)})")
     if last is None:
-        raise FmuError(f"the co-simulation's process {how} before its first FMU call")
+        raise FmuError(f"the co-simulation's process {how} before its first FMU call",
+                       **fields)
     what, call = last
     tail = "; it ran in a process of its own, which was cleaned up"
     if during:
-        raise FmuError(f"{what} {how} in {call}{tail}")
-    raise FmuError(f"{what}: the co-simulation's process {how} after {call}{tail}")
+        raise FmuError(f"{what} {how} in {call}{tail}", **fields)
+    raise FmuError(f"{what}: the co-simulation's process {how} after {call}{tail}",
+                   **fields)

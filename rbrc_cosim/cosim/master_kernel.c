@@ -207,6 +207,27 @@ static int row_bad(const run_t *r, int64_t k)
     return 0;
 }
 
+/* A unit's inputs at t into its iv: the ground accelerations, the commands, and each link's
+ * factor * (its source's output) + offset from the outputs at t (buf[p]). For a step
+ * (``averaged``), a link from a unit stepped before this one ("before": its outputs at
+ * t + h are in buf[1 - p]) takes the mean of the two, the input over [t, t + h]. */
+static void gather(const run_t *r, unit_t *u, const double *g, const double *u_now, int p,
+                   int averaged)
+{
+    for (int j = 0; j < u->n_ground; j++)
+        u->iv[u->ground[j]] = g[u->ground_of[j]];
+    for (int j = 0; j < u->n_command; j++)
+        u->iv[u->command[j]] = u_now[u->command_of[j]];
+    for (int j = 0; j < u->n_links; j++) {
+        const link_t *l = &u->links[j];
+        const unit_t *src = &r->units[l->source];
+        double y = averaged && l->before
+            ? 0.5 * (src->buf[p][l->output] + src->buf[1 - p][l->output])
+            : src->buf[p][l->output];
+        u->iv[l->input] = l->factor * y + l->offset;
+    }
+}
+
 __attribute__((visibility("default")))
 int rbrc_master_run(run_t *r)
 {
@@ -238,15 +259,7 @@ int rbrc_master_run(run_t *r)
                 for (int e = 0; e < r->n_eval; e++) {
                     int i = r->eval_order[e];
                     unit_t *u = &r->units[i];
-                    for (int j = 0; j < u->n_ground; j++)
-                        u->iv[u->ground[j]] = g[u->ground_of[j]];
-                    for (int j = 0; j < u->n_command; j++)
-                        u->iv[u->command[j]] = u_now[u->command_of[j]];
-                    for (int j = 0; j < u->n_links; j++) {
-                        const link_t *l = &u->links[j];
-                        u->iv[l->input] = l->factor * r->units[l->source].buf[p][l->output]
-                                          + l->offset;
-                    }
+                    gather(r, u, g, u_now, p, 0);
                     if (FMI(r, i, CALL_SET, t,
                               u->set_real(u->component, u->in_vr, (size_t)u->n_in, u->iv)))
                         return 1;
@@ -267,18 +280,7 @@ int rbrc_master_run(run_t *r)
                     int i = r->step_order[o];
                     unit_t *u = &r->units[i];
                     if (!u->inputs_set) {
-                        for (int j = 0; j < u->n_ground; j++)
-                        u->iv[u->ground[j]] = g[u->ground_of[j]];
-                        for (int j = 0; j < u->n_command; j++)
-                        u->iv[u->command[j]] = u_now[u->command_of[j]];
-                        for (int j = 0; j < u->n_links; j++) {
-                            const link_t *l = &u->links[j];
-                            const unit_t *src = &r->units[l->source];
-                            u->iv[l->input] = l->before
-                                ? l->factor * 0.5 * (src->buf[p][l->output]
-                                                     + src->buf[q][l->output]) + l->offset
-                                : l->factor * src->buf[p][l->output] + l->offset;
-                        }
+                        gather(r, u, g, u_now, p, 1);
                         if (u->n_in && FMI(r, i, CALL_SET, t,
                                              u->set_real(u->component, u->in_vr,
                                                          (size_t)u->n_in, u->iv)))

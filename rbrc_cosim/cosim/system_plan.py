@@ -38,28 +38,31 @@ from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.model.system import (BUILTIN, PlantSystem, QuantityVariable, Reference,
                                      split_endpoint)
 
+# our FMUs' model names: (pattern, how the error message shows it, the spec it makes)
 _BUILTINS = (
-    (r"ShearBuildingAMD_N(\d+)", lambda n: shear_building_spec(int(n), True)),
-    (r"ShearBuilding_N(\d+)", lambda n: shear_building_spec(int(n), False)),
-    (r"BoucWenBuildingAMD_N(\d+)", lambda n: bouc_wen_building_spec(int(n))),
-    (r"HydraulicActuator", hydraulic_actuator_spec),
-    (r"LinearStateSpace_(\d+)x(\d+)x(\d+)",
+    (r"ShearBuildingAMD_N(\d+)", "ShearBuildingAMD_N<n>",
+     lambda n: shear_building_spec(int(n), True)),
+    (r"ShearBuilding_N(\d+)", "ShearBuilding_N<n>",
+     lambda n: shear_building_spec(int(n), False)),
+    (r"BoucWenBuildingAMD_N(\d+)", "BoucWenBuildingAMD_N<n>",
+     lambda n: bouc_wen_building_spec(int(n))),
+    (r"HydraulicActuator", "HydraulicActuator", hydraulic_actuator_spec),
+    (r"LinearStateSpace_(\d+)x(\d+)x(\d+)", "LinearStateSpace_<nx>x<nu>x<ny>",
      lambda a, b, c: linear_state_space_spec(int(a), int(b), int(c))),
 )
 
 
 def builtin_spec(name: str, where: str) -> FmuSpec:
     """The spec of ``builtin:NAME`` (our FMUs' model names: ShearBuildingAMD_N4, ...)."""
-    for pattern, make in _BUILTINS:
+    for pattern, _, make in _BUILTINS:
         m = re.fullmatch(pattern, name)
         if m:
             try:
                 return make(*m.groups())
             except ValueError as e:
                 raise ProblemError(f"{where}: {e}") from None
-    raise ProblemError(f"{where}: no built-in FMU '{name}'; built-in: ShearBuildingAMD_N<n>, "
-                       "ShearBuilding_N<n>, BoucWenBuildingAMD_N<n>, HydraulicActuator, "
-                       "LinearStateSpace_<nx>x<nu>x<ny>")
+    raise ProblemError(f"{where}: no built-in FMU '{name}'; built-in: "
+                       f"{', '.join(shown for _, shown, _ in _BUILTINS)}")
 
 
 @dataclass

@@ -13,8 +13,8 @@ import tempfile
 from importlib import resources
 from pathlib import Path
 
-from rbrc_cosim.fmu.build import (BuildError, _compiler_version, cache_dir, compiler,
-                                  sanitizer_flags)
+from rbrc_cosim.fmu.build import (BuildError, CompileError, _compiler_version, cache_dir,
+                                  compiler, sanitizer_flags, warning_flags)
 from rbrc_cosim.io.atomic import atomic_path
 
 
@@ -31,7 +31,7 @@ def compiled_source(src: bytes, source: str, cflags: tuple | list, what: str) ->
     """C source text ``src`` (named ``source``) compiled with ``cflags`` into the cache
     (by the hash of the text, the flags and the compiler's version), loaded."""
     cc = compiler()
-    cflags = tuple(cflags) + sanitizer_flags()
+    cflags = tuple(cflags) + warning_flags() + sanitizer_flags()
     h = hashlib.sha256(src)
     for part in (" ".join(cflags), _compiler_version(cc)):
         h.update(part.encode())
@@ -45,7 +45,7 @@ def compiled_source(src: bytes, source: str, cflags: tuple | list, what: str) ->
                 r = subprocess.run([cc, *cflags, source, "-o", "kernel.so", "-lm"], cwd=tmp,
                                    capture_output=True, text=True)
                 if r.returncode != 0:
-                    raise BuildError(f"compiling {what} failed:\n{r.stderr}")
+                    raise CompileError(what, r.stderr)
                 with atomic_path(target) as part:
                     Path(part).write_bytes((Path(tmp) / "kernel.so").read_bytes())
         except OSError as e:

@@ -30,6 +30,8 @@ def regular_file(path: Path, where: str) -> None:
     symbolic links): :func:`rbrc_cosim.io.text.regular_input`'s checks."""
     from rbrc_cosim.errors import ProblemError
     from rbrc_cosim.io.text import regular_input
+    if not os.path.exists(path):
+        raise ValueError(f"`{where}`: no file '{path}'")
     if os.path.isdir(path):
         raise ValueError(f"`{where}`: '{path}' is a directory, not a file")
     try:
