@@ -30,8 +30,8 @@ for c in ["passive", "C1", "C2", "C3", "C4"]:
         rows.append(("paper", np.array(problem.controller_config(c).paper_gains)))
         rows.append(("ours", design(problem, c).gains))
     for label, g in rows:
-        ev = cond.evaluate(cond.nominal_theta(), g)
-        act = cond.evaluate(cond.actual_theta(), g)
+        ev = cond.evaluate(cond.family.nominal_theta(), g)
+        act = cond.evaluate(cond.family.actual_theta(), g)
         rob = rm.laplace(g)
         sig[(c, label)] = ev.sigma
         print(f"{c:10s} {label:8s} {ev.pf:10.4g} {act.pf:10.4g} {rob.pf:9.4g} {paper[c]:9.4g}   "

@@ -26,9 +26,9 @@ import numpy as np
 from scipy import fft as sp_fft
 
 from rbrc_cosim.fmu.kernels import compiled_library
+from rbrc_cosim.model.family import PlantFamily
 from rbrc_cosim.model.problem import Problem, WhiteNoise
-from rbrc_cosim.reliability.conditional import ConditionalModel
-from rbrc_cosim.reliability.discrete import Layout, zoh
+from rbrc_cosim.reliability.discrete import zoh
 
 from .data import Data
 from .error_models import ErrorModel, ar_log_likelihood, band_log_likelihood
@@ -235,8 +235,8 @@ class _Model:
     def __init__(self, problem: Problem, data: Data):
         self.problem = problem
         self.data = data
-        self.cond = ConditionalModel(problem, Layout((), ()), all_sensors=True)
-        self.names = self.cond.names
+        self.family = PlantFamily(problem)
+        self.names = self.family.names
 
     def __call__(self, thetas: np.ndarray) -> np.ndarray:
         """ln p(D|θ) for each row of ``thetas``; −inf for a θ with an infinite or NaN
@@ -251,7 +251,7 @@ class _Model:
         return out
 
     def matrices(self, thetas: np.ndarray):
-        plant = self.cond.plant(thetas)
+        plant = self.family.at(thetas)
         d = zoh(plant, self.problem.dt)
         L0 = np.concatenate([plant.rows[s][0] for s in self.data.sensors], -2)
         return d, L0
@@ -307,7 +307,7 @@ class MeasuredExcitation(_Model):
         out = np.empty((len(thetas), len(self.problem.directions)))
         for j, d in enumerate(self.problem.directions):
             s0 = self.problem.excitation_for(d).S0
-            out[:, j] = ([self.cond.values_at(t)[s0] for t in thetas] if isinstance(s0, str)
+            out[:, j] = ([self.family.values_at(t)[s0] for t in thetas] if isinstance(s0, str)
                          else float(s0))
         return out
 

@@ -100,7 +100,7 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
     cond = ConditionalModel(problem, layout)
     names = [q.name for q in problem.quantities]
     designs = {"prior": prior, "posterior": redesign}
-    ev = {k: cond.evaluate(cond.actual_theta(), d.gains) for k, d in designs.items()}
+    ev = {k: cond.evaluate(cond.family.actual_theta(), d.gains) for k, d in designs.items()}
     quakes = {k: simulate(problem, d.controller, "elcentro", structure="actual",
                           seed=seed, cases=("controlled",) if k == "posterior" else
                           ("uncontrolled", "passive", "controlled"))

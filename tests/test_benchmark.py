@@ -112,7 +112,7 @@ def test_delayed_lag_designs_are_stable_and_improve_J1_to_J5(designs, name):
     assert all(J[f"J{i}"] < 1.0 for i in (1, 2, 4, 5)), J
     assert J["J1"] < 0.5
     cond = robust_model(p, Layout.of(p, name)).cond
-    ev = cond.evaluate(cond.nominal_theta(), d.gains)
+    ev = cond.evaluate(cond.family.nominal_theta(), d.gains)
     stroke = [q.name for q in p.quantities].index("stroke")
     assert 4 * ev.sigma[stroke] < p.quantities[stroke].threshold
 

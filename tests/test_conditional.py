@@ -13,7 +13,7 @@ from .conftest import models, paper_gains
 def test_passive_nominal_failure_probability(four_storey):
     """The notes' independent calculation: P(F|θ_nominal) ≈ 0.534 for the passive AMD."""
     cond, _ = models(four_storey, "passive")
-    assert cond.evaluate(cond.nominal_theta(), []).pf == pytest.approx(0.534, abs=0.001)
+    assert cond.evaluate(cond.family.nominal_theta(), []).pf == pytest.approx(0.534, abs=0.001)
 
 
 def test_rice_formula_by_hand():
@@ -54,7 +54,7 @@ def test_tiny_probabilities_do_not_underflow():
 def test_gradients_against_finite_differences(four_storey, controller):
     cond, _ = models(four_storey, controller)
     g = paper_gains(four_storey, controller)
-    th = cond.nominal_theta() * np.linspace(0.95, 1.05, 8)
+    th = cond.family.nominal_theta() * np.linspace(0.95, 1.05, 8)
     ev = cond.evaluate(th, g, Gradient.BOTH)
     h = 1e-4 * np.abs(g).max()
     fd_g = [(cond.evaluate(th, g + h * e).log_pf - cond.evaluate(th, g - h * e).log_pf) / (2 * h)
@@ -71,7 +71,7 @@ def test_failure_mode_shares_split_pf_and_their_gradients(four_storey):
     far from the small-P limit ν T), the shares' gradients match finite differences, and
     the batched share_gradients equals evaluate(share=...)."""
     cond, _ = models(four_storey, "passive")
-    th = cond.nominal_theta() * np.linspace(0.95, 1.05, 8)
+    th = cond.family.nominal_theta() * np.linspace(0.95, 1.05, 8)
     ev = cond.evaluate(th, [])
     groups = [(q,) for q in range(len(ev.log_nu))]
     shares = [cond.evaluate(th, [], share=S).log_pf for S in groups]
@@ -112,7 +112,7 @@ def test_share_gradients_reuse_a_batchs_first_row(four_storey, monkeypatch):
     cond, _ = models(four_storey, "C3")
     fresh, _ = models(four_storey, "C3")
     g = paper_gains(four_storey, "C3")
-    th = cond.nominal_theta() * np.linspace(0.95, 1.05, 8)
+    th = cond.family.nominal_theta() * np.linspace(0.95, 1.05, 8)
     groups = [(q,) for q in range(6)]
     cond.evaluate_many(np.stack([th, 1.01 * th, 0.99 * th]), g, Gradient.BOTH)
     solved = []
@@ -133,7 +133,7 @@ def test_share_gradients_reuse_a_batchs_first_row(four_storey, monkeypatch):
 def test_analytic_gain_gradient_equals_complex_step(four_storey):
     cond, _ = models(four_storey.with_noise_std(1e-3), "C3")
     g = paper_gains(four_storey, "C3")
-    th = cond.nominal_theta()
+    th = cond.family.nominal_theta()
     a = cond.evaluate(th, g, Gradient.GAINS).grad_gains
     b = cond.evaluate(th, g, Gradient.GAINS, gain_method="complex").grad_gains
     np.testing.assert_allclose(a, b, rtol=1e-10)
@@ -143,8 +143,8 @@ def test_affine_plant_expansion_equals_rebuild(four_storey):
     from rbrc_cosim.model.plant import build_plant
     cond, _ = models(four_storey, "C3")
     assert cond._affine is not None
-    th = cond.nominal_theta() * 1.3
-    a, b = cond.plant(th), build_plant(four_storey, cond.values_at(th))
+    th = cond.family.nominal_theta() * 1.3
+    a, b = cond.family.at(th), build_plant(four_storey, cond.family.values_at(th))
     np.testing.assert_allclose(a.A, b.A, rtol=1e-10, atol=1e-10)
     assert set(a.rows) == {"x_4"} | {q.name for q in four_storey.quantities}  # C3's sensor
     for k in a.rows:
@@ -191,7 +191,7 @@ def test_zoh_by_frechet_derivative_equals_the_complex_exponential(four_storey):
     cond, rm = models(four_storey, "C3")
     th = rm.theta(np.random.default_rng(1).normal(size=(3, rm.n)))
     tc = th[:, None, :].astype(complex) + 1j * _H * np.eye(rm.n)
-    plant = cond.plant(tc)
+    plant = cond.family.at(tc)
     a, b = zoh(plant, four_storey.dt), zoh_complex_step(plant, four_storey.dt)
     for f in ("Ad", "Bd", "Bcd"):
         x, y = getattr(a, f), getattr(b, f)
@@ -225,7 +225,7 @@ def test_one_pass_theta_gradient_equals_the_complex_step(four_storey, case):
     cond = ConditionalModel(p, Layout.of(p, name))
     assert cond._affine is not None
     g = paper_gains(p, name)
-    thetas = cond.nominal_theta() * np.array([[1.03], [0.97], [1.0]])
+    thetas = cond.family.nominal_theta() * np.array([[1.03], [0.97], [1.0]])
     cond.theta_route = "complex"
     ref = [e.grad_theta for e in cond.evaluate_many(thetas, g, Gradient.BOTH)]
     cond.theta_route = "adjoint"

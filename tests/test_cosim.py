@@ -164,7 +164,7 @@ def test_long_white_noise_sigma_matches_lyapunov(four_storey):
                   "white", duration=2000.0, seed=11,
                   cases=("controlled",))
     cond, _ = models(four_storey, "C3")
-    ev = cond.evaluate(cond.actual_theta(), gains)
+    ev = cond.evaluate(cond.family.actual_theta(), gains)
     for i in range(4):
         x = ds[f"drift_{i + 1}"].sel(case="controlled").values[1000:]
         assert np.std(x) == pytest.approx(ev.sigma[i], rel=0.05)

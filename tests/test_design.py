@@ -35,7 +35,7 @@ def test_design_is_a_stationary_improvement_over_the_paper_gains(four_storey, c4
 
 def test_optimiser_never_returns_unstable_gains(four_storey, c4_design):
     cond, rm = models(four_storey, "C4")
-    assert cond.evaluate(cond.nominal_theta(), c4_design.gains).stable
+    assert cond.evaluate(cond.family.nominal_theta(), c4_design.gains).stable
     assert c4_design.robust.design_point.stable
     # every point the optimiser accepted as its best is stable; unstable trials score 1
     assert max(h.log_pf for h in c4_design.history) <= 0.0

@@ -91,3 +91,25 @@ def test_the_check_sees_an_upward_import(tmp_path):
     found = [t for _, t in imports(p, "rbrc_cosim.model.x")]
     assert "rbrc_cosim.cosim.run" in found and "rbrc_cosim.cli" in found
     assert layer_of("rbrc_cosim.cosim.run")[0] > layer_of("rbrc_cosim.model.x")[0]
+
+
+# what identification may take from reliability/: the discrete model's computations (the
+# ZOH of eq. 10, the Lyapunov pair), never the P(F|θ) model; the plant at θ comes from
+# model/ (model.family.PlantFamily)
+IDENTIFICATION_FROM_RELIABILITY = {"rbrc_cosim.reliability.discrete.zoh",
+                                   "rbrc_cosim.reliability.response.LyapunovPair"}
+
+
+def test_identification_reaches_the_plant_through_model_only():
+    found = []
+    for path, module in modules():
+        if not module.startswith("identification"):
+            continue
+        for line, target in imports(path, module):
+            if target.startswith("rbrc_cosim.reliability.") and target.count(".") >= 3 \
+                    and target not in IDENTIFICATION_FROM_RELIABILITY:
+                found.append(f"{module}:{line} imports {target}")
+        text = path.read_text()
+        if "ConditionalModel" in text or "Layout((), ())" in text:
+            found.append(f"{module} builds a P(F|θ) model for its plant")
+    assert not found, "\n".join(found)

@@ -451,7 +451,7 @@ def test_the_static_corrections_gradients_against_the_complex_step(plane_frame):
     fr, folder = plane_frame
     p = _braced(fr, folder, "{modes = 2, static = true}", "grad")
     cond = ConditionalModel(p, Layout.of(p, "B"))
-    th = cond.nominal_theta() * np.linspace(0.9, 1.1, len(cond.names))
+    th = cond.family.nominal_theta() * np.linspace(0.9, 1.1, len(cond.names))
     ev = cond.evaluate(th, [-50.0], Gradient.BOTH)
     cond.theta_route = "complex"
     ref = cond.evaluate(th, [-50.0], Gradient.BOTH, gain_method="complex")

@@ -65,7 +65,7 @@ def test_the_closed_loop_separates_into_regulator_and_estimator(four_storey, mod
     w = Weights.of(four_storey)
     ctl = classical_controller(four_storey, "C2", "lqg", w, model)
     cm = ConditionalModel(four_storey, ctl.layout)
-    Phi = cm.closed_loop(cm.nominal_theta(), ctl.gains).Phi
+    Phi = cm.closed_loop(cm.family.nominal_theta(), ctl.gains).Phi
     K = lqr_gain(model, w)
     L, _ = kalman(model)
     expected = np.concatenate([np.linalg.eigvals(model.Ad - model.Bcd @ K),

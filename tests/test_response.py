@@ -50,14 +50,14 @@ def simulate_sigma(problem, controller, gains, steps=40_000, chains=32, seed=1):
 def test_lyapunov_sigma_matches_long_simulation(four_storey, controller):
     gains = paper_gains(four_storey, controller)
     cond, _ = models(four_storey, controller)
-    ev = cond.evaluate(cond.nominal_theta(), gains)
+    ev = cond.evaluate(cond.family.nominal_theta(), gains)
     sim = simulate_sigma(four_storey, controller, gains)    # 32 × 40 000 steps
     np.testing.assert_allclose(sim, ev.sigma[:4], rtol=0.03)
 
 
 def test_unstable_closed_loop_is_a_result_not_an_exception(four_storey):
     cond, _ = models(four_storey, "C2")
-    ev = cond.evaluate(cond.nominal_theta(), np.array([1e4]))
+    ev = cond.evaluate(cond.family.nominal_theta(), np.array([1e4]))
     assert not ev.stable and ev.pf == 1.0 and ev.spectral_radius >= 1.0
 
 

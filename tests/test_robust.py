@@ -61,9 +61,9 @@ def test_laplace_gain_gradient_against_finite_differences(four_storey):
 def test_average_over_draws(four_storey):
     from rbrc_cosim.reliability.robust import average
     cond, rm = models(four_storey, "passive")
-    draws = np.tile(cond.nominal_theta(), (3, 1))
+    draws = np.tile(cond.family.nominal_theta(), (3, 1))
     r = average(cond, [], draws)
-    assert r.pf == pytest.approx(cond.evaluate(cond.nominal_theta(), []).pf)
+    assert r.pf == pytest.approx(cond.evaluate(cond.family.nominal_theta(), []).pf)
     assert r.cov == pytest.approx(0.0, abs=1e-12)
 
 

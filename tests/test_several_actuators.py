@@ -162,7 +162,7 @@ def test_lyapunov_sigma_matches_a_long_simulation_of_the_mimo_loop(braced, name)
 @pytest.mark.parametrize("name", ["MIMO", "DEC"])
 def test_mimo_gain_gradient_against_the_complex_step_and_differences(braced, name):
     cm = ConditionalModel(braced, Layout.of(braced, name))
-    theta = cm.actual_theta()
+    theta = cm.family.actual_theta()
     g = GAINS[name]
     a = cm.evaluate(theta, g, Gradient.GAINS).grad_gains
     c = cm.evaluate(theta, g, Gradient.GAINS, gain_method="complex").grad_gains
@@ -179,7 +179,7 @@ def test_mimo_theta_gradient_one_pass_against_the_complex_step(braced):
     one = ConditionalModel(braced, lay)
     cs = ConditionalModel(braced, lay)
     cs.theta_route = "complex"
-    theta = one.actual_theta()
+    theta = one.family.actual_theta()
     a = one.evaluate(theta, GAINS["MIMO"], Gradient.THETA).grad_theta
     b = cs.evaluate(theta, GAINS["MIMO"], Gradient.THETA).grad_theta
     assert np.allclose(a, b, rtol=1e-6, atol=1e-9 * np.abs(b).max())
@@ -395,7 +395,7 @@ def test_a_mimo_lqg_separates_into_regulator_and_estimator(braced):
     assert m.Bcd.shape[1] == 3
     ctl = classical_controller(braced, "MIMO", "lqg", w, m)
     cm = ConditionalModel(braced, ctl.layout)
-    Phi = cm.closed_loop(cm.nominal_theta(), ctl.gains).Phi
+    Phi = cm.closed_loop(cm.family.nominal_theta(), ctl.gains).Phi
     K = lqr_gain(m, w)
     L, _ = kalman(m)
     assert K.shape == (3, m.Ad.shape[0])
@@ -457,7 +457,7 @@ def test_hydraulic_brace_sigma_and_gradient(pumped, name):
     sim, se = _simulated_sigma(pumped, layout, GAINS[name], names, 60_000)
     assert np.all(np.abs(sim - sigma) < 4 * se + 1e-12), (sim, sigma, se)
     cm = ConditionalModel(pumped, layout)
-    theta = cm.actual_theta()
+    theta = cm.family.actual_theta()
     a = cm.evaluate(theta, GAINS[name], Gradient.GAINS).grad_gains
     c = cm.evaluate(theta, GAINS[name], Gradient.GAINS, gain_method="complex").grad_gains
     assert np.allclose(a, c, rtol=1e-7, atol=1e-9 * np.abs(c).max())

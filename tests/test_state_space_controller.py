@@ -54,7 +54,7 @@ def test_a_controller_with_its_own_state_lyapunov_against_a_long_simulation(prob
     1/√(2 N_eff): a few per cent)."""
     ctl = Controller.of(problem, "lowpass")
     cm = ConditionalModel(problem, ctl.layout)
-    ev = cm.evaluate(cm.actual_theta(), ctl.gains)
+    ev = cm.evaluate(cm.family.actual_theta(), ctl.gains)
     assert ev.stable
     ds = simulate(problem, ctl, "white", seed=11, duration=400.0, cases=("controlled",))
     k0 = int(5.0 / problem.dt)           # the start-up transient left out

@@ -189,7 +189,7 @@ def stationary_criteria(problem: Problem, controller: Controller) -> dict:
 
     con, con_rate = sigma(True, controller.layout, controller.gains,
                           drifts + accs + [measured.stroke, measured.actuator_acceleration])
-    unc, _ = sigma(False, Layout((), ()), np.zeros(0), drifts + accs + ["_x_top", "_v_top"])
+    unc, _ = sigma(False, Layout.none(), np.zeros(0), drifts + accs + ["_x_top", "_v_top"])
     J = [max(con[d] for d in drifts) / max(unc[d] for d in drifts),
          max(con[a] for a in accs) / max(unc[a] for a in accs),
          con[measured.stroke] / unc["_x_top"], con_rate[measured.stroke] / unc["_v_top"],

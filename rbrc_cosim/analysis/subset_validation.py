@@ -72,7 +72,7 @@ class CosimRatio:
         n_warm, n = self.steps
         nt = self.n_theta
         theta = self.prior.from_standard(u[None, :nt])[0] if nt else self.actual
-        values = self.cond.values_at(theta)
+        values = self.cond.family.values_at(theta)
         nd = len(p.directions)        # a block of u per shaking direction, then per sensor
         ag = np.column_stack([
             shaped(p, values, "kanai-tajimi" if isinstance(p.excitation_for(d), KanaiTajimi)
@@ -148,7 +148,7 @@ def validate_subset(problem: Problem, controller: Controller, *, per_level: int 
     over_t = problem.model_copy(update={"duration": duration})   # the designer's T
     cond = ConditionalModel(over_t, controller.layout)
     if theta == "actual":
-        designer = cond.evaluate(cond.actual_theta(), controller.gains).pf
+        designer = cond.evaluate(cond.family.actual_theta(), controller.gains).pf
     else:
         designer = robust_model(over_t, controller.layout).laplace(controller.gains).pf
     lv = ("level",)

@@ -73,7 +73,7 @@ def controller_options(problem: Problem, name: str | None, gains: str | None,
         # a bare building (identification only): nothing feeds back
         from rbrc_cosim.reliability.discrete import Layout
         import numpy as np
-        c = Controller("none", Layout((), ()), np.zeros(0), {}, "zero")
+        c = Controller("none", Layout.none(), np.zeros(0), {}, "zero")
     elif name is None:
         raise ProblemError("give --controller NAME (or --design FILE)")
     else:

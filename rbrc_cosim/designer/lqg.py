@@ -113,13 +113,13 @@ def design_model(problem: Problem, sensors, theta=None, actuators=None) -> Desig
     """The model the controller is designed on: the problem's design model (the
     controller's sensors only) at ``theta`` (default nominal), its ZOH at Δt; the commands
     of ``actuators`` (default every actuator of the problem) as its inputs."""
-    from rbrc_cosim.reliability.conditional import ConditionalModel
-    from rbrc_cosim.reliability.discrete import Layout, zoh
+    from rbrc_cosim.model.family import PlantFamily
+    from rbrc_cosim.reliability.discrete import zoh
     sensors = tuple(sensors)
     if not sensors:
         raise ProblemError("an LQG or H2 design needs sensors: the configuration reads none")
-    cm = ConditionalModel(problem, Layout(sensors, (0,)))
-    plant = cm.plant(cm.nominal_theta() if theta is None else np.asarray(theta, float))
+    family = PlantFamily(problem, sensors)
+    plant = family.at(family.nominal_theta() if theta is None else np.asarray(theta, float))
     d = zoh(plant, problem.dt)
     for s in sensors:
         if np.any(plant.rows[s][1] != 0):

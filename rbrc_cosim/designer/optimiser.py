@@ -149,7 +149,7 @@ def gain_scale(problem: Problem, model: ConditionalModel) -> np.ndarray:
     the mean shaken mass m̄ = rᵀMr / (DOFs the ground shakes) per unit of its command,
     0.1 ω₁² m̄ / κ_j: a frame of 40 t floors and κ = 1 kN needs gains a thousand times
     larger than Example 1's, and BFGS started at that scale finds them."""
-    plant = model.plant(model.nominal_theta())
+    plant = model.family.at(model.family.nominal_theta())
     lam = np.linalg.eigvals(np.real(plant.A))
     w1 = np.min(np.abs(lam[np.abs(lam) > 1e-9]))
     layout = model.layout
@@ -465,7 +465,7 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     elif density is not None:                 # the fitted Gaussian's centre
         theta0 = density.from_standard(np.zeros(len(density)))
     else:
-        theta0 = model.cond.nominal_theta()
+        theta0 = model.cond.family.nominal_theta()
     search = _GainSearch(model, scale, theta0, draws, gtol, progress)
     x0s = [np.zeros(layout.n_free)]
     if initial is not None:       # one of the starts; with starts=1, the only one

@@ -29,14 +29,8 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from rbrc_cosim.model.parameters import (
-    ParameterValues,
-    Theta,
-    parameter_values,
-    uncertain_vector,
-    with_theta,
-)
-from rbrc_cosim.model.plant import Plant, build_plant
+from rbrc_cosim.model.family import PlantFamily
+from rbrc_cosim.model.plant import Plant
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.parallel import parallel, split_rows
 from rbrc_cosim.reliability.discrete import ClosedLoop, Layout, close_loop, zoh, zoh_complex_step
@@ -185,15 +179,18 @@ class Evaluation:
 
 class ConditionalModel:
     """P(F|θ, G) of one problem and controller layout, as a function of the uncertain
-    parameters θ (the problem's ``uncertain`` list, in order) and the free gains."""
+    parameters θ (the problem's ``uncertain`` list, in order) and the free gains: eqs.
+    (22)-(24), their gradients and caches, on the plants of a
+    :class:`~rbrc_cosim.model.family.PlantFamily` (given, or made from a problem with the
+    layout's sensors: the design model holds the controller's sensors only)."""
 
-    def __init__(self, problem: Problem, layout: Layout, all_sensors: bool = False):
-        self.problem = problem
+    def __init__(self, family: PlantFamily | Problem, layout: Layout):
+        if not isinstance(family, PlantFamily):
+            family = PlantFamily(family, sensors=layout.sensors)
+        self.family = family
+        self.problem = problem = family.problem
         self.layout = layout
-        self.names = problem.uncertain
-        self.fixed = parameter_values(problem, "nominal")   # the known parameters
-        # the design model holds the controller's sensors only (``all_sensors``: every one)
-        self.sensors = None if all_sensors else frozenset(layout.sensors)
+        self.names = family.names
         self.thresholds = np.array([q.threshold for q in problem.quantities])
         self.quantities = [q.name for q in problem.quantities]
         self.T = problem.duration
@@ -201,41 +198,8 @@ class ConditionalModel:
         self._first = None        # the last batch's first row: see _keep_first
         self._rows = None         # what _solve_rows last solved, for _keep_first
         self.theta_route: ThetaRoute = "adjoint"
-        self._affine = _affine_plant(problem, self.fixed, self.names, self.nominal_theta(),
-                                     self.sensors)
-        self._order = self.plant(self.nominal_theta()).A.shape[-1]
-
-    def values_at(self, theta: Theta) -> ParameterValues:
-        """Every parameter's value: the known ones nominal, the uncertain ones θ."""
-        return with_theta(self.problem, self.fixed, theta)
-
-    def nominal_theta(self) -> Theta:
-        return uncertain_vector(self.problem, parameter_values(self.problem, "nominal"))
-
-    def actual_theta(self) -> Theta:
-        return uncertain_vector(self.problem, parameter_values(self.problem, "actual"))
-
-    def plant(self, theta) -> Plant:
-        """Eq. (8) at θ: by the affine expansion when the model is affine in θ (checked at
-        construction), otherwise by a full rebuild."""
-        if self._affine is not None:
-            return self._affine(theta)
-        theta = np.asarray(theta)
-        if theta.ndim == 1:
-            return build_plant(self.problem, self.values_at(theta), sensors=self.sensors)
-        batch = theta.shape[:-1]
-        plants = [build_plant(self.problem, self.values_at(t), sensors=self.sensors)
-                  for t in theta.reshape(-1, theta.shape[-1])]
-        p0 = plants[0]
-
-        def stack(xs):
-            xs = np.stack(xs)
-            return xs.reshape(batch + xs.shape[1:])
-
-        rows = {k: tuple(stack([p.rows[k][i] for p in plants]) for i in (0, 1))
-                for k in p0.rows}
-        return Plant(stack([p.A for p in plants]), stack([p.B for p in plants]),
-                     stack([p.Bc for p in plants]), p0.n_dof, p0.n_wf, p0.has_amd, rows)
+        self._affine = family.affine
+        self._order = family.at(family.nominal_theta()).A.shape[-1]
 
     def _discrete(self, theta):
         """The plant and its ZOH at θ, remembered for the last few θ: a design point's
@@ -243,7 +207,7 @@ class ConditionalModel:
         key = np.asarray(theta, dtype=complex).tobytes()
         hit = self._recent.get(key)
         if hit is None:
-            plant = self.plant(theta)
+            plant = self.family.at(theta)
             hit = self._remember(key, (plant, zoh(plant, self.problem.dt)))
         return hit
 
@@ -318,7 +282,7 @@ class ConditionalModel:
         """:meth:`evaluate_many` on one chunk of rows, in this process: the Lyapunov pairs
         row by row, everything else (moments, adjoint weights, both gradients) for the
         chunk at once."""
-        plant = self.plant(thetas)
+        plant = self.family.at(thetas)
         disc = zoh(plant, self.problem.dt)
         cl = close_loop(self.problem, plant, disc, self.layout, gains, self.quantities)
         evs, live, adj = self._solve_rows(cl, gradient, share)
@@ -430,7 +394,7 @@ class ConditionalModel:
         if columns is not None:
             E = E[np.asarray(columns, dtype=int)]
         tc = theta[..., None, :].astype(complex) + 1j * _H * E
-        plant = self.plant(tc)
+        plant = self.family.at(tc)
         return close_loop(self.problem, plant, zoh_complex_step(plant, self.problem.dt),
                           self.layout, gains, self.quantities)
 
@@ -589,66 +553,3 @@ def _gain_gradient(layout: Layout, cl: ClosedLoop, adj: Adjoint):
         dr[..., d, :] = 2.0 * (ds[..., d, :] - dlag) / cl.dt**2
     return (t_phi + t_q + (d_var[..., None, :] @ ds)[..., 0, :]
             + (d_rate[..., None, :] @ dr)[..., 0, :])
-
-
-def _affine_plant(problem: Problem, fixed: ParameterValues, names: list[str],
-                  theta0: Theta, sensors=None):
-    """If eq. (8) is affine in θ (A = A_0 + Σ θ_j A_j, likewise B, B_c and the output rows),
-    a function evaluating it cheaply; else None. Affinity is checked numerically."""
-    def build(theta):
-        d = dict(fixed)
-        d.update(zip(names, theta))
-        return build_plant(problem, d, sensors=sensors)
-
-    def flat(pl: Plant):
-        parts = [pl.A, pl.B, pl.Bc] + [x for k in sorted(pl.rows) for x in pl.rows[k]]
-        return np.concatenate([np.ravel(x) for x in parts])
-
-    base = build(theta0)
-    f0 = flat(base)
-    steps = np.maximum(np.abs(theta0), 1.0) * 1e-2
-    cols = []
-    for j in range(len(names)):
-        e = np.zeros(len(names))
-        e[j] = steps[j]
-        f1, f2 = flat(build(theta0 + e)), flat(build(theta0 + 2 * e))
-        if not np.allclose(f2 - f1, f1 - f0, rtol=1e-9, atol=1e-12 * np.abs(f0).max()):
-            return None
-        cols.append((f1 - f0) / steps[j])
-    J = np.array(cols).T if cols else np.zeros((f0.size, 0))
-    probe = theta0 + steps * np.linspace(1.0, 2.0, len(names))
-    if not np.allclose(flat(build(probe)), f0 + J @ (probe - theta0), rtol=1e-9,
-                       atol=1e-12 * np.abs(f0).max()):
-        return None
-    shapes = [base.A.shape, base.B.shape, base.Bc.shape] + [
-        x.shape for k in sorted(base.rows) for x in base.rows[k]]
-    return AffinePlant(theta0, f0, J, shapes, sorted(base.rows), base.n_dof, base.n_wf,
-                       base.has_amd)
-
-
-@dataclass
-class AffinePlant:
-    """Eq. (8) as f(θ) = f_0 + J (θ - θ_0) on the plant's flattened matrices (A, B, B_c,
-    then (P, D) of each output row, ``keys`` sorted); a plain object, so a model can be
-    sent to another process."""
-
-    theta0: np.ndarray
-    f0: np.ndarray
-    jacobian: np.ndarray          # for the one-pass θ gradient
-    shapes: list[tuple[int, ...]]
-    keys: list[str]
-    n_dof: int
-    n_wf: int
-    has_amd: bool
-
-    def __post_init__(self):
-        bounds = np.cumsum([0] + [int(np.prod(sh)) for sh in self.shapes]).tolist()
-        self._slices = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
-
-    def __call__(self, theta) -> Plant:
-        theta = np.asarray(theta)
-        f = self.f0 + (theta - self.theta0) @ self.jacobian.T
-        batch = theta.shape[:-1]
-        out = [f[..., sl].reshape(batch + sh) for sl, sh in zip(self._slices, self.shapes)]
-        rows = {key: (out[3 + 2 * m], out[4 + 2 * m]) for m, key in enumerate(self.keys)}
-        return Plant(out[0], out[1], out[2], self.n_dof, self.n_wf, self.has_amd, rows)

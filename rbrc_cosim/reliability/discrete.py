@@ -114,6 +114,11 @@ class Layout:
     pattern: tuple[tuple[int, ...], ...] | None = None
 
     @classmethod
+    def none(cls) -> "Layout":
+        """No feedback: no sensor read, no free gain (a bare or passive structure)."""
+        return cls((), ())
+
+    @classmethod
     def of(cls, problem: Problem, name: str) -> "Layout":
         """The layout of the problem's controller configuration ``name``."""
         from rbrc_cosim.model.problem import free_pattern

@@ -29,7 +29,7 @@ def theta_gradient(plant, disc, cl, adj, layout, gains, jacobian: np.ndarray,
     """d ln P/dθ (…, N_θ) at real θ: ``plant``, its ZOH ``disc`` and closed loop ``cl``
     (eqs. 8-21) for ``layout`` and ``gains``, ``adj`` the adjoint data, ``jacobian`` the
     affine plant's ∂(flat plant)/∂θ with its row ``keys`` in order (see
-    ``conditional._affine_plant``). Every array may carry the same leading batch axis
+    ``model.family.affine_plant``). Every array may carry the same leading batch axis
     (several θ at once)."""
     G = layout.gain_matrices(np.asarray(gains, dtype=float))
     Sigma, Lam, LPS, d_var, d_rate = adj.Sigma, adj.Lam, adj.LPS, adj.d_var, adj.d_rate
