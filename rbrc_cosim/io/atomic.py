@@ -62,22 +62,31 @@ def writable_problem(target: str | Path) -> str | None:
 
 
 _HELD: dict[str, int] = {}      # FIFOs' write ends, opened when checked, used when written
+READER_WAIT = 2.0               # s a FIFO's reader may take to come (`rbrc … & cat pipe`)
 
 
 def _no_reader(fifo: Path) -> str | None:
-    """Why ``fifo`` cannot be written: no process has it open for reading (a non-blocking
-    open for writing then fails with ENXIO instead of waiting forever). The write end
-    opened is kept for the write: closing it would give the reader its end of file."""
+    """Why ``fifo`` cannot be written: no process has it open for reading, nor opens it
+    within :data:`READER_WAIT` (a non-blocking open for writing fails with ENXIO instead
+    of waiting forever). The write end opened is kept for the write: closing it would
+    give the reader its end of file."""
+    import time
     key = os.path.realpath(fifo)
     if key in _HELD:
         return None
-    try:
-        fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
-    except OSError as e:
-        if e.errno == errno.ENXIO:
-            return f"cannot write '{fifo}': it is a FIFO that no process is reading " \
-                   "(start the reader first, or give a file)"
-        return f"cannot write '{fifo}': {e.strerror or e}"
+    deadline = time.monotonic() + READER_WAIT
+    while True:
+        try:
+            fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
+            break
+        except OSError as e:
+            if e.errno != errno.ENXIO:
+                return f"cannot write '{fifo}': {e.strerror or e}"
+            if time.monotonic() > deadline:
+                return f"cannot write '{fifo}': it is a FIFO that no process is reading " \
+                       f"(none came in {READER_WAIT:g} s: start the reader first, or give " \
+                       "a file)"
+            time.sleep(0.02)
     os.set_blocking(fd, True)
     _HELD[key] = fd
     return None
