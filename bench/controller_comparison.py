@@ -31,7 +31,7 @@ from rbrc_cosim.designer.evaluation import evaluate
 from rbrc_cosim.designer.lqg import Sampled, Weights, design_classical, prior_draws
 from rbrc_cosim.designer.optimiser import design
 from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
-from rbrc_cosim.model.problem import load_problem, parse_problem
+from rbrc_cosim.model.loading import load_problem, parse_problem
 
 
 def rows_for(problem, static, sensors_of, args):

@@ -23,7 +23,7 @@ from rbrc_cosim.cosim.run import simulate
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.io.records import save_dataset
 from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
-from rbrc_cosim.model.problem import load_problem, parse_problem
+from rbrc_cosim.model.loading import load_problem, parse_problem
 from rbrc_cosim.reliability.discrete import Layout
 
 

@@ -113,7 +113,7 @@ def check(problem_path, design_path, draws):
 
     from rbrc_cosim.designer.optimiser import robust_model
     from rbrc_cosim.designer.record import read_controller
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     from rbrc_cosim.reliability.robust import monte_carlo
     from rbrc_cosim.parallel import computing
     p = load_problem(problem_path)

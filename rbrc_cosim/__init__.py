@@ -72,9 +72,12 @@ def __getattr__(name):
     """``Problem``, ``load_problem`` and the verbs on first use: importing the package
     (and so every ``rbrc`` command, ``rbrc --version`` included) does not pay for pydantic
     and numpy."""
-    if name in ("Problem", "load_problem"):
-        from rbrc_cosim.model import problem
-        return getattr(problem, name)
+    if name == "Problem":
+        from rbrc_cosim.model.problem import Problem
+        return Problem
+    if name == "load_problem":
+        from rbrc_cosim.model.loading import load_problem
+        return load_problem
     if name in VERBS:
         import importlib
         obj = getattr(importlib.import_module(VERBS[name]), name)

@@ -28,7 +28,7 @@ from rbrc_cosim.designer.optimiser import design
 from rbrc_cosim.designer.record import design_dataset
 from rbrc_cosim.io.records import provenance, save_dataset
 from rbrc_cosim.io.view import write_rrd
-from rbrc_cosim.model.problem import load_problem
+from rbrc_cosim.model.loading import load_problem
 from rbrc_cosim.reliability.conditional import ConditionalModel
 
 CONTROLLER = "C3"

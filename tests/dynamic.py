@@ -3,7 +3,7 @@ state-space controllers (the readings' history as the state; D only), and a cont
 with a state of its own (a first-order low-pass filter on x_4)."""
 import math
 
-from rbrc_cosim.model.problem import builtin_text, parse_problem
+from rbrc_cosim.model.loading import builtin_text, parse_problem
 
 A_LOWPASS = math.exp(-2 * math.pi * 20.0 * 0.01)     # a 20 Hz first-order filter at Δt
 

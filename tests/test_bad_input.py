@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
-from rbrc_cosim.model.problem import builtin_text
+from rbrc_cosim.model.loading import builtin_text
 
 BASE = builtin_text("four-storey")
 PREVIOUS = b"the previous output, which a failed run must leave as it was"

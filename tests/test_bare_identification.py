@@ -10,7 +10,7 @@ from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
 from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
-from rbrc_cosim.model.problem import parse_problem
+from rbrc_cosim.model.loading import parse_problem
 
 
 def test_the_bare_generator_writes_chosen_sensors_and_no_quantities():

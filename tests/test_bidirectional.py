@@ -16,7 +16,7 @@ import pytest
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.plant import build_plant
-from rbrc_cosim.model.problem import parse_problem
+from rbrc_cosim.model.loading import parse_problem
 from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
 from rbrc_cosim.reliability.response import lyapunov
 

@@ -7,7 +7,7 @@ import pytest
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
-from rbrc_cosim.model.problem import builtin_text
+from rbrc_cosim.model.loading import builtin_text
 
 from .golden_cases import differences
 

@@ -15,7 +15,7 @@ from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.io.records import open_dataset, save_dataset
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.plant import build_plant
-from rbrc_cosim.model.problem import builtin_text, parse_problem
+from rbrc_cosim.model.loading import builtin_text, parse_problem
 from rbrc_cosim.reliability.discrete import Layout, zoh
 
 from .conftest import models, paper_gains

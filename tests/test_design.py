@@ -96,7 +96,7 @@ def test_design_parameter_filter_cutoff_is_optimised_with_the_gains(tmp_path):
 
     from rbrc_cosim.cli import cli
     from rbrc_cosim.designer.optimiser import optimise_gains
-    from rbrc_cosim.model.problem import builtin_text, parse_problem
+    from rbrc_cosim.model.loading import builtin_text, parse_problem
     text = builtin_text("four-storey") + FILTERED
     p = parse_problem(text, "four-storey-filtered")
     d = design(p, "C2f")
@@ -121,7 +121,7 @@ def test_differentiator_sensor_is_H_d_of_the_velocity():
     assembled A and the output row, and is ≈ iω (a derivative) well below ω0."""
     from rbrc_cosim.model.parameters import parameter_values
     from rbrc_cosim.model.plant import build_plant
-    from rbrc_cosim.model.problem import builtin_text, parse_problem
+    from rbrc_cosim.model.loading import builtin_text, parse_problem
     w0 = 400.0
     p = parse_problem(builtin_text("four-storey") + f"""
 [[sensors]]

@@ -8,7 +8,7 @@ import pytest
 from rbrc_cosim.analysis.loop_stability import loop_stability
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.designer.evaluation import evaluate
-from rbrc_cosim.model.problem import load_problem
+from rbrc_cosim.model.loading import load_problem
 
 
 @pytest.fixture(scope="module")

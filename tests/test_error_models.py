@@ -135,7 +135,7 @@ def identify_json(path, *extra):
 
 @pytest.mark.slow
 def test_a_correlated_error_is_caught_and_modelled(coloured):
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     p = load_problem("four-storey")
     white = identify_json(coloured)
     ar = identify_json(coloured, "--error-model", "ar:1")

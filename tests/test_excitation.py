@@ -8,7 +8,7 @@ from rbrc_cosim.cosim.excitation import ground_motion, parse_record, read_record
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.units import G
-from rbrc_cosim.model.problem import builtin_text, parse_problem
+from rbrc_cosim.model.loading import builtin_text, parse_problem
 
 
 def kanai_tajimi_problem(omega_g, zeta_g, dt):

@@ -10,7 +10,7 @@ from click.testing import CliRunner
 from rbrc_cosim.cli import cli
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.plant import modal_properties, structure_mck
-from rbrc_cosim.model.problem import parse_problem
+from rbrc_cosim.model.loading import parse_problem
 
 
 @pytest.mark.parametrize("n,hz,zeta", [(1, 2.0, 0.02), (4, 2.0, 0.02), (12, 0.8, 0.05),

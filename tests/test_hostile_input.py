@@ -168,7 +168,7 @@ def test_the_foreign_fmu_runs_as_ours_does_when_it_behaves(fmu, tmp_path, monkey
     record to the bit."""
     from rbrc_cosim.cosim.run import simulate as run_simulation
     from rbrc_cosim.designer.controller import Controller
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     monkeypatch.delenv("RBRC_TEST_FAULT", raising=False)
     problem = load_problem("four-storey")
     ctl = Controller.of(problem, "C3")
@@ -188,7 +188,7 @@ def test_the_foreign_fmu_runs_as_ours_does_when_it_behaves(fmu, tmp_path, monkey
 
 def system_problem(folder: Path, fmu: Path) -> Path:
     """Example 1 as a [plant] system whose building is the hostile FMU."""
-    from rbrc_cosim.model.problem import builtin_text
+    from rbrc_cosim.model.loading import builtin_text
     plant = (Path(__file__).parents[1] / "docs/examples/four-storey-system.toml.plant"
              ).read_text().replace("builtin:ShearBuildingAMD_N4", str(fmu))
     path = folder / "system.toml"
@@ -565,7 +565,7 @@ def ssp_with(tmp_path, replace=(), add=None):
     """Example 1's SSP (tests/test_system.py) with its SSD edited and entries added."""
     import zipfile
 
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     from tests.test_system import ssp_archive
     path = ssp_archive(tmp_path, load_problem("four-storey"))
     with zipfile.ZipFile(path) as z:
@@ -584,7 +584,7 @@ def ssp_with(tmp_path, replace=(), add=None):
 
 def run_ssp(tmp_path, plant_extra=""):
     from tests.test_system import SSP_PLANT
-    from rbrc_cosim.model.problem import builtin_text
+    from rbrc_cosim.model.loading import builtin_text
     problem = tmp_path / "p.toml"
     problem.write_text(builtin_text("four-storey") + "\n" + SSP_PLANT + plant_extra)
     return CliRunner().invoke(cli, ["simulate", str(problem), "-c", "C3", "-e", "white",
@@ -642,7 +642,7 @@ def test_a_non_finite_ssp_parameter_is_refused(tmp_path):
 
 @pytest.mark.parametrize("value", ["inf", "-inf", "nan"])
 def test_a_non_finite_plant_parameter_is_refused(tmp_path, value):
-    from rbrc_cosim.model.problem import builtin_text
+    from rbrc_cosim.model.loading import builtin_text
     plant = (Path(__file__).parents[1] / "docs/examples/four-storey-system.toml.plant"
              ).read_text().replace('"D[1,1]" = 1.0', f'"D[1,1]" = {value}')
     problem = tmp_path / "p.toml"
@@ -660,7 +660,7 @@ def test_a_non_finite_plant_parameter_is_refused(tmp_path, value):
 def test_built_in_state_space_sizes_are_bounded(tmp_path, model, words):
     import time
 
-    from rbrc_cosim.model.problem import builtin_text
+    from rbrc_cosim.model.loading import builtin_text
     plant = (Path(__file__).parents[1] / "docs/examples/four-storey-system.toml.plant"
              ).read_text().replace("builtin:LinearStateSpace_1x1x1", f"builtin:{model}")
     problem = tmp_path / "p.toml"
@@ -744,7 +744,7 @@ def identify_lab(path: Path, out: Path):
 
 def test_a_byte_order_mark_does_not_hide_the_time_column(tmp_path):
     from identification.lab import load_lab
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     p = load_problem("four-storey")
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
@@ -806,7 +806,7 @@ def test_a_large_lab_csv_is_read_in_a_few_times_its_size(tmp_path):
     path = lab_csv(tmp_path, n=100_000)
     size = path.stat().st_size
     code = ("import resource, sys\nfrom identification.lab import load_lab\n"
-            "from rbrc_cosim.model.problem import load_problem\n"
+            "from rbrc_cosim.model.loading import load_problem\n"
             "p = load_problem('four-storey')\n"
             "base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
             "load_lab(sys.argv[1], p)\n"
@@ -1060,7 +1060,7 @@ def test_the_controller_fmu_declares_what_it_is(tmp_path):
 
     from rbrc_cosim.cosim.controller_fmu import export_controller
     from rbrc_cosim.designer.controller import Controller
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     p = load_problem("four-storey")
     p = p.model_copy(update={"cosim": p.cosim.model_copy(update={
         "command_bits": 8, "command_range": 1.0})})
@@ -1147,7 +1147,7 @@ def test_a_time_column_rounded_to_microseconds_at_120_hz_is_read(tmp_path):
     import numpy as np
 
     from identification.lab import load_lab
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     path = lab_csv(tmp_path, n=2400, dt=1 / 120)
     lines = path.read_text().splitlines()
     rows = [ln.split(",") for ln in lines[1:]]
@@ -1165,7 +1165,7 @@ def test_an_ambient_lab_file_needs_no_excitation_column(tmp_path):
     excitation's likelihood); without the command it names the ambient likelihood."""
     from identification.lab import load_lab
     from rbrc_cosim.errors import ProblemError
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     p = load_problem("four-storey")
     mapping = LAB_MAP.replace('ground_acceleration = { column = "ag", unit = "g" }\n', "")
     d = load_lab(lab_csv(tmp_path, mapping=mapping), p, likelihood="ambient")

@@ -129,7 +129,7 @@ def test_closed_loop_area_is_the_dissipated_energy():
 def test_hysteretic_problem_records_ductility_residual_drift_and_energy():
     from rbrc_cosim.cosim.run import simulate
     from rbrc_cosim.designer.controller import Controller
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     p = load_problem("four-storey-hysteretic")
     assert "ASSUMED" in p.structure.hysteresis.source
     ds = simulate(p, Controller.of(p, "C3"), "elcentro", structure="actual", duration=8.0)
@@ -160,7 +160,7 @@ def test_bad_hysteresis_tables(tmp_path, table, words):
     from click.testing import CliRunner
 
     from rbrc_cosim.cli import cli
-    from rbrc_cosim.model.problem import builtin_text
+    from rbrc_cosim.model.loading import builtin_text
     text = builtin_text("four-storey")
     i = text.index("\n", text.index("damping_per_mass = ")) + 1
     path = tmp_path / "bad.toml"
@@ -197,7 +197,7 @@ def test_the_residual_drift_is_the_permanent_set_after_the_motion_decays():
     from rbrc_cosim.cosim.run import simulate
     from rbrc_cosim.designer.controller import Controller
     from rbrc_cosim.model.parameters import parameter_values
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     p = load_problem("four-storey-hysteretic")
     ctl = Controller.of(p, "C3")
     ds = simulate(p, ctl, "elcentro", structure="actual", duration=8.0, amplitude=0.5)

@@ -63,7 +63,7 @@ def _pair(folder) -> int:
     """The storeys of the pair in ``folder``, after the check that the problem file
     loads and names matrices whose content hash is in their name."""
     from rbrc_cosim.model.opensees import _digest
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     toml = folder / "frame.toml"
     name = re.search(r'^file = "([^"]+)"', toml.read_text(), re.M)[1]
     with np.load(folder / name) as z:

@@ -17,7 +17,7 @@ from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.designer.evaluation import evaluate
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.plant import build_plant, modal_properties, structure_mck
-from rbrc_cosim.model.problem import builtin_text
+from rbrc_cosim.model.loading import builtin_text
 from tests.frames import example1_linear_text, frame, problem_text, storey_pattern
 
 

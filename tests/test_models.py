@@ -39,7 +39,7 @@ def test_amd_and_control_force_conventions(four_storey):
 
 def test_matrices_structure_equals_shear_building(four_storey):
     """A structure given by M, C, K matrices gives the same plant as the shear building."""
-    from rbrc_cosim.model.problem import builtin_text, parse_problem
+    from rbrc_cosim.model.loading import builtin_text, parse_problem
     M, C, K, _ = structure_mck(four_storey, parameter_values(four_storey), with_amd=False)
     text = builtin_text("four-storey")
     start = text.index("[structure]")

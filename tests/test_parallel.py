@@ -5,7 +5,7 @@ import numpy as np
 import rbrc_cosim.parallel as parallel
 from rbrc_cosim.designer.optimiser import robust_model
 from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
-from rbrc_cosim.model.problem import parse_problem
+from rbrc_cosim.model.loading import parse_problem
 from rbrc_cosim.reliability.conditional import Gradient
 from rbrc_cosim.reliability.discrete import Layout
 

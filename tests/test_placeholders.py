@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
-from rbrc_cosim.model.problem import placeholders
+from rbrc_cosim.model.loading import placeholders
 from tests.opensees_frame import opensees_works
 
 MARKED = """dt = 0.01        # ASSUMED: the controller's sampling interval (s)

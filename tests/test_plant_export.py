@@ -15,7 +15,7 @@ from rbrc_cosim.cli import cli
 from rbrc_cosim.cosim.run import simulate
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.model.problem import builtin_text, load_problem, parse_problem
+from rbrc_cosim.model.loading import builtin_text, load_problem, parse_problem
 from rbrc_cosim.model.system import PlantSystem, QuantityVariable
 from rbrc_cosim.reliability.discrete import Layout
 

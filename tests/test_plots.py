@@ -84,7 +84,7 @@ def test_designs_are_compared_and_fragility_and_calibration_drawn(files, tmp_pat
 def _edited_four_storey(folder):
     """four-storey under its own name with c_4 made certain: a posterior of the built-in
     problem has a parameter this one has not."""
-    from rbrc_cosim.model.problem import builtin_text
+    from rbrc_cosim.model.loading import builtin_text
     text = builtin_text("four-storey")
     prior = 'prior = { kind = "truncated-normal", cov = 0.20, lower = 0.0 }'
     head, tail = text.split("[parameters.c_4]")

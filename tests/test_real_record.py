@@ -28,7 +28,7 @@ from scipy import signal
 
 from identification.identify import identify
 from identification.posterior import modal_frequencies
-from rbrc_cosim.model.problem import load_problem
+from rbrc_cosim.model.loading import load_problem
 
 HERE = Path(__file__).parent / "data" / "nsmp1103"
 

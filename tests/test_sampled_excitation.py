@@ -18,7 +18,7 @@ from identification.likelihood import MeasuredExcitation
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.plant import structure_mck
-from rbrc_cosim.model.problem import load_problem
+from rbrc_cosim.model.loading import load_problem
 
 from pathlib import Path
 

@@ -14,7 +14,7 @@ from identification.sampler import sample
 from rbrc_cosim.analysis.calibration import RANK_DRAWS, ranks_of, uniformity
 from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
 from rbrc_cosim.model.priors import PriorSet
-from rbrc_cosim.model.problem import load_problem
+from rbrc_cosim.model.loading import load_problem
 
 
 class GaussianInU:

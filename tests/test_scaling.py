@@ -8,7 +8,7 @@ import pytest
 import rbrc_cosim.reliability.robust as robust
 from rbrc_cosim.designer.optimiser import robust_model
 from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
-from rbrc_cosim.model.problem import parse_problem
+from rbrc_cosim.model.loading import parse_problem
 from rbrc_cosim.reliability.discrete import Layout
 from rbrc_cosim.parallel import computing
 

@@ -8,7 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
-from rbrc_cosim.model.problem import builtin_text
+from rbrc_cosim.model.loading import builtin_text
 
 K = 1309.3
 DAMAGED = 0.8 * K

@@ -15,7 +15,7 @@ import pytest
 from rbrc_cosim import load_problem
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.plant import build_plant
-from rbrc_cosim.model.problem import builtin_text
+from rbrc_cosim.model.loading import builtin_text
 from rbrc_cosim.reliability.conditional import ConditionalModel, Gradient
 from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
 from rbrc_cosim.reliability.response import lyapunov
@@ -227,7 +227,7 @@ def test_bad_actuators_are_one_clear_error(tmp_path, extra, message):
 
 def test_braces_on_a_shear_building_are_refused():
     from rbrc_cosim.errors import ProblemError
-    from rbrc_cosim.model.problem import parse_problem
+    from rbrc_cosim.model.loading import parse_problem
     with pytest.raises(ProblemError, match="need a \\[structure\\] of kind \"linear\""):
         parse_problem(builtin_text("four-storey") + '[[actuators]]\nname = "b"\ndof = "1.ux"\n')
 

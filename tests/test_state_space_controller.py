@@ -105,7 +105,7 @@ D = 26.0
 
 
 def test_matrices_from_an_npz_beside_the_problem(tmp_path):
-    from rbrc_cosim.model.problem import builtin_text, load_problem
+    from rbrc_cosim.model.loading import builtin_text, load_problem
     np.savez(tmp_path / "ctl.npz", A=np.array([[A_LOWPASS]]), B=np.array([[1 - A_LOWPASS]]),
              C=np.array([[60.0]]), D=np.array([[26.0]]))
     (tmp_path / "p.toml").write_text(builtin_text("four-storey") + """

@@ -18,7 +18,7 @@ from tests.plant_parts import builtin_parts
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.parameters import parameter_values
-from rbrc_cosim.model.problem import builtin_text, load_problem, parse_problem
+from rbrc_cosim.model.loading import builtin_text, load_problem, parse_problem
 from rbrc_cosim.model.plant import build_plant
 from rbrc_cosim.reliability.discrete import Layout, zoh
 

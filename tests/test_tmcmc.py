@@ -92,7 +92,7 @@ def test_short_chains_in_many_dimensions_are_warned_of():
     from identification.identify import tmcmc_chains
     from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
     from rbrc_cosim.model.priors import PriorSet
-    from rbrc_cosim.model.problem import parse_problem
+    from rbrc_cosim.model.loading import parse_problem
     prior = PriorSet(parse_problem(shear_building_toml(ShearBuildingSpec(6)), "b6"))
     assert len(prior) == 12
 
@@ -178,7 +178,7 @@ def test_tmcmc_and_emcee_agree_on_example_1(record):
     """The same record's posterior by both samplers: means within 0.5 of the combined sd,
     sds within 20 %."""
     from identification import identify
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     p = load_problem("four-storey")
     t = identify(p, record, sampler="tmcmc", samples=500, seed=1)
     e = identify(p, record, steps=1000, seed=1)
@@ -191,7 +191,7 @@ def test_tmcmc_and_emcee_agree_on_example_1(record):
 @pytest.mark.slow
 def test_the_same_posterior_on_two_dask_workers(record):
     from identification import identify
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     p = load_problem("four-storey")
     a = identify(p, record, sampler="tmcmc", samples=40, seed=3)
     b = identify(p, record, sampler="tmcmc", samples=40, seed=3, workers=2)

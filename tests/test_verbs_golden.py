@@ -146,7 +146,7 @@ def test_select_and_subset_from_python_equal_the_cli(ex1, tmp_path):
     ds = r.simulate(ex1, r.Controller.of(ex1, "C3"), "white", duration=3.0, seed=2)
     from rbrc_cosim.io.records import save_dataset
     run = save_dataset(ds, tmp_path / "run.nc")
-    from rbrc_cosim.model.problem import builtin_text
+    from rbrc_cosim.model.loading import builtin_text
     a, b = tmp_path / "a.toml", tmp_path / "b.toml"
     a.write_text(builtin_text("four-storey"))
     b.write_text(builtin_text("four-storey").replace("cov = 0.20", "cov = 0.30"))

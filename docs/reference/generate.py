@@ -239,7 +239,7 @@ def api_page() -> str:
              "(`r.design`, `r.simulate`, …), taking a `Problem`, a `Controller` and arrays "
              "or Datasets, and returning the objects the CLI formats. `r.load_problem` reads "
              "a problem file or a built-in name.\n",
-             "::: rbrc_cosim.model.problem.load_problem\n"]
+             "::: rbrc_cosim.model.loading.load_problem\n"]
     for name, module in VERBS.items():
         lines.append(f"::: {module}.{name}\n")
     return "\n".join(lines) + "\n"

@@ -32,7 +32,7 @@ def problem_option(source: str, noise_std: float | None = None,
                    fmu_timeout: float | None = None) -> Problem:
     """The problem named by a command's PROBLEM argument, with --noise-std and
     --fmu-timeout applied."""
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     problem = load_problem(source).with_noise_std(noise_std)
     if fmu_timeout is None:
         return problem

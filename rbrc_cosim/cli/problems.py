@@ -16,7 +16,7 @@ def example():
 @example.command("list")
 def example_list():
     """List the built-in problems."""
-    from rbrc_cosim.model.problem import builtin_names, load_problem
+    from rbrc_cosim.model.loading import builtin_names, load_problem
     for n in builtin_names():
         click.echo(f"{n:16s} {load_problem(n).title}")
 
@@ -25,7 +25,7 @@ def example_list():
 @click.argument("name")
 def example_show(name):
     """Print a built-in problem file (a start for your own)."""
-    from rbrc_cosim.model.problem import builtin_text
+    from rbrc_cosim.model.loading import builtin_text
     click.echo(builtin_text(name), nl=False)
 
 
@@ -62,7 +62,7 @@ def example_new_shear_building(storeys, frequency, damping, mass_ratio, cov_stif
     """A uniform N-storey shear building with an AMD and roof-feedback controllers (or,
     with --no-amd, without them: for identification)."""
     from rbrc_cosim.model.generate import ShearBuildingSpec, shear_building_toml
-    from rbrc_cosim.model.problem import parse_problem
+    from rbrc_cosim.model.loading import parse_problem
     floors = None
     if sensor_floors:
         try:

@@ -12,7 +12,8 @@ import xarray as xr
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.io.records import open_dataset, provenance
-from rbrc_cosim.model.problem import VARIANTS, Problem
+from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.loading import VARIANTS
 from rbrc_cosim.reliability.discrete import Layout
 
 

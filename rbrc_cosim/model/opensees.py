@@ -301,7 +301,7 @@ def publish(npz: Path, npz_target: Path, toml: Path, toml_target: Path) -> None:
 
 
 def _staged(path: Path, text: str):
-    from rbrc_cosim.model.problem import load_problem
+    from rbrc_cosim.model.loading import load_problem
     path.write_text(text)
     try:
         return load_problem(path, quiet=True)
