@@ -69,11 +69,10 @@ def _start_method() -> str:
     only this process is interrupted, and closes the cluster, instead of each worker
     printing its own traceback). The server is started here, with SIGINT ignored for the
     moment it takes to spawn it: it inherits that, and its children inherit it from it.
-    This process no longer ignores SIGINT while the workers start: it did, and a Ctrl-C
-    in those seconds was lost, the study then running to its end (CI on a slow machine,
-    2026-12-21). The server starts in the environment Dask gives a worker it spawns (one
-    thread for BLAS, a fixed hash seed), and imports what Dask preloads in it. Without a
-    fork server (Windows), spawned with SIGINT ignored here meanwhile."""
+    This process keeps taking SIGINT while the workers start, so that a Ctrl-C in those
+    seconds stops the study. The server starts in the environment Dask gives a worker it
+    spawns (one thread for BLAS, a fixed hash seed), and imports what Dask preloads in it.
+    Without a fork server (Windows), spawned with SIGINT ignored here meanwhile."""
     import multiprocessing
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return "spawn"
@@ -81,16 +80,23 @@ def _start_method() -> str:
     _accept_forks()
 
     import dask
-    from distributed.nanny import _get_env_variables
     from distributed.utils import get_mp_context
-    env = {"PYTHONHASHSEED": "6640",
-           **_get_env_variables("distributed.nanny.pre-spawn-environ")}
+    env = {"PYTHONHASHSEED": "6640", **_pre_spawn_environ()}
     with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}), \
             _environ(env):
         get_mp_context()     # Dask's preload for the server (imports pandas: not ignoring)
         with _ignoring(signal.SIGINT):     # milliseconds: a Ctrl-C in them is lost
             forkserver.ensure_running()
     return "forkserver"
+
+
+def _pre_spawn_environ() -> dict[str, str]:
+    """The environment Dask's nanny gives a worker it spawns: its configuration's
+    ``distributed.nanny.pre-spawn-environ`` (a None value unsets a variable), each
+    overridden by this process's own environment."""
+    import dask
+    cfg = dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {}
+    return {k: os.environ.get(k, str(v)) for k, v in cfg.items() if v is not None}
 
 
 @contextlib.contextmanager
@@ -204,9 +210,8 @@ def _workers_killed():
 
 def _shielded():
     """SIGINT and SIGTERM ignored while a study given up at a signal cleans up (a
-    fraction of a second): another signal then, a second Ctrl-C or the next worker's
-    start, left the workers running and distributed's exit hook in place, which hung on
-    them (CI, 2026-12-24)."""
+    fraction of a second), so that a second Ctrl-C, or the next worker's start, cannot
+    leave the workers running and distributed's exit hook in place to hang on them."""
     return _ignoring(signal.SIGINT, signal.SIGTERM)
 
 
@@ -214,7 +219,7 @@ def _abandon_clusters() -> None:
     """Close every LocalCluster of this process quietly and take distributed's exit hook
     off. A cluster interrupted while it starts (Ctrl-C in its first seconds, on a slow
     machine) is half made: the exit hook would close it and print a traceback (its
-    workers are not yet running: an assertion in distributed, CI 2026-12-21)."""
+    workers are not yet running, and distributed asserts that they are)."""
     import atexit
     from distributed.deploy import spec
     atexit.unregister(spec.close_clusters)
@@ -253,8 +258,8 @@ class Executor:
                 import dask
                 # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536, which also fixes
                 # glibc's mmap threshold at 128 KiB: every larger numpy array is then a fresh
-                # mapping, faulted in page by page. An SBC worker spent as long in the
-                # kernel as in our code (2026-12-17). glibc's own dynamic thresholds instead.
+                # mapping, faulted in page by page, and a worker spends as long in the
+                # kernel as in our code. glibc's own dynamic thresholds instead.
                 # No dashboard, and the scheduler's HTTP server (it starts one even with
                 # dashboard_address=None, on 8787: two runs at once warned "Port 8787 is
                 # already in use") on a free port of the loopback. The workers' scratch
