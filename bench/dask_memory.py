@@ -21,13 +21,14 @@ import numpy as np
 from rbrc_cosim import load_problem
 from rbrc_cosim.analysis.calibration import calibrate
 from rbrc_cosim.designer.controller import Controller
+from identification.settings import Emcee
 
 
 def measure(problem, controller, replications, steps):
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     ds = calibrate(problem, controller, replications=replications, likelihood="ambient",
-                   steps=steps, seed=3, workers=2)
+                   sampler=Emcee(steps=steps), seed=3, workers=2)
     wall = time.perf_counter() - t
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     return ds, wall, r1.ru_utime - r0.ru_utime, r1.ru_stime - r0.ru_stime, \

@@ -39,6 +39,7 @@ import numpy as np
 from scipy import signal
 
 import rbrc_cosim as r
+from identification.settings import sampler_named
 from identification.identify import identify
 from identification.posterior import draws, modal_frequencies
 
@@ -91,9 +92,9 @@ def record_peaks(rec: Record) -> list[tuple[float, float, float]]:
 
 def run(problem, path: Path, model: str, args) -> dict:
     t0 = time.perf_counter()
-    ident = identify(problem, path, error_model=model, walkers=args.walkers,
-                     steps=args.steps, seed=args.seed, sampler=args.sampler,
-                     samples=args.samples)
+    sampler = sampler_named(args.sampler, walkers=args.walkers, steps=args.steps,
+                            samples=args.samples)
+    ident = identify(problem, path, error_model=model, sampler=sampler, seed=args.seed)
     post = ident.posterior
     names = list(problem.uncertain)
     theta = draws(post, names)

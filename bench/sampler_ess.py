@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from identification.settings import sampler_named
 from identification import identify
 from rbrc_cosim.cosim.run import simulate
 from rbrc_cosim.designer.controller import Controller
@@ -64,8 +65,9 @@ def main():
             runs, secs = [], []
             for seed in range(args.runs):
                 t = time.perf_counter()
-                runs.append(identify(p, path, case=case, sampler=sampler, seed=seed,
-                                     walkers=walkers, steps=args.steps, samples=args.samples))
+                settings = sampler_named(sampler, walkers=walkers, steps=args.steps,
+                                         samples=args.samples)
+                runs.append(identify(p, path, case=case, sampler=settings, seed=seed))
                 secs.append(time.perf_counter() - t)
             ess = ess_by_repetition(runs)
             rows[sampler] = (ess, float(np.mean(secs)), runs[0])

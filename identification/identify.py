@@ -20,6 +20,7 @@ from .lab import load_lab
 from .likelihood import Ambient, MeasuredExcitation, Product
 from .posterior import modal_frequencies, posterior_datasets, summary
 from .sampler import Chains, sample
+from .settings import Emcee, Tmcmc
 
 LIKELIHOODS = {"measured": MeasuredExcitation, "ambient": Ambient}
 
@@ -76,9 +77,6 @@ def read_record(path, problem: Problem, *, likelihood: str = "measured",
                     likelihood=likelihood)
 
 
-SAMPLERS = ("emcee", "tmcmc")
-
-
 def tmcmc_chains(likelihood, prior: PriorSet, *, samples: int, seed: int,
                  chain_steps: int = 20, workers: int = 0, progress=None) -> Chains:
     """The posterior by transitional MCMC (:mod:`identification.tmcmc`) as one chain of
@@ -119,30 +117,27 @@ def tmcmc_chains(likelihood, prior: PriorSet, *, samples: int, seed: int,
                   float(np.mean(r.log_likelihood)))
 
 
-def _check_cost(sampler: str, chain_evaluations: int, samples: int, chain_steps: int,
-                record_steps: int) -> None:
+def _check_cost(sampler: Emcee | Tmcmc, record_steps: int) -> None:
     """Refuse a sampler run whose likelihood evaluations, each a replay of the records'
     steps, pass the study bound (:mod:`rbrc_cosim.cost`). TMCMC's stages are not known
     before it runs; one stage (``samples`` × ``chain_steps`` evaluations) is the least it
     costs."""
     from rbrc_cosim.cost import check_work
-    if sampler == "tmcmc":
-        parameter = "chain_steps" if chain_steps > samples else "samples"
-        check_work(parameter, samples * (chain_steps + 1), record_steps,
-                   f"one TMCMC stage ({samples} samples × {chain_steps} chain steps; a run "
-                   "takes several)", unit="likelihood evaluations")
+    if isinstance(sampler, Tmcmc):
+        parameter = "chain_steps" if sampler.chain_steps > sampler.samples else "samples"
+        check_work(parameter, sampler.evaluations(), record_steps,
+                   f"one TMCMC stage ({sampler.samples} samples × {sampler.chain_steps} "
+                   "chain steps; a run takes several)", unit="likelihood evaluations")
     else:
-        check_work("steps", chain_evaluations, record_steps,
+        check_work("steps", sampler.evaluations(), record_steps,
                    "the emcee run (walkers × steps)", unit="likelihood evaluations")
 
 
-def identify(problem: Problem, run_path, *, likelihood: str = "measured", walkers: int = 32,
-             steps: int = 2000, burn: int | None = None, seed: int = 0, checkpoint=None,
+def identify(problem: Problem, run_path, *, sampler: Emcee | Tmcmc | None = None,
+             likelihood: str = "measured", error_model: str = "white", seed: int = 0,
              case: str = "controlled", group: str | None = None, columns=None,
-             transient: float = 0.0, show_progress: bool = False, sampler: str = "emcee",
-             samples: int = 1000, workers: int = 0, progress=None,
-             same_name: bool = True, error_model: str = "white",
-             chain_steps: int = 20) -> Identification:
+             transient: float = 0.0, show_progress: bool = False, progress=None,
+             same_name: bool = True) -> Identification:
     """Sample p(θ|D) for the problem's uncertain parameters from the record at ``run_path``
     (or several records of the one structure, a list: their likelihoods multiply; a lab's
     own files with the column mapping ``columns``) (emcee's progress bar where
@@ -154,12 +149,12 @@ def identify(problem: Problem, run_path, *, likelihood: str = "measured", walker
     run_path : path, xarray.Dataset, or a list of them
         Run records of ours (netCDF files, or ``simulate``'s Datasets), or a lab's
         CSV/netCDF files with ``columns``.
+    sampler : Emcee or Tmcmc, optional
+        emcee's ensemble from the MAP point (default ``Emcee()``: 32 walkers × 2000
+        steps), or transitional MCMC from the prior (also the log evidence); the settings
+        of either are its fields (:mod:`identification.settings`).
     likelihood : {"measured", "ambient"}
         Output error with the measured excitation, or the Kalman innovations without it.
-    sampler : {"emcee", "tmcmc"}
-        emcee's ensemble from the MAP point (``walkers`` × ``steps``), or transitional
-        MCMC from the prior (``samples`` per stage, ``chain_steps`` Metropolis steps per
-        sample and stage; also the log evidence).
     error_model : str
         ``white``, ``ar:P`` or ``fft:LOW-HIGH`` (:mod:`identification.error_models`).
     seed : int
@@ -179,14 +174,15 @@ def identify(problem: Problem, run_path, *, likelihood: str = "measured", walker
     --------
     >>> import rbrc_cosim as r
     >>> post = r.identify(r.load_problem("four-storey"), "run.nc")    # doctest: +SKIP
+    >>> from identification.settings import Tmcmc
+    >>> post = r.identify(r.load_problem("four-storey"), "run.nc",
+    ...                   sampler=Tmcmc(samples=500))                  # doctest: +SKIP
     """
     t0 = time.perf_counter()
-    if sampler not in SAMPLERS:
-        raise ParameterError("sampler", f"the sampler must be one of {', '.join(SAMPLERS)}, "
-                             f"got '{sampler}'")
-    if sampler == "tmcmc" and checkpoint is not None:
-        raise ParameterError("checkpoint", "a TMCMC run is not checkpointed (its stages are "
-                             "not a chain); leave out --checkpoint")
+    sampler = Emcee() if sampler is None else sampler
+    if not isinstance(sampler, (Emcee, Tmcmc)):
+        raise ParameterError("sampler", f"the sampler must be Emcee(...) or Tmcmc(...) "
+                             f"(identification.settings), got {sampler!r}")
     if likelihood not in LIKELIHOODS:
         raise ParameterError("likelihood", f"the likelihood must be one of "
                              f"{', '.join(LIKELIHOODS)}, got '{likelihood}'")
@@ -201,7 +197,7 @@ def identify(problem: Problem, run_path, *, likelihood: str = "measured", walker
              for p in paths]
     from .error_models import parse_error_model
     error = parse_error_model(error_model)
-    _check_cost(sampler, walkers * steps, samples, chain_steps, sum(d.n for d in datas))
+    _check_cost(sampler, sum(d.n for d in datas))
     try:
         parts = [LIKELIHOODS[likelihood](problem, d, error) for d in datas]
     except ValueError as e:
@@ -214,13 +210,14 @@ def identify(problem: Problem, run_path, *, likelihood: str = "measured", walker
     fingerprint = {"record": checksum, "likelihood": likelihood, "case": case,
                    **({"error_model": str(error)} if not error.white else {}),
                    "problem": problem.name, "parameters": list(problem.uncertain)}
-    if sampler == "tmcmc":
-        chains = tmcmc_chains(lik, prior, samples=samples, seed=seed, workers=workers,
-                              progress=progress, chain_steps=chain_steps)
+    if isinstance(sampler, Tmcmc):
+        chains = tmcmc_chains(lik, prior, samples=sampler.samples, seed=seed,
+                              workers=sampler.workers, progress=progress,
+                              chain_steps=sampler.chain_steps)
     else:
-        chains = sample(lik, prior, walkers=walkers, steps=steps, burn=burn, seed=seed,
-                        checkpoint=checkpoint, fingerprint=fingerprint,
-                        show_progress=show_progress)
+        chains = sample(lik, prior, walkers=sampler.walkers, steps=sampler.steps,
+                        burn=sampler.burn, seed=seed, checkpoint=sampler.checkpoint,
+                        fingerprint=fingerprint, show_progress=show_progress)
     checks = []
     if likelihood == "measured":
         from .predictive import predictive_check

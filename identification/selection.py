@@ -24,6 +24,8 @@ from scipy.special import logsumexp
 from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.model.problem import Problem
 
+from .settings import Tmcmc
+
 
 @dataclass
 class ClassEvidence:
@@ -44,9 +46,9 @@ class ClassEvidence:
 
 
 def select(problems: list[Problem], records, *, likelihood: str = "measured",
-           samples: int = 1000, seed: int = 0, workers: int = 0, case: str = "controlled",
-           columns=None, error_model: str = "white", progress=None,
-           chain_steps: int = 20) -> list[ClassEvidence]:
+           sampler: Tmcmc | None = None, seed: int = 0, case: str = "controlled",
+           columns=None, error_model: str = "white",
+           progress=None) -> list[ClassEvidence]:
     """The evidence of every class from the same records, and the classes' posterior
     probabilities (equal prior probabilities).
 
@@ -55,8 +57,9 @@ def select(problems: list[Problem], records, *, likelihood: str = "measured",
     problems : list of Problem
         Two or more candidate classes of the one structure.
     records : path or list of paths
-    samples : int
-        TMCMC samples per stage for each class.
+    sampler : Tmcmc, optional
+        The TMCMC settings for each class (default ``Tmcmc()``: 1000 samples per stage);
+        its log evidence is what the classes are compared by.
     error_model : str
         ``white``, ``ar:P`` or ``fft:LOW-HIGH`` (:mod:`identification.error_models`), one
         for every class: with the frequency-domain model the evidences are those of the
@@ -81,6 +84,10 @@ def select(problems: list[Problem], records, *, likelihood: str = "measured",
     from .error_models import parse_error_model
     from .identify import identify
     parse_error_model(error_model)
+    sampler = Tmcmc() if sampler is None else sampler
+    if not isinstance(sampler, Tmcmc):
+        raise ParameterError("sampler", f"the evidence comes from TMCMC: give Tmcmc(...), got "
+                             f"{sampler!r}")
     if len(problems) < 2:
         raise ParameterError("problem", f"model class selection compares at least two "
                              f"classes, got {len(problems)}")
@@ -93,10 +100,9 @@ def select(problems: list[Problem], records, *, likelihood: str = "measured",
             raise ProblemError(f"class '{p.name}' has no uncertain parameters: its evidence "
                                "is its likelihood at fixed θ; give at least one a prior")
         try:
-            r = identify(p, records, likelihood=likelihood, sampler="tmcmc", samples=samples,
-                         seed=seed, workers=workers, case=case, columns=columns,
-                         same_name=False, error_model=error_model,
-                         chain_steps=chain_steps)
+            r = identify(p, records, likelihood=likelihood, sampler=sampler, seed=seed,
+                         case=case, columns=columns, same_name=False,
+                         error_model=error_model)
         except ProblemError as e:
             raise ProblemError(f"class '{p.name}': {e}") from None
         fit, z = float(r.chains.mean_log_likelihood), float(r.chains.log_evidence)

@@ -43,10 +43,12 @@ VERBS = {
     "import_opensees": "rbrc_cosim.designer.imported",
     "plot": "rbrc_cosim.analysis.plots",
     "Controller": "rbrc_cosim.designer.controller",
+    "Emcee": "identification.settings",
+    "Tmcmc": "identification.settings",
 }
 
 # names that do no numerical work of their own: given as they are
-PLAIN = ("Controller", "read_controller")
+PLAIN = ("Controller", "read_controller", "Emcee", "Tmcmc")
 
 __all__ = ["ProblemError", "Problem", "load_problem", "__version__", *VERBS]
 

@@ -30,6 +30,7 @@ from rbrc_cosim.io.records import provenance, save_dataset
 from rbrc_cosim.io.view import write_rrd
 from rbrc_cosim.model.loading import load_problem
 from rbrc_cosim.reliability.conditional import ConditionalModel
+from identification.settings import Emcee
 
 CONTROLLER = "C3"
 
@@ -83,8 +84,9 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
     save_dataset(run, nc, group="run", mode="a")
 
     _say(f"[3/5] identifying θ: {cfg['walkers']} walkers × {cfg['steps']} steps …", quiet)
-    ident = identify(problem, nc, group="run", walkers=cfg["walkers"], steps=cfg["steps"],
-                     burn=cfg["burn"], seed=seed if sampler_seed is None else sampler_seed,
+    sampler = Emcee(walkers=cfg["walkers"], steps=cfg["steps"], burn=cfg["burn"])
+    ident = identify(problem, nc, group="run", sampler=sampler,
+                     seed=seed if sampler_seed is None else sampler_seed,
                      show_progress=not quiet and sys.stderr.isatty())
     post, stats, chains = ident.posterior, ident.sample_stats, ident.chains
     save_dataset(post, nc, group="posterior", mode="a")

@@ -19,6 +19,7 @@ from rbrc_cosim.model.plant import build_plant
 from rbrc_cosim.model.loading import parse_problem
 from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
 from rbrc_cosim.reliability.response import lyapunov
+from identification.settings import Emcee
 
 
 def matrices():
@@ -235,7 +236,7 @@ def test_the_parameters_are_identified_from_a_record_of_both_directions():
     thetas = np.array([[1.0], [1.05]])
     np.testing.assert_allclose(lik.predict(thetas), lik.predict_by_recursion(thetas),
                                rtol=1e-9, atol=1e-12)
-    post = r.identify(p, ds, walkers=8, steps=150, seed=0)
+    post = r.identify(p, ds, sampler=Emcee(walkers=8, steps=150), seed=0)
     k = post.posterior["k"].values.ravel()
     assert abs(k.mean() - 1.05) < 3 * k.std() + 1e-4, (k.mean(), k.std())
     assert k.std() < 0.01                   # it learnt something: the prior's sd is 0.1

@@ -10,9 +10,11 @@ from click.testing import CliRunner
 
 import rbrc_cosim as r
 from rbrc_cosim.cli import cli
+from identification.settings import Emcee
 
 
-@pytest.mark.parametrize("name", sorted(set(r.VERBS) - {"Controller"}))
+# the value types (a controller, a sampler's settings) are not verbs: they return nothing
+@pytest.mark.parametrize("name", sorted(set(r.VERBS) - {"Controller", "Emcee", "Tmcmc"}))
 def test_every_verb_documents_parameters_and_returns(name):
     doc = getattr(r, name).__doc__ or ""
     assert "Parameters" in doc and "Returns" in doc, name
@@ -76,8 +78,8 @@ def test_identify_takes_simulate_s_dataset(tmp_path):
     path = tmp_path / "run.nc"
     from rbrc_cosim.io.records import save_dataset
     save_dataset(ds, path)
-    a = r.identify(p, ds, steps=40, seed=2)
-    b = r.identify(p, path, steps=40, seed=2)
+    a = r.identify(p, ds, sampler=Emcee(steps=40), seed=2)
+    b = r.identify(p, path, sampler=Emcee(steps=40), seed=2)
     np.testing.assert_array_equal(a.posterior["k_1"].values, b.posterior["k_1"].values)
 
 

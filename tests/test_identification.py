@@ -15,6 +15,7 @@ from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.io.records import open_dataset, save_dataset
 
 from .conftest import paper_gains
+from identification.settings import Emcee
 
 STIFFNESS = ["k_1", "k_2", "k_3", "k_4"]
 DAMPING = ["c_1", "c_2", "c_3", "c_4"]
@@ -31,7 +32,7 @@ def record(four_storey, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def posterior(four_storey, record):
-    r = identify(four_storey, record, walkers=32, steps=800, burn=200, seed=0)
+    r = identify(four_storey, record, sampler=Emcee(walkers=32, steps=800, burn=200), seed=0)
     post, stats, chains = r.posterior, r.sample_stats, r.chains
     return post, stats, chains
 
@@ -205,8 +206,8 @@ def test_our_records_start_at_rest_and_a_labs_in_stationary_motion(four_storey, 
 def test_ambient_likelihood_recovers_stiffnesses_without_the_excitation(four_storey, record, tmp_path):
     ds = open_dataset(record).drop_vars("ground_acceleration")
     path = save_dataset(ds, tmp_path / "ambient.nc")
-    post = identify(four_storey, path, likelihood="ambient", walkers=16, steps=500,
-                    burn=150, seed=1).posterior
+    post = identify(four_storey, path, likelihood="ambient",
+                    sampler=Emcee(walkers=16, steps=500, burn=150), seed=1).posterior
     s = summary(post)
     for k in STIFFNESS:
         actual = four_storey.parameters[k].actual
@@ -216,18 +217,21 @@ def test_ambient_likelihood_recovers_stiffnesses_without_the_excitation(four_sto
         # itself is the SBC tests' job (test_sampler_calibration.py, test_calibration.py)
         assert abs(s[k]["mean"] - actual) <= 4 * s[k]["sd"], (k, s[k], actual)
     with pytest.raises(Exception, match="ground_acceleration"):
-        identify(four_storey, path, likelihood="measured", walkers=16, steps=20)
+        identify(four_storey, path, likelihood="measured", sampler=Emcee(walkers=16, steps=20))
 
 
 def test_same_seed_same_posterior_and_resume_equals_uninterrupted(four_storey, record, tmp_path):
-    a = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5).posterior
-    b = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5).posterior
+    a = identify(four_storey, record, sampler=Emcee(walkers=16, steps=60, burn=10),
+                 seed=5).posterior
+    b = identify(four_storey, record, sampler=Emcee(walkers=16, steps=60, burn=10),
+                 seed=5).posterior
     for k in a.data_vars:
         np.testing.assert_array_equal(a[k].values, b[k].values)
     ck = tmp_path / "chain.h5"
-    identify(four_storey, record, walkers=16, steps=25, burn=10, seed=5, checkpoint=ck)  # "interrupted"
-    c = identify(four_storey, record, walkers=16, steps=60, burn=10, seed=5,
-                 checkpoint=ck).posterior
+    identify(four_storey, record, sampler=Emcee(walkers=16, steps=25, burn=10, checkpoint=ck),
+             seed=5)  # "interrupted"
+    c = identify(four_storey, record,
+                 sampler=Emcee(walkers=16, steps=60, burn=10, checkpoint=ck), seed=5).posterior
     for k in a.data_vars:
         np.testing.assert_array_equal(a[k].values, c[k].values)
 
@@ -432,7 +436,7 @@ def test_lab_file_gives_the_record_s_posterior(four_storey, quake_record, tmp_pa
     data = load_lab(path, four_storey)
     gap = ~data.valid[:, 0]
     assert 50 <= gap.sum() <= 80 and data.valid[:, 1:].all()     # 0.5 s, the filter's reach
-    settings = dict(walkers=24, steps=400, burn=100, seed=0)
+    settings = dict(sampler=Emcee(walkers=24, steps=400, burn=100), seed=0)
     lab = summary(identify(four_storey, path, **settings).posterior)
     orig = summary(identify(four_storey, quake_record, **settings).posterior)
     for k in orig:

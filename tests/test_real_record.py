@@ -29,6 +29,7 @@ from scipy import signal
 from identification.identify import identify
 from identification.posterior import modal_frequencies
 from rbrc_cosim.model.loading import load_problem
+from identification.settings import Emcee
 
 HERE = Path(__file__).parent / "data" / "nsmp1103"
 
@@ -51,8 +52,8 @@ def _at_two_rates(folder: Path, csv: str, problem: str, dts: tuple[str, str],
     out = {}
     for dt, path in zip(dts, (folder / problem, tmp_path / "other.toml")):
         p = load_problem(path)
-        out[dt] = (p, identify(p, tmp_path / csv, error_model=error_model, walkers=16,
-                               steps=400, seed=0))
+        out[dt] = (p, identify(p, tmp_path / csv, error_model=error_model,
+                               sampler=Emcee(walkers=16, steps=400), seed=0))
     return out
 
 

@@ -11,6 +11,7 @@ from scipy.stats import multivariate_normal as mvn
 
 from identification.tmcmc import tmcmc
 from rbrc_cosim.errors import ParameterError
+from identification.settings import Emcee, Tmcmc
 
 
 def linear_gaussian(d=4, m=12, s=0.2, seed=0):
@@ -180,8 +181,8 @@ def test_tmcmc_and_emcee_agree_on_example_1(record):
     from identification import identify
     from rbrc_cosim.model.loading import load_problem
     p = load_problem("four-storey")
-    t = identify(p, record, sampler="tmcmc", samples=500, seed=1)
-    e = identify(p, record, steps=1000, seed=1)
+    t = identify(p, record, sampler=Tmcmc(samples=500), seed=1)
+    e = identify(p, record, sampler=Emcee(steps=1000), seed=1)
     for n in p.uncertain:
         a, b = t.posterior[n].values.ravel(), e.posterior[n].values.ravel()
         assert abs(a.mean() - b.mean()) < 0.5 * np.hypot(a.std(), b.std()), n
@@ -193,7 +194,7 @@ def test_the_same_posterior_on_two_dask_workers(record):
     from identification import identify
     from rbrc_cosim.model.loading import load_problem
     p = load_problem("four-storey")
-    a = identify(p, record, sampler="tmcmc", samples=40, seed=3)
-    b = identify(p, record, sampler="tmcmc", samples=40, seed=3, workers=2)
+    a = identify(p, record, sampler=Tmcmc(samples=40), seed=3)
+    b = identify(p, record, sampler=Tmcmc(samples=40, workers=2), seed=3)
     assert a.chains.log_evidence == b.chains.log_evidence
     np.testing.assert_array_equal(a.chains.theta, b.chains.theta)

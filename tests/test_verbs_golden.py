@@ -11,6 +11,7 @@ from rbrc_cosim.analysis.validation import ValidationReport
 from rbrc_cosim.cli.format import finite
 
 from .golden_cases import GOLDEN, differences
+from identification.settings import Emcee, Tmcmc
 
 
 def same(name: str, obj: dict, tmp: str = "") -> None:
@@ -60,7 +61,7 @@ def test_simulate(ex1, c2_design):
 def test_identify_from_a_dataset(ex1, c2_design):
     """From the Dataset simulate returns, no file between them."""
     ds = r.simulate(ex1, c2_design.controller, "white", duration=3.0, seed=4)
-    same("identify", r.identify(ex1, ds, walkers=16, steps=40, seed=1).to_dict())
+    same("identify", r.identify(ex1, ds, sampler=Emcee(walkers=16, steps=40), seed=1).to_dict())
 
 
 def test_redesign(ex1):
@@ -150,7 +151,8 @@ def test_select_and_subset_from_python_equal_the_cli(ex1, tmp_path):
     a, b = tmp_path / "a.toml", tmp_path / "b.toml"
     a.write_text(builtin_text("four-storey"))
     b.write_text(builtin_text("four-storey").replace("cov = 0.20", "cov = 0.30"))
-    res = r.select([r.load_problem(a), r.load_problem(b)], [str(run)], samples=200, seed=0)
+    res = r.select([r.load_problem(a), r.load_problem(b)], [str(run)],
+                   sampler=Tmcmc(samples=200), seed=0)
     got = cli_json("select", str(run), "--problem", str(a), "--problem", str(b),
                    "--samples", "200")
     mine = {"classes": [c.to_dict() for c in res],
@@ -170,8 +172,8 @@ def test_calibrate_from_python_equals_the_cli(tmp_path):
     path = tmp_path / "b1.toml"
     path.write_text(shear_building_toml(ShearBuildingSpec(1)))
     p = r.load_problem(path)
-    ds = r.calibrate(p, r.Controller.of(p, "C0"), replications=3, walkers=8, steps=60,
-                     duration=5.0, seed=4)
+    ds = r.calibrate(p, r.Controller.of(p, "C0"), replications=3,
+                     sampler=Emcee(walkers=8, steps=60), duration=5.0, seed=4)
     got = cli_json("calibrate", str(path), "-c", "C0", "--replications", "3", "--workers",
                    "0", "--walkers", "8", "--steps", "60", "--duration", "5", "--seed", "4",
                    "--out", str(tmp_path / "sbc.nc"))

@@ -32,6 +32,7 @@ import numpy as np
 import xarray as xr
 from scipy import stats
 
+from identification.settings import Emcee, Tmcmc
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.io.records import provenance, save_dataset
@@ -51,14 +52,9 @@ class CalibrationSpec:
     seed: int
     duration: float
     likelihood: str
-    walkers: int
-    steps: int
-    burn: int | None
+    sampler: Emcee | Tmcmc
     draws: int = RANK_DRAWS
-    sampler: str = "emcee"
-    samples: int = 1000            # TMCMC's per stage
     error_model: str = "white"
-    chain_steps: int = 20          # TMCMC's Metropolis steps per sample and stage
 
 
 def with_actual(problem: Problem, theta: np.ndarray) -> Problem:
@@ -93,9 +89,7 @@ def replicate(spec: CalibrationSpec, r: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="rbrc-sbc-", dir=root()) as tmp:
         path = save_dataset(ds, Path(tmp) / "run.nc")
         ident = identify(spec.problem, path, likelihood=spec.likelihood,
-                         walkers=spec.walkers, steps=spec.steps, burn=spec.burn,
-                         seed=id_seed, sampler=spec.sampler, samples=spec.samples,
-                         error_model=spec.error_model, chain_steps=spec.chain_steps)
+                         sampler=spec.sampler, seed=id_seed, error_model=spec.error_model)
     names = spec.problem.uncertain
     every = posterior_draws(ident.posterior, names)
     thinned = posterior_draws(ident.posterior, names, spec.draws)
@@ -126,11 +120,10 @@ def uniformity(ranks: np.ndarray, draws: int, bins: int) -> tuple[np.ndarray, np
 
 def calibrate(problem: Problem, controller: Controller, *, replications: int = 100,
               duration: float | None = None, likelihood: str = "measured",
-              walkers: int = 32, steps: int = 2000, burn: int | None = None, seed: int = 0,
+              sampler: Emcee | Tmcmc | None = None, seed: int = 0,
               workers: int = 0, scheduler: str | None = None, bins: int | None = None,
-              progress: Progress | None = None, sampler: str = "emcee",
-              samples: int = 1000, error_model: str = "white",
-              chain_steps: int = 20) -> xr.Dataset:
+              progress: Progress | None = None,
+              error_model: str = "white") -> xr.Dataset:
     """Simulation-based calibration (module docstring) as a dataset: ranks, θ_r, coverage
     per replication and parameter; χ², p-value and coverages per parameter (the
     controller's design values applied to the problem first).
@@ -142,7 +135,8 @@ def calibrate(problem: Problem, controller: Controller, *, replications: int = 1
         The controller running while each replication's record is made.
     replications : int
         Prior draws θ_r, each co-simulated and identified.
-    sampler : {"emcee", "tmcmc"}
+    sampler : Emcee or Tmcmc, optional
+        How each replication is identified (default ``Emcee()``).
     workers : int
         Dask processes; the result does not depend on it.
 
@@ -173,14 +167,20 @@ def calibrate(problem: Problem, controller: Controller, *, replications: int = 1
     duration = problem.duration if duration is None else float(duration)
     if not duration > 0:
         raise ParameterError("duration", f"the record's duration must be > 0, got {duration}")
-    if sampler == "tmcmc" and samples < RANK_DRAWS:
+    sampler = Emcee() if sampler is None else sampler
+    if not isinstance(sampler, (Emcee, Tmcmc)):
+        raise ParameterError("sampler", f"the sampler must be Emcee(...) or Tmcmc(...) "
+                             f"(identification.settings), got {sampler!r}")
+    if isinstance(sampler, Tmcmc) and sampler.samples < RANK_DRAWS:
         raise ParameterError("samples", f"a rank among {RANK_DRAWS} posterior draws needs at "
-                             f"least {RANK_DRAWS} TMCMC samples, got {samples}")
+                             f"least {RANK_DRAWS} TMCMC samples, got {sampler.samples}")
     from identification.error_models import parse_error_model
     parse_error_model(error_model)
-    spec = CalibrationSpec(problem, controller, seed, duration, likelihood, walkers, steps,
-                           burn, sampler=sampler, samples=samples, error_model=error_model,
-                           chain_steps=chain_steps)
+    spec = CalibrationSpec(problem, controller, seed, duration, likelihood, sampler,
+                           error_model=error_model)
+    # the record names both samplers' settings, the one not run at its defaults
+    emcee = sampler if isinstance(sampler, Emcee) else Emcee()
+    tmcmc = sampler if isinstance(sampler, Tmcmc) else Tmcmc()
     with Executor(workers, scheduler) as ex:
         parts = ex.map(run_replications, [(spec, [r]) for r in range(replications)],
                        progress)
@@ -221,10 +221,10 @@ def calibrate(problem: Problem, controller: Controller, *, replications: int = 1
         coords={"replication": np.arange(replications), "parameter": names},
         attrs=provenance(kind="calibration", problem=problem.name,
                          controller=controller.name, seed=int(seed), duration=duration,
-                         likelihood=likelihood, walkers=int(walkers), steps=int(steps),
-                         sampler=sampler, samples=int(samples), error_model=error_model,
-                         chain_steps=int(chain_steps),
-                         burn=-1 if burn is None else int(burn), rank_draws=spec.draws,
+                         likelihood=likelihood, walkers=emcee.walkers, steps=emcee.steps,
+                         sampler=sampler.name, samples=tmcmc.samples,
+                         error_model=error_model, chain_steps=tmcmc.chain_steps,
+                         burn=-1 if emcee.burn is None else emcee.burn, rank_draws=spec.draws,
                          bins=bins,
                          warnings=sorted({w for x in rows for w in x["warnings"]})))
     return ds

@@ -6,9 +6,10 @@ import click
 
 from rbrc_cosim.cli.app import bar, cli
 from rbrc_cosim.cli.format import benchmark_text, emit, validation_text
-from rbrc_cosim.cli.options import (OUTPUT, Range, chain_steps_option, controller_options,
-                                    dask_options, fmu_timeout_option, gain_options,
-                                    json_option, problem_option, seed_option)
+from rbrc_cosim.cli.options import (OUTPUT, Range, controller_options, dask_options,
+                                    error_model_option, fmu_timeout_option, gain_options,
+                                    json_option, likelihood_option, problem_option,
+                                    sampler_of, sampler_options, seed_option)
 
 
 @cli.command()
@@ -95,28 +96,20 @@ def benchmark(problem, controller, gains, design_path, seed, duration, as_json):
 @gain_options
 @click.option("--replications", type=click.IntRange(2, 100_000), default=100,
               show_default=True, help="prior draws, each co-simulated and identified")
-@click.option("--likelihood", type=click.Choice(["measured", "ambient"]), default="measured",
-              show_default=True)
+@likelihood_option
 @click.option("--duration", type=Range(0, 1e5, min_open=True),
               help="seconds of each replication's record (default: the problem's)")
-@click.option("--walkers", type=click.IntRange(2, 10_000), default=32, show_default=True)
-@click.option("--steps", type=click.IntRange(10, 10**7), default=2000, show_default=True)
-@click.option("--burn", type=click.IntRange(0, None),
-              help="burn-in steps, fewer than --steps (default: a quarter)")
-@click.option("--sampler", type=click.Choice(["emcee", "tmcmc"]), default="emcee",
-              show_default=True)
-@click.option("--samples", type=click.IntRange(10, 10**6), default=1000, show_default=True,
-              help="tmcmc: samples per stage")
-@chain_steps_option
-@click.option("--error-model", default="white", show_default=True, help="white, ar:P or fft:LOW-HIGH")
+@sampler_options
+@error_model_option()
 @seed_option()
 @dask_options
 @click.option("--out", required=True, type=OUTPUT)
 @click.option("--png", type=OUTPUT, help="the rank histograms (PNG)")
 @json_option
-def calibrate(problem, controller, gains, design_path, replications, likelihood, duration,
-              walkers, steps, burn, sampler, samples, chain_steps, error_model, seed, workers,
-              scheduler, out, png, as_json):
+@click.pass_context
+def calibrate(ctx, problem, controller, gains, design_path, replications, likelihood,
+              duration, sampler, walkers, steps, burn, samples, chain_steps, error_model,
+              seed, workers, scheduler, out, png, as_json):
     """Simulation-based calibration of the identification: ranks of prior draws among the
     posteriors of their own records (Talts et al. 2018)."""
     from rbrc_cosim.analysis.calibration import calibrate as run_calibrate
@@ -129,10 +122,9 @@ def calibrate(problem, controller, gains, design_path, replications, likelihood,
         raise click.UsageError(f"--burn ({burn}) must be fewer than --steps ({steps})")
     with bar("calibration", " replication", total=replications, quiet=as_json) as b:
         ds = run_calibrate(prob, ctl, replications=replications, duration=duration,
-                           likelihood=likelihood, walkers=walkers, steps=steps, burn=burn,
+                           likelihood=likelihood, sampler=sampler_of(ctx.params),
                            seed=seed, workers=workers, scheduler=scheduler,
-                           progress=b.update, sampler=sampler, samples=samples,
-                           error_model=error_model, chain_steps=chain_steps)
+                           progress=b.update, error_model=error_model)
     save_dataset(ds, out)
     if png:
         rank_histograms(ds, png)

@@ -179,12 +179,69 @@ def seed_option(help: str = "seed: the same seed gives the same numbers"):
                         show_default=True, help=help)
 
 
-def chain_steps_option(f):
-    """TMCMC's ``--chain-steps`` (identify, select, calibrate)."""
+def _chain_steps(f):
     return click.option("--chain-steps", type=click.IntRange(1, 100_000), default=20,
                         show_default=True,
                         help="tmcmc: Metropolis steps per sample and stage (more in many "
                              "dimensions: with 20, 20 parameters come out a few % narrow)")(f)
+
+
+def _samples(help: str):
+    return click.option("--samples", type=click.IntRange(10, 10**6), default=1000,
+                        show_default=True, help=help)
+
+
+def sampler_options(f):
+    """The sampler and its settings (identify, calibrate): --sampler, emcee's --walkers,
+    --steps, --burn, TMCMC's --samples, --chain-steps; :func:`sampler_of` makes the
+    settings object of identification.settings from them."""
+    for opt in reversed([
+            click.option("--sampler", type=click.Choice(["emcee", "tmcmc"]),
+                         default="emcee", show_default=True,
+                         help="emcee's ensemble from the MAP point, or transitional MCMC "
+                              "from the prior (separated modes, and the log evidence)"),
+            click.option("--walkers", type=click.IntRange(2, 10_000), default=32,
+                         show_default=True, help="emcee: chains of the ensemble"),
+            click.option("--steps", type=click.IntRange(10, 10**7), default=2000,
+                         show_default=True, help="emcee: steps of each chain"),
+            click.option("--burn", type=click.IntRange(0, None),
+                         help="emcee: burn-in steps, fewer than --steps (default: a "
+                              "quarter)"),
+            _samples("tmcmc: samples per stage"), _chain_steps]):
+        f = opt(f)
+    return f
+
+
+def tmcmc_options(f):
+    """TMCMC's settings alone (select: the evidence comes from TMCMC)."""
+    return _samples("TMCMC samples per stage, for each class")(_chain_steps(f))
+
+
+def sampler_of(params: dict, workers: int = 0, checkpoint=None):
+    """The sampler a command's options name (:func:`sampler_options`), its settings
+    checked: TMCMC's likelihood batches on ``workers`` processes; emcee's chain saved to
+    ``checkpoint``."""
+    from identification.settings import Emcee, Tmcmc
+    if params.get("sampler", "tmcmc") == "tmcmc":
+        if checkpoint is not None:
+            raise ParameterError("checkpoint", "a TMCMC run is not checkpointed (its stages "
+                                 "are not a chain); leave out --checkpoint")
+        return Tmcmc(params["samples"], params["chain_steps"], workers)
+    return Emcee(params["walkers"], params["steps"], params["burn"], checkpoint)
+
+
+LIKELIHOODS = ("measured", "ambient")     # identification.identify.LIKELIHOODS' names
+
+
+def likelihood_option(f):
+    return click.option("--likelihood", type=click.Choice(LIKELIHOODS), default="measured",
+                        show_default=True,
+                        help="output error with the measured excitation, or the Kalman "
+                             "filter's innovations without it (ambient vibration)")(f)
+
+
+def error_model_option(help: str = "white, ar:P or fft:LOW-HIGH"):
+    return click.option("--error-model", default="white", show_default=True, help=help)
 
 
 def json_option(f):
