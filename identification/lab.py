@@ -203,13 +203,64 @@ def needed_inputs(problem: Problem, likelihood: str) -> tuple[str, ...]:
                  and not (ch == "command" and problem.amd is None))
 
 
+def _resampling(t: np.ndarray, tcol: str, path: Path, problem: Problem):
+    """(up, down, the file's Δt): the time column's equal step against the problem's Δt as
+    a ratio of small integers, within the bounds of resampling."""
+    steps = np.diff(t)
+    # the step of the whole column, not of one pair of samples: a time column written to
+    # 6 decimals at 120 Hz has steps of 0.008333 and 0.008334 s, and its mean step is
+    # 1/120 s to a part in 10⁸ over a minute of record
+    dt_file = float((t[-1] - t[0]) / (len(t) - 1))
+    if not dt_file > 0 or np.max(np.abs(steps - dt_file)) > 1e-3 * dt_file:
+        raise ProblemError(f"'{path}': the time column '{tcol}' must rise in equal steps "
+                           f"(steps from {steps.min():g} to {steps.max():g} s)")
+    ratio = _rate_ratio(dt_file, problem.dt, path)         # = up / down
+    up, down = ratio.numerator, ratio.denominator
+    if up / down > MAX_UPSAMPLING:
+        raise ProblemError(f"'{path}': sampled every {dt_file:g} s, {up / down:g} times the "
+                           f"problem's Δt = {problem.dt:g} s; resampling more than "
+                           f"{MAX_UPSAMPLING} times finer makes a record up rather than "
+                           "measures it (record faster, or use a problem with a larger Δt)")
+    if len(t) * up / down > MAX_STEPS:
+        raise ProblemError(f"'{path}': {len(t)} samples at Δt = {problem.dt:g} s are "
+                           f"{len(t) * up / down:.3g} steps; at most {MAX_STEPS:.0e}")
+    return up, down, dt_file
+
+
+def _channel(name: str, column: tuple[str, float], table: dict, t: np.ndarray, path: Path,
+             dt: float, up: int, down: int, reach: float):
+    """One channel at the problem's Δt and where its gaps reach (``reach`` s either side
+    of a gap sample, and half a step): the column times its factor, an input complete."""
+    from scipy.signal import resample_poly
+    col, f = column
+    x = table[col] * f
+    if np.isinf(x).any():
+        raise ProblemError(f"'{path}': `{name}` (column '{col}') times its factor {f:g} "
+                           "overflows")
+    bad = ~np.isfinite(x)
+    if name in INPUTS and bad.any():
+        first = float(t[np.argmax(bad)])
+        raise ProblemError(f"'{path}': `{name}` (column '{col}') has {int(bad.sum())} "
+                           f"empty or NaN sample(s), the first at t = {first:g} s; the "
+                           "likelihood replays the inputs, so they must be complete")
+    resampled = (up, down) != (1, 1)
+    y = resample_poly(_fill(x), up, down) if resampled else x.copy()
+    gap = np.zeros(len(y), bool)
+    if bad.any():           # output samples whose nearest gap sample is within reach
+        tk = t[0] + dt * np.arange(len(y))
+        tb = t[bad]
+        i = np.clip(np.searchsorted(tb, tk), 1, len(tb)) - 1
+        nearest = np.minimum(np.abs(tk - tb[i]), np.abs(tk - tb[np.minimum(i + 1,
+                                                                          len(tb) - 1)]))
+        gap = nearest <= reach + 0.5 * dt
+    return y, gap
+
+
 def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
              min_samples: int = 200, likelihood: str = "measured") -> Data:
     """Read a lab file (module docstring) into identification :class:`Data` at the
     problem's Δt, with the sensors' gaps and the transient marked in ``valid``. An input
     the likelihood does not replay (:func:`needed_inputs`) may be left out: it is zero."""
-    from scipy.signal import resample_poly
-
     path = Path(path)
     if len(problem.directions) > 1 or len(problem.actuator_names) > 1:
         raise ProblemError(f"'{path}': a lab file maps one ground motion and one command; "
@@ -242,50 +293,12 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
                            f"column '{tcol}' ({len(t)}); {', '.join(ragged)} differ")
     if len(t) < 3 or not np.all(np.isfinite(t)):
         raise ProblemError(f"'{path}': the time column '{tcol}' must be complete")
-    steps = np.diff(t)
-    # the step of the whole column, not of one pair of samples: a time column written to
-    # 6 decimals at 120 Hz has steps of 0.008333 and 0.008334 s, and its mean step is
-    # 1/120 s to a part in 10⁸ over a minute of record
-    dt_file = float((t[-1] - t[0]) / (len(t) - 1))
-    if not dt_file > 0 or np.max(np.abs(steps - dt_file)) > 1e-3 * dt_file:
-        raise ProblemError(f"'{path}': the time column '{tcol}' must rise in equal steps "
-                           f"(steps from {steps.min():g} to {steps.max():g} s)")
-    ratio = _rate_ratio(dt_file, problem.dt, path)         # = up / down
-    up, down = ratio.numerator, ratio.denominator
-    if up / down > MAX_UPSAMPLING:
-        raise ProblemError(f"'{path}': sampled every {dt_file:g} s, {up / down:g} times the "
-                           f"problem's Δt = {problem.dt:g} s; resampling more than "
-                           f"{MAX_UPSAMPLING} times finer makes a record up rather than "
-                           "measures it (record faster, or use a problem with a larger Δt)")
-    if len(t) * up / down > MAX_STEPS:
-        raise ProblemError(f"'{path}': {len(t)} samples at Δt = {problem.dt:g} s are "
-                           f"{len(t) * up / down:.3g} steps; at most {MAX_STEPS:.0e}")
-    resampled = (up, down) != (1, 1)
+    up, down, dt_file = _resampling(t, tcol, path, problem)
     # a gap reaches the output samples within the filter's half-length of it
-    reach = FILTER_HALF_LENGTH * down * dt_file if resampled else 0.0
+    reach = FILTER_HALF_LENGTH * down * dt_file if (up, down) != (1, 1) else 0.0
 
     def channel(name):
-        col, f = mapping[name]
-        x = table[col] * f
-        if np.isinf(x).any():
-            raise ProblemError(f"'{path}': `{name}` (column '{col}') times its factor {f:g} "
-                               "overflows")
-        bad = ~np.isfinite(x)
-        if name in INPUTS and bad.any():
-            first = float(t[np.argmax(bad)])
-            raise ProblemError(f"'{path}': `{name}` (column '{col}') has {int(bad.sum())} "
-                               f"empty or NaN sample(s), the first at t = {first:g} s; the "
-                               "likelihood replays the inputs, so they must be complete")
-        y = resample_poly(_fill(x), up, down) if resampled else x.copy()
-        gap = np.zeros(len(y), bool)
-        if bad.any():           # output samples whose nearest gap sample is within reach
-            tk = t[0] + problem.dt * np.arange(len(y))
-            tb = t[bad]
-            i = np.clip(np.searchsorted(tb, tk), 1, len(tb)) - 1
-            nearest = np.minimum(np.abs(tk - tb[i]), np.abs(tk - tb[np.minimum(i + 1,
-                                                                              len(tb) - 1)]))
-            gap = nearest <= reach + 0.5 * problem.dt
-        return y, gap
+        return _channel(name, mapping[name], table, t, path, problem.dt, up, down, reach)
 
     z, gaps = zip(*(channel(s) for s in need))
     K = min(len(x) for x in z)
@@ -303,7 +316,11 @@ def load_lab(path, problem: Problem, columns=None, transient: float = 0.0,
     if valid.sum(0).min() < min_samples:
         raise ProblemError(f"'{path}' leaves {int(valid.sum(0).min())} usable samples in a "
                            f"sensor's channel; identification needs at least {min_samples}")
-    digest = hashlib.sha256(path.read_bytes() + mpath.read_bytes()
-                            + repr(transient).encode()).hexdigest()
+    h = hashlib.sha256()
+    with open(path, "rb") as f:             # in chunks: the file is not held twice
+        while chunk := f.read(1 << 20):
+            h.update(chunk)
+    h.update(mpath.read_bytes() + repr(transient).encode())
+    digest = h.hexdigest()
     return Data(ag[:K], u[:K], np.where(valid, z, 0.0), need, problem.dt, "lab", digest,
                 str(path), valid, at_rest=at_rest)

@@ -114,6 +114,24 @@ class Problem(_Strict):
 
     @model_validator(mode="after")
     def _references(self):
+        """What the tables say of each other, in this order: the parameters' references
+        and values, unique names, where sensors, quantities and actuators are, the
+        controllers, the [plant] system."""
+        params = self._check_parameters()
+        sensor_names, names = self._check_names()
+        self._check_locations()
+        self._check_controllers(sensor_names)
+        if self.controllers and not self.actuator_names:
+            raise ValueError("controllers need an actuator to act through: an [amd] or "
+                             "[[actuators]]")
+        if self.plant is not None:
+            self._check_plant(params, sensor_names, names)
+        return self
+
+    def _check_parameters(self) -> set[str]:
+        """Every reference names a parameter, every positive field is a well-scaled
+        number, every parameter is used (a linear structure's) and its values and prior
+        are valid."""
         params = set(self.parameters)
         for path, v in _values(self):
             if isinstance(v, str) and v != "eq31" and v not in params:
@@ -139,6 +157,10 @@ class Problem(_Strict):
             if p.actual is not None:
                 _check_parameter_value(self, name, p.actual, "actual")
             p.check_prior(name)
+        return params
+
+    def _check_names(self) -> tuple[list[str], list[str]]:
+        """Sensor and quantity names: unique, and not shared between the two."""
         sensor_names = [s.name for s in self.sensors]
         if len(set(sensor_names)) != len(sensor_names):
             raise ValueError(f"sensor names must be unique, got {sensor_names}")
@@ -148,6 +170,11 @@ class Problem(_Strict):
         both = sorted(set(names) & set(sensor_names))
         if both:
             raise ValueError(f"a quantity and a sensor may not share a name: {both}")
+        return sensor_names, names
+
+    def _check_locations(self) -> None:
+        """The AMD's DOF, each sensor's floor, each quantity's storey and needs, each
+        actuator's place, the excitations' directions."""
         n = self.structure.storeys
         linear = isinstance(self.structure, LinearStructure)
         if self.amd is not None and self.amd.dof is not None:
@@ -177,6 +204,10 @@ class Problem(_Strict):
         if extra:
             raise ValueError(f"[excitations] names {extra}, which are not shaking directions "
                              f"of the structure ({self.directions}: `structure.ground`)")
+
+    def _check_controllers(self, sensor_names: list[str]) -> None:
+        """Each controller configuration against the sensors, actuators and parameters
+        (a state-space one's matrices read)."""
         for cname, c in self.controllers.items():
             _check_commands(self, cname, c)
             if c.kind == "state-space":
@@ -201,12 +232,6 @@ class Problem(_Strict):
                 raise ValueError(f"controller '{cname}': `paper_gains` has "
                                  f"{len(c.paper_gains)} values, the configuration {free}"
                                  + more)
-        if self.controllers and not self.actuator_names:
-            raise ValueError("controllers need an actuator to act through: an [amd] or "
-                             "[[actuators]]")
-        if self.plant is not None:
-            self._check_plant(params, sensor_names, names)
-        return self
 
     def _locate_actuators(self, linear: bool) -> None:
         """Each [[actuators]] entry's location vector on the design model's DOFs."""
