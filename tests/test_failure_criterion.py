@@ -4,7 +4,7 @@ met is not; the peak ratio is above 1 exactly where a first crossing exists."""
 import numpy as np
 import pytest
 
-from rbrc_cosim.analysis.failure import crossed, failed, first_crossing, peak_ratio
+from rbrc_cosim.reliability.failure import crossed, failed, first_crossing, peak_ratio
 
 
 def test_the_first_crossing_and_the_peak_ratio_agree_on_random_series():

@@ -29,7 +29,7 @@ import numpy as np
 import xarray as xr
 from scipy import optimize, special, stats
 
-from rbrc_cosim.analysis.failure import peak_ratio
+from rbrc_cosim.reliability.failure import exceeds, peak_ratio
 from rbrc_cosim.cost import check_work
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ParameterError
@@ -173,6 +173,77 @@ def curve_and_band(fit: dict, a: np.ndarray, level: float = 0.95):
     return special.ndtr(z), special.ndtr(z - k * sz), special.ndtr(z + k * sz)
 
 
+def _check_study(problem: Problem, designs, records, samples: int, stochastic: int):
+    """A study that can be run: an AMD, a design, known records, draws and motions."""
+    from rbrc_cosim.cosim.excitation import EXCITATIONS
+    if problem.amd is None:
+        raise ParameterError("problem", "fragility compares controlled and passive cases: "
+                             "the problem needs an [amd]")
+    if not designs:
+        raise ParameterError("design", "give at least one design (--design or -c)")
+    recorded = [r for r in EXCITATIONS if r not in ("white", "kanai-tajimi")]
+    for rec in records:
+        if rec not in recorded and not rec.endswith(".csv"):
+            raise ParameterError("records", f"unknown record '{rec}'; allowed: "
+                                 f"{', '.join(recorded)}, or a CSV file")
+    if samples < 1:
+        raise ParameterError("samples", f"need at least one θ draw, got {samples}")
+    if not 0 <= stochastic <= 10_000:
+        raise ParameterError("stochastic", f"the number of artificial motions must be 0 to "
+                             f"10 000, got {stochastic}")
+    if not records and not stochastic:
+        raise ParameterError("records", "give at least one record or --stochastic N")
+
+
+def _dataset(spec: FragilitySpec, parts, samples: int, labels, motions) -> xr.Dataset:
+    """The study's record: every cell's peak ratios, the failure fractions and the
+    lognormal fits with their bands."""
+    problem, intensities, records, draws = spec.problem, spec.intensities, spec.records, \
+        spec.draws
+    seed, duration, pga = spec.seed, spec.duration, spec.pga
+    names = [q.name for q in problem.quantities]
+    ratio = np.empty((len(spec.curves), len(intensities), len(records), samples, len(names)))
+    for part in parts:
+        for (i, r, j), value in part:
+            ratio[:, i, r, j] = value
+    failed = exceeds(ratio)
+    any_failed = failed.any(axis=-1)                     # (curve, intensity, record, draw)
+    fits = []
+    a_cells = np.broadcast_to(spec.intensities[:, None, None],
+                              any_failed.shape[1:]).ravel()
+    for c in range(len(spec.curves)):
+        fits.append(fit_lognormal(a_cells, any_failed[c].ravel()))
+    grid = np.geomspace(spec.intensities[0], spec.intensities[-1], 60)
+    bands = [curve_and_band(f, grid) for f in fits]
+    dims5 = ("curve", "intensity", "record", "draw", "quantity")
+    ds = xr.Dataset(
+        {"peak_ratio": (dims5, ratio, {"long_name": "peak |q| / threshold (inf: diverged)"}),
+         "p_quantity": (("curve", "intensity", "quantity"), failed.mean(axis=(2, 3)),
+                        {"long_name": "fraction of runs where the quantity failed"}),
+         "p_failure": (("curve", "intensity"), any_failed.mean(axis=(2, 3)),
+                       {"long_name": "fraction of runs where any quantity failed"}),
+         "theta": (("draw", "parameter"), draws),
+         "record_pga": (("record",), np.array(pga), {"long_name": "the record's peak held "
+                                                     "value before scaling", "units": "m/s2"}),
+         "median": (("curve",), [np.nan if f["median"] is None else f["median"]
+                                 for f in fits], {"long_name": "lognormal median a_m", "units": "g"}),
+         "beta": (("curve",), [np.nan if f["beta"] is None else f["beta"] for f in fits],
+                  {"long_name": "lognormal dispersion β"}),
+         "fitted": (("curve", "pga"), np.array([b[0] for b in bands])),
+         "band_low": (("curve", "pga"), np.array([b[1] for b in bands])),
+         "band_high": (("curve", "pga"), np.array([b[2] for b in bands]))},
+        coords={"curve": list(spec.curves), "intensity": ("intensity", spec.intensities,
+                                                          {"units": "g"}),
+                "record": list(records), "draw": np.arange(samples), "quantity": names,
+                "parameter": list(problem.uncertain), "pga": ("pga", grid, {"units": "g"})},
+        attrs=provenance(kind="fragility", problem=problem.name, seed=int(seed),
+                         designs=list(labels), records=list(records),
+                         motions={g.name: g.provenance for g in motions if g is not None},
+                         duration=-1.0 if duration is None else float(duration),
+                         fits=dict(zip(spec.curves, fits))))
+    return ds
+
+
 def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
               intensities: np.ndarray, records: list[str], samples: int = 20,
               stochastic: int = 0,
@@ -213,26 +284,10 @@ def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
     ...                  intensities=np.linspace(0.1, 1.0, 5), records=["elcentro"])  # doctest: +SKIP
     """
     from rbrc_cosim.analysis.validation import Executor
-    from rbrc_cosim.cosim.excitation import EXCITATIONS, enveloped_kanai_tajimi, ground_motion
+    from rbrc_cosim.cosim.excitation import enveloped_kanai_tajimi, ground_motion
     from rbrc_cosim.model.parameters import parameter_values
     from rbrc_cosim.model.priors import PriorSet
-    if problem.amd is None:
-        raise ParameterError("problem", "fragility compares controlled and passive cases: "
-                             "the problem needs an [amd]")
-    if not designs:
-        raise ParameterError("design", "give at least one design (--design or -c)")
-    recorded = [r for r in EXCITATIONS if r not in ("white", "kanai-tajimi")]
-    for rec in records:
-        if rec not in recorded and not rec.endswith(".csv"):
-            raise ParameterError("records", f"unknown record '{rec}'; allowed: "
-                                 f"{', '.join(recorded)}, or a CSV file")
-    if samples < 1:
-        raise ParameterError("samples", f"need at least one θ draw, got {samples}")
-    if not 0 <= stochastic <= 10_000:
-        raise ParameterError("stochastic", f"the number of artificial motions must be 0 to "
-                             f"10 000, got {stochastic}")
-    if not records and not stochastic:
-        raise ParameterError("records", "give at least one record or --stochastic N")
+    _check_study(problem, designs, records, samples, stochastic)
     T = problem.duration if duration is None else duration
     if not (np.isfinite(T) and T >= problem.dt):
         raise ParameterError("duration", f"the duration must be a finite number of seconds, "
@@ -263,47 +318,7 @@ def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
              for j in range(samples)]
     with Executor(workers, scheduler) as ex:
         parts = ex.map(run_cells, [(spec, [c]) for c in cells], progress)
-    names = [q.name for q in problem.quantities]
-    ratio = np.empty((len(spec.curves), len(intensities), len(records), samples, len(names)))
-    for part in parts:
-        for (i, r, j), value in part:
-            ratio[:, i, r, j] = value
-    failed = ratio >= 1.0
-    any_failed = failed.any(axis=-1)                     # (curve, intensity, record, draw)
-    fits = []
-    a_cells = np.broadcast_to(spec.intensities[:, None, None],
-                              any_failed.shape[1:]).ravel()
-    for c in range(len(spec.curves)):
-        fits.append(fit_lognormal(a_cells, any_failed[c].ravel()))
-    grid = np.geomspace(spec.intensities[0], spec.intensities[-1], 60)
-    bands = [curve_and_band(f, grid) for f in fits]
-    dims5 = ("curve", "intensity", "record", "draw", "quantity")
-    ds = xr.Dataset(
-        {"peak_ratio": (dims5, ratio, {"long_name": "peak |q| / threshold (inf: diverged)"}),
-         "p_quantity": (("curve", "intensity", "quantity"), failed.mean(axis=(2, 3)),
-                        {"long_name": "fraction of runs where the quantity failed"}),
-         "p_failure": (("curve", "intensity"), any_failed.mean(axis=(2, 3)),
-                       {"long_name": "fraction of runs where any quantity failed"}),
-         "theta": (("draw", "parameter"), draws),
-         "record_pga": (("record",), np.array(pga), {"long_name": "the record's peak held "
-                                                     "value before scaling", "units": "m/s2"}),
-         "median": (("curve",), [np.nan if f["median"] is None else f["median"]
-                                 for f in fits], {"long_name": "lognormal median a_m", "units": "g"}),
-         "beta": (("curve",), [np.nan if f["beta"] is None else f["beta"] for f in fits],
-                  {"long_name": "lognormal dispersion β"}),
-         "fitted": (("curve", "pga"), np.array([b[0] for b in bands])),
-         "band_low": (("curve", "pga"), np.array([b[1] for b in bands])),
-         "band_high": (("curve", "pga"), np.array([b[2] for b in bands]))},
-        coords={"curve": list(spec.curves), "intensity": ("intensity", spec.intensities,
-                                                          {"units": "g"}),
-                "record": list(records), "draw": np.arange(samples), "quantity": names,
-                "parameter": list(problem.uncertain), "pga": ("pga", grid, {"units": "g"})},
-        attrs=provenance(kind="fragility", problem=problem.name, seed=int(seed),
-                         designs=list(labels), records=list(records),
-                         motions={g.name: g.provenance for g in motions if g is not None},
-                         duration=-1.0 if duration is None else float(duration),
-                         fits=dict(zip(spec.curves, fits))))
-    return ds
+    return _dataset(spec, parts, samples, labels, motions)
 
 
 def report(ds: xr.Dataset) -> dict:

@@ -17,7 +17,7 @@ from functools import cached_property
 import numpy as np
 import xarray as xr
 
-from rbrc_cosim.analysis.failure import peak_ratio
+from rbrc_cosim.reliability.failure import peak_ratio
 from rbrc_cosim.cosim.excitation import shaped
 from rbrc_cosim.cosim.run import run_plant
 from rbrc_cosim.designer.controller import Controller

@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 
-from rbrc_cosim.analysis.failure import first_crossing
+from rbrc_cosim.reliability.failure import first_crossing
 from rbrc_cosim.cost import check_span, check_work
 from rbrc_cosim.cosim.excitation import ground_motion
 from rbrc_cosim.cosim.run import run_plant

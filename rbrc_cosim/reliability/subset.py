@@ -28,6 +28,7 @@ import numpy as np
 
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.progress import Progress
+from rbrc_cosim.reliability.failure import exceeds
 
 MAX_LEVELS = 30
 
@@ -121,8 +122,8 @@ def subset_simulation(performance: Callable[[np.ndarray], float], dim: int, *,
         order = np.argsort(y)[::-1]
         b = 0.5 * (y[order[nc - 1]] + y[order[nc]])
         if b >= 1.0 or level == MAX_LEVELS:
-            frac = float(np.mean(y >= 1.0))
-            ind = (y >= 1.0).astype(float)
+            ind = exceeds(y).astype(float)        # the failure event (failure.py)
+            frac = float(np.mean(ind))
             if indicator_shape is not None:
                 gamma = _gamma(ind.reshape(indicator_shape), frac)
             p_level.append(frac)

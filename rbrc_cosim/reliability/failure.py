@@ -1,8 +1,8 @@
 """The failure event F of a simulated run (Yuen & Beck 2003, §2.3, eq. 22): some
 performance quantity q crosses its threshold b_q during T, that is |q[k]| > b_q at a
 control step k of the counted window. Every Monte Carlo estimate of P(F) here uses this
-one criterion: the ensembles of ``rbrc validate``, subset simulation and the fragility
-curves.
+one criterion: the ensembles of ``rbrc validate``, subset simulation (its last level's
+Y = max_q peak |q| / b_q above 1) and the fragility curves.
 
 A sample that is NaN or infinite (the run diverged, or an FMU's output was not finite)
 counts as a crossing: a run that left every bound failed. A threshold exactly met is not
@@ -37,7 +37,12 @@ def peak_ratio(x: np.ndarray, threshold: float) -> float:
     return float(np.max(np.abs(x)) / threshold)
 
 
+def exceeds(ratios) -> np.ndarray:
+    """Where a :func:`peak_ratio` is above 1 (a NaN, a quantity the case lacks: not)."""
+    r = np.asarray(ratios, float)
+    return np.where(np.isnan(r), False, r > 1.0)
+
+
 def failed(ratios) -> bool:
     """The run failed: some quantity's :func:`peak_ratio` is above 1."""
-    r = np.asarray(ratios, float)
-    return bool(np.any(r[~np.isnan(r)] > 1.0))
+    return bool(np.any(exceeds(ratios)))
