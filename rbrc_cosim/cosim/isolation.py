@@ -170,7 +170,11 @@ def _kill_group(pid: int) -> None:
 def run_isolated(fn, args: tuple, who: list[Who], timeouts: Timeouts):
     """``fn(*args)`` in a forked child watched as the module docstring says; its return
     value, or its :class:`ProblemError` as an :class:`FmuError`, or one for a crash or a
-    hang."""
+    hang.
+
+    Long, and kept whole: the fork, the child's side and the parent's watch share the
+    pipe, the trace page and the child's pid, and every path out (a result, a crash, a
+    hang, a signal here) must close and reap them in one place."""
     page = mmap.mmap(-1, ctypes.sizeof(Trace))
     trace = Trace.from_buffer(page)
     trace.seq, trace.unit, trace.call, trace.t = 0, -1, -1, math.nan

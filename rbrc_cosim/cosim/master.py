@@ -175,7 +175,11 @@ def _i32(values) -> np.ndarray:
 
 def _run(problem: Problem, plan: SystemPlan, units: list[_Unit],
          controller: Controller | None, ag: np.ndarray, noise: dict) -> SystemRun:
-    """Fill the C loop's structures (:mod:`rbrc_cosim.cosim.kernel`) and run it once."""
+    """Fill the C loop's structures (:mod:`rbrc_cosim.cosim.kernel`) and run it once.
+
+    Long, and kept whole: it fills one C struct field by field (the units, links, delay
+    segments, control law), and the arrays it makes must stay alive until the C call
+    returns; split, its parts would hand a dozen buffers back and forth."""
     opts = problem.cosim
     dt = problem.dt
     K = len(ag)

@@ -220,6 +220,40 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
     disp, acc, meas, cmd, cmds, force = (x[:, :K] for x in (disp, acc, meas, cmd, cmds,
                                                             force))
     qty = {k: v[:, :K] for k, v in qty.items()}
+    data = _variables(problem, gm, K, (cmd, cmds, force, meas, disp, acc, diverged), qty)
+    coords = {"case": cases, "time": ("time", time, {"units": "s"}),
+              "floor": np.arange(1, n + 1), "sensor": sensors}
+    if len(acts) > 1:
+        coords["actuator"] = acts
+    if gm.others is not None:
+        coords["direction"] = problem.directions
+    labels = getattr(problem.structure, "model", None)
+    if labels is not None:                     # a linear structure: its DOFs by label
+        coords["dof"] = ("floor", list(labels.kept_labels))
+    if hysteretic:
+        data.update(hyst)
+        coords["storey"] = np.arange(1, n + 1)
+    ds = xr.Dataset(
+        data,
+        coords=coords,
+        attrs=provenance(kind="run", problem=problem.name, controller=controller.name,
+                         gains=[float(x) for x in controller.gains], theta=values,
+                         structure=structure,
+                         seed=int(seed), excitation=gm.name, dt=problem.dt,
+                         fmu_sha256=shas["sha256"], fmu_path=shas["path"],
+                         diverged=int(diverged.any()),
+                         noise_std={s.name: s.noise_std for s in problem.sensors},
+                         messages=messages, notes=list(skipped),
+                         excitation_provenance=gm.provenance,
+                         excitation_resampling=gm.resampling),
+    )
+    return ds
+
+
+def _variables(problem: Problem, gm, K: int, arrays, qty: dict) -> dict:
+    """The run record's variables, with their names, units and long names."""
+    cmd, cmds, force, meas, disp, acc, diverged = arrays
+    acts = problem.actuator_names
     data = {
         "ground_acceleration": (("time",), gm.values,
                                 {"long_name": f"ground acceleration ({gm.name})"
@@ -251,33 +285,7 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
         data[q.name] = (("case", "time"), qty[q.name],
                         {"long_name": QUANTITY_KINDS[q.kind].describe(q),
                          "units": QUANTITY_KINDS[q.kind].unit, "threshold": q.threshold})
-    coords = {"case": cases, "time": ("time", time, {"units": "s"}),
-              "floor": np.arange(1, n + 1), "sensor": sensors}
-    if len(acts) > 1:
-        coords["actuator"] = acts
-    if gm.others is not None:
-        coords["direction"] = problem.directions
-    labels = getattr(problem.structure, "model", None)
-    if labels is not None:                     # a linear structure: its DOFs by label
-        coords["dof"] = ("floor", list(labels.kept_labels))
-    if hysteretic:
-        data.update(hyst)
-        coords["storey"] = np.arange(1, n + 1)
-    ds = xr.Dataset(
-        data,
-        coords=coords,
-        attrs=provenance(kind="run", problem=problem.name, controller=controller.name,
-                         gains=[float(x) for x in controller.gains], theta=values,
-                         structure=structure,
-                         seed=int(seed), excitation=gm.name, dt=problem.dt,
-                         fmu_sha256=shas["sha256"], fmu_path=shas["path"],
-                         diverged=int(diverged.any()),
-                         noise_std={s.name: s.noise_std for s in problem.sensors},
-                         messages=messages, notes=list(skipped),
-                         excitation_provenance=gm.provenance,
-                         excitation_resampling=gm.resampling),
-    )
-    return ds
+    return data
 
 
 def _system_columns(problem: Problem, r: SystemRun, plan: SystemPlan, noise: dict, ci: int,

@@ -99,6 +99,11 @@ def read_ssp(path: Path) -> SspSystem:
 
 
 def _read_ssp(path: Path) -> SspSystem:
+    """An SSP archive or .ssd file read into the system it describes (its components,
+    connections, parameter bindings and units), every element checked as it is met.
+
+    Long, and kept whole: one walk over the SSD's XML in document order, each element's
+    checks naming the path of elements above it."""
     from rbrc_cosim.cosim.binding import _extract_root
     if zipfile.is_zipfile(path):
         folder = Path(tempfile.mkdtemp(prefix=f"{path.stem[:40]}-ssp-", dir=_extract_root()))

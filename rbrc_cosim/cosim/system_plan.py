@@ -203,7 +203,11 @@ def plan_system(problem: Problem, values: ParameterValues, dt: float,
     """Resolve, read and check a system at the parameter values: the problem's
     ``[plant]``, or ``system`` (the built-in plant the model layer wrote,
     :func:`rbrc_cosim.model.builtin_plant.builtin_system`), named ``source`` in
-    messages."""
+    messages.
+
+    Long, and kept whole: each check refers to what the ones before resolved (the FMUs'
+    variables, the aliases, the connections), and a message names the system's own words;
+    the resolution is one pass over the system description."""
     from rbrc_cosim.cosim.ssp import read_ssp
     system = problem.plant if system is None else system
     described: dict[str, tuple[str, dict]] = {}      # name -> (fmu, parameter settings)

@@ -265,7 +265,11 @@ def builtin_system(problem: Problem, values: ParameterValues, case: str, *,
     """One case's built-in plant as a system (module docstring), at the parameter values
     ``values``: filter stages on every reading that is recorded (``sensors``, default
     all) or fed back (``fed_back``). ``fmus`` replaces our structure or AMD actuator FMU
-    by a file ("structure", "structure_uncontrolled", "actuator", "actuator_hydraulic")."""
+    by a file ("structure", "structure_uncontrolled", "actuator", "actuator_hydraulic").
+
+    Long, and kept whole: it is the wiring diagram of one case, component by component
+    and connection by connection in the order the master steps them; split, each part
+    would need the names every other part gives its components."""
     if case not in CASES:
         raise ProblemError(f"unknown case '{case}'; allowed: {', '.join(CASES)}")
     fmus = {k: str(Path(v).resolve()) for k, v in (fmus or {}).items()}   # the cwd's

@@ -164,22 +164,29 @@ def shear_building_toml(spec: ShearBuildingSpec) -> str:
     out += _sensors(spec, bare)
     if bare:        # to identify: no quantity is needed (add some to evaluate a design)
         return "\n".join(out + [""])
-    out += [f"# Performance quantities: every drift ({f(drift)} m: the roof's motion spread "
-            "over the storeys, as Example 1's 2 cm",
-            "# over four), the AMD's stroke (2 m), its force per AMD mass (10 g)."]
+    return "\n".join(out + _quantities_and_controllers(n, drift))
+
+
+def _quantities_and_controllers(n: int, drift: float) -> list[str]:
+    """The controlled building's performance quantities and roof-feedback controllers."""
+    def f(x):
+        return f"{x:.6g}"
+    out = [f"# Performance quantities: every drift ({f(drift)} m: the roof's motion spread "
+           "over the storeys, as Example 1's 2 cm",
+           "# over four), the AMD's stroke (2 m), its force per AMD mass (10 g)."]
     for i in range(1, n + 1):
         out += ["[[quantities]]", f'name = "drift_{i}"', 'kind = "drift"', f"storey = {i}",
                 f"threshold = {f(drift)}"]
-    out += ["[[quantities]]", 'name = "stroke"', 'kind = "stroke"', "threshold = 2.0",
-            "[[quantities]]", 'name = "fcn"', 'kind = "force-per-actuator-mass"',
-            f"threshold = {f(10 * G)}", "",
-            "# Controllers (eq. 12): roof feedback. C0: the current roof displacement; C3:",
-            "# it and the two before (Example 1's C3); C4: the two before only.",
-            "[controllers.passive]", "sensors = []", "lags = []", "",
-            "[controllers.C0]", 'sensors = ["x_roof"]', "lags = [0]", "",
-            "[controllers.C3]", 'sensors = ["x_roof"]', "lags = [0, 1, 2]", "",
-            "[controllers.C4]", 'sensors = ["x_roof"]', "lags = [1, 2]", ""]
-    return "\n".join(out)
+    return out + [
+        "[[quantities]]", 'name = "stroke"', 'kind = "stroke"', "threshold = 2.0",
+        "[[quantities]]", 'name = "fcn"', 'kind = "force-per-actuator-mass"',
+        f"threshold = {f(10 * G)}", "",
+        "# Controllers (eq. 12): roof feedback. C0: the current roof displacement; C3:",
+        "# it and the two before (Example 1's C3); C4: the two before only.",
+        "[controllers.passive]", "sensors = []", "lags = []", "",
+        "[controllers.C0]", 'sensors = ["x_roof"]', "lags = [0]", "",
+        "[controllers.C3]", 'sensors = ["x_roof"]', "lags = [0, 1, 2]", "",
+        "[controllers.C4]", 'sensors = ["x_roof"]', "lags = [1, 2]", ""]
 
 
 OPENSEES_FRAME = '''# A plane steel moment frame for `rbrc import opensees` (written by `rbrc example new

@@ -261,6 +261,10 @@ def build_plant(problem: Problem, values: ParameterValues, with_amd: bool = True
 
     ``sensors``: the sensors to include (default all); a controller's design model needs
     only its own, and leaving the others' filter states out changes no response statistic.
+
+    Long, and kept whole: it writes the blocks of one state-space matrix (structure,
+    ground filter, actuators, sensor filters) into shared index ranges, so that eq. (8)
+    reads top to bottom as the paper states it.
     """
     sm = structure_model(problem, values, with_amd, reduced=True)
     M, C, K, Tc, psi = sm.M, sm.C, sm.K, sm.Tc, sm.psi
