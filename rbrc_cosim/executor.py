@@ -85,9 +85,36 @@ def _start_method() -> str:
     with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}), \
             _environ(env):
         get_mp_context()     # Dask's preload for the server (imports pandas: not ignoring)
+        _short_socket_folder()
         with _ignoring(signal.SIGINT):     # milliseconds: a Ctrl-C in them is lost
             forkserver.ensure_running()
     return "forkserver"
+
+
+SOCKET_PATH = 107        # bytes an AF_UNIX socket's path may hold (Linux: 108 with its NUL)
+
+
+def _short_socket_folder() -> None:
+    """The fork server listens on a socket in multiprocessing's temporary folder, made in
+    TMPDIR: a long TMPDIR (a deep project folder, pytest's) made its path longer than an
+    AF_UNIX path may be, and every study with workers failed with "AF_UNIX path too
+    long". Such a folder is then made in the system's own temporary folder (/tmp), which
+    multiprocessing removes at exit as it would the other."""
+    import multiprocessing.util
+    import tempfile
+    # pymp-XXXXXXXX/listener-XXXXXXXX after the folder: 33 bytes
+    if len(tempfile.gettempdir()) + 34 <= SOCKET_PATH:
+        return
+    short = next((d for d in ("/tmp", "/var/tmp", "/dev/shm")
+                  if os.path.isdir(d) and os.access(d, os.W_OK | os.X_OK)), None)
+    if short is None:
+        return
+    saved = tempfile.tempdir
+    tempfile.tempdir = short
+    try:
+        multiprocessing.util.get_temp_dir()      # made now, and kept for this process
+    finally:
+        tempfile.tempdir = saved
 
 
 def _pre_spawn_environ() -> dict[str, str]:
