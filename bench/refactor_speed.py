@@ -29,7 +29,12 @@ with computing():
         for c in ("C1", "C2", "C3", "C4"):
             r.design(p, c)
     elif job == "identify":
-        r.identify(p, run, seed=1, steps=600)
+        import inspect
+        if "steps" in inspect.signature(r.identify).parameters:   # a baseline before
+            r.identify(p, run, seed=1, steps=600)                  # the settings objects
+        else:
+            from identification.settings import Emcee
+            r.identify(p, run, seed=1, sampler=Emcee(steps=600))
     else:
         r.simulate(p, r.Controller.of(p, "C3"), "white", duration=60.0, seed=2)
     print(json.dumps(time.perf_counter() - t))
