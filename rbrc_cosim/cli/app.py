@@ -131,16 +131,18 @@ def _arithmetic_warnings_held(ctx: click.Context):
             else:
                 show(message, category, *args, **kwargs)
         warnings.showwarning = hold
+        ok = False
         try:
             yield
-        except (click.exceptions.Exit, SystemExit) as e:
-            code = e.exit_code if isinstance(e, click.exceptions.Exit) else e.code
-            if code in (0, None):
-                for w in held:
-                    show(*w)
+            ok = True
+        except click.exceptions.Exit as e:
+            ok = e.exit_code == 0
             raise
-        else:
-            for w in held:
+        except SystemExit as e:
+            ok = e.code in (0, None)
+            raise
+        finally:
+            for w in held if ok else ():
                 show(*w)
 
 

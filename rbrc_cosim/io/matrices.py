@@ -22,6 +22,8 @@ import os
 import zipfile
 from pathlib import Path
 
+from rbrc_cosim.io.archive import max_bytes
+
 MAX_ENTRIES = 5000 * 5000
 
 
@@ -38,11 +40,6 @@ def regular_file(path: Path, where: str) -> None:
         regular_input(path, "a matrix file")
     except ProblemError as e:
         raise ValueError(f"`{where}`: {e}") from None
-
-
-def _budget() -> int:
-    from rbrc_cosim.io.archive import max_bytes
-    return max_bytes()
 
 
 def _check_header(shape, dtype, where: str, path: Path, member: str = "") -> int:
@@ -103,7 +100,7 @@ def load_npz(path: str | Path, where: str) -> dict:
         z = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError, EOFError) as e:
         raise ValueError(f"`{where}` '{path}' is not a readable .npz archive: {e}") from None
-    budget = _budget()
+    budget = max_bytes()
     out: dict = {}
     with z:
         infos = z.infolist()

@@ -20,13 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.io.archive import max_bytes
+from rbrc_cosim.io.text import regular_input
 
 MISSING = ("", "nan", "NaN", "NA")
-
-
-def _budget() -> int:
-    from rbrc_cosim.io.archive import max_bytes
-    return max_bytes()
 
 
 class _Lines:
@@ -40,7 +37,7 @@ class _Lines:
         self.rows = 0
 
     def __iter__(self):
-        budget = _budget()
+        budget = max_bytes()
         try:
             with open(self.path, encoding="utf-8-sig", newline="") as f:
                 for number, line in enumerate(f, start=1):
@@ -82,23 +79,13 @@ def _is_number(text: str) -> bool:
 
 
 def _checked(path: Path, what: str) -> None:
-    import os
-    import stat
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise ProblemError(f"no {what} '{path}'") from None
-    except OSError as e:
-        raise ProblemError(f"cannot read {what} '{path}': {e.strerror or e}") from None
-    if stat.S_ISDIR(st.st_mode):
+    """A regular file (:func:`~rbrc_cosim.io.text.regular_input`) within the budget."""
+    if path.is_dir():
         raise ProblemError(f"'{path}' is a directory, not {what}")
-    if not stat.S_ISREG(st.st_mode):
-        from rbrc_cosim.io.text import special_kind
-        raise ProblemError(f"'{path}' is {special_kind(st.st_mode)}: only regular files "
-                           f"are read (as {what})")
-    budget = _budget()
-    if st.st_size > budget:
-        raise ProblemError(f"'{path}' holds {st.st_size / (1 << 20):.1f} MB; {what}s of at "
+    size = regular_input(path, what).stat().st_size
+    budget = max_bytes()
+    if size > budget:
+        raise ProblemError(f"'{path}' holds {size / (1 << 20):.1f} MB; {what}s of at "
                            f"most {budget >> 20} MB are read (RBRC_MAX_EXTRACT_MB)")
 
 
