@@ -41,7 +41,7 @@ from scipy import signal
 import rbrc_cosim as r
 from identification.settings import sampler_named
 from identification.identify import identify
-from identification.posterior import draws, modal_frequencies
+from identification.posterior import modal_frequencies, posterior_draws
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
 
@@ -97,7 +97,7 @@ def run(problem, path: Path, model: str, args) -> dict:
     ident = identify(problem, path, error_model=model, sampler=sampler, seed=args.seed)
     post = ident.posterior
     names = list(problem.uncertain)
-    theta = draws(post, names)
+    theta = posterior_draws(post, names)
     f = modal_frequencies(problem, post)
     return {"mean": theta.mean(0), "sd": theta.std(0), "names": names,
             "f_mean": f.mean(0), "f_sd": f.std(0), "check": ident.predictive[0],

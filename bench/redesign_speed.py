@@ -48,7 +48,7 @@ def main():
           f"asymptotic {tg:6.1f} s   ratio {ta / tg:.1f}x")
 
     from identification import load_posterior
-    from identification.posterior import draws
+    from identification.posterior import posterior_draws
     from rbrc_cosim import load_problem
     from rbrc_cosim.designer.optimiser import robust_model
     from rbrc_cosim.designer.record import read_controller
@@ -56,7 +56,7 @@ def main():
     from rbrc_cosim.parallel import computing
     from rbrc_cosim.reliability.robust import average
     p = load_problem("four-storey")
-    D = draws(load_posterior(post, p), p.uncertain)
+    D = posterior_draws(load_posterior(post, p), p.uncertain)
     density = FittedGaussian.fit(PriorSet(p), D)
     print(f"{'design':>22}  {'P(F|D) draw average (all ' + str(len(D)) + ')':>34}  "
           f"{'eq. 28, fitted Gaussian':>24}  ratio")

@@ -4,23 +4,16 @@ Gaussian fitted to all the draws in the prior's standard coordinates."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import xarray as xr
-
 from rbrc_cosim.designer.optimiser import Design, design
 from rbrc_cosim.errors import ParameterError
-from rbrc_cosim.model.priors import FittedGaussian, PriorSet
 from rbrc_cosim.model.problem import Problem
-
-from .posterior import draws as posterior_draws
-from .posterior import check_posterior, load_posterior
+from rbrc_cosim.model.uncertainty import Posterior, theta_of
 
 METHODS = ("average", "asymptotic")
 
 
 def redesign(problem: Problem, controller: str, posterior, *, method: str = "average",
-             draws: int = 200, seed: int = 0, progress=None) -> Design:
+             n_draws: int = 200, seed: int = 0, progress=None) -> Design:
     """The gains of configuration ``controller`` that minimise P(F|D).
 
     Parameters
@@ -28,13 +21,14 @@ def redesign(problem: Problem, controller: str, posterior, *, method: str = "ave
     problem : Problem
     controller : str
         A configuration of the problem.
-    posterior : path or xarray.Dataset
+    posterior : Posterior, path or xarray.Dataset
         A posterior record (``rbrc identify --out``) or its ``posterior`` group, e.g. an
-        Identification's ``.posterior``.
+        Identification's ``.posterior`` (:mod:`rbrc_cosim.model.uncertainty`).
     method : {"average", "asymptotic"}
-        The average of P(F|θ) over ``draws`` thinned draws, or eq. (28) over a Gaussian
+        The average of P(F|θ) over ``n_draws`` thinned draws, or eq. (28) over a Gaussian
         fitted to every draw.
-    draws : int
+    n_draws : int
+        The number of thinned draws (``method="average"``).
     seed : int
         Seed of the optimiser's random starts.
 
@@ -58,14 +52,7 @@ def redesign(problem: Problem, controller: str, posterior, *, method: str = "ave
         raise ParameterError("method", f"the method must be one of {', '.join(METHODS)}, "
                              f"got '{method}'")
     problem.controller_config(controller)
-    if isinstance(posterior, xr.Dataset):
-        check_posterior(posterior, problem, "the posterior dataset")
-        post = posterior
-    else:
-        post = load_posterior(Path(posterior), problem)
-    if method == "asymptotic":
-        over = {"density": FittedGaussian.fit(PriorSet(problem),
-                                              posterior_draws(post, problem.uncertain))}
-    else:
-        over = {"draws": posterior_draws(post, problem.uncertain, draws)}
-    return design(problem, controller, seed=seed, progress=progress, **over)
+    post = theta_of(posterior, problem, (Posterior,), "posterior")
+    over = (post.fitted(problem) if method == "asymptotic"
+            else post.draws(problem, n_draws))
+    return design(problem, controller, theta=over, seed=seed, progress=progress)

@@ -22,13 +22,13 @@ import numpy as np
 import xarray as xr
 
 from identification import identify, summary
-from identification.posterior import draws as posterior_draws
 from rbrc_cosim.cosim.run import simulate
 from rbrc_cosim.designer.optimiser import design
 from rbrc_cosim.designer.record import design_dataset
 from rbrc_cosim.io.records import provenance, save_dataset
 from rbrc_cosim.io.view import write_rrd
 from rbrc_cosim.model.loading import load_problem
+from rbrc_cosim.model.uncertainty import Posterior
 from rbrc_cosim.reliability.conditional import ConditionalModel
 from identification.settings import Emcee
 
@@ -70,9 +70,9 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
     out_dir.mkdir(parents=True, exist_ok=True)
     nc = out_dir / "demo.nc"
     problem = load_problem("four-storey")
-    cfg = ({"duration": 10.0, "walkers": 16, "steps": 400, "burn": 100, "draws": 40}
+    cfg = ({"duration": 10.0, "walkers": 16, "steps": 400, "burn": 100, "n_draws": 40}
            if quick else
-           {"duration": 20.0, "walkers": 32, "steps": 2000, "burn": 500, "draws": 200})
+           {"duration": 20.0, "walkers": 32, "steps": 2000, "burn": 500, "n_draws": 200})
 
     _say(f"[1/5] robust design of {CONTROLLER} from the prior …", quiet)
     prior = design(problem, CONTROLLER, seed=seed)
@@ -92,9 +92,9 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
     save_dataset(post, nc, group="posterior", mode="a")
     save_dataset(stats, nc, group="sample_stats", mode="a")
 
-    _say(f"[4/5] redesign of {CONTROLLER} from {cfg['draws']} posterior draws …", quiet)
-    D = posterior_draws(post, problem.uncertain, cfg["draws"])
-    redesign = design(problem, CONTROLLER, draws=D, initial=prior.gains, seed=seed)
+    _say(f"[4/5] redesign of {CONTROLLER} from {cfg['n_draws']} posterior draws …", quiet)
+    D = Posterior(post, "the demo's posterior").draws(problem, cfg["n_draws"])
+    redesign = design(problem, CONTROLLER, theta=D, initial=prior.gains, seed=seed)
     save_dataset(design_dataset(redesign), nc, group="posterior_design", mode="a")
 
     _say("[5/5] evaluating both designs on the actual structure and under El Centro …", quiet)

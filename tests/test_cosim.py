@@ -197,7 +197,7 @@ def test_run_record_layout_and_round_trip(tmp_path, run_ds):
                                run_ds["control_force"].sel(case="controlled") / 0.04)
     attrs = run_ds.attrs
     assert json.loads(attrs["gains"]) == [134.58, -26.63, -20.98]
-    assert json.loads(attrs["theta"])["k_2"] == 1177.0
+    assert json.loads(attrs["parameter_values"])["k_2"] == 1177.0
     assert set(json.loads(attrs["fmu_sha256"])) >= {"ShearBuildingAMD_N4", "ShearBuilding_N4"}
     assert attrs["seed"] == 3 and "rbrc_cosim_version" in attrs
     path = save_dataset(run_ds, tmp_path / "run.nc")

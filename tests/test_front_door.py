@@ -65,7 +65,7 @@ def test_redesign_from_python_equals_the_cli(tmp_path):
     assert out.exit_code == 0, out.output
     from identification import load_posterior
     p = r.load_problem("four-storey")
-    d = r.redesign(p, "C2", load_posterior(post, p), draws=20)
+    d = r.redesign(p, "C2", load_posterior(post, p), n_draws=20)
     assert d.to_dict()["gains"] == json.loads(out.stdout)["gains"]
 
 

@@ -8,7 +8,7 @@ from identification import identify, summary
 from identification.data import load_data
 from identification.likelihood import (Ambient, MeasuredExcitation, filter_riccati,
                                        lti_response, lti_response_fft)
-from identification.posterior import draws, load_posterior, save_posterior
+from identification.posterior import load_posterior, posterior_draws, save_posterior
 from rbrc_cosim.cli import cli
 from rbrc_cosim.cosim.run import simulate
 from rbrc_cosim.designer.controller import Controller
@@ -341,14 +341,14 @@ def test_asymptotic_redesign_equals_the_draw_average(four_storey, posterior):
     from rbrc_cosim.reliability.robust import average
     post, _, _ = posterior
     names = four_storey.uncertain
-    D = draws(post, names)
+    D = posterior_draws(post, names)
     density = FittedGaussian.fit(PriorSet(four_storey), D)
     m = robust_model(four_storey, Layout.of(four_storey, "C3"), density=density)
-    d = design(four_storey, "C3", density=density, starts=1)
+    d = design(four_storey, "C3", theta=density, starts=1)
     assert d.over == "posterior gaussian" and d.to_dict()["method"] == "asymptotic"
     for g in (paper_gains(four_storey, "C3"), d.gains):
         lap = m.laplace(g)
-        avg = average(m.cond, g, draws(post, names, 400))
+        avg = average(m.cond, g, posterior_draws(post, names, 400))
         assert lap.pf == pytest.approx(avg.pf, rel=0.05), (g, lap.pf, avg.pf)
 
 

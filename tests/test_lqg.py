@@ -103,7 +103,7 @@ def test_tuning_the_weights_does_not_make_pf_worse(four_storey):
     start = Weights.of(four_storey)
     plain = design_classical(four_storey, "C2", "lqg", start)
     tuned = design_classical(four_storey, "C2", "lqg", start, tune=True, iterations=6,
-                             draws=100, seed=3)
+                             n_draws=100, seed=3)
     assert tuned.tuned and tuned.evaluations > 1
     again = Sampled.of(four_storey, plain.controller, prior_draws(four_storey, 100, 3))
     assert tuned.sampled.pf <= again.pf

@@ -65,7 +65,7 @@ def test_identify_from_a_dataset(ex1, c2_design):
 
 
 def test_redesign(ex1):
-    d = r.redesign(ex1, "C2", str(GOLDEN / "posterior.nc"), draws=8)
+    d = r.redesign(ex1, "C2", str(GOLDEN / "posterior.nc"), n_draws=8)
     same("redesign", d.to_dict())
 
 

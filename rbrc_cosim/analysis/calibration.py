@@ -53,7 +53,7 @@ class CalibrationSpec:
     duration: float
     likelihood: str
     sampler: Emcee | Tmcmc
-    draws: int = RANK_DRAWS
+    rank_draws: int = RANK_DRAWS
     error_model: str = "white"
 
 
@@ -74,7 +74,7 @@ def ranks_of(theta: np.ndarray, draws: np.ndarray) -> np.ndarray:
 def replicate(spec: CalibrationSpec, r: int) -> dict:
     """One replication: θ_r from the prior, its record, its posterior, its ranks."""
     from identification import identify
-    from identification.posterior import draws as posterior_draws
+    from rbrc_cosim.model.uncertainty import posterior_draws
     from rbrc_cosim.cosim.run import simulate
 
     rng = np.random.default_rng([spec.seed, r])
@@ -92,7 +92,7 @@ def replicate(spec: CalibrationSpec, r: int) -> dict:
                          sampler=spec.sampler, seed=id_seed, error_model=spec.error_model)
     names = spec.problem.uncertain
     every = posterior_draws(ident.posterior, names)
-    thinned = posterior_draws(ident.posterior, names, spec.draws)
+    thinned = posterior_draws(ident.posterior, names, spec.rank_draws)
     q = np.quantile(every, [0.025, 0.25, 0.75, 0.975], axis=0)
     return {"replication": r, "theta": theta, "rank": ranks_of(theta, thinned),
             "in50": (q[1] <= theta) & (theta <= q[2]), "in95": (q[0] <= theta) & (theta <= q[3]),
@@ -189,7 +189,7 @@ def calibrate(problem: Problem, controller: Controller, *, replications: int = 1
     in50 = np.array([x["in50"] for x in rows])
     in95 = np.array([x["in95"] for x in rows])
     bins = bins or int(min(20, max(2, replications // 5)))
-    chi2, p = uniformity(ranks, spec.draws, bins)
+    chi2, p = uniformity(ranks, spec.rank_draws, bins)
     means = np.array([x["mean"] for x in rows])
     sds = np.array([x["sd"] for x in rows])
     thetas = np.array([x["theta"] for x in rows])
@@ -197,7 +197,7 @@ def calibrate(problem: Problem, controller: Controller, *, replications: int = 1
     names = problem.uncertain
     pp = ("replication", "parameter")
     ds = xr.Dataset(
-        {"rank": (pp, ranks, {"long_name": f"rank of θ_r among {spec.draws} thinned "
+        {"rank": (pp, ranks, {"long_name": f"rank of θ_r among {spec.rank_draws} thinned "
                                             "posterior draws"}),
          "theta": (pp, thetas,
                    {"long_name": "θ_r drawn from the prior (the record's actual structure)"}),
@@ -224,7 +224,7 @@ def calibrate(problem: Problem, controller: Controller, *, replications: int = 1
                          likelihood=likelihood, walkers=emcee.walkers, steps=emcee.steps,
                          sampler=sampler.name, samples=tmcmc.samples,
                          error_model=error_model, chain_steps=tmcmc.chain_steps,
-                         burn=-1 if emcee.burn is None else emcee.burn, rank_draws=spec.draws,
+                         burn=-1 if emcee.burn is None else emcee.burn, rank_draws=spec.rank_draws,
                          bins=bins,
                          warnings=sorted({w for x in rows for w in x["warnings"]})))
     return ds

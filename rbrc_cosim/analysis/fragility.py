@@ -35,6 +35,7 @@ from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.io.records import provenance
 from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.uncertainty import Draws, Posterior, Prior, theta_of
 from rbrc_cosim.model.units import G
 from rbrc_cosim.progress import Progress
 
@@ -247,7 +248,8 @@ def _dataset(spec: FragilitySpec, parts, samples: int, labels, motions) -> xr.Da
 def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
               intensities: np.ndarray, records: list[str], samples: int = 20,
               stochastic: int = 0,
-              draws: np.ndarray | None = None, duration: float | None = None, seed: int = 0,
+              theta: Prior | Draws | Posterior | str = "prior",
+              duration: float | None = None, seed: int = 0,
               workers: int = 0, scheduler: str | None = None,
               progress: Progress | None = None) -> xr.Dataset:
     """Fragility curves (module docstring) as a dataset.
@@ -264,7 +266,11 @@ def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
     records : list of str
         Ground motions: shipped names or CSV files.
     samples : int
-        θ drawn from the prior (or ``draws``) per intensity and record.
+        θ per intensity and record: drawn from the prior, or evenly spaced over the
+        draws of ``theta``.
+    theta : Prior, Draws or Posterior (or "prior", a posterior file)
+        Where θ comes from (:mod:`rbrc_cosim.model.uncertainty`); the same draws serve
+        every intensity and record.
 
     Returns
     -------
@@ -296,11 +302,16 @@ def fragility(problem: Problem, designs: list[Controller], labels: list[str], *,
                * len(designs) * 3, T / problem.dt,
                "the fragility study (PGAs × motions × draws × designs × 3 cases)")
     rng = np.random.default_rng([seed, 0xF4A6])
-    if draws is None:
+    source = theta_of(theta, problem, (Prior, Draws, Posterior)) if problem.uncertain \
+        else Prior()
+    if isinstance(source, Posterior):
+        source = source.draws(problem)
+    if isinstance(source, Draws):
+        idx = np.linspace(0, len(source) - 1, samples).round().astype(int)
+        draws = source.values[idx]
+    else:
         draws = (PriorSet(problem).sample(samples, rng) if problem.uncertain
                  else np.zeros((samples, 0)))
-    else:
-        draws = np.asarray(draws)[np.linspace(0, len(draws) - 1, samples).round().astype(int)]
     values = parameter_values(problem, "actual")
     motions = [None] * len(records)
     for m in range(stochastic):      # artificial motion m is seeded by (seed, m) alone

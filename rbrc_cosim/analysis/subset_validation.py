@@ -21,11 +21,11 @@ from rbrc_cosim.reliability.failure import peak_ratio
 from rbrc_cosim.cosim.excitation import shaped
 from rbrc_cosim.cosim.run import run_plant
 from rbrc_cosim.designer.controller import Controller
-from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.io.records import provenance
 from rbrc_cosim.model.parameters import parameter_values, uncertain_vector
 from rbrc_cosim.model.priors import PriorSet
 from rbrc_cosim.model.problem import KanaiTajimi, Problem
+from rbrc_cosim.model.uncertainty import Actual, Prior, theta_of
 from rbrc_cosim.progress import Progress
 from rbrc_cosim.reliability.conditional import ConditionalModel
 from rbrc_cosim.reliability.subset import subset_simulation
@@ -91,7 +91,7 @@ class CosimRatio:
 
 
 def validate_subset(problem: Problem, controller: Controller, *, per_level: int = 500,
-                    level_probability: float = 0.1, theta: str = "prior",
+                    level_probability: float = 0.1, theta: Prior | Actual | str = "prior",
                     duration: float | None = None, warmup: float = 20.0, seed: int = 0,
                     workers: int = 0, scheduler: str | None = None,
                     progress: Progress | None = None) -> xr.Dataset:
@@ -106,7 +106,8 @@ def validate_subset(problem: Problem, controller: Controller, *, per_level: int 
         Samples per level.
     level_probability : float
         p₀, each level's conditional probability.
-    theta : {"prior", "actual"}
+    theta : Prior or Actual (or "prior", "actual")
+        θ drawn from the prior as part of each sample, or the actual structure.
 
     Returns
     -------
@@ -129,11 +130,7 @@ def validate_subset(problem: Problem, controller: Controller, *, per_level: int 
     problem = controller.applied_to(problem)
     from rbrc_cosim.analysis.validation import Executor
     from rbrc_cosim.designer.optimiser import robust_model
-    if theta not in ("prior", "actual"):
-        raise ParameterError("theta", f"subset simulation draws θ from the prior or takes "
-                             f"the actual structure, got '{theta}'")
-    if theta == "prior" and not problem.uncertain:
-        raise ParameterError("theta", "θ from the prior needs uncertain parameters")
+    theta = theta_of(theta, problem, (Prior, Actual)).label
     from rbrc_cosim.cost import check_span, check_work
     from rbrc_cosim.analysis.validation import MAX_SAMPLE_STEPS
     duration = problem.duration if duration is None else float(duration)

@@ -33,6 +33,7 @@ from rbrc_cosim.io.records import provenance
 from rbrc_cosim.model.parameters import Theta, parameter_values, uncertain_vector
 from rbrc_cosim.model.priors import PriorSet
 from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.uncertainty import Actual, Draws, Posterior, Prior, theta_of
 from rbrc_cosim.progress import Progress
 from rbrc_cosim.reliability.conditional import ConditionalModel
 from rbrc_cosim.reliability.first_passage import discrete_first_passage, vanmarcke_pf
@@ -116,7 +117,7 @@ def _chunks(n: int, size: int) -> list[list[int]]:
 
 def validate(problem: Problem, controller: Controller, *, samples: int = 1000,
              duration: float | None = None, warmup: float = 20.0,
-             theta: ThetaSource = "prior", draws: np.ndarray | None = None, seed: int = 0,
+             theta: Prior | Actual | Draws | Posterior | str = "prior", seed: int = 0,
              workers: int = 0, scheduler: str | None = None, chunk: int | None = None,
              lyapunov_samples: int = 0, poisson_check: bool = True,
              progress: Progress | None = None,
@@ -131,8 +132,9 @@ def validate(problem: Problem, controller: Controller, *, samples: int = 1000,
     controller : Controller
     samples : int
         Co-simulations, each with its own θ, excitation and noise, seeded by (seed, i).
-    theta : {"prior", "actual", "draws"}
-        Where each sample's θ comes from (``draws``: rows of ``draws``).
+    theta : Prior, Actual, Draws or Posterior (or "prior", "actual", a posterior file)
+        Where each sample's θ comes from (:mod:`rbrc_cosim.model.uncertainty`): drawn
+        from the prior, the actual structure, or a row of the draws picked at random.
     workers : int
         Dask worker processes (0: serially here); the numbers do not depend on it.
 
@@ -147,7 +149,7 @@ def validate(problem: Problem, controller: Controller, *, samples: int = 1000,
     ------
     ParameterError
         Fewer than one sample, or θ from a source other than the prior, the actual
-        structure or given draws.
+        structure, given draws or a posterior.
     ProblemError
         An FMU that fails during a sample (named, with its call).
 
@@ -161,17 +163,16 @@ def validate(problem: Problem, controller: Controller, *, samples: int = 1000,
     problem = controller.applied_to(problem)
     if samples < 1:
         raise ParameterError("samples", f"the number of samples must be ≥ 1, got {samples}")
-    if theta not in ("prior", "actual", "draws"):
-        raise ParameterError("theta", f"θ must be 'prior', 'actual' or posterior draws, "
-                             f"got '{theta}'")
-    if theta == "prior" and not problem.uncertain:
-        raise ParameterError("theta", "θ from the prior needs uncertain parameters in the "
-                             "problem")
+    source = theta_of(theta, problem, (Prior, Actual, Draws, Posterior))
+    if isinstance(source, Posterior):
+        source = source.draws(problem)
+    mode, draws = ((source.label, None) if not isinstance(source, Draws)
+                   else ("draws", source.values))
     duration = problem.duration if duration is None else float(duration)
     steps = check_span(problem.dt, duration, float(warmup), MAX_SAMPLE_STEPS)
     check_work("samples", samples, steps, "the ensemble")
     layout, gains = controller.layout, controller.gains
-    spec = EnsembleSpec(problem, controller, theta, draws, seed, duration, warmup,
+    spec = EnsembleSpec(problem, controller, mode, draws, seed, duration, warmup,
                         vanmarcke=poisson_check)
     own = executor is None
     ex = executor or Executor(workers, scheduler)

@@ -9,7 +9,8 @@ from rbrc_cosim.cli.format import benchmark_text, emit, validation_text
 from rbrc_cosim.cli.options import (OUTPUT, Range, controller_options, dask_options,
                                     error_model_option, fmu_timeout_option, gain_options,
                                     json_option, likelihood_option, problem_option,
-                                    sampler_of, sampler_options, seed_option)
+                                    sampler_of, sampler_options, seed_option, theta_option,
+                                    theta_value)
 
 
 @cli.command()
@@ -19,8 +20,7 @@ from rbrc_cosim.cli.options import (OUTPUT, Range, controller_options, dask_opti
 @click.option("--duration", type=float, help="counted interval T (default: the problem's)")
 @click.option("--warmup", type=Range(0, 1e6), default=20.0, show_default=True,
               help="seconds simulated before T, so the response is stationary")
-@click.option("--theta", default="prior", show_default=True,
-              help="θ of each sample: prior, actual, or a posterior file (.nc)")
+@theta_option("prior", "actual", "posterior", default="prior", what="θ of each sample")
 @seed_option()
 @dask_options
 @click.option("--lyapunov-samples", type=click.IntRange(0, 10**7), default=0,
@@ -45,27 +45,23 @@ def validate(problem, controller, gains, design_path, samples, duration, warmup,
 
     prob, ctl = controller_options(problem_option(problem, fmu_timeout=fmu_timeout),
                                    controller, gains, design_path)
+    source = theta_value(theta, prob, *(("prior", "actual") if method == "subset"
+                                        else ("prior", "actual", "posterior")))
     if method == "subset":
         from rbrc_cosim.analysis.subset_validation import subset_report, validate_subset
         from rbrc_cosim.cli.format import subset_text
         with bar("subset simulation", " level", quiet=as_json) as b:
             ds = validate_subset(prob, ctl, per_level=per_level,
-                                 level_probability=level_probability, theta=theta,
+                                 level_probability=level_probability, theta=source,
                                  duration=duration, warmup=warmup, seed=seed, workers=workers,
                                  scheduler=scheduler, progress=b.update)
         save_dataset(ds, out)
         r = subset_report(ds)
         emit(r | {"out": out}, as_json, subset_text(r, out))
         return
-    draws, mode = None, theta
-    if theta not in ("prior", "actual"):
-        from identification import load_posterior
-        from identification.posterior import draws as posterior_draws
-        draws = posterior_draws(load_posterior(theta, prob), prob.uncertain)
-        mode = "draws"
     with bar("ensemble", " chunk", quiet=as_json) as b:
         ds = run_validate(prob, ctl, samples=samples, duration=duration, warmup=warmup,
-                          theta=mode, draws=draws, seed=seed, workers=workers,
+                          theta=source, seed=seed, workers=workers,
                           scheduler=scheduler, lyapunov_samples=lyapunov_samples,
                           progress=b.update)
     save_dataset(ds, out)
@@ -147,8 +143,7 @@ def calibrate(ctx, problem, controller, gains, design_path, replications, likeli
               help="also N artificial motions: Kanai–Tajimi under a Shinozuka–Sato envelope")
 @click.option("--samples", type=click.IntRange(1, 100_000), default=10, show_default=True,
               help="θ draws per PGA and record")
-@click.option("--theta", default="prior", show_default=True,
-              help="θ of the draws: prior, or a posterior file (.nc)")
+@theta_option("prior", "posterior", default="prior", what="θ of the draws")
 @click.option("--duration", type=float, help="seconds of each record (default: all of it)")
 @seed_option()
 @dask_options
@@ -176,16 +171,13 @@ def fragility(problem, controller, gains, design_paths, intensity, records, stoc
         p, ctl = controller_options(prob, controller, None if path else gains, path)
         designs.append(ctl)
         labels.append(f"{ctl.name} ({Path(path).stem})" if path else ctl.name)
-    draws = None
-    if theta != "prior":
-        from identification import load_posterior
-        from identification.posterior import draws as posterior_draws
-        draws = posterior_draws(load_posterior(theta, prob), prob.uncertain)
+    source = theta_value(theta, prob, "prior", "posterior") if prob.uncertain else "prior"
     recs = [r.strip() for r in records.split(",") if r.strip() and r.strip() != "none"]
     total = len(a) * (len(recs) + stochastic) * samples
     with bar("fragility", " run", total=total, quiet=as_json) as b:
         ds = run_fragility(prob, designs, labels, intensities=a, records=recs,
-                           stochastic=stochastic, samples=samples, draws=draws, duration=duration, seed=seed,
+                           stochastic=stochastic, samples=samples, theta=source,
+                           duration=duration, seed=seed,
                            workers=workers, scheduler=scheduler, progress=b.update)
     save_dataset(ds, out)
     if png:

@@ -8,16 +8,15 @@ from rbrc_cosim.cli.app import bar, cli
 from rbrc_cosim.cli.format import (classical_text, design_text, emit, evaluation_text,
                                    redesign_text)
 from rbrc_cosim.cli.options import (OUTPUT, Range, controller_options, gain_options,
-                                    json_option, noise_option, problem_option, seed_option)
+                                    json_option, noise_option, problem_option, seed_option,
+                                    theta_option, theta_value)
 from rbrc_cosim.errors import ParameterError
-from rbrc_cosim.model.which import WHICH
 
 
 @cli.command()
 @click.argument("problem")
 @gain_options
-@click.option("--theta", type=click.Choice(WHICH), default="nominal", show_default=True,
-              help="θ for P(F|θ)")
+@theta_option("nominal", "actual", default="nominal", what="θ for P(F|θ)")
 @noise_option
 @json_option
 def evaluate(problem, controller, gains, design_path, theta, noise_std, as_json):
@@ -25,7 +24,7 @@ def evaluate(problem, controller, gains, design_path, theta, noise_std, as_json)
     from rbrc_cosim.designer.evaluation import evaluate as run_evaluate
     prob, ctl = controller_options(problem_option(problem, noise_std), controller, gains,
                                    design_path)
-    r = run_evaluate(prob, ctl, theta)
+    r = run_evaluate(prob, ctl, theta_value(theta, prob, "nominal", "actual"))
     emit(r.to_dict(), as_json, evaluation_text(r))
 
 
@@ -123,7 +122,7 @@ def redesign(problem, posterior_path, controller, method, draws, seed, out, as_j
     prob = problem_option(problem)
     prob.controller_config(controller)
     with bar(f"redesign {controller}", " eval", quiet=as_json) as b:
-        d = run_redesign(prob, controller, posterior_path, method=method, draws=draws,
+        d = run_redesign(prob, controller, posterior_path, method=method, n_draws=draws,
                          seed=seed, progress=b.update)
     save_dataset(design_dataset(d), out)
     emit(d.to_dict(), as_json, redesign_text(d, out))

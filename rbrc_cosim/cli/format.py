@@ -62,7 +62,7 @@ def evaluation_text(r) -> str:
             + table(["quantity", "σ", "σ of rate", "threshold", "ν (1/s)"], rows)
             + f"\n\nstable: {'yes' if ev.stable else 'NO'} (spectral radius "
               f"{ev.spectral_radius:.6f})"
-            + f"\nP(F|θ {r.which}) = {r.pf_conditional:.4g}"
+            + f"\nP(F|θ {r.theta.label}) = {r.pf_conditional:.4g}"
             + (f"\nP(F|Θ) robust = {r.robust.pf:.4g}  (asymptotic, eq. 28)" if r.robust else ""))
 
 

@@ -41,6 +41,29 @@ def problem_option(source: str, noise_std: float | None = None,
     return problem.model_copy(update={"cosim": cosim})
 
 
+THETA_WORDS = ("nominal", "actual", "prior")
+
+
+def theta_option(*allowed: str, default: str, what: str):
+    """--theta: the θ a command uses, named by a word of ``allowed`` (``nominal``,
+    ``actual``, ``prior``) or, where ``allowed`` has ``posterior``, a posterior file; read
+    by :func:`theta_value` once the problem is known."""
+    words = [a for a in allowed if a in THETA_WORDS]
+    files = "posterior" in allowed
+    text = ", ".join(words) + (", or a posterior file (.nc)" if files else "")
+    return click.option("--theta", type=str if files else click.Choice(words),
+                        default=default, show_default=True, help=f"{what}: {text}")
+
+
+def theta_value(text: str, problem: Problem, *allowed: str):
+    """The θ of a --theta option (:func:`rbrc_cosim.model.uncertainty.theta_of`, the one
+    parser of the words and files), a ParameterError naming the allowed ones otherwise."""
+    from rbrc_cosim.model import uncertainty as u
+    kinds = {"nominal": u.Nominal, "actual": u.Actual, "prior": u.Prior,
+             "posterior": u.Posterior}
+    return u.theta_of(text, problem, tuple(kinds[a] for a in allowed))
+
+
 def fmu_timeout_option(f):
     """--fmu-timeout: how long an isolated (foreign) FMU's call may take."""
     return click.option("--fmu-timeout", type=Range(0.001, 86400.0),

@@ -237,7 +237,7 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
         data,
         coords=coords,
         attrs=provenance(kind="run", problem=problem.name, controller=controller.name,
-                         gains=[float(x) for x in controller.gains], theta=values,
+                         gains=[float(x) for x in controller.gains], parameter_values=values,
                          structure=structure,
                          seed=int(seed), excitation=gm.name, dt=problem.dt,
                          fmu_sha256=shas["sha256"], fmu_path=shas["path"],

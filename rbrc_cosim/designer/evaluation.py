@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.designer.optimiser import robust_model
-from rbrc_cosim.model.parameters import Which, parameter_values, uncertain_vector
 from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.uncertainty import Actual, Nominal, theta_of
 from rbrc_cosim.reliability.conditional import Evaluation
 from rbrc_cosim.reliability.robust import RobustResult
 
@@ -20,7 +20,7 @@ class ControllerEvaluation:
 
     problem: Problem
     controller: Controller
-    which: Which
+    theta: Nominal | Actual
     conditional: Evaluation
     robust: RobustResult | None
 
@@ -40,15 +40,15 @@ class ControllerEvaluation:
         """The ``--json`` contract of ``rbrc evaluate``."""
         c = self.controller
         return {"problem": self.problem.name, "controller": c.name, "gains": c.gains.tolist(),
-                "gains_source": c.describes, "theta": self.which,
+                "gains_source": c.describes, "theta": self.theta.label,
                 "quantities": self.quantities(), "pf_conditional": self.pf_conditional,
                 "pf_robust": self.robust.pf if self.robust else None,
                 "stable": bool(self.conditional.stable),
                 "spectral_radius": self.conditional.spectral_radius}
 
 
-def evaluate(problem: Problem, controller: Controller, which: Which = "nominal"
-             ) -> ControllerEvaluation:
+def evaluate(problem: Problem, controller: Controller,
+             theta: Nominal | Actual | str = "nominal") -> ControllerEvaluation:
     """``controller`` on ``problem`` (its design parameters applied here): P(F|θ)
     at the nominal or actual θ, and P(F|Θ) by the asymptotic formula where the problem has
     uncertain parameters.
@@ -59,8 +59,8 @@ def evaluate(problem: Problem, controller: Controller, which: Which = "nominal"
     controller : Controller
         E.g. ``Controller.of(problem, "C3")``, a design's ``.controller``, or
         :func:`~rbrc_cosim.designer.record.read_controller` of a design record.
-    which : {"nominal", "actual"}
-        The θ of P(F|θ).
+    theta : Nominal, Actual, or "nominal" / "actual"
+        The θ of P(F|θ) (:mod:`rbrc_cosim.model.uncertainty`).
 
     Returns
     -------
@@ -70,6 +70,8 @@ def evaluate(problem: Problem, controller: Controller, which: Which = "nominal"
 
     Raises
     ------
+    ParameterError
+        A θ other than the nominal or actual one, or an actual value the problem lacks.
     ProblemError
         Gains that do not fit the configuration, or a sensor that reads the command
         directly (an acceleration with an ideal actuator and no filter).
@@ -81,8 +83,8 @@ def evaluate(problem: Problem, controller: Controller, which: Which = "nominal"
     >>> r.evaluate(p, r.Controller.of(p, "C3")).conditional.pf      # doctest: +SKIP
     """
     problem = controller.applied_to(problem)
+    at = theta_of(theta, problem, (Nominal, Actual))
     rm = robust_model(problem, controller.layout)
-    theta = uncertain_vector(problem, parameter_values(problem, which))
-    ev = rm.cond.evaluate(theta, controller.gains)
+    ev = rm.cond.evaluate(at.vector(problem), controller.gains)
     robust = rm.laplace(controller.gains) if problem.uncertain else None
-    return ControllerEvaluation(problem, controller, which, ev, robust)
+    return ControllerEvaluation(problem, controller, at, ev, robust)

@@ -303,11 +303,11 @@ def prior_draws(problem: Problem, n: int, seed: int) -> np.ndarray:
 
 def design_classical(problem: Problem, name: str, method: str = "lqg",
                      weights: Weights | None = None, tune: bool = False,
-                     iterations: int = 60, draws: int = 1000, seed: int = 0,
+                     iterations: int = 60, n_draws: int = 1000, seed: int = 0,
                      progress=None) -> ClassicalDesign:
     """An LQG or H2 design on configuration ``name``'s sensors and its P(F|Θ) (eq. 28);
     with ``tune`` (LQG), the weights that minimise P(F|Θ) by the sampling estimator of
-    eq. (25) over ``draws`` fixed prior draws (module docstring), from ``weights``, by
+    eq. (25) over ``n_draws`` fixed prior draws (module docstring), from ``weights``, by
     Nelder–Mead in log coordinates (at most ``iterations`` iterations).
 
     Parameters
@@ -358,7 +358,7 @@ def design_classical(problem: Problem, name: str, method: str = "lqg",
     if not tune:
         return ClassicalDesign(problem, ctl, method, weights, robust_pf(problem, ctl),
                                time.perf_counter() - t0, evaluations=1)
-    thetas = prior_draws(problem, draws, seed)
+    thetas = prior_draws(problem, n_draws, seed)
     free = [i for i, v in enumerate(weights.quantity) if v > 0]
     use_rho = weights.command > 0
     x0 = np.log(np.array([weights.quantity[i] for i in free]

@@ -26,6 +26,7 @@ from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.priors import FittedGaussian, PriorSet
 from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.uncertainty import Draws, Posterior, Prior, theta_of
 from rbrc_cosim.progress import Progress
 from rbrc_cosim.reliability.conditional import ConditionalModel
 from rbrc_cosim.reliability.discrete import Layout, controller_law
@@ -172,8 +173,23 @@ def robust_model(problem: Problem, layout: Layout, by_mode: bool = True,
                        by_mode=by_mode)
 
 
+def _over(problem: Problem, theta) -> tuple[np.ndarray | None, FittedGaussian | None]:
+    """What P(F|Θ) integrates over, as :func:`optimise_gains` takes it: (draws, None),
+    (None, a fitted Gaussian), or (None, None) for the prior (and for a problem without
+    uncertain parameters, which the robust model refuses with its own message)."""
+    if not problem.uncertain and isinstance(theta, (str, Prior)) and \
+            str(getattr(theta, "label", theta)) == "prior":
+        return None, None
+    source = theta_of(theta, problem, (Prior, Draws, Posterior, FittedGaussian))
+    if isinstance(source, Posterior):
+        source = source.draws(problem)
+    if isinstance(source, Draws):
+        return source.values, None
+    return None, (source if isinstance(source, FittedGaussian) else None)
+
+
 def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
-           draws: np.ndarray | None = None, density: FittedGaussian | None = None,
+           theta: Prior | Draws | Posterior | FittedGaussian | str = "prior",
            initial=None, progress: Progress | None = None, **options) -> Design:
     """Minimise ln P(F|Θ) over the free gains of the configuration ``controller`` and over
     the problem's design parameters (those with a `design` range, e.g. a filter cut-off).
@@ -192,11 +208,11 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
         Optimiser starts (the zero gains first, then random ones of ``seed``).
     seed : int
         Seed of the random starts.
-    draws : ndarray, optional
-        Posterior draws (n, N_θ): minimise the average of P(F|θ) over them (eq. 25 with
-        the posterior) instead of eq. (28) over the prior.
-    density : FittedGaussian, optional
-        A Gaussian fitted to posterior draws: eq. (28) over it.
+    theta : Prior, Draws, Posterior or FittedGaussian (or "prior", a posterior file)
+        The θ that P(F|Θ) integrates over (:mod:`rbrc_cosim.model.uncertainty`): eq. (28)
+        over the prior; the average of P(F|θ) over given draws (n, N_θ) or over all of a
+        posterior's (eq. 25 with the posterior; thin with ``Posterior.draws(problem, n)``);
+        eq. (28) over a Gaussian fitted to posterior draws.
     progress : callable, optional
         ``progress(n)`` after n objective evaluations.
 
@@ -218,6 +234,7 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     >>> d.pf, d.gains                                        # doctest: +SKIP
     """
     t0 = time.perf_counter()
+    draws, density = _over(problem, theta)
     names = problem.designed_for(controller)
     if not names:
         return explained(optimise_gains(problem, controller, starts=starts, seed=seed,

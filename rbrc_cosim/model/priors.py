@@ -196,6 +196,8 @@ class FittedGaussian:
     p(θ|D) dθ ≈ φ(v) dv and :class:`~rbrc_cosim.reliability.robust.RobustModel` expands
     in v exactly as it does in u for the prior."""
 
+    label = "a Gaussian fitted to posterior draws"
+
     def __init__(self, prior: PriorSet, mean: np.ndarray, cov: np.ndarray):
         self.prior = prior
         self.names = prior.names
