@@ -13,6 +13,7 @@ from pydantic import ValidationError
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.io.text import read_text, regular_input
 from rbrc_cosim.model.problem import Problem
+from rbrc_cosim.model.derivation import derive
 
 # Built-in variants: a shipped problem with one table added after a line of it.
 VARIANTS = {"four-storey-hysteretic": ("four-storey", "damping_per_mass = ", "hysteresis.toml")}
@@ -109,9 +110,13 @@ def parse_problem(text: str, label: str = "problem", folder: str = "") -> Proble
     if folder:
         data["folder"] = folder
     try:
-        return Problem.model_validate(data)
+        checked = Problem.model_validate(data)
     except ValidationError as e:
         raise ProblemError(f"{label}: " + _describe(e)) from None
+    try:
+        return derive(checked)
+    except ValueError as e:
+        raise ProblemError(f"{label}: {e}") from None
 
 
 def _describe(e: ValidationError) -> str:

@@ -18,7 +18,7 @@ from pydantic import Field, field_validator, model_validator
 
 from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.model.kinds import QUANTITY_KINDS
-from rbrc_cosim.model.linear import LinearStructure, check_positive
+from rbrc_cosim.model.linear import LinearStructure
 from rbrc_cosim.model.system import PlantSystem
 from rbrc_cosim.model.schemas import (  # noqa: F401 - the tables, named here too
     _finite_positive,
@@ -92,19 +92,13 @@ class Problem(_Strict):
         return self
 
     @model_validator(mode="after")
-    def _linear(self):
+    def _reduction(self):
         st = self.structure
-        if isinstance(st, LinearStructure):
-            st.load(self.folder)
-            for which in ("nominal", "actual"):
-                vals = {k: (p.actual if which == "actual" and p.actual is not None
-                            else p.nominal) for k, p in self.parameters.items()}
-                if all(not isinstance(v, str) or v in vals for _, v in st.scales()):
-                    check_positive(st, lambda v: vals[v] if isinstance(v, str) else v, which)
-                    if which == "nominal":
-                        st.set_basis(lambda v: vals[v] if isinstance(v, str) else v)
-            white = [d for d in self.directions if self.excitation_for(d).kind == "white-noise"]
-            if st.reduction is not None and st.reduction.static and white:
+        if isinstance(st, LinearStructure) and st.reduction is not None and \
+                st.reduction.static:
+            white = [d for d in self.directions
+                     if self.excitation_for(d).kind == "white-noise"]
+            if white:
                 raise ValueError(
                     "`structure.reduction.static`: the correction carries the ground "
                     "acceleration straight into the displacements, and white-noise ground "
@@ -116,10 +110,12 @@ class Problem(_Strict):
     def _references(self):
         """What the tables say of each other, in this order: the parameters' references
         and values, unique names, where sensors, quantities and actuators are, the
-        controllers, the [plant] system."""
+        controllers, the [plant] system. What needs the structure's matrices (DOF labels,
+        floors, K(θ) positive) is checked where it is derived, in
+        :func:`rbrc_cosim.model.derivation.derive`."""
         params = self._check_parameters()
         sensor_names, names = self._check_names()
-        self._check_locations()
+        self._check_kinds()
         self._check_controllers(sensor_names)
         if self.controllers and not self.actuator_names:
             raise ValueError("controllers need an actuator to act through: an [amd] or "
@@ -172,25 +168,15 @@ class Problem(_Strict):
             raise ValueError(f"a quantity and a sensor may not share a name: {both}")
         return sensor_names, names
 
-    def _check_locations(self) -> None:
-        """The AMD's DOF, each sensor's floor, each quantity's storey and needs, each
-        actuator's place, the excitations' directions."""
-        n = self.structure.storeys
+    def _check_kinds(self) -> None:
+        """What each quantity's kind needs, where the AMD's DOF and the actuators may be
+        given."""
         linear = isinstance(self.structure, LinearStructure)
-        if self.amd is not None and self.amd.dof is not None:
-            if not linear:
-                raise ValueError("`amd.dof` needs a [structure] of kind \"linear\" (a shear "
-                                 "building's AMD is on its roof)")
-            self.structure.index(self.amd.dof, "`amd.dof`")
-        for s in self.sensors:
-            top = n + 1 if self.amd else n
-            _locate_sensor(self, s, linear, n)
-            if s.floor > top:
-                raise ValueError(f"sensor '{s.name}': floor {s.floor} does not exist (1..{top})")
+        if self.amd is not None and self.amd.dof is not None and not linear:
+            raise ValueError("`amd.dof` needs a [structure] of kind \"linear\" (a shear "
+                             "building's AMD is on its roof)")
         for q in self.quantities:
             kind = QUANTITY_KINDS[q.kind]
-            if kind.needs_storey:
-                q._weights = _quantity_weights(self, q, linear, n)
             if kind.needs_amd and self.amd is None:
                 raise ValueError(f"quantity '{q.name}' ({q.kind}) needs an [amd]")
             if kind.needs_actuator != (q.actuator is not None):
@@ -199,21 +185,18 @@ class Problem(_Strict):
             if kind.needs_actuator and q.actuator not in self.actuator_names:
                 raise ValueError(f"quantity '{q.name}': unknown actuator '{q.actuator}' "
                                  f"(actuators: {self.actuator_names})")
-        self._locate_actuators(linear)
-        extra = sorted(set(self.excitations) - set(self.directions))
-        if extra:
-            raise ValueError(f"[excitations] names {extra}, which are not shaking directions "
-                             f"of the structure ({self.directions}: `structure.ground`)")
-
+        names = [a.name for a in self.actuators]
+        if self.actuators and not linear:
+            raise ValueError("[[actuators]] need a [structure] of kind \"linear\" (their "
+                             "locations are DOF labels); a shear building has its [amd]")
+        if len(set(names)) != len(names) or "amd" in names:
+            raise ValueError(f"actuator names must be unique and not \"amd\" (the AMD's "
+                             f"own), got {names}")
     def _check_controllers(self, sensor_names: list[str]) -> None:
         """Each controller configuration against the sensors, actuators and parameters
-        (a state-space one's matrices read)."""
+        (a state-space one's matrices are read in the derivation)."""
         for cname, c in self.controllers.items():
             _check_commands(self, cname, c)
-            if c.kind == "state-space":
-                from rbrc_cosim.model.state_space import controller_matrices
-                c._matrices = controller_matrices(c, f"controllers.{cname}", self.folder,
-                                                  self.dt, len(self.commanded(cname)))
             for s in c.sensors:
                 if s not in sensor_names:
                     raise ValueError(f"controller '{cname}': unknown sensor '{s}' "
@@ -232,21 +215,6 @@ class Problem(_Strict):
                 raise ValueError(f"controller '{cname}': `paper_gains` has "
                                  f"{len(c.paper_gains)} values, the configuration {free}"
                                  + more)
-
-    def _locate_actuators(self, linear: bool) -> None:
-        """Each [[actuators]] entry's location vector on the design model's DOFs."""
-        names = [a.name for a in self.actuators]
-        if self.actuators and not linear:
-            raise ValueError("[[actuators]] need a [structure] of kind \"linear\" (their "
-                             "locations are DOF labels); a shear building has its [amd]")
-        if len(set(names)) != len(names) or "amd" in names:
-            raise ValueError(f"actuator names must be unique and not \"amd\" (the AMD's "
-                             f"own), got {names}")
-        for a in self.actuators:
-            where = f"actuator '{a.name}'"
-            loc = a.location if a.location is not None else {a.dof: 1.0}
-            vec = [(self.structure.index(k, where), float(c)) for k, c in loc.items()]
-            a._vector = tuple(vec)
 
     @property
     def directions(self) -> list[str]:
@@ -397,65 +365,6 @@ def free_pattern(problem: Problem, controller: str) -> list[list[int]]:
     if c.pattern is not None:
         return [list(r) for r in c.pattern]
     return [[1] * len(c.sensors) for _ in problem.commanded(controller)]
-
-
-def _locate_sensor(problem: Problem, s: Sensor, linear: bool, n: int) -> None:
-    """A sensor's ``floor`` from its ``dof`` label (a linear structure), so that the rest
-    of the package reads one index (N+1: the AMD)."""
-    if s.dof is None:
-        if s.floor is None:
-            raise ValueError(f"sensor '{s.name}': give its `floor`" +
-                             (" or its `dof` label" if linear else ""))
-        return
-    if not linear:
-        raise ValueError(f"sensor '{s.name}': a `dof` label needs a [structure] of kind "
-                         "\"linear\"; a shear building's sensors give their `floor`")
-    if s.dof == "amd":
-        if problem.amd is None:
-            raise ValueError(f"sensor '{s.name}': `dof` = \"amd\" needs an [amd]")
-        floor = n + 1
-    else:
-        floor = problem.structure.index(s.dof, f"sensor '{s.name}'") + 1
-    if s.floor is not None and s.floor != floor:
-        raise ValueError(f"sensor '{s.name}': `floor` = {s.floor} and `dof` = '{s.dof}' "
-                         f"(index {floor}) disagree; give one of them")
-    object.__setattr__(s, "floor", floor)      # a derived field of a frozen model
-
-
-def _quantity_weights(problem: Problem, q: Quantity, linear: bool, n: int) -> tuple:
-    """(DOF index, coefficient) of a drift (x_dof − x_below) or a floor's acceleration,
-    from ``storey`` (a storey i: floors i and i−1) or from labels."""
-    labelled = q.dof is not None or q.combination is not None
-    where = f"quantity '{q.name}'"
-    if not labelled:
-        if q.below is not None:
-            raise ValueError(f"{where}: `below` goes with `dof`")
-        if q.storey is None or q.storey > n:
-            raise ValueError(f"{where}: `storey` must be 1..{n}, got {q.storey}"
-                             + (" (or give `dof` labels)" if linear else ""))
-        return _storey_weights(q.kind, q.storey)
-    if not linear:
-        raise ValueError(f"{where}: DOF labels need a [structure] of kind \"linear\"; a "
-                         "shear building's quantities give their `storey`")
-    if q.storey is not None or (q.dof is not None and q.combination is not None):
-        raise ValueError(f"{where}: give one of `storey`, `dof` (with `below`), "
-                         "`combination`")
-    st = problem.structure
-    if q.combination is not None:
-        if not q.combination or q.below is not None:
-            raise ValueError(f"{where}: `combination` maps DOF labels to coefficients, "
-                             "without `below`")
-        out = [(st.index(k, f"{where}.combination"), float(c))
-               for k, c in q.combination.items()]
-        if any(not math.isfinite(c) for _, c in out):
-            raise ValueError(f"{where}: a `combination` coefficient is not finite")
-        return tuple(out)
-    if q.below is not None and q.kind != "drift":
-        raise ValueError(f"{where}: `below` is for a drift")
-    out = [(st.index(q.dof, where), 1.0)]
-    if q.below is not None:
-        out.append((st.index(q.below, f"{where}.below"), -1.0))
-    return tuple(out)
 
 
 def _values(problem: Problem):
