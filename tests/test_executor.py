@@ -2,7 +2,8 @@
 import dask
 import pytest
 
-from rbrc_cosim.executor import SCHEDULER, _pre_spawn_environ
+from rbrc_cosim.executor import SCHEDULER
+from rbrc_cosim.workers import _pre_spawn_environ
 
 
 def test_the_workers_environment_is_the_one_dask_gives_them(monkeypatch):

@@ -329,12 +329,12 @@ nanny.Nanny.start_unsafe = start_unsafe
 """}
 # and again as the command begins to kill its workers (a second Ctrl-C)
 WORKER_BORN["twice"] = WORKER_BORN["born"] + """
-from rbrc_cosim import executor
-kill = executor._workers_killed
-def _workers_killed():
+from rbrc_cosim import workers
+kill = workers.workers_killed
+def workers_killed():
     os.killpg(0, signal.{name})
     return kill()
-executor._workers_killed = _workers_killed
+workers.workers_killed = workers_killed
 """
 
 

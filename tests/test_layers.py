@@ -10,6 +10,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS = [
     ["rbrc_cosim.scratch"],
     ["rbrc_cosim.errors", "rbrc_cosim.version", "rbrc_cosim.progress", "rbrc_cosim.parallel",
+     "rbrc_cosim.workers",
      "rbrc_cosim.data", "rbrc_cosim.examples"],
     ["rbrc_cosim.executor", "rbrc_cosim.cost"],
     ["rbrc_cosim.io"],

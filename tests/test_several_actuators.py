@@ -13,13 +13,14 @@ import numpy as np
 import pytest
 
 from rbrc_cosim import load_problem
+from rbrc_cosim.model.loading import builtin_text
 from rbrc_cosim.model.parameters import parameter_values
 from rbrc_cosim.model.plant import build_plant
-from rbrc_cosim.model.loading import builtin_text
 from rbrc_cosim.reliability.conditional import ConditionalModel, Gradient
 from rbrc_cosim.reliability.discrete import Layout, close_loop, zoh
 from rbrc_cosim.reliability.response import lyapunov
 from tests.frames import example1_linear_text
+from tests.opensees_frame import opensees_works
 
 N = 4
 BRACES = '''
@@ -308,7 +309,8 @@ def test_two_braces_on_the_torsional_frame_against_monte_carlo(tmp_path, name):
     (24)'s Poisson assumption is 1.5× high (1000 samples: 3.7 s.e., docs/findings/
     own-structure.md), so there it is asked to be conservative and below twice Monte
     Carlo."""
-    pytest.importorskip("openseespy")
+    if (why := opensees_works()) is not None:
+        pytest.skip(f"openseespy does not import here: {why}")
     from click.testing import CliRunner
 
     from rbrc_cosim.analysis.validation import report, validate
@@ -338,8 +340,8 @@ def test_an_exported_mimo_controller_equals_rbrc_simulate(braced, tmp_path):
     from rbrc_cosim.cosim.binding import unpack
     from rbrc_cosim.cosim.controller_fmu import controller_spec, export_controller
     from rbrc_cosim.cosim.run import simulate
-    from tests.plant_parts import builtin_parts
     from rbrc_cosim.designer.controller import Controller
+    from tests.plant_parts import builtin_parts
     p = braced.with_noise_std(0.0)
     ctl = Controller("MIMO", Layout.of(p, "MIMO"), GAINS["MIMO"])
     a = np.random.default_rng(3).standard_normal(600)

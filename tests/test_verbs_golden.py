@@ -3,15 +3,17 @@ CLI, gives the numbers of its golden ``--json`` output (tests/golden, the tolera
 tests/golden_cases.py): the library is the front door, the CLI a thin layer over it."""
 
 import re
+
 import pytest
 
 import rbrc_cosim as r
+from identification.settings import Emcee, Tmcmc
 from rbrc_cosim.analysis.run_report import RunReport
 from rbrc_cosim.analysis.validation import ValidationReport
 from rbrc_cosim.cli.format import finite
+from tests.opensees_frame import opensees_works
 
 from .golden_cases import GOLDEN, differences
-from identification.settings import Emcee, Tmcmc
 
 
 def same(name: str, obj: dict, tmp: str = "") -> None:
@@ -199,7 +201,8 @@ def test_plot_from_python_equals_the_cli(ex1, tmp_path):
 
 
 def test_import_opensees_from_python_equals_the_cli(tmp_path):
-    pytest.importorskip("openseespy")
+    if (why := opensees_works()) is not None:
+        pytest.skip(f"openseespy does not import here: {why}")
     from click.testing import CliRunner
 
     from rbrc_cosim.cli import cli

@@ -40,7 +40,7 @@ def compiled_source(src: bytes, source: str, cflags: tuple | list, what: str) ->
     if not target.is_file():
         try:
             target.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(prefix="rbrc-kernel-") as tmp:
+            with tempfile.TemporaryDirectory(prefix=".build-", dir=target.parent) as tmp:
                 (Path(tmp) / source).write_bytes(src)
                 r = subprocess.run([cc, *cflags, source, "-o", "kernel.so", "-lm"], cwd=tmp,
                                    capture_output=True, text=True)
