@@ -174,13 +174,29 @@ def _wait_dead(procs, seconds: float) -> None:
     import psutil
 
     def alive(p):
+        if p.pid in children:
+            # waitable, not reaped (the fork server's own check reaps it): psutil's
+            # "zombie" is only the first thread's, while the others are still dying
+            with contextlib.suppress(ChildProcessError):
+                return os.waitid(os.P_PID, p.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) \
+                    is None
+            return False
         try:
             return p.status() != psutil.STATUS_ZOMBIE
         except psutil.Error:
             return False
+    children = {p.pid for p in procs if _is_child(p)} if hasattr(os, "waitid") else set()
     end = time.monotonic() + seconds
     while any(alive(p) for p in procs) and time.monotonic() < end:
         time.sleep(0.01)
+
+
+def _is_child(p) -> bool:
+    import psutil
+    try:
+        return p.ppid() == os.getpid()
+    except psutil.Error:
+        return False
 
 
 def _refuse(fds):

@@ -114,3 +114,53 @@ def test_identification_reaches_the_plant_through_model_only():
         if "ConditionalModel" in text or "Layout((), ())" in text:
             found.append(f"{module} builds a P(F|θ) model for its plant")
     assert not found, "\n".join(found)
+
+
+def module_graph() -> dict[str, set[str]]:
+    """Each module's imports of our own modules, type-only and in-function ones included
+    (a name imported from a module counts as the module)."""
+    names = {m for _, m in modules()}
+    graph = {}
+    for path, module in modules():
+        edges = set()
+        for _, target in imports(path, module):
+            while target and target not in names:
+                target = target.rpartition(".")[0]
+            if target and target != module and not module.startswith(target + "."):
+                edges.add(target)
+        graph[module] = edges
+    return graph
+
+
+def circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import circles of ``graph`` (a depth-first search's back edges), a package
+    importing its own __init__ aside."""
+    found, state = [], {}
+
+    def visit(m, path):
+        state[m] = "open"
+        for t in sorted(graph.get(m, ())):
+            if state.get(t) == "open":
+                found.append(path[path.index(t):] + [t])
+            elif t not in state:
+                visit(t, path + [t])
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    return found
+
+
+def test_the_house_has_no_import_circle():
+    """Drawn from every import (at the top, inside a function, or for type checking only),
+    the modules form no circle; the package root, a re-exporting front door, aside."""
+    graph = {m: {t for t in e if t != "rbrc_cosim"} for m, e in module_graph().items()
+             if m != "rbrc_cosim"}
+    found = circles(graph)
+    assert not found, "\n".join(" -> ".join(c) for c in found)
+
+
+def test_the_circle_check_sees_a_circle():
+    assert circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]
+    assert circles({"a": {"b"}, "b": set()}) == []

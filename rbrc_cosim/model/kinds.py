@@ -11,10 +11,29 @@ named by an :class:`Outputs`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Literal
+from typing import Callable, Literal, Protocol
 
-if TYPE_CHECKING:
-    from rbrc_cosim.model.problem import Quantity, Sensor
+
+class Quantity(Protocol):
+    """What a kind reads of a [[quantities]] entry (model/schemas.py's ``Quantity``)."""
+
+    kind: str
+    storey: int | None
+    dof: str | None
+    below: str | None
+    combination: dict | None
+    actuator: str | None
+
+    @property
+    def weights(self) -> tuple[tuple[int, float], ...]: ...
+
+
+class Sensor(Protocol):
+    """What a kind reads of a [[sensors]] entry (model/schemas.py's ``Sensor``)."""
+
+    kind: str
+    floor: int | None
+    filter: str
 
 State = Literal["x", "v", "a"]   # displacement, velocity, absolute acceleration of a DOF
 
@@ -104,11 +123,11 @@ class QuantityKind:
     unit: str
     needs_amd: bool
     needs_storey: bool
-    row: Callable[[Rows, "Quantity"], tuple]          # design model: (P, D)
-    terms: Callable[[Outputs, "Quantity"], tuple]    # co-simulation: (scale, terms)
+    row: Callable[[Rows, Quantity], tuple]          # design model: (P, D)
+    terms: Callable[[Outputs, Quantity], tuple]    # co-simulation: (scale, terms)
     needs_actuator: bool = False                      # names one of the problem's actuators
 
-    def describe(self, q: "Quantity") -> str:
+    def describe(self, q: Quantity) -> str:
         if self.needs_actuator:
             return f"{self.name} {q.actuator}"
         where = (f" {q.storey}" if q.storey else f" {q.dof}" + (f"−{q.below}" if q.below
@@ -153,14 +172,14 @@ SENSOR_KINDS: dict[str, SensorKind] = {k.name: k for k in (
 )}
 
 
-def measured_state(sensor: "Sensor") -> State:
+def measured_state(sensor: Sensor) -> State:
     """What reaches the sensor's filter (or its reading): the differentiator H_d reads the
     velocity (eq. 4, an approximate relative acceleration), every other sensor its kind's
     state."""
     return "v" if sensor.filter == "differentiator" else SENSOR_KINDS[sensor.kind].state
 
 
-def sensor_source(sensor: "Sensor", n_storeys: int) -> str:
+def sensor_source(sensor: Sensor, n_storeys: int) -> str:
     """The structure FMU output a sensor reads (floor N+1 is the AMD)."""
     prefix = measured_state(sensor)
     return f"amd_{prefix}" if sensor.floor == n_storeys + 1 else f"{prefix}_{sensor.floor}"

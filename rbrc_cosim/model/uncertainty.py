@@ -17,18 +17,20 @@ one of them, with one error naming what the verb allows. In this package ``draws
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar, Union
+from typing import TYPE_CHECKING, ClassVar, Union
 
 import numpy as np
-import xarray as xr
 
 from rbrc_cosim.errors import ParameterError, ProblemError
-from rbrc_cosim.io.records import open_dataset
 from rbrc_cosim.model.parameters import parameter_values, uncertain_vector
 from rbrc_cosim.model.priors import FittedGaussian, PriorSet
 from rbrc_cosim.model.problem import Problem
+
+if TYPE_CHECKING:        # xarray loads when a posterior is read (a design need not)
+    import xarray as xr
 
 
 @dataclass(frozen=True)
@@ -131,7 +133,8 @@ def _convert(value, problem: Problem, allowed, field: str):
         return value
     if isinstance(value, str) and value in WORDS:
         return WORDS[value]()
-    if isinstance(value, xr.Dataset):
+    xr = sys.modules.get("xarray")      # not loaded: the value cannot be a dataset
+    if xr is not None and isinstance(value, xr.Dataset):
         check_posterior(value, problem, "the posterior dataset")
         return Posterior(value, "the posterior dataset")
     if isinstance(value, (str, Path)):
@@ -163,6 +166,7 @@ def _choices(allowed) -> str:
 
 def load_posterior(path, problem: Problem | None = None) -> xr.Dataset:
     """The ``posterior`` group of a record, checked against ``problem`` when given."""
+    from rbrc_cosim.io.records import open_dataset
     post = open_dataset(path, group="posterior")
     if post.attrs.get("kind") != "posterior":
         raise ProblemError(f"'{path}' is not a posterior record")
