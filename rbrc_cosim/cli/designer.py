@@ -47,12 +47,24 @@ def evaluate(problem, controller, gains, design_path, theta, noise_std, as_json)
               "(Nelder–Mead from the given ones)")
 @click.option("--iterations", type=click.IntRange(1, 10000), default=60, show_default=True,
               help="--tune: Nelder–Mead iterations at most")
+@click.option("--integral", type=click.Choice(["laplace", "sampling"]), default="laplace",
+              show_default=True,
+              help="the route of P(F|Θ) the gains minimise: laplace, the asymptotic "
+                   "expansion of eq. (28) (the paper's); sampling, the average of P(F|θ) "
+                   "over --draws prior draws of --seed, the same for every gain (eq. 25; "
+                   "an unstable loop at a draw counts as a failure)")
 @click.option("--draws", type=click.IntRange(10, 10**6), default=1000, show_default=True,
-              help="--tune: prior draws of the sampled P(F|Θ) (eq. 25) the weights minimise")
+              help="prior draws of the sampled P(F|Θ) (eq. 25): --integral sampling, and "
+                   "the weights --tune minimises")
+@click.option("--check-draws", type=click.IntRange(0, 10**6), default=4000,
+              show_default=True,
+              help="fresh prior draws on which the final gains' P(F|Θ) is checked by plain "
+                   "Monte Carlo (a disagreement beyond 3 s.e., or an unstable draw, is a "
+                   "warning); 0: no check")
 @click.option("--out", type=OUTPUT, help="write the design record (netCDF)")
 @json_option
 def design(problem, controller, noise_std, seed, starts, method, weights, command_weight,
-           tune, iterations, draws, out, as_json):
+           tune, iterations, integral, draws, check_draws, out, as_json):
     """Gains that minimise the robust failure probability P(F|Θ), or an LQG or H2
     controller on the same sensors."""
     from rbrc_cosim.designer.record import design_dataset
@@ -77,7 +89,8 @@ def design(problem, controller, noise_std, seed, starts, method, weights, comman
                              "--method lqg or h2")
     from rbrc_cosim.designer.optimiser import design as run_design
     with bar(f"design {controller}", " eval", quiet=as_json) as b:
-        d = run_design(prob, controller, starts=starts, seed=seed, progress=b.update)
+        d = run_design(prob, controller, starts=starts, seed=seed, integral=integral,
+                       n_draws=draws, check_draws=check_draws, progress=b.update)
     if out:
         save_dataset(design_dataset(d), out)
     emit(d.to_dict(), as_json, design_text(d, out))

@@ -94,11 +94,25 @@ def design_text(d, out: str | None) -> str:
     point = d.to_dict()["design_point"]
     none = ("a state-space controller: no free gains (its matrices are given)"
             if d.layout.dynamic else "no free gains (passive)")
+    route = (f"P(F|Θ) = {d.pf:.4g} (eq. 25 over {d.robust.n} {d.over}, c.o.v. "
+             f"{d.robust.cov:.2g})" if d.robust.method == "average" else
+             f"P(F|Θ) = {d.pf:.4g}")
+    where = ("\ndesign point θ*: " + ", ".join(f"{k} = {v:.4g}" for k, v in point.items())
+             if point else "")
     return ((table(["gain", "value"], rows) if rows else none)
-            + f"\n\nP(F|Θ) = {d.pf:.4g}   ({d.seconds:.1f} s, {len(d.history)} evaluations, "
-              f"{d.starts} starts)\ndesign point θ*: "
-            + ", ".join(f"{k} = {v:.4g}" for k, v in point.items())
+            + f"\n\n{route}   ({d.seconds:.1f} s, {len(d.history)} evaluations, "
+              f"{d.starts} starts){where}" + check_line(d.check)
             + (f"\n{written(out)}" if out else ""))
+
+
+def check_line(c) -> str:
+    """The sampling check of a design's gains, one line (empty when none was made)."""
+    if c is None:
+        return ""
+    verdict = ("agrees" if c.agrees else "DISAGREES" + (f" ({c.unstable} unstable)"
+                                                         if c.unstable else ""))
+    return (f"\nsampling check: {c.pf:.4g} ± {c.se:.2g} over {c.n} fresh {c.over} draws, "
+            f"{c.unstable} unstable: {verdict}")
 
 
 def redesign_text(d, out: str) -> str:

@@ -23,10 +23,12 @@ import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
 from rbrc_cosim.designer.controller import Controller
+from rbrc_cosim.designer.integral import Integral, over_label, routed
+from rbrc_cosim.designer.sampling_check import DRAWS, SamplingCheck, checked
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.priors import FittedGaussian, PriorSet
 from rbrc_cosim.model.problem import Problem
-from rbrc_cosim.model.uncertainty import Draws, Posterior, Prior, theta_of
+from rbrc_cosim.model.uncertainty import Draws, Posterior, Prior
 from rbrc_cosim.progress import Progress
 from rbrc_cosim.reliability.conditional import ConditionalModel
 from rbrc_cosim.reliability.discrete import Layout, controller_law
@@ -52,8 +54,10 @@ class Design:
     seconds: float
     history: list[Step] = field(default_factory=list)
     starts: int = 1
-    over: str = "prior"     # what P(F|Θ) integrates over: "prior", "posterior draws" or
-                            # "posterior gaussian" (eq. 28 with a Gaussian fitted to them)
+    over: str = "prior"     # what P(F|Θ) integrates over: "prior", "prior draws" (the
+                            # sampling route), "posterior draws" or "posterior gaussian"
+                            # (eq. 28 with a Gaussian fitted to them)
+    check: "SamplingCheck | None" = None   # the final gains on fresh draws
 
     @property
     def gains(self) -> np.ndarray:
@@ -72,13 +76,14 @@ class Design:
         return self.robust.pf
 
     def to_dict(self) -> dict:
-        """The ``--json`` contract of ``rbrc design`` (prior, eq. 28) or ``rbrc redesign``
-        (an average over posterior draws)."""
+        """The ``--json`` contract of ``rbrc design`` (eq. 28, or the sampling route with
+        its ``over``, ``cov`` and ``draws``; ``check``: the sampling check) or ``rbrc
+        redesign`` (an average over posterior draws)."""
         G = self.layout.gain_matrices(self.gains)
         by_lag = [G[p, 0].tolist() for p in self.layout.lags]
         base = {"problem": self.problem.name, "controller": self.controller.name,
                 "gains": by_lag}
-        if self.robust.method == "average":
+        if self.robust.method == "average" and self.over == "posterior draws":
             return base | {"pf_robust": self.pf, "cov": self.robust.cov, "draws": self.robust.n,
                            "seconds": self.seconds}
         dp = self.robust.design_point
@@ -86,6 +91,9 @@ class Design:
         out = base | {"lags": list(self.layout.lags), "sensors": list(self.layout.sensors),
                       "pf_robust": self.pf, "design_point": point, "seconds": self.seconds,
                       "design_parameters": self.design_values}
+        if self.robust.method == "average":       # the sampling route
+            out |= {"over": self.over, "cov": self.robust.cov, "draws": self.robust.n}
+        out |= {"check": self.check.to_dict()} if self.check is not None else {}
         return out | ({"method": "asymptotic"} if self.over == "posterior gaussian" else {})
 
 
@@ -173,30 +181,35 @@ def robust_model(problem: Problem, layout: Layout, by_mode: bool = True,
                        by_mode=by_mode)
 
 
-def _over(problem: Problem, theta) -> tuple[np.ndarray | None, FittedGaussian | None]:
-    """What P(F|Θ) integrates over, as :func:`optimise_gains` takes it: (draws, None),
-    (None, a fitted Gaussian), or (None, None) for the prior (and for a problem without
-    uncertain parameters, which the robust model refuses with its own message)."""
-    if not problem.uncertain and isinstance(theta, (str, Prior)) and \
-            str(getattr(theta, "label", theta)) == "prior":
-        return None, None
-    source = theta_of(theta, problem, (Prior, Draws, Posterior, FittedGaussian))
-    if isinstance(source, Posterior):
-        source = source.draws(problem)
-    if isinstance(source, Draws):
-        return source.values, None
-    return None, (source if isinstance(source, FittedGaussian) else None)
+def _optimised(problem: Problem, controller: str, over: Integral, *, starts: int,
+               initial, **options) -> Design:
+    """:func:`optimise_gains`, by :mod:`continuation` where the memory is long: each
+    stage from the previous stage's optimum (the first from ``initial``, with ``starts``
+    starts), the configuration's own layout last."""
+    from rbrc_cosim.designer import continuation
+    layouts = continuation.stages(controller_law(problem, controller))
+    d = None
+    for k, layout in enumerate(layouts):
+        start = initial if d is None else continuation.padded(d.gains, layout)
+        d = optimise_gains(problem, controller, starts=starts if d is None else 1,
+                           draws=over.draws, density=over.density, initial=start,
+                           layout=layout, **options)
+    d.over = over.over
+    return d
 
 
 def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
            theta: Prior | Draws | Posterior | FittedGaussian | str = "prior",
+           integral: str = "laplace", n_draws: int = 1000, check_draws: int = DRAWS,
            initial=None, progress: Progress | None = None, **options) -> Design:
     """Minimise ln P(F|Θ) over the free gains of the configuration ``controller`` and over
     the problem's design parameters (those with a `design` range, e.g. a filter cut-off).
 
     Design parameters are searched in an outer loop (bounded Brent for one, bounded
     Nelder–Mead for several), each trial value with the gains optimised by
-    :func:`optimise_gains`, warm-started from the best gains so far.
+    :func:`optimise_gains`, warm-started from the best gains so far. A configuration with
+    more than four lags is designed by continuation in the number of lags
+    (:mod:`rbrc_cosim.designer.continuation`).
 
     Parameters
     ----------
@@ -207,12 +220,24 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     starts : int
         Optimiser starts (the zero gains first, then random ones of ``seed``).
     seed : int
-        Seed of the random starts.
+        Seed of the random starts and of the sampling route's draws.
     theta : Prior, Draws, Posterior or FittedGaussian (or "prior", a posterior file)
         The θ that P(F|Θ) integrates over (:mod:`rbrc_cosim.model.uncertainty`): eq. (28)
         over the prior; the average of P(F|θ) over given draws (n, N_θ) or over all of a
         posterior's (eq. 25 with the posterior; thin with ``Posterior.draws(problem, n)``);
         eq. (28) over a Gaussian fitted to posterior draws.
+    integral : "laplace" or "sampling"
+        The route of P(F|Θ) over the prior (or a fitted Gaussian): the asymptotic
+        expansion of eq. (28), the paper's; or the average of P(F|θ) over ``n_draws``
+        draws of it, the same draws for every gain (eq. 25 by sampling, which sees an
+        unstable region of θ that the expansion cannot: an unstable loop at a draw counts
+        as P(F|θ) = 1).
+    n_draws : int
+        Draws of the sampling route.
+    check_draws : int
+        Fresh draws of the same θ on which the final gains are checked
+        (:mod:`rbrc_cosim.designer.sampling_check`); 0: no check. A disagreement beyond
+        3 s.e., or any unstable draw, is logged as a warning; the check is ``Design.check``.
     progress : callable, optional
         ``progress(n)`` after n objective evaluations.
 
@@ -220,7 +245,8 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     -------
     Design
         The :class:`~rbrc_cosim.designer.controller.Controller` with its gains and design
-        values, P(F|Θ) with its design point, and the optimiser's history.
+        values, P(F|Θ) with its design point, its sampling check, and the optimiser's
+        history.
 
     Raises
     ------
@@ -234,12 +260,12 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     >>> d.pf, d.gains                                        # doctest: +SKIP
     """
     t0 = time.perf_counter()
-    draws, density = _over(problem, theta)
+    over = routed(problem, theta, integral, n_draws, seed)
     names = problem.designed_for(controller)
     if not names:
-        return explained(optimise_gains(problem, controller, starts=starts, seed=seed,
-                                        draws=draws, density=density, initial=initial,
-                                        progress=progress, **options))
+        return checked(explained(_optimised(problem, controller, over, starts=starts,
+                                            seed=seed, initial=initial, progress=progress,
+                                            **options)), over, check_draws, seed)
     lo = np.array([problem.parameters[n].design.lower for n in names])
     hi = np.array([problem.parameters[n].design.upper for n in names])
     best: dict = {}
@@ -248,10 +274,9 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
         values = np.clip(np.asarray(values, dtype=float), lo, hi)
         prob = problem.with_values(dict(zip(names, values.tolist())))
         first = not best
-        d = optimise_gains(prob, controller, starts=starts if first else 1, seed=seed,
-                           draws=draws, density=density,
-                           initial=initial if first else best["d"].gains,
-                           progress=progress, **options)
+        d = _optimised(prob, controller, over, starts=starts if first else 1, seed=seed,
+                       initial=initial if first else best["d"].gains,
+                       progress=progress, **options)
         if first or d.robust.log_pf < best["d"].robust.log_pf:
             best["d"], best["values"] = d, values
         return d.robust.log_pf
@@ -274,7 +299,7 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     d.controller = d.controller.with_gains(d.gains, design_values=dict(
         zip(names, best["values"].tolist())))
     d.seconds = time.perf_counter() - t0
-    return explained(d)
+    return checked(explained(d), over, check_draws, seed)
 
 
 LIKELY = 0.5         # a P(F|Θ) at or above it is explained (a warning)
@@ -446,7 +471,8 @@ class _GainSearch:
 def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
                    maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 3,
                    draws: np.ndarray | None = None, density: FittedGaussian | None = None,
-                   initial=None, progress: Progress | None = None) -> Design:
+                   initial=None, progress: Progress | None = None,
+                   layout: Layout | None = None) -> Design:
     """Minimise ln P(F|Θ) over the free gains of ``controller`` (design parameters fixed
     at their nominal values).
 
@@ -454,7 +480,8 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     Gaussian fitted to a posterior), or, given parameter ``draws`` (rows of θ, e.g. thinned
     posterior draws), the average of P(F|θ) over them (eq. 25 with p(θ|D, Θ) in place of
     the prior). ``initial`` gains, if given, are one of
-    the starts.
+    the starts; ``layout``, if given, replaces the configuration's (a stage of
+    :mod:`continuation`).
 
     A few BFGS iterations from every start, then the best two (judged afresh) to
     convergence, each restarted without warm starts while its value proves too
@@ -463,14 +490,13 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     stops where it enters the first's optimum (:class:`_Basin`): the first then wins.
     """
     t0 = time.perf_counter()
-    layout = controller_law(problem, controller)
+    layout = layout or controller_law(problem, controller)
     model = robust_model(problem, layout, density=density)
     config = Controller(controller, layout, np.zeros(layout.n_free), source="designed")
     if not problem.uncertain:
         raise ProblemError("the problem has no uncertain parameters; robust design needs "
                            "at least one parameter with a `prior`")
-    over = ("posterior draws" if draws is not None else
-            "posterior gaussian" if density is not None else "prior")
+    over = over_label(draws, density)
     if layout.n_free == 0:
         r = model.laplace(np.zeros(0)) if draws is None else average(model.cond, np.zeros(0),
                                                                      draws)

@@ -38,6 +38,18 @@ def _robust_variables(problem: Problem, robust) -> dict:
     }
 
 
+def _check_variables(d) -> dict:
+    """The sampling check of the final gains (designer/sampling_check.py), if made."""
+    c = getattr(d, "check", None)
+    if c is None:
+        return {}
+    return {"pf_sampled": ((), c.pf, {
+        "long_name": "P(F|Θ) of the final gains by plain Monte Carlo over fresh draws "
+                     "(eq. 25), unstable loops counted as failures",
+        "units": "1", "standard_error": c.se, "draws": c.n, "unstable_draws": c.unstable,
+        "over": c.over, "agrees": int(c.agrees)})}
+
+
 def design_dataset(d) -> xr.Dataset:
     """The design record of ``d`` (a Design, or an LQG/H2 ClassicalDesign)."""
     layout = d.controller.layout
@@ -55,6 +67,7 @@ def design_dataset(d) -> xr.Dataset:
             "free": (("lag", "input", "sensor"), free,
                      {"long_name": "1 where the gain is a design variable, 0 where fixed at zero"}),
             **_robust_variables(d.problem, d.robust),
+            **_check_variables(d),
             "design_value": (("design_parameter",), np.array(list(d.design_values.values()),
                                                              dtype=float),
                              {"long_name": "design parameters chosen with the gains"}),
