@@ -14,7 +14,11 @@ P(F|Θ). Columns:
   co-simulation (P(F) and its c.o.v.) instead;
 - the co-simulation's RMS command, its mean peak |u|, and the mean peak stroke.
 
-    python bench/controller_comparison.py [--samples 1000] [--workers 2] [--quick]
+    python bench/controller_comparison.py [--samples 1000] [--per-level 500] [--workers 2]
+        [--quick] [--only four-storey|ten-storey] [--static C1,...] [--classical-on C1,C2]
+
+Example 1's static controllers include eq. (12) on the roof displacement with 8, 16 and 32
+lags (L8, L16, L32: designed by continuation, issue 41).
 
 ``--quick``: 200 samples and no subset simulation (a smoke run). The figures go into
 ``docs/findings/controller-comparison.md`` and the README.
@@ -106,12 +110,17 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", choices=["four-storey", "ten-storey"])
+    ap.add_argument("--static", default="C1,C2,C3,C4,L8,L16,L32",
+                    help="Example 1's eq. (12) controllers")
+    ap.add_argument("--classical-on", default="C1,C2",
+                    help="Example 1's configurations whose sensors the LQG and H2 use")
     args = ap.parse_args()
     if args.quick:
         args.samples = min(args.samples, 200)
     if args.only in (None, "four-storey"):
         p = load_problem("four-storey")
-        table(p, rows_for(p, ["C1", "C2", "C3", "C4"], ["C1", "C2"], args), args)
+        classical = [c for c in args.classical_on.split(",") if c]
+        table(p, rows_for(p, args.static.split(","), classical, args), args)
     if args.only in (None, "ten-storey"):
         p = parse_problem(shear_building_toml(ShearBuildingSpec(storeys=10)), "ten-storey")
         table(p, rows_for(p, ["C0", "C3", "C4"], ["C0"], args), args)

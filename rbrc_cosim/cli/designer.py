@@ -17,14 +17,28 @@ from rbrc_cosim.errors import ParameterError
 @click.argument("problem")
 @gain_options
 @theta_option("nominal", "actual", default="nominal", what="θ for P(F|θ)")
+@click.option("--first-passage", "first_passage", multiple=True,
+              type=click.Choice(["rice", "vanmarcke", "discrete"]),
+              help="P(F|θ) also by this route (repeatable): rice, Poisson out-crossings "
+                   "(eq. 24); vanmarcke, its clumping correction; discrete, the exact first "
+                   "passage of the discrete loop by --chains simulated chains")
+@click.option("--chains", type=click.IntRange(100, 10**7), default=20000, show_default=True,
+              help="--first-passage discrete: chains simulated")
+@click.option("--check-draws", type=click.IntRange(0, 10**7), default=0, show_default=True,
+              help="fresh prior draws on which eq. (28) is checked by plain Monte Carlo of "
+                   "eq. (25), unstable loops counted as failures (4000 is a good start)")
+@seed_option("seed of --check-draws and of the discrete chains")
 @noise_option
 @json_option
-def evaluate(problem, controller, gains, design_path, theta, noise_std, as_json):
+def evaluate(problem, controller, gains, design_path, theta, first_passage, chains,
+             check_draws, seed, noise_std, as_json):
     """Response statistics and failure probabilities of a controller (eqs. 20-28)."""
     from rbrc_cosim.designer.evaluation import evaluate as run_evaluate
     prob, ctl = controller_options(problem_option(problem, noise_std), controller, gains,
                                    design_path)
-    r = run_evaluate(prob, ctl, theta_value(theta, prob, "nominal", "actual"))
+    r = run_evaluate(prob, ctl, theta_value(theta, prob, "nominal", "actual"),
+                     check_draws=check_draws, first_passage=tuple(dict.fromkeys(first_passage)),
+                     chains=chains, seed=seed)
     emit(r.to_dict(), as_json, evaluation_text(r))
 
 

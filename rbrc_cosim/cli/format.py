@@ -63,7 +63,25 @@ def evaluation_text(r) -> str:
             + f"\n\nstable: {'yes' if ev.stable else 'NO'} (spectral radius "
               f"{ev.spectral_radius:.6f})"
             + f"\nP(F|θ {r.theta.label}) = {r.pf_conditional:.4g}"
-            + (f"\nP(F|Θ) robust = {r.robust.pf:.4g}  (asymptotic, eq. 28)" if r.robust else ""))
+            + (f"\nP(F|Θ) robust = {r.robust.pf:.4g}  (asymptotic, eq. 28)" if r.robust else "")
+            + check_line(r.check) + _first_passage_lines(r))
+
+
+def _first_passage_lines(r) -> str:
+    """P(F|θ) by each first-passage route asked for."""
+    says = {"rice": "Rice, Poisson out-crossings (eq. 24)",
+            "vanmarcke": "Vanmarcke's clumping correction",
+            "discrete": "exact first passage of the discrete loop"}
+    out = ""
+    for route, v in (r.first_passage or {}).items():
+        if "se" not in v:
+            value = f"{v['pf']:.4g}"
+        elif v["pf"] > 0:
+            value = f"{v['pf']:.4g} ± {v['se']:.2g} ({v['chains']} chains)"
+        else:
+            value = f"0 in {v['chains']} chains (< {3 / v['chains']:.2g} at 95 %)"
+        out += f"\nP(F|θ {r.theta.label}) = {value}  ({says[route]})"
+    return out
 
 
 def classical_text(d, out: str | None) -> str:

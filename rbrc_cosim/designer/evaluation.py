@@ -5,8 +5,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.designer.optimiser import robust_model
+from rbrc_cosim.designer.sampling_check import SamplingCheck, sampling_check
+from rbrc_cosim.errors import ParameterError
+from rbrc_cosim.model.priors import PriorSet
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.model.uncertainty import Actual, Nominal, theta_of
 from rbrc_cosim.reliability.conditional import Evaluation
@@ -23,6 +28,8 @@ class ControllerEvaluation:
     theta: Nominal | Actual
     conditional: Evaluation
     robust: RobustResult | None
+    check: SamplingCheck | None = None     # eq. (28) against fresh prior draws
+    first_passage: dict | None = None      # P(F|θ) by each first-passage route asked for
 
     @property
     def pf_conditional(self) -> float:
@@ -44,11 +51,18 @@ class ControllerEvaluation:
                 "quantities": self.quantities(), "pf_conditional": self.pf_conditional,
                 "pf_robust": self.robust.pf if self.robust else None,
                 "stable": bool(self.conditional.stable),
-                "spectral_radius": self.conditional.spectral_radius}
+                "spectral_radius": self.conditional.spectral_radius} | (
+                    {"check": self.check.to_dict()} if self.check is not None else {}) | (
+                    {"first_passage": self.first_passage} if self.first_passage else {})
+
+
+FIRST_PASSAGE = ("rice", "vanmarcke", "discrete")
 
 
 def evaluate(problem: Problem, controller: Controller,
-             theta: Nominal | Actual | str = "nominal") -> ControllerEvaluation:
+             theta: Nominal | Actual | str = "nominal", *, check_draws: int = 0,
+             first_passage: tuple[str, ...] = (), chains: int = 20000,
+             seed: int = 0) -> ControllerEvaluation:
     """``controller`` on ``problem`` (its design parameters applied here): P(F|θ)
     at the nominal or actual θ, and P(F|Θ) by the asymptotic formula where the problem has
     uncertain parameters.
@@ -61,6 +75,13 @@ def evaluate(problem: Problem, controller: Controller,
         :func:`~rbrc_cosim.designer.record.read_controller` of a design record.
     theta : Nominal, Actual, or "nominal" / "actual"
         The θ of P(F|θ) (:mod:`rbrc_cosim.model.uncertainty`).
+    check_draws : int
+        Fresh prior draws of ``seed`` on which eq. (28) is checked by plain Monte Carlo of
+        eq. (25) (:mod:`~rbrc_cosim.designer.sampling_check`); 0: none.
+    first_passage : tuple of "rice", "vanmarcke", "discrete"
+        P(F|θ) also by these routes: Rice's Poisson out-crossings (eq. 24), Vanmarcke's
+        clumping correction, and the exact first passage of the discrete Gaussian loop
+        by ``chains`` simulated chains of ``seed`` (± its s.e.).
 
     Returns
     -------
@@ -87,4 +108,31 @@ def evaluate(problem: Problem, controller: Controller,
     rm = robust_model(problem, controller.layout)
     ev = rm.cond.evaluate(at.vector(problem), controller.gains)
     robust = rm.laplace(controller.gains) if problem.uncertain else None
-    return ControllerEvaluation(problem, controller, at, ev, robust)
+    check = None
+    if check_draws and robust is not None:
+        draws = PriorSet(problem).sample(int(check_draws), np.random.default_rng([seed, 4000]))
+        check = sampling_check(rm.cond, controller.gains, draws, robust.pf)
+    routes = {}
+    for route in first_passage:
+        routes[route] = _first_passage(rm.cond, at.vector(problem), controller.gains, route,
+                                       chains, seed)
+    return ControllerEvaluation(problem, controller, at, ev, robust, check, routes or None)
+
+
+def _first_passage(cond, theta, gains, route: str, chains: int, seed: int) -> dict:
+    """P(F|θ) by one first-passage route, with its s.e. where it is sampled."""
+    from rbrc_cosim.reliability.first_passage import discrete_first_passage, vanmarcke_pf
+    if route not in FIRST_PASSAGE:
+        raise ParameterError("first_passage", f"'{route}' is not a first-passage route; "
+                             f"give {', '.join(FIRST_PASSAGE)}")
+    if route == "rice":
+        ev = cond.evaluate(theta, gains)
+        return {"pf": ev.pf if ev.stable else 1.0}
+    if route == "vanmarcke":
+        return {"pf": vanmarcke_pf(cond.closed_loop(theta, gains), cond.thresholds,
+                                   cond.T)}
+    failed = discrete_first_passage(cond, theta, gains, cond.T,
+                                    np.random.default_rng([seed, 24]), chains)
+    p = float(failed.mean())
+    return {"pf": p, "se": float(np.sqrt(max(p * (1 - p), 0.0) / len(failed))),
+            "chains": int(len(failed))}

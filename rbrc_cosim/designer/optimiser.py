@@ -188,13 +188,17 @@ def _optimised(problem: Problem, controller: str, over: Integral, *, starts: int
     starts), the configuration's own layout last."""
     from rbrc_cosim.designer import continuation
     layouts = continuation.stages(controller_law(problem, controller))
-    d = None
-    for k, layout in enumerate(layouts):
+    d, history, seconds = None, [], 0.0
+    for layout in layouts:
         start = initial if d is None else continuation.padded(d.gains, layout)
         d = optimise_gains(problem, controller, starts=starts if d is None else 1,
                            draws=over.draws, density=over.density, initial=start,
                            layout=layout, **options)
-    d.over = over.over
+        history, seconds = history + d.history, seconds + d.seconds
+    d.over, d.starts, d.seconds = over.over, starts, seconds
+    # every stage's evaluations, a shorter stage's gains padded with the zeros they stand for
+    d.history = [Step(h.start, h.log_pf, continuation.padded(h.gains, layouts[-1]))
+                 for h in history]
     return d
 
 
