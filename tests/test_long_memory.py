@@ -102,6 +102,11 @@ def test_a_check_says_what_disagrees():
     assert "4.0 combined s.e. below" in msg and "3 of 4000 prior draws" in msg
     assert SamplingCheck(1e-3, 1.1e-3, 1e-4, 4000, 0).message() is None
     assert SamplingCheck(0.0, 0.0, 0.0, 10, 0).agrees
+    # eq. (28)'s own error allowed beside the s.e. (a 40-storey C3: 2.8 % high, 4.7 s.e.)
+    big = SamplingCheck(0.0737, 0.0717, 0.00043, 4000, 0)
+    assert not big.agrees and "4.7 combined s.e. above" in big.message()
+    assert SamplingCheck(0.0737, 0.0717, 0.00043, 4000, 0, tolerance=0.1).agrees
+    assert not SamplingCheck(0.0737, 0.0717, 0.00043, 4000, 1, tolerance=0.1).agrees
     assert SamplingCheck(2e-3, 1e-3, 3e-4, 4000, 0, claimed_se=3e-4).z == pytest.approx(
         1e-3 / np.hypot(3e-4, 3e-4))
 

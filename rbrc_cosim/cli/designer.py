@@ -73,8 +73,8 @@ def evaluate(problem, controller, gains, design_path, theta, first_passage, chai
 @click.option("--check-draws", type=click.IntRange(0, 10**6), default=4000,
               show_default=True,
               help="fresh prior draws on which the final gains' P(F|Θ) is checked by plain "
-                   "Monte Carlo (a disagreement beyond 3 s.e., or an unstable draw, is a "
-                   "warning); 0: no check")
+                   "Monte Carlo (an unstable draw, or a claim beyond 3 s.e. and, for eq. "
+                   "28, beyond 10 %, is a warning); 0: no check")
 @click.option("--out", type=OUTPUT, help="write the design record (netCDF)")
 @json_option
 def design(problem, controller, noise_std, seed, starts, method, weights, command_weight,

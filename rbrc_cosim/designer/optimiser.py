@@ -241,7 +241,8 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     check_draws : int
         Fresh draws of the same θ on which the final gains are checked
         (:mod:`rbrc_cosim.designer.sampling_check`); 0: no check. A disagreement beyond
-        3 s.e., or any unstable draw, is logged as a warning; the check is ``Design.check``.
+        3 s.e. (and 10 % for eq. 28), or any unstable draw, is logged as a warning; the
+        check is ``Design.check``.
     progress : callable, optional
         ``progress(n)`` after n objective evaluations.
 

@@ -21,6 +21,10 @@ import numpy as np
 from rbrc_cosim.reliability.conditional import ConditionalModel
 
 LIMIT = 3.0          # standard errors between the claim and the fresh estimate
+# the relative error allowed to eq. (28) beside its s.e.: the expansion is exact only as
+# P(F|θ) → 0 about its design points (Example 1's C1-C4 and L8-L32 against 20 000 draws:
+# 1-3 % low; a 40-storey building's C3, 80 uncertain parameters: 2.8 % high)
+ASYMPTOTIC = 0.10
 DRAWS = 4000         # fresh draws a design is checked on (rbrc design --check-draws)
 
 
@@ -29,7 +33,8 @@ class SamplingCheck:
     """The claimed P(F|Θ) against the sampled one: ``pf`` ± ``se`` over ``n`` fresh draws
     of ``over``, ``unstable`` of which give an unstable closed loop. ``claimed_se``: the
     claim's own standard error where it is a sampled estimate too (the sampling route's),
-    0 for eq. (28)."""
+    0 for eq. (28); ``tolerance``: the relative error the claim's own method is allowed
+    (:data:`ASYMPTOTIC` for eq. 28, 0 for a sampled claim)."""
 
     claimed: float
     pf: float
@@ -38,6 +43,7 @@ class SamplingCheck:
     unstable: int
     over: str = "prior"
     claimed_se: float = 0.0
+    tolerance: float = 0.0
 
     @property
     def z(self) -> float:
@@ -50,14 +56,17 @@ class SamplingCheck:
 
     @property
     def agrees(self) -> bool:
-        return self.unstable == 0 and abs(self.z) <= LIMIT
+        """No unstable draw, and the claim within ``LIMIT`` combined s.e. of the sampled
+        estimate or within ``tolerance`` of it."""
+        close = abs(self.claimed - self.pf) <= self.tolerance * self.pf
+        return self.unstable == 0 and (abs(self.z) <= LIMIT or close)
 
     def message(self) -> str | None:
         """What is wrong, in one sentence with the numbers; None when it agrees."""
         if self.agrees:
             return None
         parts = []
-        if abs(self.z) > LIMIT:
+        if abs(self.z) > LIMIT and abs(self.claimed - self.pf) > self.tolerance * self.pf:
             parts.append(f"the claimed P(F|Θ) = {self.claimed:.3g} is {abs(self.z):.1f} "
                          "combined s.e. "
                          f"{'below' if self.z < 0 else 'above'} the sampled "
@@ -76,16 +85,17 @@ class SamplingCheck:
 
 
 def sampling_check(cond: ConditionalModel, gains, thetas: np.ndarray, claimed: float,
-                   over: str = "prior", claimed_se: float = 0.0) -> SamplingCheck:
+                   over: str = "prior", claimed_se: float = 0.0,
+                   tolerance: float = ASYMPTOTIC) -> SamplingCheck:
     """The check of ``gains`` (claimed P(F|Θ) ``claimed`` ± ``claimed_se``) on the rows
-    of ``thetas``."""
+    of ``thetas``; ``tolerance`` as :class:`SamplingCheck`'s (eq. 28's by default)."""
     thetas = np.atleast_2d(thetas)
     evs = cond.evaluate_many(thetas, np.asarray(gains, dtype=float))
     p = np.array([e.pf if e.stable else 1.0 for e in evs])
     unstable = int(sum(not e.stable for e in evs))
     se = float(p.std(ddof=1) / math.sqrt(len(p))) if len(p) > 1 else math.inf
     return SamplingCheck(float(claimed), float(p.mean()), se, len(p), unstable, over,
-                         float(claimed_se))
+                         float(claimed_se), float(tolerance))
 
 
 def checked(d, over, n: int, seed: int):
@@ -99,10 +109,12 @@ def checked(d, over, n: int, seed: int):
     if thetas is None:
         return d
     applied = d.controller.applied_to(d.problem)
-    cov = d.robust.cov if d.robust.method == "average" else 0.0
+    sampled = d.robust.method == "average"
+    cov = d.robust.cov if sampled else 0.0
     d.check = sampling_check(ConditionalModel(applied, d.layout), d.gains, thetas, d.pf,
                              "fitted-Gaussian" if "gaussian" in over.over else "prior",
-                             d.pf * cov if np.isfinite(cov) else 0.0)
+                             d.pf * cov if np.isfinite(cov) else 0.0,
+                             0.0 if sampled else ASYMPTOTIC)
     if (msg := d.check.message()) is not None:
         logging.getLogger("rbrc_cosim").warning(msg)
     return d
