@@ -137,3 +137,18 @@ def test_rbrc_design_by_sampling_records_its_route_and_check(tmp_path, ex1):
     assert text.exit_code == 0 and "sampling check:" in text.output and "agrees" in text.output
     bad = CliRunner().invoke(cli, ["design", "four-storey", "-c", "C2", "--integral", "mc"])
     assert bad.exit_code == 2 and "laplace" in bad.output
+
+
+def test_a_design_on_thinned_posterior_draws_is_checked_on_the_rest(ex1):
+    """Thinning keeps what it leaves out; the redesign's check uses those draws, not the
+    prior's (the golden redesign: 200 of 672 draws designed on, 472 checked)."""
+    from rbrc_cosim.model.uncertainty import Draws
+    values = PriorSet(ex1).sample(50, np.random.default_rng(5))
+    thin = Draws(values).thinned(20)
+    assert len(thin) == 20 and len(thin.unused) == 30
+    together = np.vstack([thin.values, thin.unused])
+    assert sorted(map(tuple, together)) == sorted(map(tuple, values))
+    d = r.design(ex1, "C2", theta=thin, starts=1, check_draws=1000)
+    assert d.check.over == "posterior" and d.check.n == 30
+    assert d.check.claimed_se > 0 and d.check.tolerance == 0.0
+    assert r.design(ex1, "C2", theta=Draws(values), starts=1).check is None   # all used

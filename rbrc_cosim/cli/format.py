@@ -141,10 +141,11 @@ def redesign_text(d, out: str) -> str:
         return (table(["gain", "value"], _gain_rows(d)) + f"\n\nP(F|D) = {d.pf:.4g} (eq. 28 "
                 f"over a Gaussian fitted to the posterior), {d.seconds:.1f} s, "
                 f"{len(d.history)} evaluations\ndesign point θ*: "
-                + ", ".join(f"{k} = {v:.4g}" for k, v in point.items()) + "\n" + written(out))
+                + ", ".join(f"{k} = {v:.4g}" for k, v in point.items()) + check_line(d.check)
+                + "\n" + written(out))
     return (table(["gain", "value"], _gain_rows(d)) + f"\n\nP(F|D) = {d.pf:.4g} (c.o.v. "
-            f"{d.robust.cov:.2g}, {d.robust.n} posterior draws), {d.seconds:.1f} s\n"
-            + written(out))
+            f"{d.robust.cov:.2g}, {d.robust.n} posterior draws), {d.seconds:.1f} s"
+            + check_line(d.check) + "\n" + written(out))
 
 
 # -- co-simulation ------------------------------------------------------------------------

@@ -40,6 +40,10 @@ class Integral:
     def fresh(self, problem: Problem, n: int, rng: np.random.Generator):
         if isinstance(self.source, (PriorSet, FittedGaussian)):
             return self.source.sample(n, rng)
+        if isinstance(self.source, np.ndarray) and len(self.source) >= 2:
+            # the posterior draws that thinning left out, evenly spaced (a chain's
+            # neighbours are correlated: these are as independent as the thinned ones)
+            return Draws(self.source).thinned(n).values
         return None
 
 
@@ -60,7 +64,7 @@ def routed(problem: Problem, theta, integral: str = "laplace", n_draws: int = 10
     if isinstance(source, Posterior):
         source = source.draws(problem)
     if isinstance(source, Draws):
-        return Integral(source.values, None, "posterior draws")
+        return Integral(source.values, None, "posterior draws", source.unused)
     density = source if isinstance(source, FittedGaussian) else None
     sampler = density or PriorSet(problem)
     if integral == "sampling":

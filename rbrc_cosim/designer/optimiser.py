@@ -83,9 +83,10 @@ class Design:
         by_lag = [G[p, 0].tolist() for p in self.layout.lags]
         base = {"problem": self.problem.name, "controller": self.controller.name,
                 "gains": by_lag}
+        check = {"check": self.check.to_dict()} if self.check is not None else {}
         if self.robust.method == "average" and self.over == "posterior draws":
             return base | {"pf_robust": self.pf, "cov": self.robust.cov, "draws": self.robust.n,
-                           "seconds": self.seconds}
+                           "seconds": self.seconds} | check
         dp = self.robust.design_point
         point = dict(zip(self.problem.uncertain, dp.theta.tolist())) if dp is not None else {}
         out = base | {"lags": list(self.layout.lags), "sensors": list(self.layout.sensors),
@@ -93,7 +94,7 @@ class Design:
                       "design_parameters": self.design_values}
         if self.robust.method == "average":       # the sampling route
             out |= {"over": self.over, "cov": self.robust.cov, "draws": self.robust.n}
-        out |= {"check": self.check.to_dict()} if self.check is not None else {}
+        out |= check
         return out | ({"method": "asymptotic"} if self.over == "posterior gaussian" else {})
 
 

@@ -101,8 +101,9 @@ def sampling_check(cond: ConditionalModel, gains, thetas: np.ndarray, claimed: f
 def checked(d, over, n: int, seed: int):
     """The design ``d`` with its :class:`SamplingCheck` (``d.check``) on ``n`` fresh
     draws of ``over`` (an :class:`~rbrc_cosim.designer.integral.Integral`; a seed stream
-    apart from the design's), a warning when it disagrees; as it is where there is nothing
-    fresh to draw (a posterior's own draws) or ``n`` is 0."""
+    apart from the design's; for a design on thinned posterior draws, the draws thinning
+    left out), a warning when it disagrees; as it is where there is nothing fresh to
+    draw (every posterior draw used) or ``n`` is 0."""
     if not n or not d.problem.uncertain:
         return d
     thetas = over.fresh(d.problem, int(n), np.random.default_rng([seed, 4000]))
@@ -112,7 +113,8 @@ def checked(d, over, n: int, seed: int):
     sampled = d.robust.method == "average"
     cov = d.robust.cov if sampled else 0.0
     d.check = sampling_check(ConditionalModel(applied, d.layout), d.gains, thetas, d.pf,
-                             "fitted-Gaussian" if "gaussian" in over.over else "prior",
+                             "fitted-Gaussian" if "gaussian" in over.over else
+                             "posterior" if over.over == "posterior draws" else "prior",
                              d.pf * cov if np.isfinite(cov) else 0.0,
                              0.0 if sampled else ASYMPTOTIC)
     if (msg := d.check.message()) is not None:

@@ -59,9 +59,12 @@ class Prior:
 
 @dataclass(frozen=True, eq=False)
 class Draws:
-    """Given θ draws, one per row (n, N_θ), in ``problem.uncertain`` order."""
+    """Given θ draws, one per row (n, N_θ), in ``problem.uncertain`` order; ``unused``:
+    the draws they were thinned from and do not hold (what a design on them can be
+    checked on), if any."""
     values: np.ndarray
     label: str = "draws"
+    unused: np.ndarray | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "values", np.atleast_2d(np.asarray(self.values, float)))
@@ -74,7 +77,9 @@ class Draws:
         if n_draws is None or n_draws >= len(self):
             return self
         idx = np.linspace(0, len(self) - 1, n_draws).round().astype(int)
-        return Draws(self.values[idx], self.label)
+        rest = np.ones(len(self), bool)
+        rest[idx] = False
+        return Draws(self.values[idx], self.label, self.values[rest])
 
 
 @dataclass(frozen=True, eq=False)
