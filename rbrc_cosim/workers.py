@@ -164,17 +164,18 @@ def _kill_forks() -> None:
     for p in servers + forks:
         with contextlib.suppress(psutil.Error):
             p.kill()
-    _wait_dead(servers + forks, 2.0)
+    _wait_dead(servers, forks, 2.0)
 
 
-def _wait_dead(procs, seconds: float) -> None:
-    """Until each process is gone or a zombie, at most ``seconds``."""
+def _wait_dead(servers, forks, seconds: float) -> None:
+    """Until each process is gone or a zombie, at most ``seconds``: the ``servers``
+    (this process's children) waitable, the ``forks`` (their children) zombies."""
     import time
 
     import psutil
 
     def alive(p):
-        if p.pid in children:
+        if p in waitable:
             # waitable, not reaped (the fork server's own check reaps it): psutil's
             # "zombie" is only the first thread's, while the others are still dying
             with contextlib.suppress(ChildProcessError):
@@ -185,18 +186,11 @@ def _wait_dead(procs, seconds: float) -> None:
             return p.status() != psutil.STATUS_ZOMBIE
         except psutil.Error:
             return False
-    children = {p.pid for p in procs if _is_child(p)} if hasattr(os, "waitid") else set()
+    waitable = servers if hasattr(os, "waitid") else []
+    procs = servers + forks
     end = time.monotonic() + seconds
     while any(alive(p) for p in procs) and time.monotonic() < end:
         time.sleep(0.01)
-
-
-def _is_child(p) -> bool:
-    import psutil
-    try:
-        return p.ppid() == os.getpid()
-    except psutil.Error:
-        return False
 
 
 def _refuse(fds):

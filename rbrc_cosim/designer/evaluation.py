@@ -114,19 +114,20 @@ def evaluate(problem: Problem, controller: Controller,
         check = sampling_check(rm.cond, controller.gains, draws, robust.pf)
     routes = {}
     for route in first_passage:
-        routes[route] = _first_passage(rm.cond, at.vector(problem), controller.gains, route,
-                                       chains, seed)
+        routes[route] = _first_passage(rm.cond, ev, at.vector(problem), controller.gains,
+                                       route, chains, seed)
     return ControllerEvaluation(problem, controller, at, ev, robust, check, routes or None)
 
 
-def _first_passage(cond, theta, gains, route: str, chains: int, seed: int) -> dict:
-    """P(F|θ) by one first-passage route, with its s.e. where it is sampled."""
+def _first_passage(cond, ev: Evaluation, theta, gains, route: str, chains: int,
+                   seed: int) -> dict:
+    """P(F|θ) by one first-passage route (``ev``: eq. 24's evaluation at ``theta``, Rice's
+    route), with its s.e. where it is sampled."""
     from rbrc_cosim.reliability.first_passage import discrete_first_passage, vanmarcke_pf
     if route not in FIRST_PASSAGE:
         raise ParameterError("first_passage", f"'{route}' is not a first-passage route; "
                              f"give {', '.join(FIRST_PASSAGE)}")
     if route == "rice":
-        ev = cond.evaluate(theta, gains)
         return {"pf": ev.pf if ev.stable else 1.0}
     if route == "vanmarcke":
         return {"pf": vanmarcke_pf(cond.closed_loop(theta, gains), cond.thresholds,

@@ -29,15 +29,16 @@ class Integral:
     """What :func:`optimise_gains` integrates P(F|θ) over: ``draws`` (rows of θ, the
     sampling route of eq. 25 with common random numbers), ``density`` (eq. 28 over a
     fitted Gaussian), or neither (eq. 28 over the prior); ``over`` as the record says it;
-    ``fresh(n, rng)`` draws of the same θ the design never saw, for its check (None
-    where there is no such source: a posterior's own draws)."""
+    ``source``: what :meth:`fresh` draws from (the prior, the fitted Gaussian, or the
+    posterior draws that thinning left out), None where there is nothing."""
 
     draws: np.ndarray | None
     density: FittedGaussian | None
     over: str
     source: object = None
 
-    def fresh(self, problem: Problem, n: int, rng: np.random.Generator):
+    def fresh(self, n: int, rng: np.random.Generator) -> np.ndarray | None:
+        """``n`` draws of the same θ that the design never saw, for its check."""
         if isinstance(self.source, (PriorSet, FittedGaussian)):
             return self.source.sample(n, rng)
         if isinstance(self.source, np.ndarray) and len(self.source) >= 2:
@@ -45,6 +46,12 @@ class Integral:
             # neighbours are correlated: these are as independent as the thinned ones)
             return Draws(self.source).thinned(n).values
         return None
+
+    @property
+    def fresh_label(self) -> str:
+        """What :meth:`fresh` draws from, as the check says it."""
+        return ("fitted-Gaussian" if isinstance(self.source, FittedGaussian) else
+                "posterior" if isinstance(self.source, np.ndarray) else "prior")
 
 
 def routed(problem: Problem, theta, integral: str = "laplace", n_draws: int = 1000,
@@ -66,7 +73,7 @@ def routed(problem: Problem, theta, integral: str = "laplace", n_draws: int = 10
     if isinstance(source, Draws):
         return Integral(source.values, None, "posterior draws", source.unused)
     density = source if isinstance(source, FittedGaussian) else None
-    sampler = density or PriorSet(problem)
+    sampler = density if density is not None else PriorSet(problem)
     if integral == "sampling":
         if not (isinstance(n_draws, (int, np.integer)) and n_draws >= 10):
             raise ParameterError("n_draws", f"the sampling route needs at least 10 draws, "

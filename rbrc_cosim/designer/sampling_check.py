@@ -106,15 +106,14 @@ def checked(d, over, n: int, seed: int):
     draw (every posterior draw used) or ``n`` is 0."""
     if not n or not d.problem.uncertain:
         return d
-    thetas = over.fresh(d.problem, int(n), np.random.default_rng([seed, 4000]))
+    thetas = over.fresh(int(n), np.random.default_rng([seed, 4000]))
     if thetas is None:
         return d
     applied = d.controller.applied_to(d.problem)
     sampled = d.robust.method == "average"
     cov = d.robust.cov if sampled else 0.0
     d.check = sampling_check(ConditionalModel(applied, d.layout), d.gains, thetas, d.pf,
-                             "fitted-Gaussian" if "gaussian" in over.over else
-                             "posterior" if over.over == "posterior draws" else "prior",
+                             over.fresh_label,
                              d.pf * cov if np.isfinite(cov) else 0.0,
                              0.0 if sampled else ASYMPTOTIC)
     if (msg := d.check.message()) is not None:
