@@ -152,3 +152,13 @@ def test_a_design_on_thinned_posterior_draws_is_checked_on_the_rest(ex1):
     assert d.check.over == "posterior" and d.check.n == 30
     assert d.check.claimed_se > 0 and d.check.tolerance == 0.0
     assert r.design(ex1, "C2", theta=Draws(values), starts=1).check is None   # all used
+
+
+def test_counts_are_checked_before_the_work(ex1):
+    c3 = r.Controller.of(ex1, "C3")
+    for kw in (dict(check_draws=-3), dict(check_draws=2.5),
+               dict(chains=0, first_passage=("discrete",))):
+        with pytest.raises(ParameterError, match="whole number"):
+            r.evaluate(ex1, c3, **kw)
+    with pytest.raises(ParameterError, match="whole number ≥ 0, got -1"):
+        r.design(ex1, "C2", check_draws=-1)

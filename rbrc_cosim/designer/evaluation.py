@@ -9,7 +9,7 @@ import numpy as np
 
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.designer.optimiser import robust_model
-from rbrc_cosim.designer.sampling_check import SamplingCheck, sampling_check
+from rbrc_cosim.designer.sampling_check import SamplingCheck, whole_number, sampling_check
 from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.model.priors import PriorSet
 from rbrc_cosim.model.problem import Problem
@@ -108,6 +108,8 @@ def evaluate(problem: Problem, controller: Controller,
     rm = robust_model(problem, controller.layout)
     ev = rm.cond.evaluate(at.vector(problem), controller.gains)
     robust = rm.laplace(controller.gains) if problem.uncertain else None
+    whole_number("check_draws", check_draws)
+    whole_number("chains", chains, 1)
     check = None
     if check_draws and robust is not None:
         draws = PriorSet(problem).sample(int(check_draws), np.random.default_rng([seed, 4000]))

@@ -24,7 +24,7 @@ from scipy.optimize import minimize, minimize_scalar
 
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.designer.integral import Integral, over_label, routed
-from rbrc_cosim.designer.sampling_check import DRAWS, SamplingCheck, checked
+from rbrc_cosim.designer.sampling_check import DRAWS, SamplingCheck, whole_number, checked
 from rbrc_cosim.errors import ProblemError
 from rbrc_cosim.model.priors import FittedGaussian, PriorSet
 from rbrc_cosim.model.problem import Problem
@@ -266,6 +266,7 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     >>> d.pf, d.gains                                        # doctest: +SKIP
     """
     t0 = time.perf_counter()
+    whole_number("check_draws", check_draws)        # before the work, not after it
     over = routed(problem, theta, integral, n_draws, seed)
     names = problem.designed_for(controller)
     if not names:

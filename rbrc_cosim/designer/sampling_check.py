@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.reliability.conditional import ConditionalModel
 
 LIMIT = 3.0          # standard errors between the claim and the fresh estimate
@@ -119,3 +120,9 @@ def checked(d, over, n: int, seed: int):
     if (msg := d.check.message()) is not None:
         logging.getLogger("rbrc_cosim").warning(msg)
     return d
+
+
+def whole_number(field: str, n, least: int = 0) -> None:
+    """``n`` an integer of at least ``least``, else a ParameterError naming ``field``."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < least:
+        raise ParameterError(field, f"give a whole number ≥ {least}, got {n!r}")
