@@ -13,7 +13,8 @@ METHODS = ("average", "asymptotic")
 
 
 def redesign(problem: Problem, controller: str, posterior, *, method: str = "average",
-             n_draws: int = 200, seed: int = 0, progress=None) -> Design:
+             n_draws: int = 200, seed: int = 0, criterion: str = "rice",
+             progress=None) -> Design:
     """The gains of configuration ``controller`` that minimise P(F|D).
 
     Parameters
@@ -31,6 +32,8 @@ def redesign(problem: Problem, controller: str, posterior, *, method: str = "ave
         The number of thinned draws (``method="average"``).
     seed : int
         Seed of the optimiser's random starts.
+    criterion : "rice" or "vanmarcke"
+        The first passage of P(F|θ) (:func:`rbrc_cosim.designer.optimiser.design`).
 
     Returns
     -------
@@ -55,4 +58,5 @@ def redesign(problem: Problem, controller: str, posterior, *, method: str = "ave
     post = theta_of(posterior, problem, (Posterior,), "posterior")
     over = (post.fitted(problem) if method == "asymptotic"
             else post.draws(problem, n_draws))
-    return design(problem, controller, theta=over, seed=seed, progress=progress)
+    return design(problem, controller, theta=over, seed=seed, criterion=criterion,
+                  progress=progress)

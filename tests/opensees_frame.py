@@ -188,3 +188,24 @@ def braced_torsional_problem(folder: Path, runner, cli):
         "threshold = 1.0e6 ", "threshold = 2.0e5 ")
     (folder / "f3.toml").write_text(text + BRACED)
     return folder / "f3.toml"
+
+
+def five_drift_problem(folder: Path, runner, cli, at_sigma: float = 3.8):
+    """The torsional frame imported with a drift along x at the centre of every storey,
+    each threshold at ``at_sigma`` times its σ with the passive AMD at the nominal θ (the
+    import writes 4 σ): five correlated drift failure modes (issue 41's case)."""
+    import re
+    path = torsional_script(folder / "frame3d.py")
+    groups = [f"--group={k}={v}" for k, v in torsional_groups().items()]
+    drifts = ["--drift=199.ux"] + [f"--drift={f + 1}99.ux:{f}99.ux" for f in range(1, 5)]
+    r = runner.invoke(cli, ["import", "opensees", str(path), *groups, "--sensor", "199.ux",
+                            *drifts, "--out", str(folder / "f5")])
+    assert r.exit_code == 0, r.output
+    toml = folder / "f5.toml"
+
+    def scaled(m):
+        return f"threshold = {float(m.group(1)) * at_sigma / 4.0:.6g}   # {at_sigma} σ"
+    text = re.sub(r"threshold = ([0-9.e+-]+)\s+# ASSUMED: 4 × its σ[^\n]*", scaled,
+                  toml.read_text())
+    toml.write_text(text)
+    return toml

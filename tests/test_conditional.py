@@ -186,7 +186,7 @@ def test_zoh_by_frechet_derivative_equals_the_complex_exponential(four_storey):
     """The complex-step ZOH from one eigendecomposition per plant equals the complex
     matrix exponential of every perturbed plant; a defective plant (a double integrator
     block, V singular) falls back to the exponential."""
-    from rbrc_cosim.reliability.conditional import _H
+    from rbrc_cosim.reliability.adjoint import _H
     from rbrc_cosim.reliability.discrete import zoh, zoh_complex_step
     cond, rm = models(four_storey, "C3")
     th = rm.theta(np.random.default_rng(1).normal(size=(3, rm.n)))

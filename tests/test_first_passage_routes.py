@@ -63,3 +63,60 @@ def test_the_discrete_route_against_the_co_simulation(ex1):
           f"(z {z:.2f}); Rice {e.first_passage['rice']['pf']:.4g}; Vanmarcke "
           f"{e.first_passage['vanmarcke']['pf']:.4g}")
     assert abs(z) <= 3
+
+
+def _against_co_simulation(problem, controller, theta, samples: int, label: str):
+    """The three routes at one θ and a co-simulation of the FMUs there (white noise,
+    first passage counted at the samples): the discrete route within 3 combined s.e.;
+    Rice's and Vanmarcke's errors printed, not asserted small."""
+    e = r.evaluate(problem, controller, "actual" if isinstance(theta, str) else "nominal",
+                   first_passage=("rice", "vanmarcke", "discrete"), chains=20000, seed=1)
+    ds = r.validate(problem, controller, samples=samples, theta=theta, seed=2,
+                    poisson_check=False)
+    mc, se = float(ds["pf_monte_carlo"]), float(ds["pf_monte_carlo_se"])
+    fp = e.first_passage
+    d = fp["discrete"]
+    z = (d["pf"] - mc) / (se**2 + d["se"] ** 2) ** 0.5
+    print(f"{label}: co-simulated {mc:.4g} ± {se:.2g}; discrete {d['pf']:.4g} ± "
+          f"{d['se']:.2g} (z {z:.2f}); Rice {fp['rice']['pf']:.4g} "
+          f"({fp['rice']['pf'] / mc:.2f}×); Vanmarcke {fp['vanmarcke']['pf']:.4g} "
+          f"({fp['vanmarcke']['pf'] / mc:.2f}×)")
+    assert abs(z) <= 3
+    assert fp["vanmarcke"]["pf"] <= fp["rice"]["pf"]
+    return fp, mc
+
+
+@pytest.mark.slow
+def test_the_routes_on_the_16_lag_design(ex1, tmp_path):
+    """Example 1's 16-lag design (lags 0-15 of x_4) at the actual θ, with the drift
+    thresholds lowered from 2 cm to 1.35 cm (drift 1 at 3.7 σ), so that P(F|θ) ≈ 0.09 is
+    within reach of 3000 co-simulations."""
+    import re
+    from pathlib import Path
+
+    from rbrc_cosim.examples import __file__ as examples
+    gains = r.design(ex1, "L16", check_draws=0).gains
+    text = (Path(examples).parent / "four-storey.toml").read_text()
+    (tmp_path / "l16.toml").write_text(re.sub(r"threshold = 0\.02\b", "threshold = 0.0135",
+                                              text))
+    p = r.load_problem(tmp_path / "l16.toml")
+    fp, mc = _against_co_simulation(p, r.Controller.of(p, "L16", gains), "actual", 3000,
+                                    "L16")
+    assert fp["rice"]["pf"] > mc            # the Poisson assumption's side
+
+
+@pytest.mark.slow
+def test_the_routes_on_a_frame_with_five_drift_modes(tmp_path):
+    """The 3D five-storey frame imported from OpenSees, passive AMD at the nominal θ, a
+    drift threshold at 3.8 σ in every storey (and the stroke at 3.8 σ): the modes move
+    together, and Rice's sum of their rates counts one excursion several times."""
+    import numpy as np
+
+    from rbrc_cosim.model.parameters import parameter_values, uncertain_vector
+    from tests.opensees_frame import five_drift_problem, opensees_works
+    if (why := opensees_works()) is not None:
+        pytest.skip(why)
+    p = r.load_problem(five_drift_problem(tmp_path, CliRunner(), cli))
+    theta = np.atleast_2d(uncertain_vector(p, parameter_values(p, "nominal")))
+    fp, mc = _against_co_simulation(p, r.Controller.of(p, "passive"), theta, 2000, "frame")
+    assert fp["rice"]["pf"] > 2 * mc        # the issue's 4×: here about 3×

@@ -13,6 +13,11 @@ from rbrc_cosim.cli.options import (OUTPUT, Range, controller_options, gain_opti
 from rbrc_cosim.errors import ParameterError
 
 
+CRITERION_HELP = ("the first passage of P(F|θ): rice, Poisson out-crossings (eq. 24, the "
+                  "paper's); vanmarcke, Vanmarcke's clumping correction on the discrete "
+                  "loop's spectral moments, with exact gradients as well")
+
+
 @cli.command()
 @click.argument("problem")
 @gain_options
@@ -27,18 +32,23 @@ from rbrc_cosim.errors import ParameterError
 @click.option("--check-draws", type=click.IntRange(0, 10**7), default=0, show_default=True,
               help="fresh prior draws on which eq. (28) is checked by plain Monte Carlo of "
                    "eq. (25), unstable loops counted as failures (4000 is a good start)")
+@click.option("--criterion", type=click.Choice(["rice", "vanmarcke"]), default=None,
+              help=CRITERION_HELP + "; default: the design record's (--design), else rice")
 @seed_option("seed of --check-draws and of the discrete chains")
 @noise_option
 @json_option
 def evaluate(problem, controller, gains, design_path, theta, first_passage, chains,
-             check_draws, seed, noise_std, as_json):
+             check_draws, criterion, seed, noise_std, as_json):
     """Response statistics and failure probabilities of a controller (eqs. 20-28)."""
     from rbrc_cosim.designer.evaluation import evaluate as run_evaluate
     prob, ctl = controller_options(problem_option(problem, noise_std), controller, gains,
                                    design_path)
+    if criterion is None:
+        from rbrc_cosim.designer.record import recorded_criterion
+        criterion = recorded_criterion(design_path) if design_path else "rice"
     r = run_evaluate(prob, ctl, theta_value(theta, prob, "nominal", "actual"),
                      check_draws=check_draws, first_passage=tuple(dict.fromkeys(first_passage)),
-                     chains=chains, seed=seed)
+                     chains=chains, seed=seed, criterion=criterion)
     emit(r.to_dict(), as_json, evaluation_text(r))
 
 
@@ -75,10 +85,14 @@ def evaluate(problem, controller, gains, design_path, theta, first_passage, chai
               help="fresh prior draws on which the final gains' P(F|Θ) is checked by plain "
                    "Monte Carlo (an unstable draw, or a claim beyond 3 s.e. and, for eq. "
                    "28, beyond 10 %, is a warning); 0: no check")
+@click.option("--criterion", type=click.Choice(["rice", "vanmarcke"]), default="rice",
+              show_default=True, help=CRITERION_HELP + " (the exact discrete first passage "
+              "is sampled, without a gradient: check a design by it with `rbrc evaluate "
+              "--first-passage discrete`)")
 @click.option("--out", type=OUTPUT, help="write the design record (netCDF)")
 @json_option
 def design(problem, controller, noise_std, seed, starts, method, weights, command_weight,
-           tune, iterations, integral, draws, check_draws, out, as_json):
+           tune, iterations, integral, draws, check_draws, criterion, out, as_json):
     """Gains that minimise the robust failure probability P(F|Θ), or an LQG or H2
     controller on the same sensors."""
     from rbrc_cosim.designer.record import design_dataset
@@ -90,6 +104,9 @@ def design(problem, controller, noise_std, seed, starts, method, weights, comman
         from rbrc_cosim.designer.lqg import Weights, design_classical
         if tune and method != "lqg":
             raise ParameterError("tune", "only the LQG weights are tuned (--method lqg)")
+        if criterion != "rice":
+            raise ParameterError("criterion", "an LQG or H2 design is judged by eq. (24); "
+                                 "--criterion vanmarcke belongs to --method reliability")
         w = Weights.of(prob, parse_weights(weights), command_weight)
         with bar(f"{method} {controller}", " eval", quiet=as_json) as b:
             d = design_classical(prob, controller, method, w, tune, iterations, draws,
@@ -104,7 +121,8 @@ def design(problem, controller, noise_std, seed, starts, method, weights, comman
     from rbrc_cosim.designer.optimiser import design as run_design
     with bar(f"design {controller}", " eval", quiet=as_json) as b:
         d = run_design(prob, controller, starts=starts, seed=seed, integral=integral,
-                       n_draws=draws, check_draws=check_draws, progress=b.update)
+                       n_draws=draws, check_draws=check_draws, criterion=criterion,
+                       progress=b.update)
     if out:
         save_dataset(design_dataset(d), out)
     emit(d.to_dict(), as_json, design_text(d, out))
@@ -136,10 +154,13 @@ def parse_weights(items) -> dict[str, float]:
                    "coordinates")
 @click.option("--draws", type=click.IntRange(2, 100000), default=200, show_default=True,
               help="thinned posterior draws to average P(F|θ) over (--method average)")
+@click.option("--criterion", type=click.Choice(["rice", "vanmarcke"]), default="rice",
+              show_default=True, help=CRITERION_HELP)
 @seed_option()
 @click.option("--out", required=True, type=OUTPUT)
 @json_option
-def redesign(problem, posterior_path, controller, method, draws, seed, out, as_json):
+def redesign(problem, posterior_path, controller, method, draws, criterion, seed, out,
+             as_json):
     """Re-optimise the gains under the posterior: P(F|D) averaged over posterior draws, or
     by eq. (28) over a Gaussian fitted to them."""
     from identification.redesign import redesign as run_redesign
@@ -150,6 +171,6 @@ def redesign(problem, posterior_path, controller, method, draws, seed, out, as_j
     prob.controller_config(controller)
     with bar(f"redesign {controller}", " eval", quiet=as_json) as b:
         d = run_redesign(prob, controller, posterior_path, method=method, n_draws=draws,
-                         seed=seed, progress=b.update)
+                         seed=seed, criterion=criterion, progress=b.update)
     save_dataset(design_dataset(d), out)
     emit(d.to_dict(), as_json, redesign_text(d, out))

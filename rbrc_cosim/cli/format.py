@@ -62,7 +62,7 @@ def evaluation_text(r) -> str:
             + table(["quantity", "σ", "σ of rate", "threshold", "ν (1/s)"], rows)
             + f"\n\nstable: {'yes' if ev.stable else 'NO'} (spectral radius "
               f"{ev.spectral_radius:.6f})"
-            + f"\nP(F|θ {r.theta.label}) = {r.pf_conditional:.4g}"
+            + f"\nP(F|θ {r.theta.label}) = {r.pf_conditional:.4g}" + criterion_words(r.criterion)
             + (f"\nP(F|Θ) robust = {r.robust.pf:.4g}  (asymptotic, eq. 28)" if r.robust else "")
             + check_line(r.check) + _first_passage_lines(r))
 
@@ -114,13 +114,18 @@ def design_text(d, out: str | None) -> str:
             if d.layout.dynamic else "no free gains (passive)")
     route = (f"P(F|Θ) = {d.pf:.4g} (eq. 25 over {d.robust.n} {d.over}, c.o.v. "
              f"{d.robust.cov:.2g})" if d.robust.method == "average" else
-             f"P(F|Θ) = {d.pf:.4g}")
+             f"P(F|Θ) = {d.pf:.4g}") + criterion_words(d.criterion)
     where = ("\ndesign point θ*: " + ", ".join(f"{k} = {v:.4g}" for k, v in point.items())
              if point else "")
     return ((table(["gain", "value"], rows) if rows else none)
             + f"\n\n{route}   ({d.seconds:.1f} s, {len(d.history)} evaluations, "
               f"{d.starts} starts){where}" + check_line(d.check)
             + (f"\n{written(out)}" if out else ""))
+
+
+def criterion_words(criterion: str) -> str:
+    """The first passage a P(F) was taken by, where it is not the paper's (eq. 24)."""
+    return "" if criterion == "rice" else " by Vanmarcke's first passage"
 
 
 def check_line(c) -> str:
@@ -138,12 +143,14 @@ def redesign_text(d, out: str) -> str:
     them)."""
     if d.over == "posterior gaussian":
         point = d.to_dict()["design_point"]
-        return (table(["gain", "value"], _gain_rows(d)) + f"\n\nP(F|D) = {d.pf:.4g} (eq. 28 "
+        return (table(["gain", "value"], _gain_rows(d)) + f"\n\nP(F|D) = {d.pf:.4g}"
+                f"{criterion_words(d.criterion)} (eq. 28 "
                 f"over a Gaussian fitted to the posterior), {d.seconds:.1f} s, "
                 f"{len(d.history)} evaluations\ndesign point θ*: "
                 + ", ".join(f"{k} = {v:.4g}" for k, v in point.items()) + check_line(d.check)
                 + "\n" + written(out))
-    return (table(["gain", "value"], _gain_rows(d)) + f"\n\nP(F|D) = {d.pf:.4g} (c.o.v. "
+    return (table(["gain", "value"], _gain_rows(d)) + f"\n\nP(F|D) = {d.pf:.4g}"
+            f"{criterion_words(d.criterion)} (c.o.v. "
             f"{d.robust.cov:.2g}, {d.robust.n} posterior draws), {d.seconds:.1f} s"
             + check_line(d.check) + "\n" + written(out))
 

@@ -14,7 +14,7 @@ from rbrc_cosim.errors import ParameterError
 from rbrc_cosim.model.priors import PriorSet
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.model.uncertainty import Actual, Nominal, theta_of
-from rbrc_cosim.reliability.conditional import Evaluation
+from rbrc_cosim.reliability.conditional import CRITERIA, Criterion, Evaluation
 from rbrc_cosim.reliability.robust import RobustResult
 
 
@@ -30,6 +30,7 @@ class ControllerEvaluation:
     robust: RobustResult | None
     check: SamplingCheck | None = None     # eq. (28) against fresh prior draws
     first_passage: dict | None = None      # P(F|θ) by each first-passage route asked for
+    criterion: str = "rice"                # the first passage of pf_conditional, pf_robust
 
     @property
     def pf_conditional(self) -> float:
@@ -51,7 +52,8 @@ class ControllerEvaluation:
                 "quantities": self.quantities(), "pf_conditional": self.pf_conditional,
                 "pf_robust": self.robust.pf if self.robust else None,
                 "stable": bool(self.conditional.stable),
-                "spectral_radius": self.conditional.spectral_radius} | (
+                "spectral_radius": self.conditional.spectral_radius,
+                "criterion": self.criterion} | (
                     {"check": self.check.to_dict()} if self.check is not None else {}) | (
                     {"first_passage": self.first_passage} if self.first_passage else {})
 
@@ -62,7 +64,7 @@ FIRST_PASSAGE = ("rice", "vanmarcke", "discrete")
 def evaluate(problem: Problem, controller: Controller,
              theta: Nominal | Actual | str = "nominal", *, check_draws: int = 0,
              first_passage: tuple[str, ...] = (), chains: int = 20000,
-             seed: int = 0) -> ControllerEvaluation:
+             seed: int = 0, criterion: Criterion = "rice") -> ControllerEvaluation:
     """``controller`` on ``problem`` (its design parameters applied here): P(F|θ)
     at the nominal or actual θ, and P(F|Θ) by the asymptotic formula where the problem has
     uncertain parameters.
@@ -82,6 +84,9 @@ def evaluate(problem: Problem, controller: Controller,
         P(F|θ) also by these routes: Rice's Poisson out-crossings (eq. 24), Vanmarcke's
         clumping correction, and the exact first passage of the discrete Gaussian loop
         by ``chains`` simulated chains of ``seed`` (± its s.e.).
+    criterion : "rice" or "vanmarcke"
+        The first passage of P(F|θ) and P(F|Θ) themselves (a design's own:
+        :func:`~rbrc_cosim.designer.record.recorded_criterion`).
 
     Returns
     -------
@@ -105,7 +110,10 @@ def evaluate(problem: Problem, controller: Controller,
     """
     problem = controller.applied_to(problem)
     at = theta_of(theta, problem, (Nominal, Actual))
-    rm = robust_model(problem, controller.layout)
+    if criterion not in CRITERIA:
+        raise ParameterError("criterion", f"'{criterion}' is not a criterion; give "
+                             f"{' or '.join(CRITERIA)}")
+    rm = robust_model(problem, controller.layout, criterion=criterion)
     ev = rm.cond.evaluate(at.vector(problem), controller.gains)
     robust = rm.laplace(controller.gains) if problem.uncertain else None
     whole_number("check_draws", check_draws)
@@ -118,7 +126,8 @@ def evaluate(problem: Problem, controller: Controller,
     for route in first_passage:
         routes[route] = _first_passage(rm.cond, ev, at.vector(problem), controller.gains,
                                        route, chains, seed)
-    return ControllerEvaluation(problem, controller, at, ev, robust, check, routes or None)
+    return ControllerEvaluation(problem, controller, at, ev, robust, check, routes or None,
+                                criterion)
 
 
 def _first_passage(cond, ev: Evaluation, theta, gains, route: str, chains: int,

@@ -25,12 +25,12 @@ from scipy.optimize import minimize, minimize_scalar
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.designer.integral import Integral, over_label, routed
 from rbrc_cosim.designer.sampling_check import DRAWS, SamplingCheck, whole_number, checked
-from rbrc_cosim.errors import ProblemError
+from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.model.priors import FittedGaussian, PriorSet
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.model.uncertainty import Draws, Posterior, Prior
 from rbrc_cosim.progress import Progress
-from rbrc_cosim.reliability.conditional import ConditionalModel
+from rbrc_cosim.reliability.conditional import CRITERIA, ConditionalModel, Criterion
 from rbrc_cosim.reliability.discrete import Layout, controller_law
 from rbrc_cosim.reliability.robust import RobustModel, RobustResult, average, average_gradient
 
@@ -58,6 +58,8 @@ class Design:
                             # sampling route), "posterior draws" or "posterior gaussian"
                             # (eq. 28 with a Gaussian fitted to them)
     check: "SamplingCheck | None" = None   # the final gains on fresh draws
+    criterion: Criterion = "rice"          # the first passage of P(F|θ): eq. (24), or
+                                           # Vanmarcke's correction (:mod:`clumping`)
 
     @property
     def gains(self) -> np.ndarray:
@@ -82,7 +84,7 @@ class Design:
         G = self.layout.gain_matrices(self.gains)
         by_lag = [G[p, 0].tolist() for p in self.layout.lags]
         base = {"problem": self.problem.name, "controller": self.controller.name,
-                "gains": by_lag}
+                "gains": by_lag, "criterion": self.criterion}
         check = {"check": self.check.to_dict()} if self.check is not None else {}
         if self.robust.method == "average" and self.over == "posterior draws":
             return base | {"pf_robust": self.pf, "cov": self.robust.cov, "draws": self.robust.n,
@@ -174,12 +176,14 @@ def gain_scale(problem: Problem, model: ConditionalModel) -> np.ndarray:
 
 
 def robust_model(problem: Problem, layout: Layout, by_mode: bool = True,
-                 density: FittedGaussian | None = None) -> RobustModel:
+                 density: FittedGaussian | None = None,
+                 criterion: Criterion = "rice") -> RobustModel:
     """P(F|Θ) of a controller layout; ``by_mode=False``: eq. (28) as printed, one expansion
     of P(F|θ) about one design point; ``density``: a Gaussian fitted to a posterior in
-    place of the prior (the asymptotic redesign)."""
-    return RobustModel(ConditionalModel(problem, layout), density or PriorSet(problem),
-                       by_mode=by_mode)
+    place of the prior (the asymptotic redesign); ``criterion``: the first passage of
+    P(F|θ), Rice's (eq. 24) or Vanmarcke's (:mod:`~rbrc_cosim.reliability.clumping`)."""
+    return RobustModel(ConditionalModel(problem, layout, criterion),
+                       density or PriorSet(problem), by_mode=by_mode)
 
 
 def _optimised(problem: Problem, controller: str, over: Integral, *, starts: int,
@@ -206,7 +210,8 @@ def _optimised(problem: Problem, controller: str, over: Integral, *, starts: int
 def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
            theta: Prior | Draws | Posterior | FittedGaussian | str = "prior",
            integral: str = "laplace", n_draws: int = 1000, check_draws: int = DRAWS,
-           initial=None, progress: Progress | None = None, **options) -> Design:
+           criterion: Criterion = "rice", initial=None, progress: Progress | None = None,
+           **options) -> Design:
     """Minimise ln P(F|Θ) over the free gains of the configuration ``controller`` and over
     the problem's design parameters (those with a `design` range, e.g. a filter cut-off).
 
@@ -239,6 +244,12 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
         as P(F|θ) = 1).
     n_draws : int
         Draws of the sampling route.
+    criterion : "rice" or "vanmarcke"
+        The first passage of P(F|θ): Rice's Poisson out-crossings (eq. 24), the paper's;
+        or Vanmarcke's clumping correction on the discrete loop's spectral moments
+        (:mod:`~rbrc_cosim.reliability.clumping`), lower where the response is narrow-band.
+        Both have exact gradients. The exact discrete first passage has none (it is
+        sampled): judge a design by it with ``rbrc evaluate --first-passage discrete``.
     check_draws : int
         Fresh draws of the same θ on which the final gains are checked
         (:mod:`rbrc_cosim.designer.sampling_check`); 0: no check. A disagreement beyond
@@ -267,6 +278,12 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     """
     t0 = time.perf_counter()
     whole_number("check_draws", check_draws)        # before the work, not after it
+    if criterion not in CRITERIA:
+        raise ParameterError("criterion", f"'{criterion}' is not a design criterion; give "
+                             f"{' or '.join(CRITERIA)} (the discrete first passage is "
+                             "sampled and has no gradient: check a design by it with "
+                             "`rbrc evaluate --first-passage discrete`)")
+    options["criterion"] = criterion
     over = routed(problem, theta, integral, n_draws, seed)
     names = problem.designed_for(controller)
     if not names:
@@ -479,7 +496,7 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
                    maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 3,
                    draws: np.ndarray | None = None, density: FittedGaussian | None = None,
                    initial=None, progress: Progress | None = None,
-                   layout: Layout | None = None) -> Design:
+                   layout: Layout | None = None, criterion: Criterion = "rice") -> Design:
     """Minimise ln P(F|Θ) over the free gains of ``controller`` (design parameters fixed
     at their nominal values).
 
@@ -488,7 +505,7 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     posterior draws), the average of P(F|θ) over them (eq. 25 with p(θ|D, Θ) in place of
     the prior). ``initial`` gains, if given, are one of
     the starts; ``layout``, if given, replaces the configuration's (a stage of
-    :mod:`continuation`).
+    :mod:`continuation`); ``criterion``: the first passage of P(F|θ) (:func:`design`).
 
     A few BFGS iterations from every start, then the best two (judged afresh) to
     convergence, each restarted without warm starts while its value proves too
@@ -498,7 +515,7 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     """
     t0 = time.perf_counter()
     layout = layout or controller_law(problem, controller)
-    model = robust_model(problem, layout, density=density)
+    model = robust_model(problem, layout, density=density, criterion=criterion)
     config = Controller(controller, layout, np.zeros(layout.n_free), source="designed")
     if not problem.uncertain:
         raise ProblemError("the problem has no uncertain parameters; robust design needs "
@@ -507,7 +524,8 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     if layout.n_free == 0:
         r = model.laplace(np.zeros(0)) if draws is None else average(model.cond, np.zeros(0),
                                                                      draws)
-        return Design(problem, config, r, time.perf_counter() - t0, over=over)
+        return Design(problem, config, r, time.perf_counter() - t0, over=over,
+                      criterion=criterion)
     scale = gain_scale(problem, model.cond)
     rng = np.random.default_rng(seed)
     if draws is not None:
@@ -551,4 +569,5 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     if not best.stable:
         raise RuntimeError("the optimiser ended on unstable gains; this is a bug")
     return Design(problem, config.with_gains(best.gains), best.robust,
-                  time.perf_counter() - t0, search.history, len(x0s), over)
+                  time.perf_counter() - t0, search.history, len(x0s), over,
+                  criterion=criterion)

@@ -86,6 +86,7 @@ def design_dataset(d) -> xr.Dataset:
                 "iteration": np.arange(len(hist))},
         attrs=provenance(kind="design", problem=d.problem.name, controller=d.controller.name,
                          seconds=float(d.seconds), starts=int(d.starts), over=d.over,
+                         criterion=getattr(d, "criterion", "rice"),
                          noise_std={s.name: s.noise_std for s in d.problem.sensors}),
     )
 
@@ -170,6 +171,12 @@ def recorded_gains(ds: xr.Dataset) -> tuple[str, str, np.ndarray]:
         if k not in ds:
             raise ProblemError(f"the design record has no variable `{k}`")
     return ds.attrs["problem"], ds.attrs["controller"], ds["gains"].values
+
+
+def recorded_criterion(path: str | Path) -> str:
+    """The first-passage criterion a design record's gains were optimised for: "rice"
+    (eq. 24; also every record written before the choice existed) or "vanmarcke"."""
+    return str(open_dataset(path).attrs.get("criterion", "rice"))
 
 
 def read_controller(path: str | Path, problem: Problem, name: str | None = None) -> Controller:

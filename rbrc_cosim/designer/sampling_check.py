@@ -113,7 +113,8 @@ def checked(d, over, n: int, seed: int):
     applied = d.controller.applied_to(d.problem)
     sampled = d.robust.method == "average"
     cov = d.robust.cov if sampled else 0.0
-    d.check = sampling_check(ConditionalModel(applied, d.layout), d.gains, thetas, d.pf,
+    cond = ConditionalModel(applied, d.layout, getattr(d, "criterion", "rice"))
+    d.check = sampling_check(cond, d.gains, thetas, d.pf,
                              over.fresh_label,
                              d.pf * cov if np.isfinite(cov) else 0.0,
                              0.0 if sampled else ASYMPTOTIC)

@@ -18,7 +18,12 @@ The gradient of log P with respect to θ and the gains costs one extra Lyapunov 
     d log P / dz = tr(Λ ∂Q/∂z) + 2 ⟨Λ Φ Σ_u, ∂Φ/∂z⟩ + (explicit terms at fixed Σ_u),
 
 where the partial derivatives of the cheap closed-loop assembly are taken by the complex
-step (exact to rounding; the assembly, including the matrix exponential, is analytic).
+step (exact to rounding; the assembly, including the matrix exponential, is analytic):
+:mod:`adjoint`.
+
+``criterion="vanmarcke"`` puts Vanmarcke's clumping correction (:mod:`clumping`) in place
+of eq. (24): the same adjoint, with the spectral moments' weights in W and Φ added, and
+the gradients along complex steps (gains and θ alike).
 """
 
 from __future__ import annotations
@@ -33,12 +38,12 @@ from rbrc_cosim.model.family import PlantFamily
 from rbrc_cosim.model.plant import Plant
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.parallel import parallel, split_rows
+from rbrc_cosim.reliability import clumping
+from rbrc_cosim.reliability.adjoint import _H, Adjoint, gain_gradient, perturbation
 from rbrc_cosim.reliability.discrete import ClosedLoop, Layout, close_loop, zoh, zoh_complex_step
-from rbrc_cosim.reliability.discrete import transposed as _T
 from rbrc_cosim.reliability.response import LyapunovPair, Moments, moment_weights, moments
 from rbrc_cosim.reliability.sensitivity import theta_gradient
 
-_H = 1e-30  # complex step
 
 
 class Gradient(enum.Flag):
@@ -51,6 +56,8 @@ class Gradient(enum.Flag):
 
 
 GainMethod = Literal["analytic", "complex"]
+Criterion = Literal["rice", "vanmarcke"]     # the first passage ln P(F|θ) is taken by
+CRITERIA = ("rice", "vanmarcke")
 ThetaRoute = Literal["adjoint", "complex"]   # the θ gradient: one reverse pass, or N_θ steps
 _CHUNK = 256  # rows assembled together by evaluate_many
 _DIRECTIONS = 256  # complex-step closed loops (rows × parameters) assembled together
@@ -136,26 +143,6 @@ def log_pf_shares(m: Moments, thresholds: np.ndarray, T: float,
 
 
 @dataclass
-class Adjoint:
-    """What a gradient needs of one solved closed loop: Σ_u (eq. 20), the adjoint Λ of
-    Λ = ΦᵀΛΦ + W, 2ΛΦΣ_u, and ∂ln P/∂σ², ∂ln P/∂σ̇² of every quantity."""
-
-    Sigma: np.ndarray
-    Lam: np.ndarray
-    LPS: np.ndarray
-    d_var: np.ndarray
-    d_rate: np.ndarray
-
-    def row(self, r: int) -> "Adjoint":
-        """Row r of a batched adjoint."""
-        return Adjoint(self.Sigma[r], self.Lam[r], self.LPS[r], self.d_var[r], self.d_rate[r])
-
-    def along(self, dPhi, dQ, dvar, drate):
-        """d ln P along a perturbation of the closed loop (:func:`_perturbation`)."""
-        return _directional(self.Lam, self.LPS, self.d_var, self.d_rate, dPhi, dQ, dvar, drate)
-
-
-@dataclass
 class Evaluation:
     """P(F|θ) for one θ and one set of gains."""
 
@@ -184,7 +171,11 @@ class ConditionalModel:
     :class:`~rbrc_cosim.model.family.PlantFamily` (given, or made from a problem with the
     layout's sensors: the design model holds the controller's sensors only)."""
 
-    def __init__(self, family: PlantFamily | Problem, layout: Layout):
+    def __init__(self, family: PlantFamily | Problem, layout: Layout,
+                 criterion: Criterion = "rice"):
+        if criterion not in CRITERIA:
+            raise ValueError(f"criterion {criterion!r}: not one of {', '.join(CRITERIA)}")
+        self.criterion = criterion   # rice: eqs. (22)-(24); vanmarcke: :mod:`clumping`
         if not isinstance(family, PlantFamily):
             family = PlantFamily(family, sensors=layout.sensors)
         self.family = family
@@ -249,16 +240,16 @@ class ConditionalModel:
         if adj is None:
             return ev
         gains = np.asarray(gains, dtype=float)
-        if Gradient.GAINS in gradient and gain_method == "analytic":
-            ev.grad_gains = _gain_gradient(self.layout, cl, adj)
+        if Gradient.GAINS in gradient and gain_method == "analytic" and adj.series is None:
+            ev.grad_gains = gain_gradient(self.layout, cl, adj)
         elif Gradient.GAINS in gradient:
             plant, disc = self._discrete(theta)
             g = np.zeros(self.layout.n_free)
             for j in range(self.layout.n_free):
                 gc = gains.astype(complex)
                 gc[j] += 1j * _H
-                g[j] = float(adj.along(*_perturbation(adj.Sigma, close_loop(
-                    self.problem, plant, disc, self.layout, gc, self.quantities))))
+                g[j] = float(adj.directional(close_loop(
+                    self.problem, plant, disc, self.layout, gc, self.quantities)))
             ev.grad_gains = g
         if Gradient.THETA in gradient:
             ev.grad_theta = self._theta_gradient(theta, gains, cl, adj)
@@ -290,7 +281,7 @@ class ConditionalModel:
         if adj is None:
             return evs
         if Gradient.GAINS in gradient:
-            for r, g in zip(live, _gain_gradient(self.layout, cl.row(live), adj)):
+            for r, g in zip(live, self._gain_rows(plant, disc, gains, cl, live, adj)):
                 evs[r].grad_gains = g
         if Gradient.THETA in gradient and self._one_pass:
             grads = theta_gradient(_plant_row(plant, live), _disc_row(disc, live),
@@ -307,9 +298,23 @@ class ConditionalModel:
                 cl_theta = self._theta_directions(thetas[part], gains)
                 for i, r in enumerate(part):
                     adj_r = adj.row(k + i)
-                    evs[r].grad_theta = adj_r.along(*_perturbation(adj_r.Sigma,
-                                                                   cl_theta.row(i)))
+                    evs[r].grad_theta = adj_r.directional(cl_theta.row(i))
         return evs
+
+    def _gain_rows(self, plant, disc, gains, cl: ClosedLoop, live, adj: Adjoint):
+        """d ln P/dg for the rows ``live`` of a batch (a row each): analytic for Rice's
+        criterion (:func:`gain_gradient`), by the complex step along each gain for
+        Vanmarcke's (its λ's explicit terms have no hand-made route)."""
+        if adj.series is None:
+            return gain_gradient(self.layout, cl.row(live), adj)
+        plant, disc = _plant_row(plant, live), _disc_row(disc, live)
+        grads = np.zeros((len(live), self.layout.n_free))
+        for j in range(self.layout.n_free):
+            gc = np.asarray(gains, dtype=float).astype(complex)
+            gc[j] += 1j * _H
+            grads[:, j] = adj.directional(close_loop(self.problem, plant, disc, self.layout,
+                                                     gc, self.quantities))
+        return grads
 
     def _worth_splitting(self, rows: int) -> bool:
         """Whether ``rows`` closed loops are worth sharing with the worker processes."""
@@ -319,7 +324,7 @@ class ConditionalModel:
     def _one_pass(self) -> bool:
         """Whether the θ gradient is taken in one reverse pass (the plant affine in θ)."""
         return (self.theta_route == "adjoint" and self._affine is not None
-                and not self.layout.dynamic)
+                and not self.layout.dynamic and self.criterion == "rice")
 
     def _theta_gradient(self, theta, gains, cl: ClosedLoop, adj: Adjoint) -> np.ndarray:
         """d ln P/dθ at one θ: in one reverse pass where the plant is affine in θ
@@ -328,7 +333,7 @@ class ConditionalModel:
             plant, disc = self._discrete(theta)
             return theta_gradient(plant, disc, cl, adj, self.layout, gains,
                                   self._affine.jacobian, self._affine.keys)
-        return adj.along(*_perturbation(adj.Sigma, self._theta_directions(theta, gains)))
+        return adj.directional(self._theta_directions(theta, gains))
 
     def _solve(self, cl: ClosedLoop, gradient: Gradient,
                share) -> tuple[Evaluation, Adjoint | None]:
@@ -353,7 +358,7 @@ class ConditionalModel:
         Sigma = pair.forward(cl.Q[stable])
         m = moments(Sigma, cl.row(stable))
         self._rows = (pair, stable, Sigma, m)
-        lp = log_pf_from_moments(m, self.thresholds, self.T, share)
+        lp, series = self._log_pf(m, cl.row(stable), Sigma, share)
         sigma, sigma_rate = np.sqrt(np.maximum(m.var, 0)), np.sqrt(np.maximum(m.var_rate, 0))
         live = []
         for i, r in enumerate(stable):
@@ -366,13 +371,37 @@ class ConditionalModel:
             evs[r] = ev
         if not live:
             return evs, np.zeros(0, int), None
-        d_var, d_rate = lp.d_var[live], lp.d_rate[live]
-        cl_live = cl.row(stable[live])
-        Sigma = Sigma[live]
-        W = moment_weights(cl_live, d_var, d_rate)
-        Lam = pair.rows(live).adjoint(W)
-        return evs, stable[live], Adjoint(Sigma, Lam, 2.0 * Lam @ cl_live.Phi @ Sigma,
-                                          d_var, d_rate)
+        live = np.array(live)
+        lp_live = type(lp)(*(x[live] for x in lp))
+        return evs, stable[live], self._adjoint(
+            pair.rows(live), cl.row(stable[live]), Sigma[live], lp_live,
+            None if series is None else series.row(live))
+
+    def _log_pf(self, m: Moments, cl: ClosedLoop, Sigma, share, series=None):
+        """ln P(F|θ) (or a share's) with its partials by the criterion, and for
+        Vanmarcke's the :class:`~clumping.Series` of Φ (``series``, if at hand; else
+        None)."""
+        if self.criterion == "rice":
+            return log_pf_from_moments(m, self.thresholds, self.T, share), None
+        series = series or clumping.Series.of(cl.Phi)
+        sp = clumping.spectral(cl, Sigma, np.real(m.var), series)
+        return clumping.log_pf(m.var, m.var_rate, sp.l1, sp.l2, self.thresholds, self.T,
+                               share), series
+
+    @staticmethod
+    def _adjoint(solver: LyapunovPair, cl: ClosedLoop, Sigma, lp, series) -> Adjoint:
+        """The :class:`Adjoint` of one solved closed loop (or a stack) for the partials
+        ``lp`` of :meth:`_log_pf`: Λ of W = ∂ln P/∂Σ_u, and for Vanmarcke's criterion the
+        λ's weights in Σ_u and Φ (:func:`clumping.weights`)."""
+        if series is None:
+            Lam = solver.adjoint(moment_weights(cl, lp.d_var, lp.d_rate))
+            return Adjoint(Sigma, Lam, 2.0 * Lam @ cl.Phi @ Sigma, lp.d_var, lp.d_rate)
+        dt = cl.dt
+        d_var = lp.d_var + lp.d_l1 * (np.pi / (2 * dt)) + lp.d_l2 * (np.pi**2 / (3 * dt**2))
+        Ws, G = clumping.weights(cl, Sigma, series, lp.d_l1, lp.d_l2)
+        Lam = solver.adjoint(moment_weights(cl, d_var, lp.d_rate) + Ws)
+        return Adjoint(Sigma, Lam, 2.0 * Lam @ cl.Phi @ Sigma + G, d_var, lp.d_rate,
+                       series, lp.d_l1, lp.d_l2)
 
     def _unstable(self, rho: float, gradient: Gradient) -> Evaluation:
         """No stationary response (Φ's spectral radius ``rho`` ≥ 1): P(F) = 1, flat."""
@@ -407,8 +436,12 @@ class ConditionalModel:
         solved = self._stationary(theta, gains)
         if solved is None:
             return None
-        m = solved[3]
-        logs = log_pf_shares(m, self.thresholds, self.T, groups)
+        cl, _, Sigma, m = solved
+        if self.criterion == "rice":
+            logs = log_pf_shares(m, self.thresholds, self.T, groups)
+        else:
+            series = clumping.Series.of(cl.Phi)
+            logs = [self._log_pf(m, cl, Sigma, S, series)[0] for S in groups]
         values = np.array([lp.log_pf for lp in logs])
         if self._one_pass:
             return values, self._share_one_pass(theta, gains, solved, logs)
@@ -462,13 +495,14 @@ class ConditionalModel:
         if solved is None or len(columns) == 0:
             return list(grads.T)
         cl, solver, Sigma, m = solved
-        pert = _perturbation(Sigma, self._theta_directions(theta, gains, columns))
+        cl_dirs = self._theta_directions(theta, gains, columns)
+        pert = perturbation(Sigma, cl_dirs)
+        series = None
         for i, S in enumerate(groups):
-            logp, d_var, d_rate, _ = log_pf_from_moments(m, self.thresholds, self.T, S)
-            if not np.isfinite(logp):
+            lp, series = self._log_pf(m, cl, Sigma, S, series)
+            if not np.isfinite(lp.log_pf):
                 continue
-            Lam = solver.adjoint(moment_weights(cl, d_var, d_rate))
-            grads[i] = _directional(Lam, 2.0 * Lam @ cl.Phi @ Sigma, d_var, d_rate, *pert)
+            grads[i] = self._adjoint(solver, cl, Sigma, lp, series).directional(cl_dirs, pert)
         return list(grads.T)
 
 
@@ -491,65 +525,3 @@ def _plant_row(plant: Plant, r: int) -> Plant:
 
 def _disc_row(disc, r: int):
     return type(disc)(disc.Ad[r], disc.Bd[r], disc.Bcd[r], disc.dt)
-
-
-def _perturbation(Sigma, cl_c: ClosedLoop):
-    """∂Φ, ∂Q, ∂σ²_q and ∂σ²_q̇ (at fixed Σ_u) along the complex step(s) carried by cl_c."""
-    mc = moments(Sigma, cl_c)
-    return (np.imag(cl_c.Phi) / _H, np.imag(cl_c.Q) / _H, np.imag(mc.var) / _H,
-            np.imag(mc.var_rate) / _H)
-
-
-def _directional(Lam, LPS, d_var, d_rate, dPhi, dQ, dvar, drate):
-    """d log P along a perturbation: tr(Λ ∂Q) + ⟨2ΛΦΣ, ∂Φ⟩ + the explicit moment terms."""
-    return (np.sum(Lam * dQ, (-1, -2)) + np.sum(LPS * dPhi, (-1, -2))
-            + dvar @ d_var + drate @ d_rate)
-
-
-def _per_gain(X: np.ndarray, Y: np.ndarray, dK: np.ndarray) -> np.ndarray:
-    """Σ_u X[i, u] (Y[i] · dK_j[u]) for every row i and gain j: (…, rows, n_free), one
-    product per actuator u (a few; einsum's path search costs more than the sums)."""
-    out = X[..., :1] * (Y @ _T(dK[..., 0, :]))
-    for u in range(1, dK.shape[-2]):
-        out = out + X[..., u:u + 1] * (Y @ _T(dK[..., u, :]))
-    return out
-
-
-def _contract(dK: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """Σ_{u,c} dK_j[u, c] M[c, u] for every gain j (…, n_free)."""
-    flat = dK.reshape(dK.shape[:-2] + (-1,))
-    return (flat @ _T(M).reshape(M.shape[:-2] + (-1, 1)))[..., 0]
-
-
-def _gain_gradient(layout: Layout, cl: ClosedLoop, adj: Adjoint):
-    """d ln P / dg_j for all free gains at once (…, n_free), by differentiating eqs.
-    (15)-(21) by hand: Φ, B̄_u and the quantity rows are affine in the gains (u = K_U U +
-    K_n n, K_U and K_n with a row per actuator). ``cl`` and ``adj`` may carry a leading
-    batch axis (several θ)."""
-    batch = adj.Sigma.shape[:-2]
-    if layout.n_free == 0:
-        return np.zeros(batch + (0,))
-    Sigma, Lam, LPS, d_var, d_rate = adj.Sigma, adj.Lam, adj.LPS, adj.d_var, adj.d_rate
-    n = cl.L0.shape[-1]
-    dKU, dKn = layout.gain_directions(cl.L0, n)          # (…, j, u, nU), (j, u, n_o)
-    Bce, Bn, Sn, a, b, D = cl.Bce, cl.Bn, cl.Sn, cl.a, cl.b, cl.D
-    t_phi = _contract(dKU, _T(LPS) @ Bce)                             # ⟨2ΛΦΣ, ∂Φ⟩
-    t_q = 2.0 * _contract(dKn, _T((_T(Bce) @ Lam @ Bn) * Sn))         # tr(Λ ∂Q)
-    aS = a @ Sigma
-    bS = b * Sn
-    ds = 2.0 * (_per_gain(D, aS, dKU) + _per_gain(D, bS, dKn))
-    arS = cl.ar @ Sigma
-    dr = 2.0 * (_per_gain(cl.PBc, arS, dKU) + _per_gain(cl.PBc, cl.br * Sn, dKn))
-    if cl.diff.any():
-        d = cl.diff
-        ad, Dd, aSd, bSd = a[..., d, :], D[..., d, :], aS[..., d, :], bS[..., d, :]
-        aB = ad @ Bce                                                # (…, nd, n_u)
-        dlag = (_per_gain(Dd, aSd @ _T(cl.Phi), dKU)                 # da Φ Σ aᵀ
-                + _per_gain(aB, aSd, dKU)                            # a dΦ Σ aᵀ
-                + _per_gain(Dd, ad @ cl.Phi @ Sigma, dKU)            # a Φ Σ daᵀ
-                + _per_gain(Dd, bSd @ _T(Bn), dKU)                   # da Bn Sn bᵀ
-                + _per_gain(aB, bSd, dKn)                            # a dBn Sn bᵀ
-                + _per_gain(Dd, (ad @ Bn) * Sn, dKn))                # a Bn Sn dbᵀ
-        dr[..., d, :] = 2.0 * (ds[..., d, :] - dlag) / cl.dt**2
-    return (t_phi + t_q + (d_var[..., None, :] @ ds)[..., 0, :]
-            + (d_rate[..., None, :] @ dr)[..., 0, :])

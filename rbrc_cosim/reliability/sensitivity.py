@@ -1,6 +1,6 @@
 """The θ gradient of ln P(F|θ) in one pass: reverse mode through eqs. (10)-(21).
 
-With the adjoint solution Λ of eq. (20) fixed (:class:`~rbrc_cosim.reliability.conditional
+With the adjoint solution Λ of eq. (20) fixed (:class:`~rbrc_cosim.reliability.adjoint
 .Adjoint`), d ln P/dθ_j is the derivative of the functional
 
     F = tr(Λ Q) + ⟨2ΛΦΣ_u, Φ⟩ + Σ_i (∂ln P/∂σ_i²) σ_i² + (∂ln P/∂σ̇_i²) σ̇_i²
