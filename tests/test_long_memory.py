@@ -79,10 +79,20 @@ def test_the_check_flags_a_design_point_blind_to_an_unstable_region(ex1):
     """The 16-lag layout optimised by eq. (28) from zero and two random gains without
     continuation (as the designer did before): a small region of the prior gives an unstable loop, which
     the expansion about the design point cannot see; the check finds it and says so."""
-    d = optimise_gains(ex1, "L16", starts=3)
+    d = optimise_gains(ex1, "L16", starts=3, support=False)
     d = checked(d, routed(ex1, "prior"), 4000, 0)
     assert d.check.unstable > 0 and not d.check.agrees
     assert "unstable loop" in d.check.message()
+    assert d.support.unstable > 0          # what the penalty watches, had it been on
+
+
+def test_stability_over_the_support_keeps_the_same_search_stable(ex1):
+    """The same search with the support's penalty on (the designer's default): it ends
+    stable at every support point and on all 4000 fresh draws, and its claim holds."""
+    d = checked(optimise_gains(ex1, "L16", starts=3), routed(ex1, "prior"), 4000, 0)
+    assert d.support.unstable == 0 and d.support.slowest_decay > 0.01
+    assert d.check.unstable == 0 and d.check.agrees, d.check
+    assert d.to_dict()["stability"] == d.support.to_dict()
 
 
 @pytest.mark.slow

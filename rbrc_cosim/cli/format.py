@@ -119,13 +119,25 @@ def design_text(d, out: str | None) -> str:
              if point else "")
     return ((table(["gain", "value"], rows) if rows else none)
             + f"\n\n{route}   ({d.seconds:.1f} s, {len(d.history)} evaluations, "
-              f"{d.starts} starts){where}" + check_line(d.check)
+              f"{d.starts} starts){where}" + support_line(d.support) + check_line(d.check)
             + (f"\n{written(out)}" if out else ""))
 
 
 def criterion_words(criterion: str) -> str:
     """The first passage a P(F) was taken by, where it is not the paper's (eq. 24)."""
     return "" if criterion == "rice" else " by Vanmarcke's first passage"
+
+
+def support_line(s) -> str:
+    """The loop's stability over the support points the designer watched (empty when
+    none were)."""
+    if s is None:
+        return ""
+    if s.unstable:
+        return (f"\nstability: UNSTABLE at {s.unstable} of {s.points} support points "
+                f"(slowest decay {s.slowest_decay:.3g} /s)")
+    return (f"\nstability: stable at all {s.points} support points (slowest decay "
+            f"{s.slowest_decay:.3g} /s)")
 
 
 def check_line(c) -> str:
@@ -147,12 +159,13 @@ def redesign_text(d, out: str) -> str:
                 f"{criterion_words(d.criterion)} (eq. 28 "
                 f"over a Gaussian fitted to the posterior), {d.seconds:.1f} s, "
                 f"{len(d.history)} evaluations\ndesign point θ*: "
-                + ", ".join(f"{k} = {v:.4g}" for k, v in point.items()) + check_line(d.check)
+                + ", ".join(f"{k} = {v:.4g}" for k, v in point.items())
+                + support_line(d.support) + check_line(d.check)
                 + "\n" + written(out))
     return (table(["gain", "value"], _gain_rows(d)) + f"\n\nP(F|D) = {d.pf:.4g}"
             f"{criterion_words(d.criterion)} (c.o.v. "
             f"{d.robust.cov:.2g}, {d.robust.n} posterior draws), {d.seconds:.1f} s"
-            + check_line(d.check) + "\n" + written(out))
+            + support_line(d.support) + check_line(d.check) + "\n" + written(out))
 
 
 # -- co-simulation ------------------------------------------------------------------------

@@ -24,6 +24,7 @@ from scipy.optimize import minimize, minimize_scalar
 
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.designer.integral import Integral, over_label, routed
+from rbrc_cosim.designer.stability import Support, SupportStability
 from rbrc_cosim.designer.sampling_check import DRAWS, SamplingCheck, whole_number, checked
 from rbrc_cosim.errors import ParameterError, ProblemError
 from rbrc_cosim.model.priors import FittedGaussian, PriorSet
@@ -60,6 +61,7 @@ class Design:
     check: "SamplingCheck | None" = None   # the final gains on fresh draws
     criterion: Criterion = "rice"          # the first passage of P(F|θ): eq. (24), or
                                            # Vanmarcke's correction (:mod:`clumping`)
+    support: Support | None = None         # stability over the support (:mod:`stability`)
 
     @property
     def gains(self) -> np.ndarray:
@@ -86,6 +88,8 @@ class Design:
         base = {"problem": self.problem.name, "controller": self.controller.name,
                 "gains": by_lag, "criterion": self.criterion}
         check = {"check": self.check.to_dict()} if self.check is not None else {}
+        if self.support is not None:
+            check["stability"] = self.support.to_dict()
         if self.robust.method == "average" and self.over == "posterior draws":
             return base | {"pf_robust": self.pf, "cov": self.robust.cov, "draws": self.robust.n,
                            "seconds": self.seconds} | check
@@ -377,9 +381,10 @@ class _GainSearch:
     x = G / scale, its history, and every fresh judgement made."""
 
     def __init__(self, model: RobustModel, scale: np.ndarray, theta0, draws, gtol: float,
-                 progress: Progress | None):
+                 progress: Progress | None, support: SupportStability | None = None):
         self.model, self.scale, self.theta0, self.draws = model, scale, theta0, draws
         self.gtol, self.progress = gtol, progress
+        self.support = support      # stability over the support: a penalty of J
         self.history: list[Step] = []
         self._last: dict = {}   # start → (state, x, objective's value): objective
         self._judged: dict[bytes, Judged] = {}
@@ -418,7 +423,11 @@ class _GainSearch:
         self.history.append(Step(start, r.log_pf, g.copy()))
         if self.progress is not None:
             self.progress(1)
-        return expected_crossings(r.log_pf, r.grad_gains * self.scale)
+        J, grad = expected_crossings(r.log_pf, r.grad_gains * self.scale)
+        if self.support is None:
+            return J, grad
+        penalty, dp = self.support.penalty(g)
+        return J + penalty, grad + dp * self.scale
 
     def run(self, start: int, x0, state: dict, iters: int, hess_inv=None, callback=None):
         return minimize(self.objective, x0, args=(start, state), jac=True, method="BFGS",
@@ -488,15 +497,17 @@ class _GainSearch:
         return self._judged[key]
 
     def cold(self, x) -> float:
-        """The objective at x, judged afresh."""
-        return expected_crossings(self.fresh(x).robust.log_pf, np.zeros(1))[0]
+        """The objective at x, judged afresh (the support's penalty with it)."""
+        J = expected_crossings(self.fresh(x).robust.log_pf, np.zeros(1))[0]
+        return J + (self.support.penalty(x * self.scale)[0] if self.support else 0.0)
 
 
 def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
                    maxiter: int = 100, gtol: float = 3e-4, screen_iterations: int = 3,
                    draws: np.ndarray | None = None, density: FittedGaussian | None = None,
                    initial=None, progress: Progress | None = None,
-                   layout: Layout | None = None, criterion: Criterion = "rice") -> Design:
+                   layout: Layout | None = None, criterion: Criterion = "rice",
+                   support: bool = True) -> Design:
     """Minimise ln P(F|Θ) over the free gains of ``controller`` (design parameters fixed
     at their nominal values).
 
@@ -505,7 +516,9 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
     posterior draws), the average of P(F|θ) over them (eq. 25 with p(θ|D, Θ) in place of
     the prior). ``initial`` gains, if given, are one of
     the starts; ``layout``, if given, replaces the configuration's (a stage of
-    :mod:`continuation`); ``criterion``: the first passage of P(F|θ) (:func:`design`).
+    :mod:`continuation`); ``criterion``: the first passage of P(F|θ) (:func:`design`);
+    ``support``: stability over the support as a penalty (:mod:`stability`), or (False)
+    none, as the designer was before.
 
     A few BFGS iterations from every start, then the best two (judged afresh) to
     convergence, each restarted without warm starts while its value proves too
@@ -534,7 +547,10 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
         theta0 = density.from_standard(np.zeros(len(density)))
     else:
         theta0 = model.cond.family.nominal_theta()
-    search = _GainSearch(model, scale, theta0, draws, gtol, progress)
+    watch = SupportStability(model.cond, model.prior, np.random.default_rng([seed, 41]),
+                             draws)
+    search = _GainSearch(model, scale, theta0, draws, gtol, progress,
+                         watch if support else None)
     x0s = [np.zeros(layout.n_free)]
     if initial is not None:       # one of the starts; with starts=1, the only one
         x0s = x0s[:max(0, starts - 1)] + [search.stable_start(np.asarray(initial, float) / scale)]
@@ -570,4 +586,4 @@ def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: 
         raise RuntimeError("the optimiser ended on unstable gains; this is a bug")
     return Design(problem, config.with_gains(best.gains), best.robust,
                   time.perf_counter() - t0, search.history, len(x0s), over,
-                  criterion=criterion)
+                  criterion=criterion, support=watch.verdict(best.gains))
