@@ -195,9 +195,9 @@ def test_second_finishing_start_stops_in_the_first_optimum(four_storey, monkeypa
     """The second start to finish stops where it enters the first's optimum (within
     BASIN of its J by the first's quadratic model and by its own value): C4 ends at the
     same P(F|Θ) as when it runs to convergence, in fewer evaluations."""
-    from rbrc_cosim.designer import optimiser
+    from rbrc_cosim.designer import gain_search
     stopped = design(four_storey, "C4")
-    monkeypatch.setattr(optimiser, "BASIN", 0.0)         # never entered: runs to the end
+    monkeypatch.setattr(gain_search, "BASIN", 0.0)       # never entered: runs to the end
     full = design(four_storey, "C4")
     assert stopped.pf == pytest.approx(full.pf, rel=1e-6)
     np.testing.assert_allclose(stopped.gains, full.gains, atol=5e-3 * np.abs(full.gains).max())

@@ -71,12 +71,17 @@ def evaluate(problem, controller, gains, design_path, theta, first_passage, chai
               "(Nelder–Mead from the given ones)")
 @click.option("--iterations", type=click.IntRange(1, 10000), default=60, show_default=True,
               help="--tune: Nelder–Mead iterations at most")
-@click.option("--integral", type=click.Choice(["laplace", "sampling"]), default="laplace",
-              show_default=True,
+@click.option("--integral", type=click.Choice(["laplace", "sampling", "sso"]),
+              default="laplace", show_default=True,
               help="the route of P(F|Θ) the gains minimise: laplace, the asymptotic "
                    "expansion of eq. (28) (the paper's); sampling, the average of P(F|θ) "
                    "over --draws prior draws of --seed, the same for every gain (eq. 25; "
-                   "an unstable loop at a draw counts as a failure)")
+                   "an unstable loop at a draw counts as a failure); sso, stochastic "
+                   "subset optimisation (Taflanidis & Beck 2008) of up to 6 gains over "
+                   "the --box, then the sampling route from its final box")
+@click.option("--box", type=Range(min=0.0, min_open=True), default=20.0, show_default=True,
+              help="--integral sso: the box |g_i| ≤ BOX s_i searched, s_i the designer's "
+                   "gain scale (0.1 ω₁² per unit of the sensor)")
 @click.option("--draws", type=click.IntRange(10, 10**6), default=1000, show_default=True,
               help="prior draws of the sampled P(F|Θ) (eq. 25): --integral sampling, and "
                    "the weights --tune minimises")
@@ -92,7 +97,7 @@ def evaluate(problem, controller, gains, design_path, theta, first_passage, chai
 @click.option("--out", type=OUTPUT, help="write the design record (netCDF)")
 @json_option
 def design(problem, controller, noise_std, seed, starts, method, weights, command_weight,
-           tune, iterations, integral, draws, check_draws, criterion, out, as_json):
+           tune, iterations, integral, box, draws, check_draws, criterion, out, as_json):
     """Gains that minimise the robust failure probability P(F|Θ), or an LQG or H2
     controller on the same sensors."""
     from rbrc_cosim.designer.record import design_dataset
@@ -122,7 +127,7 @@ def design(problem, controller, noise_std, seed, starts, method, weights, comman
     with bar(f"design {controller}", " eval", quiet=as_json) as b:
         d = run_design(prob, controller, starts=starts, seed=seed, integral=integral,
                        n_draws=draws, check_draws=check_draws, criterion=criterion,
-                       progress=b.update)
+                       box=box, progress=b.update)
     if out:
         save_dataset(design_dataset(d), out)
     emit(d.to_dict(), as_json, design_text(d, out))

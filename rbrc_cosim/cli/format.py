@@ -119,13 +119,25 @@ def design_text(d, out: str | None) -> str:
              if point else "")
     return ((table(["gain", "value"], rows) if rows else none)
             + f"\n\n{route}   ({d.seconds:.1f} s, {len(d.history)} evaluations, "
-              f"{d.starts} starts){where}" + support_line(d.support) + check_line(d.check)
+              f"{d.starts} starts){where}" + sso_line(d.sso) + support_line(d.support)
+            + check_line(d.check)
             + (f"\n{written(out)}" if out else ""))
 
 
 def criterion_words(criterion: str) -> str:
     """The first passage a P(F) was taken by, where it is not the paper's (eq. 24)."""
     return "" if criterion == "rice" else " by Vanmarcke's first passage"
+
+
+def sso_line(sso) -> str:
+    """The stochastic subset search a design started from (empty when none)."""
+    if not sso:
+        return ""
+    last = sso["stages"][-1]
+    return (f"\nsubset search: {len(sso['stages'])} stages from |g| ≤ {sso['box']:g} s, "
+            f"ended at " + ", ".join(f"{g:.4g}" for g in sso["centre"])
+            + f" (Ĥ {last['H']:.2f}, box mean P {last['pf_box']:.3g}); then the sampling "
+              "route")
 
 
 def support_line(s) -> str:

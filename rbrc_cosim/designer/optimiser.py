@@ -24,6 +24,7 @@ from scipy.optimize import minimize, minimize_scalar
 
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.designer.integral import Integral, over_label, routed
+from rbrc_cosim.designer.gain_search import _Basin, Step, _curvature, _GainSearch
 from rbrc_cosim.designer.stability import Support, SupportStability
 from rbrc_cosim.designer.sampling_check import DRAWS, SamplingCheck, whole_number, checked
 from rbrc_cosim.errors import ParameterError, ProblemError
@@ -33,16 +34,7 @@ from rbrc_cosim.model.uncertainty import Draws, Posterior, Prior
 from rbrc_cosim.progress import Progress
 from rbrc_cosim.reliability.conditional import CRITERIA, ConditionalModel, Criterion
 from rbrc_cosim.reliability.discrete import Layout, controller_law
-from rbrc_cosim.reliability.robust import RobustModel, RobustResult, average, average_gradient
-
-
-@dataclass(frozen=True)
-class Step:
-    """One evaluation of the objective: which start, ln P(F|Θ), the free gains."""
-
-    start: int
-    log_pf: float
-    gains: np.ndarray
+from rbrc_cosim.reliability.robust import RobustModel, RobustResult, average
 
 
 @dataclass
@@ -62,6 +54,7 @@ class Design:
     criterion: Criterion = "rice"          # the first passage of P(F|θ): eq. (24), or
                                            # Vanmarcke's correction (:mod:`clumping`)
     support: Support | None = None         # stability over the support (:mod:`stability`)
+    sso: dict | None = None                # the subset search that found the start
 
     @property
     def gains(self) -> np.ndarray:
@@ -90,6 +83,8 @@ class Design:
         check = {"check": self.check.to_dict()} if self.check is not None else {}
         if self.support is not None:
             check["stability"] = self.support.to_dict()
+        if self.sso is not None:
+            check["sso"] = self.sso
         if self.robust.method == "average" and self.over == "posterior draws":
             return base | {"pf_robust": self.pf, "cov": self.robust.cov, "draws": self.robust.n,
                            "seconds": self.seconds} | check
@@ -102,60 +97,6 @@ class Design:
             out |= {"over": self.over, "cov": self.robust.cov, "draws": self.robust.n}
         out |= check
         return out | ({"method": "asymptotic"} if self.over == "posterior gaussian" else {})
-
-
-def expected_crossings(log_pf: float, grad: np.ndarray) -> tuple[float, np.ndarray]:
-    """The objective J = ln(-ln(1 - P)) and its gradient from ln P and ∇ln P.
-
-    A monotone transform of P, so it has the same minimiser; it behaves like ln P for small
-    P and like ln(ν T), the log of the expected number of out-crossings, where P → 1. There
-    ln P saturates at 0 and its gradient vanishes, which would stall the search.
-    """
-    if log_pf >= 0.0:
-        return 50.0, np.zeros_like(grad)          # P = 1: an unstable region
-    one_minus_p = -np.expm1(log_pf)
-    z = -np.log(one_minus_p)
-    if z <= 0:
-        return log_pf, grad
-    dJ = np.exp(log_pf) / (one_minus_p * z)
-    return float(np.log(z)), dJ * grad
-
-
-def _curvature(res):
-    """A screened BFGS run's inverse-Hessian estimate, to continue the run without
-    learning the curvature anew; None where it is not safely positive definite."""
-    H = 0.5 * (res.hess_inv + res.hess_inv.T)
-    lam = np.linalg.eigvalsh(H)
-    return H if lam.min() > 1e-8 * lam.max() else None
-
-
-BASIN = 1e-4   # J within which the second finishing start counts as in the first's optimum
-
-
-class _Basin:
-    """A BFGS callback that stops the second start to finish where it enters the first's
-    optimum x₁: where the first's final quadratic model puts it within :data:`BASIN` of
-    J(x₁), and its own J is within 2·BASIN. From there BFGS would descend to x₁, a local
-    minimum already judged afresh (Example 1's second finishing starts all end there,
-    after 5 to 15 iterations)."""
-
-    def __init__(self, x1, hessian, j1):
-        self.x1, self.hessian, self.j1 = x1, hessian, j1
-        self.entered = False
-
-    @classmethod
-    def of(cls, res, inv) -> "_Basin | None":
-        """About a finished run ``res``, ``inv`` its :func:`_curvature` (None: no basin)."""
-        if inv is None:
-            return None
-        return cls(np.array(res.x), np.linalg.inv(inv), float(res.fun))
-
-    def __call__(self, intermediate_result):
-        d = intermediate_result.x - self.x1
-        if (0.5 * d @ self.hessian @ d < BASIN
-                and intermediate_result.fun - self.j1 < 2 * BASIN):
-            self.entered = True
-            raise StopIteration
 
 
 def gain_scale(problem: Problem, model: ConditionalModel) -> np.ndarray:
@@ -214,8 +155,8 @@ def _optimised(problem: Problem, controller: str, over: Integral, *, starts: int
 def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
            theta: Prior | Draws | Posterior | FittedGaussian | str = "prior",
            integral: str = "laplace", n_draws: int = 1000, check_draws: int = DRAWS,
-           criterion: Criterion = "rice", initial=None, progress: Progress | None = None,
-           **options) -> Design:
+           criterion: Criterion = "rice", box: float = 20.0, initial=None,
+           progress: Progress | None = None, **options) -> Design:
     """Minimise ln P(F|Θ) over the free gains of the configuration ``controller`` and over
     the problem's design parameters (those with a `design` range, e.g. a filter cut-off).
 
@@ -240,12 +181,15 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
         over the prior; the average of P(F|θ) over given draws (n, N_θ) or over all of a
         posterior's (eq. 25 with the posterior; thin with ``Posterior.draws(problem, n)``);
         eq. (28) over a Gaussian fitted to posterior draws.
-    integral : "laplace" or "sampling"
+    integral : "laplace", "sampling" or "sso"
         The route of P(F|Θ) over the prior (or a fitted Gaussian): the asymptotic
         expansion of eq. (28), the paper's; or the average of P(F|θ) over ``n_draws``
         draws of it, the same draws for every gain (eq. 25 by sampling, which sees an
         unstable region of θ that the expansion cannot: an unstable loop at a draw counts
-        as P(F|θ) = 1).
+        as P(F|θ) = 1); or "sso", stochastic subset optimisation (Taflanidis & Beck 2008:
+        :mod:`~rbrc_cosim.designer.subset_optimisation`) over the box |g_i| ≤ ``box``
+        s_i of at most 6 free gains, neither eq. (28) nor a gradient, its final box's
+        centre then polished by the sampling route (one start).
     n_draws : int
         Draws of the sampling route.
     criterion : "rice" or "vanmarcke"
@@ -288,12 +232,28 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
                              "sampled and has no gradient: check a design by it with "
                              "`rbrc evaluate --first-passage discrete`)")
     options["criterion"] = criterion
-    over = routed(problem, theta, integral, n_draws, seed)
+    if integral not in ROUTES:
+        raise ParameterError("integral", f"'{integral}' is not a route of P(F|Θ); give "
+                             f"{', '.join(ROUTES)}")
+    over = routed(problem, theta, "sampling" if integral == "sso" else integral, n_draws,
+                  seed)
+    sso = None
+    if integral == "sso":
+        from rbrc_cosim.designer.subset_optimisation import sso_start
+        cond = robust_model(problem, controller_law(problem, controller),
+                            criterion=criterion).cond
+        stages, initial = sso_start(cond, gain_scale(problem, cond), over, box, seed,
+                                    progress)
+        starts = 1
+        sso = {"box": box, "centre": initial.tolist(),
+               "stages": [st.to_dict() for st in stages]}
     names = problem.designed_for(controller)
     if not names:
-        return checked(explained(_optimised(problem, controller, over, starts=starts,
-                                            seed=seed, initial=initial, progress=progress,
-                                            **options)), over, check_draws, seed)
+        d = _optimised(problem, controller, over, starts=starts, seed=seed, initial=initial,
+                       progress=progress, **options)
+        d.sso = sso
+        d.seconds = time.perf_counter() - t0        # the subset search's with it
+        return checked(explained(d), over, check_draws, seed)
     lo = np.array([problem.parameters[n].design.lower for n in names])
     hi = np.array([problem.parameters[n].design.upper for n in names])
     best: dict = {}
@@ -327,10 +287,12 @@ def design(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
     d.controller = d.controller.with_gains(d.gains, design_values=dict(
         zip(names, best["values"].tolist())))
     d.seconds = time.perf_counter() - t0
+    d.sso = sso
     return checked(explained(d), over, check_draws, seed)
 
 
 LIKELY = 0.5         # a P(F|Θ) at or above it is explained (a warning)
+ROUTES = ("laplace", "sampling", "sso")   # of design(): integral.INTEGRALS and the subset search
 
 
 def explained(d: Design) -> Design:
@@ -364,142 +326,6 @@ def explained(d: Design) -> Design:
         f"P(F|Θ) = {d.pf:.3g} ≥ {LIKELY}: {why}: thresholds this close to σ fail whatever "
         f"the gains; check the thresholds, T = {T:g} s and the excitation{hint}")
     return d
-
-
-@dataclass(frozen=True)
-class Judged:
-    """Gains judged afresh: P(F|Θ) with the design point searched anew, and whether the
-    loop is stable there and at the nominal θ."""
-
-    gains: np.ndarray
-    robust: RobustResult
-    stable: bool
-
-
-class _GainSearch:
-    """The state of one :func:`optimise_gains` call: the objective in scaled gains
-    x = G / scale, its history, and every fresh judgement made."""
-
-    def __init__(self, model: RobustModel, scale: np.ndarray, theta0, draws, gtol: float,
-                 progress: Progress | None, support: SupportStability | None = None):
-        self.model, self.scale, self.theta0, self.draws = model, scale, theta0, draws
-        self.gtol, self.progress = gtol, progress
-        self.support = support      # stability over the support: a penalty of J
-        self.history: list[Step] = []
-        self._last: dict = {}   # start → (state, x, objective's value): objective
-        self._judged: dict[bytes, Judged] = {}
-
-    def stable_start(self, x: np.ndarray) -> np.ndarray:
-        """x shrunk by halves until the loop is stable at the nominal θ (zero gains, the
-        passive AMD, always are: where few random gains are stable, drawing until one is
-        could take very long)."""
-        for _ in range(40):
-            if self.model.cond.evaluate(self.theta0, x * self.scale).stable:
-                return x
-            x = 0.5 * x
-        return np.zeros_like(x)
-
-    def objective(self, x, start: int, state: dict):
-        """J = ln(-ln(1 - P(F|Θ))) and its gradient in x; ``state`` carries the design
-        points' warm starts from one evaluation to the next. The last value of each
-        start and state is remembered: a run continued where the screening stopped, and
-        BFGS's first call after :meth:`converge`, ask for it again."""
-        key = np.asarray(x, dtype=float).tobytes()
-        last = self._last.get(start)
-        if last is not None and last[0] is state and last[1] == key:
-            return last[2]
-        value = self._objective(x, start, state)
-        self._last[start] = (state, key, value)
-        return value
-
-    def _objective(self, x, start: int, state: dict):
-        g = x * self.scale
-        if self.draws is not None:
-            r = average_gradient(self.model.cond, g, self.draws)
-        else:
-            r = self.model.laplace_gradient(g, state)
-            if r.design_point.stable:           # warm starts for the next gains
-                state.update(r.searched)
-        self.history.append(Step(start, r.log_pf, g.copy()))
-        if self.progress is not None:
-            self.progress(1)
-        J, grad = expected_crossings(r.log_pf, r.grad_gains * self.scale)
-        if self.support is None:
-            return J, grad
-        penalty, dp = self.support.penalty(g)
-        return J + penalty, grad + dp * self.scale
-
-    def run(self, start: int, x0, state: dict, iters: int, hess_inv=None, callback=None):
-        return minimize(self.objective, x0, args=(start, state), jac=True, method="BFGS",
-                        callback=callback,
-                        options={"gtol": self.gtol, "maxiter": iters, "hess_inv0": hess_inv})
-
-    def converge(self, start: int, x0, state: dict, iters: int, fallback=None, metric=None,
-                 basin=None):
-        """BFGS from x0 to convergence, its initial inverse Hessian that of
-        :meth:`newton_metric` (``fallback`` where that is degenerate), or ``metric`` where
-        given (the second start to finish takes the first's final one: a metric of its
-        own costs k gradients, more than it saves; Example 1's C1-C4 took 137 evaluations
-        so, 151 with each its own). The gain landscape
-        is a long, nearly flat valley (condition numbers of 10⁴ in x: lagged
-        measurements, and floors that move together in the first mode), along which BFGS
-        from the identity creeps, its steps growing by a factor of two at a time; with
-        the Hessian it steps across in a few."""
-        x0 = np.asarray(x0, dtype=float)
-        if metric is None:
-            _, grad = self.objective(x0, start, state)
-            metric = self.newton_metric(x0, grad, start, state)
-        return self.run(start, x0, state, iters, metric if metric is not None else fallback,
-                        basin)
-
-    def newton_metric(self, x, grad, start: int, state: dict, h: float = 1e-3):
-        """The inverse of ∇²J at x by forward differences of the exact gradient (one more
-        gradient per free gain, steps h·max(1, |x_i|)), each eigenvalue replaced by its
-        magnitude (floored at 1e-6 of the largest) so that it is positive definite: a
-        Newton step where J is convex, a step downhill where it is not. None where the
-        differences are flat or not finite (P = 1 around x)."""
-        k = len(x)
-        H = np.zeros((k, k))
-        for i in range(k):
-            e = np.zeros(k)
-            e[i] = h * max(1.0, abs(x[i]))
-            H[:, i] = (self._objective(x + e, start, dict(state))[1] - grad) / e[i]
-        H = 0.5 * (H + H.T)
-        if not np.all(np.isfinite(H)):
-            return None
-        lam, V = np.linalg.eigh(H)
-        top = np.abs(lam).max()
-        if top <= 0:
-            return None
-        inv = (V / np.maximum(np.abs(lam), 1e-6 * top)) @ V.T
-        inv = 0.5 * (inv + inv.T)
-        try:
-            np.linalg.cholesky(inv)
-        except np.linalg.LinAlgError:
-            return None
-        return inv
-
-    def fresh(self, x) -> Judged:
-        """The gains at x judged with the design point searched afresh: warm-started
-        searches can follow a local maximum that is no longer the highest and report too
-        small a P. Each x is judged once."""
-        key = np.asarray(x, dtype=float).tobytes()
-        if key not in self._judged:
-            g = x * self.scale
-            if self.draws is not None:
-                r = average(self.model.cond, g, self.draws)
-                ok = np.isfinite(r.log_pf) and r.pf < 1.0
-            else:
-                r = self.model.laplace(g)
-                ok = r.design_point.stable
-            self._judged[key] = Judged(g, r, bool(ok and self.model.cond.evaluate(
-                self.theta0, g).stable))
-        return self._judged[key]
-
-    def cold(self, x) -> float:
-        """The objective at x, judged afresh (the support's penalty with it)."""
-        J = expected_crossings(self.fresh(x).robust.log_pf, np.zeros(1))[0]
-        return J + (self.support.penalty(x * self.scale)[0] if self.support else 0.0)
 
 
 def optimise_gains(problem: Problem, controller: str, *, starts: int = 3, seed: int = 0,
