@@ -16,6 +16,7 @@ P(F|Θ). Columns:
 
     python bench/controller_comparison.py [--samples 1000] [--per-level 500] [--workers 2]
         [--quick] [--only four-storey|ten-storey] [--static C1,...] [--classical-on C1,C2]
+        [--criterion rice|vanmarcke]
 
 Example 1's static controllers include eq. (12) on the roof displacement with 8, 16 and 32
 lags (L8, L16, L32: designed by continuation, issue 41).
@@ -43,8 +44,10 @@ def rows_for(problem, static, sensors_of, args):
     out = []
     for c in static:
         t = time.perf_counter()
-        d = design(problem, c)
-        out.append((f"{c} (eq. 12, designed)", d.controller, d.pf, time.perf_counter() - t))
+        d = design(problem, c, criterion=args.criterion)
+        how = "" if args.criterion == "rice" else f", {args.criterion}"
+        out.append((f"{c} (eq. 12, designed{how})", d.controller, d.pf,
+                    time.perf_counter() - t))
     for c in sensors_of:
         sensors = ", ".join(problem.controller_config(c).sensors)
         for method, tune in (("lqg", False), ("h2", False), ("lqg", True)):
@@ -86,8 +89,10 @@ def table(problem, rows, args):
     print("|---|---|---|---|---|---|---|---|---|---|")
     thetas = prior_draws(problem, 20000, args.seed + 1000)
     for label, ctl, pf, secs in rows:
-        act = evaluate(problem, ctl, "actual").pf_conditional
-        smp = Sampled.of(problem, ctl, thetas)
+        # a design's own criterion for its P(F|θ) columns (the classical: Rice's)
+        crit = args.criterion if "designed" in label else "rice"
+        act = evaluate(problem, ctl, "actual", criterion=crit).pf_conditional
+        smp = Sampled.of(problem, ctl, thetas, crit)
         m = measure(problem, ctl, args)
         if m["subset"] is not None:
             p, cov, n, s = m["subset"]
@@ -112,6 +117,8 @@ def main():
     ap.add_argument("--only", choices=["four-storey", "ten-storey"])
     ap.add_argument("--static", default="C1,C2,C3,C4,L8,L16,L32",
                     help="Example 1's eq. (12) controllers")
+    ap.add_argument("--criterion", choices=["rice", "vanmarcke"], default="rice",
+                    help="the first passage the eq. (12) designs minimise (issue 41)")
     ap.add_argument("--classical-on", default="C1,C2",
                     help="Example 1's configurations whose sensors the LQG and H2 use")
     args = ap.parse_args()

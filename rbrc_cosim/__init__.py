@@ -70,6 +70,13 @@ def _computing(verb):
     return run
 
 
+def __dir__():
+    """The module's names and every verb: what a notebook's tab completion lists (they are
+    imported on first use, so the module's own namespace lacks them until then). Type
+    checkers read them from ``__init__.pyi``."""
+    return sorted(set(globals()) | set(__all__))
+
+
 def __getattr__(name):
     """``Problem``, ``load_problem`` and the verbs on first use: importing the package
     (and so every ``rbrc`` command, ``rbrc --version`` included) does not pay for pydantic

@@ -105,3 +105,20 @@ def test_every_command_calls_its_public_verb(path):
     for verb in COMMAND_VERBS[path]:
         module = r.VERBS[verb]
         assert f"from {module} import" in src and verb in src, (path, verb, module)
+
+
+def test_dir_and_the_stub_list_every_verb():
+    """Tab completion (``dir``) and type checkers (``__init__.pyi``, shipped with
+    ``py.typed``) see every verb, each from the module ``__getattr__`` takes it from."""
+    import ast
+    from importlib.resources import files
+    names = dir(r)
+    assert set(r.VERBS) <= set(names) and "load_problem" in names
+    root = files("rbrc_cosim")
+    assert root.joinpath("py.typed").is_file()
+    stub = ast.parse(root.joinpath("__init__.pyi").read_text())
+    imported = {a.asname: node.module for node in stub.body
+                if isinstance(node, ast.ImportFrom) for a in node.names}
+    assert {k: v for k, v in imported.items() if k in r.VERBS} == r.VERBS
+    assert set(imported) == set(r.VERBS) | {"Problem", "load_problem",
+                                                      "ProblemError"}

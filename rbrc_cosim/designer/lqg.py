@@ -287,9 +287,10 @@ class Sampled:
     unstable: float        # the fraction of draws with an unstable loop
 
     @classmethod
-    def of(cls, problem: Problem, controller: Controller, thetas) -> "Sampled":
+    def of(cls, problem: Problem, controller: Controller, thetas,
+           criterion: str = "rice") -> "Sampled":
         from rbrc_cosim.reliability.conditional import ConditionalModel
-        cm = ConditionalModel(problem, controller.layout)
+        cm = ConditionalModel(problem, controller.layout, criterion)
         evs = cm.evaluate_many(thetas, controller.gains)
         pf = np.array([e.pf if e.stable else 1.0 for e in evs])
         return cls(float(pf.mean()), float(pf.std(ddof=1) / np.sqrt(len(pf))),
