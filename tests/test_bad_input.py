@@ -347,6 +347,16 @@ def test_bad_options(tmp_path, files, argv, words):
     run(args, tmp_path, 2, words, out if "{out}" in argv else None)
 
 
+def test_view_without_a_display_names_web(tmp_path, monkeypatch):
+    """A server or a container (issue 44): one line, exit 2, and the way on."""
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    rrd = tmp_path / "run.rrd"
+    rrd.write_bytes(b"RRF2")                # looked at only once there is a viewer for it
+    run(["view", rrd], tmp_path, 2, ["no display", f"rbrc view --web {rrd}"])
+
+
 # ground-motion CSVs: (content, words)
 CSVS = [
     (b"time_s,accel_m_s2\n", ["at least two samples, got 0"]),

@@ -93,7 +93,14 @@ def fmus_build(storeys, out_dir):
 
 @cli.command()
 @click.argument("rrd", type=click.Path())
-def view(rrd):
-    """Open a rerun recording in the viewer."""
+@click.option("--web", is_flag=True, help="serve rerun's web viewer on localhost and print "
+              "its URL (for a machine without a display), until Ctrl-C")
+@click.option("--port", type=click.IntRange(1024, 65535), default=9090, show_default=True,
+              help="--web: the web viewer's HTTP port")
+@click.option("--grpc-port", type=click.IntRange(1024, 65535), default=9876,
+              show_default=True, help="--web: the port of the recording's gRPC relay")
+def view(rrd, web, port, grpc_port):
+    """Open a rerun recording in the viewer (a window, or --web in a browser)."""
     from rbrc_cosim.io.view import open_viewer
-    sys.exit(open_viewer(rrd))
+    sys.exit(open_viewer(rrd, web=web, port=port, grpc_port=grpc_port,
+                         say=lambda line: click.echo(line)))

@@ -118,12 +118,107 @@ def viewer_executable() -> str:
     return exe
 
 
-def open_viewer(path: str | Path) -> int:
-    """Open ``path`` in the rerun viewer (a desktop window)."""
+def viewer_binary() -> str:
+    """The viewer's own binary (rerun-sdk's ``rerun_cli/rerun``), where the ``rerun`` on
+    PATH is a Python wrapper that would start it as a grandchild: a server must be our
+    child to stop with us; else :func:`viewer_executable`."""
+    try:
+        import rerun_cli
+    except ImportError:
+        return viewer_executable()
+    binary = Path(rerun_cli.__file__).parent / "rerun"
+    return str(binary) if binary.is_file() else viewer_executable()
+
+
+def has_display() -> bool:
+    """Whether a desktop window can open here (on Linux: an X or Wayland display)."""
+    import os
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def open_viewer(path: str | Path, web: bool = False, port: int = 9090,
+                grpc_port: int = 9876, say=print) -> int:
+    """Open ``path`` in the rerun viewer: a desktop window, or with ``web`` rerun's web
+    viewer served on localhost (``port``; the recording through its gRPC relay on
+    ``grpc_port``), its URL said once it answers, until Ctrl-C."""
     path = Path(path)
     if not path.is_file():
         raise ProblemError(f"no such recording: '{path}'")
-    return subprocess.call([viewer_executable(), str(path)])
+    if not web:
+        if not has_display():
+            raise ProblemError("no display here (DISPLAY and WAYLAND_DISPLAY are unset) for "
+                               f"the viewer's window: `rbrc view --web {path}` serves it to "
+                               "a browser instead")
+        return subprocess.call([viewer_executable(), str(path)])
+    return _serve_web(path, port, grpc_port, say)
+
+
+def _connect_url(log, url: str, grpc_port: int) -> str:
+    """The URL rerun's log says to open (the web viewer with the relay's address), or
+    the one it has said in rerun 0.41-0.47 where the log does not say it."""
+    import re
+    log.seek(0)
+    found = re.search(r"connect at (http://\S+)", log.read().decode(errors="replace"))
+    return (found.group(1) if found else
+            f"{url}?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A{grpc_port}%2Frelay")
+
+
+def _serve_web(path: Path, port: int, grpc_port: int, say) -> int:
+    """``rerun --serve-web`` on ``path``, its log kept out of the terminal (the first lines
+    of it in the error if it stops before it answers)."""
+    import signal
+    import tempfile
+    import time
+    import urllib.request
+    log = tempfile.TemporaryFile()
+    child = subprocess.Popen([viewer_binary(), "--serve-web", "--web-viewer-port",
+                              str(port), "--port", str(grpc_port), str(path)],
+                             stdout=log, stderr=subprocess.STDOUT,
+                             preexec_fn=_dies_with_parent)
+    url = f"http://127.0.0.1:{port}"
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+    before = signal.signal(signal.SIGTERM, stop)    # a kill stops the server too
+    try:
+        for _ in range(600):
+            if child.poll() is not None:
+                log.seek(0)
+                tail = log.read().decode(errors="replace").strip().splitlines()[-1:]
+                raise ProblemError(f"rerun's web viewer stopped before it served (exit "
+                                   f"{child.returncode}): {' '.join(tail) or 'no message'}"
+                                   f" (is port {port} or {grpc_port} taken? --port)")
+            try:
+                urllib.request.urlopen(url, timeout=1).close()
+                break
+            except OSError:
+                time.sleep(0.1)
+        say(f"web viewer of {path}: {_connect_url(log, url, grpc_port)} (Ctrl-C to stop)")
+        return child.wait()
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        signal.signal(signal.SIGTERM, before)
+        if child.poll() is None:
+            child.terminate()
+            try:
+                child.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                child.kill()
+
+
+def _dies_with_parent() -> None:
+    """In the server's process, before it runs: on Linux, a SIGTERM when its parent dies
+    (prctl PR_SET_PDEATHSIG), so that not even a SIGKILL of ``rbrc`` leaves it serving."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+        try:
+            ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))
+        except (OSError, AttributeError):
+            pass
 
 
 def write_fragility_rrd(path: str | Path, ds: xr.Dataset) -> Path:
