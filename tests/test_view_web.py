@@ -85,3 +85,60 @@ def test_a_killed_view_takes_its_server_with_it(recording):
             return
         time.sleep(0.1)
     pytest.fail(f"port {port} still served 5 s after rbrc was killed")
+
+
+CHROMIUM = "/usr/bin/chromium"
+# as root on a closed network (issue 44): no sandbox, no GPU, nothing fetched in the back
+FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+         "--disable-component-update", "--no-first-run"]
+
+
+def _browser_or_skip():
+    import os
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("playwright is not installed (pip install playwright; it is in .[test])")
+    if not os.access(CHROMIUM, os.X_OK):
+        pytest.skip(f"{CHROMIUM} is missing (apt install chromium; .ci/run tries it)")
+    return sync_playwright
+
+
+@pytest.mark.slow
+def test_the_web_viewer_shows_the_recording_in_a_real_browser(recording, tmp_path):
+    """Headless Chromium opens the URL `rbrc view --web` prints: the page's console says
+    the viewer streams the recording from the relay, and the screenshot is the viewer with
+    its panels drawn, not a blank page."""
+    sync_playwright = _browser_or_skip()
+    port, grpc = _free_port(), _free_port()
+    child = subprocess.Popen([sys.executable, "-m", "rbrc_cosim.cli", "view", "--web",
+                              "--port", str(port), "--grpc-port", str(grpc), str(recording)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    console: list[str] = []
+    try:
+        line = child.stdout.readline()
+        url = line.split(": ", 1)[1].rsplit(" (Ctrl-C", 1)[0]
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.on("console", lambda m: console.append(m.text))
+            page.goto(url)
+            for _ in range(120):                # the wasm viewer starts, then streams
+                if any("Streaming messages from gRPC endpoint" in m for m in console):
+                    break
+                page.wait_for_timeout(500)
+            page.wait_for_timeout(3000)         # drawn
+            png = tmp_path / "web.png"
+            page.screenshot(path=str(png))
+            browser.close()
+    finally:
+        child.terminate()
+        child.wait(timeout=20)
+    streamed = [m for m in console if "Streaming messages from gRPC endpoint" in m]
+    assert streamed and f"port: {grpc}" in streamed[0], console[-20:]
+    assert any(f"localhost:{grpc}/relay" in m for m in console)
+    import numpy as np
+    from PIL import Image                    # Pillow comes with matplotlib
+    pixels = np.asarray(Image.open(png).convert("RGB").resize((320, 200))).reshape(-1, 3)
+    colours = len(np.unique(pixels, axis=0))
+    assert colours > 50, f"the screenshot has {colours} colours: nearly blank"
