@@ -242,7 +242,50 @@ def cli(debug):
 
 
 def bar(desc: str, unit: str, total=None, quiet: bool = False):
-    """A progress bar on stderr (none when printing JSON or not on a terminal)."""
+    """A progress bar on stderr; where stderr is not a terminal (a log file, CI), a line
+    every :data:`LOG_EVERY` seconds instead; none when printing JSON."""
+    if not quiet and not sys.stderr.isatty():
+        return LogLines(desc, unit, total)
     from tqdm import tqdm
-    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr,
-                disable=quiet or not sys.stderr.isatty())
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, disable=quiet)
+
+
+LOG_EVERY = 5.0    # s between progress lines on a stderr that is not a terminal
+
+
+class LogLines:
+    """Progress as plain lines, for a stderr that is a file or a pipe: tqdm's carriage
+    returns would pile up in it. ``update(n)`` as tqdm's; a line at most every
+    :data:`LOG_EVERY` seconds, and one at the end where any was written."""
+
+    def __init__(self, desc: str, unit: str, total=None, every: float = LOG_EVERY):
+        import time
+        self.desc, self.unit, self.total, self.every = desc, unit.strip(), total, every
+        self.n, self._clock = 0, time.monotonic
+        self._start = self._last = self._clock()
+        self._said = False
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        now = self._clock()
+        if now - self._last >= self.every:
+            self._last = now
+            self._say(now)
+
+    def _say(self, now) -> None:
+        done = (f"{self.n}/{self.total} {self.unit} ({100 * self.n / self.total:.0f} %)"
+                if self.total else f"{self.n} {self.unit}")
+        print(f"{self.desc}: {done}, {now - self._start:.0f} s", file=sys.stderr, flush=True)
+        self._said = True
+
+    def close(self) -> None:
+        if self._said:
+            self._say(self._clock())
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if exc[0] is None:
+            self.close()
+        return False

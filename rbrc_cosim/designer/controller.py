@@ -131,6 +131,30 @@ class Controller:
         C = np.concatenate(list(G[1:]), axis=1) if nc else np.zeros((G.shape[1], 0))
         return A, B, C, G[0]
 
+    def to_control(self, dt: float):
+        """The controller as python-control's discrete ``StateSpace`` with sampling time
+        ``dt`` (the problem's Δt), the sensors its inputs and the problem's actuators its
+        outputs (:meth:`state_space`); python-control is the ``controls`` extra.
+
+        Raises
+        ------
+        ProblemError
+            python-control is not installed.
+        ParameterError
+            A sampling time that is not a positive number.
+        """
+        try:
+            import control
+        except ImportError:
+            from rbrc_cosim.errors import ProblemError
+            raise ProblemError("python-control is not installed: pip install "
+                               "'rbrc-cosim[controls]' (or python-control)") from None
+        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+            raise ParameterError("dt", f"give the sampling time in seconds (> 0), got {dt!r}")
+        A, B, C, D = self.state_space()
+        return control.ss(A, B, C, D, float(dt), inputs=list(self.sensors),
+                          outputs=list(self.layout.outputs), name=self.name)
+
     @property
     def describes(self) -> str:
         """Where the gains came from, for a table: 'paper', 'design c3.nc', …"""

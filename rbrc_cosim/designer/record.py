@@ -32,7 +32,7 @@ def _robust_variables(problem: Problem, robust) -> dict:
                            {"long_name": "design point in standard normal coordinates"}),
         "pf_design_point": ((), float(np.exp(dp.log_pf)) if dp is not None else np.nan,
                             {"long_name": "P(F|θ*)"}),
-        "hessian": (("parameter", "parameter_2"), dp.L if dp is not None
+        "hessian": (("parameter", "parameter_b"), dp.L if dp is not None
                     else np.zeros((n, n)),
                     {"long_name": "L(θ*) = -∇²l in standard coordinates"}),
     }
@@ -80,13 +80,13 @@ def design_dataset(d) -> xr.Dataset:
                               {"long_name": "free gains at each objective evaluation"}),
         },
         coords={"lag": np.arange(layout.n_p + 1), "input": _inputs(layout),
-                "design_parameter": list(d.design_values),
+                "design_parameter": np.array(list(d.design_values), dtype=str),
                 "sensor": list(layout.sensors), "parameter": names,
-                "parameter_2": names, "gain": layout.labels(),
+                "parameter_b": names, "gain": layout.labels(),
                 "iteration": np.arange(len(hist))},
         attrs=provenance(kind="design", problem=d.problem.name, controller=d.controller.name,
                          seconds=float(d.seconds), starts=int(d.starts), over=d.over,
-                         criterion=getattr(d, "criterion", "rice"),
+                         criterion=getattr(d, "criterion", "rice"), dt=float(d.problem.dt),
                          noise_std={s.name: s.noise_std for s in d.problem.sensors}),
     )
 
@@ -118,9 +118,10 @@ def state_space_dataset(d) -> xr.Dataset:
         coords={"state": np.arange(m.order), "state_2": np.arange(m.order),
                 "input": _inputs(law),
                 "sensor": list(d.controller.sensors), "parameter": names,
-                "parameter_2": names, "quantity": [q.name for q in d.problem.quantities]},
+                "parameter_b": names, "quantity": [q.name for q in d.problem.quantities]},
         attrs=provenance(kind="design", law="state-space", problem=d.problem.name,
                          controller=d.controller.name, method=getattr(d, "method", "given"),
+                         dt=float(d.problem.dt),
                          tuned=int(getattr(d, "tuned", False)),
                          command_weight=float(weights.command) if weights else np.nan,
                          seconds=float(d.seconds), over="prior",
