@@ -25,8 +25,9 @@ from identification import identify, summary
 from rbrc_cosim.cosim.run import simulate
 from rbrc_cosim.designer.optimiser import design
 from rbrc_cosim.designer.record import design_dataset
-from rbrc_cosim.io.records import provenance, save_dataset
+from rbrc_cosim.io.records import common_units, provenance, save_dataset, udunits
 from rbrc_cosim.io.view import write_rrd
+from rbrc_cosim.model.kinds import QUANTITY_KINDS
 from rbrc_cosim.model.loading import load_problem
 from rbrc_cosim.model.uncertainty import Posterior
 from rbrc_cosim.reliability.conditional import ConditionalModel
@@ -109,19 +110,7 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
               for k, d in designs.items()}
     peaks = {k: [float(np.nanmax(np.abs(q[n].sel(case="controlled").values))) for n in names]
              for k, q in quakes.items()}
-    evaluation = xr.Dataset(
-        {"pf_actual": (("design",), [ev[k].pf for k in designs],
-                       {"long_name": "P(F|θ_actual), eq. (24)"}),
-         "pf_robust": (("design",), [designs[k].pf for k in designs],
-                       {"long_name": "P(F|Θ) (prior, eq. 28) or P(F|D) (posterior average)"}),
-         "sigma": (("design", "quantity"), np.array([ev[k].sigma for k in designs]),
-                   {"long_name": "stationary σ on the actual structure", "units": "SI"}),
-         "elcentro_peak": (("design", "quantity"), np.array([peaks[k] for k in designs]),
-                           {"long_name": "peak under El Centro NS (co-simulation)", "units": "SI"}),
-         "gains": (("design", "gain"), np.array([designs[k].gains for k in designs]))},
-        coords={"design": list(designs), "quantity": names, "gain": layout.labels()},
-        attrs=provenance(kind="evaluation", problem=problem.name, controller=CONTROLLER,
-                         seed=seed, quick=int(quick)))
+    evaluation = _evaluation(problem, designs, ev, peaks, layout, seed, quick, prior)
     save_dataset(evaluation, nc, group="evaluation", mode="a")
 
     chain_ds = xr.Dataset({n: (("chain", "draw"), post[n].values) for n in problem.uncertain})
@@ -141,3 +130,32 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
         warnings=chains.warnings,
         files={"nc": str(nc), "rrd": str(out_dir / "demo.rrd")},
         seconds=time.perf_counter() - t0, quick=quick, seed=seed)
+
+
+def _evaluation(problem, designs, ev, peaks, layout, seed, quick, prior) -> xr.Dataset:
+    """The demo's evaluation group: both designs on the actual structure and under El
+    Centro."""
+    names = [q.name for q in problem.quantities]
+    units = [udunits(QUANTITY_KINDS[q.kind].unit) for q in problem.quantities]
+    each = "; each quantity's unit: quantity_units"
+    evaluation = xr.Dataset(
+        {"pf_actual": (("design",), [ev[k].pf for k in designs],
+                       {"long_name": "P(F|θ_actual), eq. (24)", "units": "1"}),
+         "pf_robust": (("design",), [designs[k].pf for k in designs],
+                       {"long_name": "P(F|Θ) (prior, eq. 28) or P(F|D) (posterior average)",
+                        "units": "1"}),
+         "sigma": (("design", "quantity"), np.array([ev[k].sigma for k in designs]),
+                   {"long_name": "stationary σ on the actual structure" + each,
+                    **common_units(units)}),
+         "elcentro_peak": (("design", "quantity"), np.array([peaks[k] for k in designs]),
+                           {"long_name": "peak under El Centro NS (co-simulation)" + each,
+                            **common_units(units)}),
+         "gains": (("design", "gain"), np.array([designs[k].gains for k in designs]),
+                   {"long_name": "the free gains of eq. (12)",
+                    **{k: v for k, v in design_dataset(prior)["gains"].attrs.items()
+                       if k == "units"}})},
+        coords={"design": list(designs), "quantity": names, "gain": layout.labels(),
+                "quantity_units": ("quantity", units)},
+        attrs=provenance(kind="evaluation", problem=problem.name, controller=CONTROLLER,
+                         seed=seed, quick=int(quick)))
+    return evaluation

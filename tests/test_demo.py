@@ -61,3 +61,28 @@ def test_demo_files(demo):
             strips[str(chunk.entity_path)] = batch.column(col[0]).to_pylist()[0]
     assert "/traces/k_1" in strips
     assert len(strips["/traces/k_1"]) >= 1 and len(strips["/traces/k_1"][0]) > 10
+
+
+def test_pint_xarray_quantifies_every_group_and_a_drift_goes_to_millimetres(demo):
+    """Issue 44, item 4: every unit a record writes parses (UDUNITS spelling that pint
+    reads too); a variable over quantities of several units has none of its own and a
+    ``*_units`` coordinate instead."""
+    import h5netcdf
+    import numpy as np
+    import xarray as xr
+    pytest.importorskip("pint_xarray", reason="pint-xarray is in .[test]")
+    out, _ = demo
+    path = out / "demo.nc"
+    with h5netcdf.File(path) as f:
+        groups = list(f.groups)
+    assert {"run", "posterior", "prior_design", "posterior_design", "evaluation"} <= set(groups)
+    for g in groups:
+        xr.open_dataset(path, group=g, engine="h5netcdf").pint.quantify()
+    run = xr.open_dataset(path, group="run", engine="h5netcdf")
+    q = run.pint.quantify()
+    drift_m = run["drift_1"].sel(case="controlled").values
+    mm = q["drift_1"].sel(case="controlled").pint.to("mm").pint.magnitude
+    np.testing.assert_allclose(np.asarray(mm), 1000.0 * drift_m, rtol=1e-12)
+    assert str(q["ground_acceleration"].pint.units) == "meter / second ** 2"
+    ev = xr.open_dataset(path, group="evaluation", engine="h5netcdf")
+    assert "units" not in ev["sigma"].attrs and list(ev["quantity_units"].values)[0] == "m"

@@ -225,7 +225,7 @@ def _dataset(spec: FragilitySpec, parts, samples: int, labels, motions) -> xr.Da
                        {"long_name": "fraction of runs where any quantity failed"}),
          "theta": (("draw", "parameter"), draws),
          "record_pga": (("record",), np.array(pga), {"long_name": "the record's peak held "
-                                                     "value before scaling", "units": "m/s2"}),
+                                                     "value before scaling", "units": "m s^-2"}),
          "median": (("curve",), [np.nan if f["median"] is None else f["median"]
                                  for f in fits], {"long_name": "lognormal median a_m", "units": "g"}),
          "beta": (("curve",), [np.nan if f["beta"] is None else f["beta"] for f in fits],

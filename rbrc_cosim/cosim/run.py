@@ -18,9 +18,9 @@ from rbrc_cosim.cosim.master import SystemRun, run_system
 from rbrc_cosim.cosim.system_plan import SystemPlan, plan_system
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ParameterError
-from rbrc_cosim.io.records import provenance
+from rbrc_cosim.io.records import common_units, provenance, udunits
 from rbrc_cosim.model.builtin_plant import BUILT_IN, CASES, builtin_system
-from rbrc_cosim.model.kinds import QUANTITY_KINDS
+from rbrc_cosim.model.kinds import QUANTITY_KINDS, sensor_units
 from rbrc_cosim.model.parameters import ParameterValues, Which, parameter_values
 from rbrc_cosim.model.problem import MAX_STEPS, Problem
 from rbrc_cosim.progress import Progress
@@ -220,9 +220,11 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
     disp, acc, meas, cmd, cmds, force = (x[:, :K] for x in (disp, acc, meas, cmd, cmds,
                                                             force))
     qty = {k: v[:, :K] for k, v in qty.items()}
-    data = _variables(problem, gm, K, (cmd, cmds, force, meas, disp, acc, diverged), qty)
+    data = _variables(problem, gm, K, (cmd, cmds, force, meas, disp, acc, diverged), qty,
+                      sensors)
     coords = {"case": cases, "time": ("time", time, {"units": "s"}),
-              "floor": np.arange(1, n + 1), "sensor": sensors}
+              "floor": np.arange(1, n + 1), "sensor": sensors,
+              "sensor_units": ("sensor", sensor_units(problem, sensors))}
     if len(acts) > 1:
         coords["actuator"] = acts
     if gm.others is not None:
@@ -250,7 +252,7 @@ def run_dataset(problem: Problem, controller: Controller, values: ParameterValue
     return ds
 
 
-def _variables(problem: Problem, gm, K: int, arrays, qty: dict) -> dict:
+def _variables(problem: Problem, gm, K: int, arrays, qty: dict, sensors) -> dict:
     """The run record's variables, with their names, units and long names."""
     cmd, cmds, force, meas, disp, acc, diverged = arrays
     acts = problem.actuator_names
@@ -258,33 +260,39 @@ def _variables(problem: Problem, gm, K: int, arrays, qty: dict) -> dict:
         "ground_acceleration": (("time",), gm.values,
                                 {"long_name": f"ground acceleration ({gm.name})"
                                  + (f", direction {problem.directions[0]}"
-                                    if gm.others is not None else ""), "units": "m/s2"}),
-        "command": (("case", "time"), cmd, {"long_name": "command u[k] = Σ G_p z[k-p]",
-                                            "units": "per floor mass"}),
+                                    if gm.others is not None else ""),
+                                 "units": "m s^-2"}),
+        "command": (("case", "time"), cmd, {"long_name": "command u[k] = Σ G_p z[k-p] "
+                                            "(f_c = κ u, κ the actuator's N per unit)",
+                                            "units": "1"}),
         "control_force": (("case", "time"), force, {"long_name": "actuator force f_c",
                                                     "units": "N"}),
         "measurement": (("case", "time", "sensor"), meas,
-                        {"long_name": "measured outputs z (with noise)", "units": "SI"}),
+                        {"long_name": "measured outputs z (with noise); each sensor's unit: "
+                         "sensor_units", **common_units(sensor_units(problem, sensors))}),
         "floor_displacement": (("case", "time", "floor"), disp,
                                {"long_name": "floor displacement relative to the ground",
                                 "units": "m"}),
         "floor_acceleration": (("case", "time", "floor"), acc,
-                               {"long_name": "absolute floor acceleration", "units": "m/s2"}),
-        "diverged": (("case",), diverged, {"long_name": "1 where the run diverged"}),
+                               {"long_name": "absolute floor acceleration",
+                                "units": "m s^-2"}),
+        "diverged": (("case",), diverged, {"long_name": "1 where the run diverged",
+                                           "units": "1"}),
     }
     if gm.others is not None:
         data["ground_acceleration_direction"] = (
             ("time", "direction"), gm.all_directions[:K],
             {"long_name": f"ground acceleration of each shaking direction ({gm.name})",
-             "units": "m/s2"})
+             "units": "m s^-2"})
     if len(acts) > 1:
         data["actuator_command"] = (("case", "time", "actuator"), cmds,
                                     {"long_name": "each actuator's command u[k] = Σ G_p z[k-p]"
-                                     " (`command` is the first's)"})
+                                     " (`command` is the first's)", "units": "1"})
     for q in problem.quantities:
         data[q.name] = (("case", "time"), qty[q.name],
                         {"long_name": QUANTITY_KINDS[q.kind].describe(q),
-                         "units": QUANTITY_KINDS[q.kind].unit, "threshold": q.threshold})
+                         "units": udunits(QUANTITY_KINDS[q.kind].unit),
+                         "threshold": q.threshold})
     return data
 
 

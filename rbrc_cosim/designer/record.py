@@ -11,7 +11,8 @@ import xarray as xr
 
 from rbrc_cosim.designer.controller import Controller
 from rbrc_cosim.errors import ProblemError
-from rbrc_cosim.io.records import open_dataset, provenance
+from rbrc_cosim.io.records import open_dataset, per_unit, provenance
+from rbrc_cosim.model.kinds import sensor_units
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.model.loading import VARIANTS
 from rbrc_cosim.reliability.discrete import Layout
@@ -50,6 +51,13 @@ def _check_variables(d) -> dict:
         "over": c.over, "agrees": int(c.agrees)})}
 
 
+def _gain_units(problem: Problem, sensors) -> dict:
+    """A gain's unit, command (1) per unit of its sensor's reading, where the sensors
+    share one (else none: see ``sensor_units``)."""
+    units = {per_unit(u) for u in sensor_units(problem, sensors)}
+    return {"units": units.pop()} if len(units) == 1 and None not in units else {}
+
+
 def design_dataset(d) -> xr.Dataset:
     """The design record of ``d`` (a Design, or an LQG/H2 ClassicalDesign)."""
     layout = d.controller.layout
@@ -62,10 +70,11 @@ def design_dataset(d) -> xr.Dataset:
     return xr.Dataset(
         {
             "gains": (("lag", "input", "sensor"), G,
-                      {"long_name": "feedback gains G_p of eq. (12)",
-                       "units": "command per sensor unit"}),
+                      {"long_name": "feedback gains G_p of eq. (12): command per unit of the "
+                       "sensor's reading", **_gain_units(d.problem, layout.sensors)}),
             "free": (("lag", "input", "sensor"), free,
-                     {"long_name": "1 where the gain is a design variable, 0 where fixed at zero"}),
+                     {"long_name": "1 where the gain is a design variable, 0 where fixed at zero",
+                      "units": "1"}),
             **_robust_variables(d.problem, d.robust),
             **_check_variables(d),
             "design_value": (("design_parameter",), np.array(list(d.design_values.values()),

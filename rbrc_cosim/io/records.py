@@ -68,6 +68,29 @@ def open_dataset(path: str | Path, group: str | None = None) -> xr.Dataset:
                            f"{f' (group {group})' if group else ''}: {e}") from None
 
 
+_UDUNITS = {"m/s2": "m s^-2", "m/s": "m s^-1", "m/s²": "m s^-2"}
+_PER = {"m": "m^-1", "m s^-1": "s m^-1", "m s^-2": "s^2 m^-1", "N": "N^-1", "1": "1"}
+
+
+def udunits(unit: str) -> str:
+    """A unit as a record writes it: UDUNITS-2 spelling that pint parses too ("m s^-2"
+    for the kinds' "m/s2"), so that pint-xarray's ``quantify()`` takes every record."""
+    return _UDUNITS.get(unit, unit)
+
+
+def common_units(units: list[str]) -> dict:
+    """``{"units": u}`` where every entry of a mixed variable (sensors, quantities) has the
+    same unit u, else ``{}``: a variable over quantities of several units has none of its
+    own, and its ``*_units`` coordinate says each one's."""
+    units = [udunits(u) for u in units]
+    return {"units": units[0]} if units and len(set(units)) == 1 else {}
+
+
+def per_unit(unit: str) -> str | None:
+    """The reciprocal of a unit (a gain: command per sensor unit), None where unknown."""
+    return _PER.get(udunits(unit))
+
+
 def provenance(**extra) -> dict:
     attrs = {"rbrc_cosim_version": __version__,
              "created": datetime.now(timezone.utc).isoformat(timespec="seconds")}

@@ -183,3 +183,11 @@ def sensor_source(sensor: Sensor, n_storeys: int) -> str:
     """The structure FMU output a sensor reads (floor N+1 is the AMD)."""
     prefix = measured_state(sensor)
     return f"amd_{prefix}" if sensor.floor == n_storeys + 1 else f"{prefix}_{sensor.floor}"
+
+
+def sensor_units(problem, sensors=None) -> list[str]:
+    """Each sensor's unit as records write it (UDUNITS: :func:`~rbrc_cosim.io.records
+    .udunits`), in the order of ``sensors`` (default: the problem's)."""
+    from rbrc_cosim.io.records import udunits
+    names = [s.name for s in problem.sensors] if sensors is None else list(sensors)
+    return [udunits(SENSOR_KINDS[problem.sensor(s).kind].unit) for s in names]
