@@ -10,6 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from rbrc_cosim.cli import cli
+from rbrc_cosim.cli.app import is_progress_line
 from rbrc_cosim.model.loading import builtin_text
 
 BASE = builtin_text("four-storey")
@@ -146,7 +147,9 @@ def run(args: list[str], tmp: Path, code: int = 2, words=(), out: Path | None = 
         out.write_bytes(PREVIOUS)
     before = set(tmp.rglob("*"))
     r = CliRunner().invoke(cli, [str(a) for a in args])
-    err = r.stderr
+    # a long command's progress lines (every 5 s where stderr is not a terminal) are not
+    # messages: the message is the one line left
+    err = "".join(x + "\n" for x in r.stderr.splitlines() if not is_progress_line(x))
     assert r.exit_code == code, (args, r.exit_code, r.output)
     assert "Traceback" not in r.output, (args, r.output)
     assert r.exception is None or isinstance(r.exception, SystemExit), (args, r.exception)

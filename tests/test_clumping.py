@@ -120,8 +120,12 @@ def test_a_vanmarcke_design_is_optimal_for_its_own_criterion(ex1):
     vm = r.design(ex1, "C2", criterion="vanmarcke", check_draws=400)
     rice = r.design(ex1, "C2", check_draws=0)
     judged = r.evaluate(ex1, rice.controller, criterion="vanmarcke").robust.pf
-    assert vm.pf <= judged * (1 + 1e-6)
+    assert vm.pf <= judged * (1 + 1e-4)        # the two optima are 0.1 % apart in the gain
     assert vm.pf < rice.pf
+    # a minimum of its own criterion: 2 % either side of the gain is worse by it
+    for f in (0.98, 1.02):
+        moved = r.Controller.of(ex1, "C2", vm.gains * f)
+        assert r.evaluate(ex1, moved, criterion="vanmarcke").robust.pf > vm.pf
     assert vm.criterion == "vanmarcke" and vm.to_dict()["criterion"] == "vanmarcke"
     assert vm.check.agrees, vm.check.message()
 

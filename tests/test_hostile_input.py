@@ -52,7 +52,8 @@ def fails_cleanly(r, *words, code=2) -> str:
     out = r.stderr
     assert r.exit_code == code, (r.exit_code, out, r.stdout)
     assert "Traceback" not in out and "Traceback" not in r.stdout, out
-    lines = [x for x in out.splitlines() if x.strip()]
+    from rbrc_cosim.cli.app import is_progress_line
+    lines = [x for x in out.splitlines() if x.strip() and not is_progress_line(x)]
     assert len(lines) == 1 and lines[0].startswith("error: "), out
     for w in words:
         assert w in lines[0], (w, lines[0])
@@ -243,7 +244,10 @@ def rbrc(args, tmp: Path, fault: str | None = None, signal_after: float | None =
 
 
 def one_line(err: str) -> str:
-    lines = [x for x in err.splitlines() if x.strip()]
+    """The one line a failed command ends in; the progress lines a long command prints
+    before it on a stderr that is not a terminal (every 5 s) are not messages."""
+    from rbrc_cosim.cli.app import is_progress_line
+    lines = [x for x in err.splitlines() if x.strip() and not is_progress_line(x)]
     assert len(lines) == 1 and "Traceback" not in err, err
     return lines[0]
 

@@ -48,3 +48,10 @@ def test_a_known_total_says_its_share(monkeypatch):
     b = app.LogLines("validate", "run", total=200, every=0.0)
     b.update(50)
     assert err.getvalue() == "validate: 50/200 run (25 %), 0 s\n"
+
+
+def test_a_progress_line_is_told_from_a_message():
+    assert app.is_progress_line("calibration: 1/20 replication (5 %), 8 s")
+    assert app.is_progress_line("design C3: 6 eval, 5 s")
+    assert not app.is_progress_line("interrupted")
+    assert not app.is_progress_line("error: --seed: give a whole number ≥ 0, got -1")

@@ -251,6 +251,13 @@ def bar(desc: str, unit: str, total=None, quiet: bool = False):
 
 
 LOG_EVERY = 5.0    # s between progress lines on a stderr that is not a terminal
+PROGRESS_LINE = r"^[^:]+: \d+(/\d+)? \S+( \(\d+ %\))?, \d+ s$"   # a LogLines line
+
+
+def is_progress_line(line: str) -> bool:
+    """Whether a line of stderr is a :class:`LogLines` progress line (not a message)."""
+    import re
+    return re.match(PROGRESS_LINE, line.strip()) is not None
 
 
 class LogLines:
