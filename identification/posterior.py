@@ -9,6 +9,7 @@ import numpy as np
 import xarray as xr
 
 from rbrc_cosim.io.records import provenance, save_dataset
+from rbrc_cosim.model.parameters import parameter_units
 from rbrc_cosim.model.problem import Problem
 from rbrc_cosim.model.uncertainty import (check_posterior, load_posterior,  # noqa: F401
                                           posterior_draws)
@@ -31,8 +32,10 @@ def posterior_datasets(chains: Chains, problem: Problem, *, data_checksum: str, 
                        **({"log_evidence": chains.log_evidence,
                            "log_evidence_se": chains.log_evidence_se,
                            "stages": int(chains.stages)} if chains.sampler == "tmcmc" else {}))
+    units = parameter_units(problem)
     post = xr.Dataset({n: (("chain", "draw"), chains.theta[..., i],
-                           {"long_name": f"posterior draws of {n}"})
+                           {"long_name": f"posterior draws of {n}",
+                            **({"units": units[n]} if n in units else {})})
                        for i, n in enumerate(chains.names)}, coords=coords, attrs=attrs)
     stats = xr.Dataset({
         "lp": (("chain", "draw"), chains.log_prob, {"long_name": "log posterior (standard coordinates)"}),

@@ -84,5 +84,8 @@ def test_pint_xarray_quantifies_every_group_and_a_drift_goes_to_millimetres(demo
     mm = q["drift_1"].sel(case="controlled").pint.to("mm").pint.magnitude
     np.testing.assert_allclose(np.asarray(mm), 1000.0 * drift_m, rtol=1e-12)
     assert str(q["ground_acceleration"].pint.units) == "meter / second ** 2"
+    post = xr.open_dataset(path, group="posterior", engine="h5netcdf").pint.quantify()
+    assert str(post["k_1"].pint.units) == "1 / second ** 2"        # k_i/M_i (eq. 1)
+    assert str(post["c_4"].pint.units) == "1 / second"
     ev = xr.open_dataset(path, group="evaluation", engine="h5netcdf")
     assert "units" not in ev["sigma"].attrs and list(ev["quantity_units"].values)[0] == "m"

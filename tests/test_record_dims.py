@@ -21,3 +21,16 @@ def test_design_record_dims(tmp_path):
                    for c in ds.coords if c in ds.dims)
     assert design_values(ds) == {}
     assert float(ds.attrs["dt"]) == p.dt
+
+
+def test_each_parameter_has_the_unit_of_the_field_that_names_it():
+    from rbrc_cosim.model.parameters import parameter_units
+    ex1 = r.load_problem("four-storey")
+    got = parameter_units(ex1)
+    assert got["k_1"] == "s^-2" and got["c_3"] == "s^-1" and set(got) == set(ex1.uncertain)
+    amd = parameter_units(r.load_problem("amd-benchmark"))
+    assert amd == {"omega_g": "rad s^-1", "zeta_g": "1"}
+    # a parameter named by two fields of different units has none
+    clash = ex1.model_copy(deep=True)
+    clash.structure.damping_per_mass[0] = "k_1"
+    assert "k_1" not in parameter_units(clash)

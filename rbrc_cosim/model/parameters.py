@@ -51,3 +51,55 @@ def with_theta(problem: Problem, known: ParameterValues, theta: Theta) -> Parame
     out = dict(known)
     out.update(zip(problem.uncertain, theta))
     return out
+
+
+# the unit of a parameter, by the field of the problem file that names it (UDUNITS)
+FIELD_UNITS = {
+    ("ShearBuilding", "stiffness_per_mass"): "s^-2",
+    ("ShearBuilding", "damping_per_mass"): "s^-1",
+    ("AMD", "stiffness_per_mass"): "s^-2",
+    ("AMD", "damping_per_mass"): "s^-1",
+    ("AMD", "mass_ratio"): "1",
+    ("Hysteresis", "yield_drift"): "m",
+    **{("Hysteresis", k): "1" for k in ("alpha", "A", "beta", "gamma", "n")},
+    ("WhiteNoise", "S0"): "m^2 s^-3",
+    ("KanaiTajimi", "S0"): "m^2 s^-3",
+    ("KanaiTajimi", "omega_g"): "rad s^-1",
+    ("KanaiTajimi", "zeta_g"): "1",
+    ("Term", "scale"): "1",
+    ("Rayleigh", "mass"): "s^-1",
+    ("Rayleigh", "stiffness"): "s",
+    ("ModalDamping", "ratios"): "1",
+    ("HydraulicActuator", "bulk_modulus"): "Pa",
+    ("HydraulicActuator", "k_a"): "m^3 s^-1 Pa^-1",
+    ("HydraulicActuator", "k_q"): "m^2 s^-1",
+    ("HydraulicActuator", "volume"): "m^3",
+    ("HydraulicActuator", "area"): "m^2",
+}
+
+
+def parameter_units(problem: Problem) -> dict[str, str]:
+    """Each parameter's unit, from the fields of the problem file that name it
+    (:data:`FIELD_UNITS`); a parameter named by no field of a known unit, or by fields of
+    different units, has none."""
+    from pydantic import BaseModel
+    found: dict[str, set] = {}
+
+    def walk(obj):
+        if isinstance(obj, BaseModel):
+            for field in type(obj).model_fields:
+                value = getattr(obj, field, None)
+                for v in value if isinstance(value, (list, tuple)) else [value]:
+                    if isinstance(v, str) and v in problem.parameters:
+                        found.setdefault(v, set()).add(
+                            FIELD_UNITS.get((type(obj).__name__, field)))
+                    elif isinstance(v, (BaseModel, list, tuple, dict)):
+                        walk(v)
+        elif isinstance(obj, dict):
+            for v in obj.values():
+                walk(v)
+        elif isinstance(obj, (list, tuple)):
+            for v in obj:
+                walk(v)
+    walk(problem)
+    return {n: next(iter(u)) for n, u in found.items() if len(u) == 1 and None not in u}
