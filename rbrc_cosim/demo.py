@@ -24,7 +24,7 @@ import xarray as xr
 from identification import identify, summary
 from rbrc_cosim.cosim.run import simulate
 from rbrc_cosim.designer.optimiser import design
-from rbrc_cosim.designer.record import design_dataset
+from rbrc_cosim.designer.record import design_dataset, gain_units
 from rbrc_cosim.io.records import common_units, provenance, save_dataset, udunits
 from rbrc_cosim.io.view import write_rrd
 from rbrc_cosim.model.kinds import QUANTITY_KINDS
@@ -110,7 +110,7 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
               for k, d in designs.items()}
     peaks = {k: [float(np.nanmax(np.abs(q[n].sel(case="controlled").values))) for n in names]
              for k, q in quakes.items()}
-    evaluation = _evaluation(problem, designs, ev, peaks, layout, seed, quick, prior)
+    evaluation = _evaluation(problem, designs, ev, peaks, layout, seed, quick)
     save_dataset(evaluation, nc, group="evaluation", mode="a")
 
     chain_ds = xr.Dataset({n: (("chain", "draw"), post[n].values) for n in problem.uncertain})
@@ -132,7 +132,7 @@ def run_demo(out_dir: str | Path = "rbrc-demo", *, quick: bool = False, seed: in
         seconds=time.perf_counter() - t0, quick=quick, seed=seed)
 
 
-def _evaluation(problem, designs, ev, peaks, layout, seed, quick, prior) -> xr.Dataset:
+def _evaluation(problem, designs, ev, peaks, layout, seed, quick) -> xr.Dataset:
     """The demo's evaluation group: both designs on the actual structure and under El
     Centro."""
     names = [q.name for q in problem.quantities]
@@ -152,8 +152,7 @@ def _evaluation(problem, designs, ev, peaks, layout, seed, quick, prior) -> xr.D
                             **common_units(units)}),
          "gains": (("design", "gain"), np.array([designs[k].gains for k in designs]),
                    {"long_name": "the free gains of eq. (12)",
-                    **{k: v for k, v in design_dataset(prior)["gains"].attrs.items()
-                       if k == "units"}})},
+                    **gain_units(problem, layout.sensors)})},
         coords={"design": list(designs), "quantity": names, "gain": layout.labels(),
                 "quantity_units": ("quantity", units)},
         attrs=provenance(kind="evaluation", problem=problem.name, controller=CONTROLLER,

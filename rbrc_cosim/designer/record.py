@@ -51,7 +51,7 @@ def _check_variables(d) -> dict:
         "over": c.over, "agrees": int(c.agrees)})}
 
 
-def _gain_units(problem: Problem, sensors) -> dict:
+def gain_units(problem: Problem, sensors) -> dict:
     """A gain's unit, command (1) per unit of its sensor's reading, where the sensors
     share one (else none: see ``sensor_units``)."""
     units = {per_unit(u) for u in sensor_units(problem, sensors)}
@@ -71,7 +71,7 @@ def design_dataset(d) -> xr.Dataset:
         {
             "gains": (("lag", "input", "sensor"), G,
                       {"long_name": "feedback gains G_p of eq. (12): command per unit of the "
-                       "sensor's reading", **_gain_units(d.problem, layout.sensors)}),
+                       "sensor's reading", **gain_units(d.problem, layout.sensors)}),
             "free": (("lag", "input", "sensor"), free,
                      {"long_name": "1 where the gain is a design variable, 0 where fixed at zero",
                       "units": "1"}),

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rbrc_cosim.reliability.adjoint import _H
 from rbrc_cosim.reliability.conditional import ConditionalModel
 from rbrc_cosim.reliability.discrete import close_loop, zoh
 
@@ -30,7 +31,6 @@ POINTS = 64         # draws of the support (the sampling check's 4000 judge it)
 DECAY_MIN = 0.01    # 1/s: a slowest mode decaying slower than e^{-t/100 s} is penalised
 WEIGHT = 1.0        # of the penalty, against J = ln(-ln(1 - P)): a point at s = 0 costs
                     # what an e-fold of the expected crossings does
-_H = 1e-30
 
 
 @dataclass(frozen=True)

@@ -39,11 +39,11 @@ class Adjoint:
 
     def row(self, r: int) -> "Adjoint":
         """Row r of a batched adjoint."""
-        if self.series is None:
-            return Adjoint(self.Sigma[r], self.Lam[r], self.LPS[r], self.d_var[r],
-                           self.d_rate[r])
-        return Adjoint(self.Sigma[r], self.Lam[r], self.LPS[r], self.d_var[r],
-                       self.d_rate[r], self.series.row(r), self.d_l1[r], self.d_l2[r])
+        def pick(x):
+            return None if x is None else x[r]
+        return Adjoint(self.Sigma[r], self.Lam[r], self.LPS[r], self.d_var[r], self.d_rate[r],
+                       None if self.series is None else self.series.row(r),
+                       pick(self.d_l1), pick(self.d_l2))
 
     def along(self, dPhi, dQ, dvar, drate):
         """d ln P along a perturbation of the closed loop (:func:`perturbation`), Rice's
